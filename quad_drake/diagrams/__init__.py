@@ -1,0 +1,1 @@
+"""Diagram builders, one per control architecture (ARCHITECTURE.md)."""

@@ -1,0 +1,153 @@
+"""Regulation diagram (section 4.2.3): plant + LQR + wind + measurement delay + sensors + loggers.
+
+::
+
+    wind ──► plant ──x──► delay ──x_meas──► LqrTracker ──u──► Mixer ──voltages──► plant
+     ▲         │                               ▲  ▲                (full model only)
+     └position─┘──► SensorModel            x_ref  u_ref (set-point schedule, hover thrust)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from quad_drake.dynamics.control_model import ControlModel
+from quad_drake.dynamics.full_model import FullModel
+from quad_drake.dynamics.mixer import Mixer
+from quad_drake.systems.latency import BluetoothLink, measurement_delay
+from quad_drake.systems.lqr import LqrTracker, lqr_gain
+from quad_drake.systems.sensors import SensorConfig, SensorModel
+from quad_drake.systems.wind import WindConfig, WindSource
+from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
+
+MODELS = ("control", "full")
+LINKS = ("fixed", "bluetooth")
+
+
+@dataclass(frozen=True)
+class RegulationConfig:
+    """Everything a regulation flight needs; defaults are the thesis's small-vehicle hover."""
+
+    vehicle: Vehicle = DRAGANFLYER_V
+    model: str = "full"
+    """Plant: ``"control"`` (eq. 2.31) or ``"full"`` (Appendix A, flown through the mixer)."""
+    weights: str = "thesis"
+    """LQR weight set (``"thesis"``: eq. 4.8–4.10, ``"identity"``: Q = I, R = I)."""
+    setpoints: tuple[tuple[float, tuple[float, ...]], ...] = ((0.0, (0.0,) * 12),)
+    """Piecewise-constant reference: ``(t_s, x_ref)`` pairs, times increasing (s, SPEC §1 state)."""
+    wind: WindConfig = WindConfig()
+    seed: int = 0
+    """Seed of every random source (gusts, sensor noise, link jitter)."""
+    delay_s: float = 0.1
+    """Measurement-to-control delay (s), section 4.2.3; a whole number of control periods."""
+    link: str = "fixed"
+    """``"fixed"``: a pure delay of ``delay_s``; ``"bluetooth"``: chapter 7's 50 ± 5 ms downlink."""
+    control_period_s: float = 0.05
+    """Sampling period of the measured state, the controller and the loggers (s): the 20 Hz
+    update rate of chapter 7's instrumentation (section 7.2.1)."""
+    sensors: SensorConfig | None = field(default_factory=SensorConfig)
+    """Sensor models to log (chapter 7), or ``None`` to leave them out."""
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise ValueError(f"unknown model {self.model!r}; known: {', '.join(MODELS)}")
+        if self.link not in LINKS:
+            raise ValueError(f"unknown link {self.link!r}; known: {', '.join(LINKS)}")
+        times = [t for t, _ in self.setpoints]
+        if not times or any(b < a for a, b in zip(times, times[1:])):
+            raise ValueError(f"setpoint times must be non-empty and non-decreasing, got {times}")
+        for _, x_ref in self.setpoints:
+            if len(x_ref) != 12 or not np.all(np.isfinite(x_ref)):
+                raise ValueError(f"each setpoint needs 12 finite numbers, got {x_ref!r}")
+
+
+@dataclass
+class RegulationDiagram:
+    """A built regulation diagram with handles to what a user inspects after a flight."""
+
+    diagram: object
+    plant: object
+    delay: object
+    loggers: dict
+    config: RegulationConfig
+
+
+def _reference_source(setpoints):
+    times = [t for t, _ in setpoints]
+    values = np.array([x for _, x in setpoints], dtype=float).T
+    if len(times) == 1:
+        return ConstantVectorSource(values[:, 0])
+    # A held step at each set-point time; the last value extends forever.
+    times = np.array(times + [times[-1] + 1.0])
+    values = np.hstack([values, values[:, -1:]])
+    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values))
+
+
+def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> RegulationDiagram:
+    """Build the regulation diagram of section 4.2.3 for ``config``."""
+    vehicle = config.vehicle
+    builder = DiagramBuilder()
+    if config.model == "full":
+        plant = builder.AddNamedSystem("plant", FullModel(vehicle=vehicle))
+    else:
+        plant = builder.AddNamedSystem("plant", ControlModel(vehicle=vehicle))
+    wind = builder.AddNamedSystem("wind", WindSource(config.wind, seed=config.seed))
+    builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
+    builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
+
+    if config.link == "bluetooth":
+        delay = builder.AddNamedSystem("downlink", BluetoothLink(12, seed=config.seed))
+    else:
+        delay = builder.AddNamedSystem(
+            "delay", measurement_delay(12, config.delay_s, config.control_period_s)
+        )
+    builder.Connect(plant.GetOutputPort("x"), delay.get_input_port(0))
+    measured = delay.get_output_port(0)
+
+    tracker = builder.AddNamedSystem("lqr", LqrTracker(K=lqr_gain(vehicle, config.weights)))
+    x_ref = builder.AddNamedSystem("x_ref", _reference_source(config.setpoints))
+    u_ref = builder.AddNamedSystem("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0]))
+    builder.Connect(measured, tracker.GetInputPort("x"))
+    builder.Connect(x_ref.get_output_port(), tracker.GetInputPort("x_ref"))
+    builder.Connect(u_ref.get_output_port(), tracker.GetInputPort("u_ref"))
+
+    period = config.control_period_s
+    loggers = {
+        "x": LogVectorOutput(plant.GetOutputPort("x"), builder, period),
+        "x_ref": LogVectorOutput(x_ref.get_output_port(), builder, period),
+        "u_ref": LogVectorOutput(u_ref.get_output_port(), builder, period),
+        "u": LogVectorOutput(tracker.GetOutputPort("u"), builder, period),
+        "wind": LogVectorOutput(wind.GetOutputPort("wind"), builder, period),
+    }
+    if config.model == "full":
+        mixer = builder.AddNamedSystem("mixer", Mixer(vehicle=vehicle))
+        builder.Connect(tracker.GetOutputPort("u"), mixer.GetInputPort("u"))
+        builder.Connect(measured, mixer.GetInputPort("x"))
+        builder.Connect(mixer.GetOutputPort("voltages"), plant.GetInputPort("voltages"))
+        loggers["voltages"] = LogVectorOutput(mixer.GetOutputPort("voltages"), builder, period)
+        loggers["saturated"] = LogVectorOutput(mixer.GetOutputPort("saturated"), builder, period)
+        rotor_speeds = plant.GetOutputPort("rotor_speeds")
+    else:
+        builder.Connect(tracker.GetOutputPort("u"), plant.GetInputPort("u"))
+        hover_speed = vehicle.speed_per_volt * vehicle.hover_voltage
+        rotor_speeds = builder.AddNamedSystem(
+            "hover_rotor_speeds", ConstantVectorSource(np.full(4, hover_speed))
+        ).get_output_port()
+
+    if config.sensors is not None:
+        sensors = builder.AddNamedSystem("sensors", SensorModel(config.sensors, seed=config.seed))
+        builder.Connect(plant.GetOutputPort("x"), sensors.GetInputPort("x"))
+        builder.Connect(plant.GetOutputPort("specific_force"), sensors.GetInputPort("specific_force"))
+        builder.Connect(rotor_speeds, sensors.GetInputPort("rotor_speeds"))
+        sample = config.sensors.sample_period_s
+        for name in ("gyro", "accel", "altitude", "altitude_valid"):
+            loggers[name] = LogVectorOutput(sensors.GetOutputPort(name), builder, sample)
+
+    diagram = builder.Build()
+    diagram.set_name(f"regulation_{config.model}")
+    return RegulationDiagram(diagram, plant, delay, loggers, config)

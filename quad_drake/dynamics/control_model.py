@@ -1,0 +1,97 @@
+"""The control model of eq. 2.31 as a Drake LeafSystem (scalar-convertible, so ``Linearize`` works)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
+
+STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
+"""State order of eq. 2.12 (SPEC §1)."""
+INPUT_NAMES = ("u1", "u2", "u3", "u4")
+"""Control-input order of eq. 2.26: thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd (rad/s^2)."""
+
+
+def control_model_derivatives(x, u, wind, g=G):
+    """Right-hand side of eq. 2.31 with wind as kinematic drift (SPEC §3).
+
+    ``x`` is the internal state ``[position, air-relative velocity, angles, angle rates]``;
+    the position moves with the air mass: ``d(position)/dt = v_air + wind``.
+    Works for floats and Drake scalars.
+    """
+    sin, cos = (math.sin, math.cos) if isinstance(x[6], float) else (np.sin, np.cos)
+    u1 = u[0]
+    sf, cf, st, ct = sin(x[6]), cos(x[6]), sin(x[7]), cos(x[7])
+    return [
+        x[3] + wind[0], x[4] + wind[1], x[5] + wind[2],
+        -u1 * st * cf, u1 * sf, g - u1 * ct * cf,
+        x[9], x[10], x[11],
+        u[1], u[2], u[3],
+    ]  # fmt: skip
+
+
+@TemplateSystem.define("ControlModel_")
+def ControlModel_(T):
+    class Impl(LeafSystem_[T]):
+        """Control model of eq. 2.31: 12 states, 4 inputs (SPEC §1 orders).
+
+        Ports: input ``u`` (4), input ``wind`` (3, earth axes, m/s); outputs ``x`` (12, the state in
+        SPEC §1 order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
+        feedthrough: safe to feed a position-dependent wind source) and ``specific_force`` (3, body
+        axes, m/s^2: what an ideal accelerometer reads, ``[0, 0, -u1]``).
+        Supports double, AutoDiffXd and symbolic scalars.
+        """
+
+        def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
+            super().__init__(converter)
+            self.vehicle = vehicle
+            state_index = self.DeclareContinuousState(6, 6, 0)
+            self.DeclareVectorInputPort("u", 4)
+            self.DeclareVectorInputPort("wind", 3)
+            self.DeclareVectorOutputPort("x", 12, self._calc_x)
+            self.DeclareVectorOutputPort(
+                "position", 3, self._calc_position, prerequisites_of_calc={self.xc_ticket()}
+            )
+            self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
+            del state_index
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter, vehicle=other.vehicle)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            u = self.get_input_port(0).Eval(context)
+            wind = self.get_input_port(1).Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(control_model_derivatives(x, u, wind))
+
+        def _calc_x(self, context, output):
+            x = context.get_continuous_state_vector().CopyToVector()
+            x[3:6] = x[3:6] + self.get_input_port(1).Eval(context)
+            output.SetFromVector(x)
+
+        def _calc_position(self, context, output):
+            output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:3])
+
+        def _calc_specific_force(self, context, output):
+            u1 = self.get_input_port(0).Eval(context)[0]
+            output.SetFromVector([0.0 * u1, 0.0 * u1, -u1])
+
+    return Impl
+
+
+ControlModel = ControlModel_[None]
+"""Default (double) instantiation of :func:`ControlModel_`."""
+
+
+def set_ground_state(plant, context, x, wind=(0.0, 0.0, 0.0)):
+    """Set a plant's state from a SPEC §1 state whose velocity is ground velocity in ``wind``."""
+    internal = np.array(x, dtype=float).copy()
+    internal[3:6] -= np.asarray(wind, dtype=float)
+    context.SetContinuousState(internal)
+
+
+del BasicVector_

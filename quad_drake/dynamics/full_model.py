@@ -1,0 +1,147 @@
+"""The full dynamic model (section 2.4, Appendix A) as a Drake LeafSystem.
+
+Body-axis 6-DOF rigid body (eq. 2.54–2.61) driven by the powerplant (eq. 2.45–2.51) and gravity
+through the DCM (eq. 2.52). Internal state: earth position, body-axis air-relative velocity
+``(u, v, w)``, conventional Euler angles ``(phi^, theta^, psi^)`` of ``R_xyz`` (eq. 2.14) and body
+rates ``(p, q, r)``. The ``x`` output converts this to the control model's state (SPEC §1 order,
+``R_zxy`` Euler set, ground velocity) so that a controller never cares which plant it flies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from quad_drake.dynamics import kinematics as kin
+from quad_drake.dynamics.powerplant import rotor_speed, rotor_thrust, rotor_torque
+from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
+
+
+def rotor_forces(vehicle, voltages, w_body):
+    """Thrusts ``T_i``, speeds ``Omega_i`` and torques ``Q_i`` of the four rotors."""
+    thrusts = [rotor_thrust(vehicle, v) for v in voltages]
+    speeds = [rotor_speed(vehicle, v) for v in voltages]
+    torques = [rotor_torque(vehicle, t, s, -w_body) for t, s in zip(thrusts, speeds)]
+    return thrusts, speeds, torques
+
+
+def propulsive_wrench(vehicle, thrusts, torques):
+    """Body force ``Z_p`` and moments ``(L_p, M_p, N_p)`` (eq. 2.48–2.51 in the sign convention of
+    eq. 2.2–2.5: rotor 1 front, 2 back, 3 right, 4 left)."""
+    t1, t2, t3, t4 = thrusts
+    q1, q2, q3, q4 = torques
+    arm = vehicle.arm_length
+    return -(t1 + t2 + t3 + t4), arm * (t4 - t3), arm * (t1 - t2), (q3 + q4) - (q1 + q2)
+
+
+def full_model_derivatives(vehicle, s, voltages, wind, g=G):
+    """Time derivative of the internal state ``s`` (eq. 2.54–2.61)."""
+    m = vehicle.mass
+    ix, iy, iz = vehicle.inertia
+    u, v, w = s[3], s[4], s[5]
+    phi, theta, psi = s[6], s[7], s[8]
+    p, q, r = s[9], s[10], s[11]
+    thrusts, _, torques = rotor_forces(vehicle, voltages, w)
+    z_force, l_mom, m_mom, n_mom = propulsive_wrench(vehicle, thrusts, torques)
+    dcm = kin.dcm_xyz(phi, theta, psi)
+    gx, gy, gz = dcm[0, 2] * g, dcm[1, 2] * g, dcm[2, 2] * g  # gravity in body axes, eq. 2.52
+    ud = r * v - q * w + gx
+    vd = -r * u + p * w + gy
+    wd = q * u - p * v + gz + z_force / m
+    # Euler's equations with the principal inertia matrix (eq. 2.57–2.58).
+    pd = (l_mom - q * r * (iz - iy)) / ix
+    qd = (m_mom - r * p * (ix - iz)) / iy
+    rd = (n_mom - p * q * (iy - ix)) / iz
+    xd = dcm[0, 0] * u + dcm[1, 0] * v + dcm[2, 0] * w + wind[0]  # eq. 2.59: R_xyz^T (u, v, w)
+    yd = dcm[0, 1] * u + dcm[1, 1] * v + dcm[2, 1] * w + wind[1]
+    zd = dcm[0, 2] * u + dcm[1, 2] * v + dcm[2, 2] * w + wind[2]
+    phid, thetad, psid = kin.euler_rates_xyz(phi, theta, p, q, r)
+    return [xd, yd, zd, ud, vd, wd, phid, thetad, psid, pd, qd, rd]
+
+
+def control_state_from_full(s, wind):
+    """SPEC §1 state (control-model Euler set, ground velocity) from the full model's state."""
+    dcm = kin.dcm_xyz(s[6], s[7], s[8])
+    vel = dcm.T @ np.array([s[3], s[4], s[5]]) + np.asarray(wind)
+    phi, theta, psi = kin.angles_zxy_from_dcm(dcm)
+    phid, thetad, psid = kin.euler_rates_zxy(phi, psi, s[9], s[10], s[11])
+    return [s[0], s[1], s[2], vel[0], vel[1], vel[2], phi, theta, psi, phid, thetad, psid]
+
+
+def full_state_from_control(x, wind=(0.0, 0.0, 0.0)):
+    """The full model's internal state for a SPEC §1 state ``x`` flown in ``wind``."""
+    x = np.asarray(x, dtype=float)
+    dcm = kin.dcm_zxy(x[6], x[7], x[8])
+    uvw = dcm @ (x[3:6] - np.asarray(wind, dtype=float))
+    phi, theta, psi = kin.angles_xyz_from_dcm(dcm)
+    pqr = kin.body_rates_zxy(x[6], x[8], x[9], x[10], x[11])
+    return np.concatenate([x[:3], uvw, [phi, theta, psi], pqr])
+
+
+@TemplateSystem.define("FullModel_", T_list=[float, AutoDiffXd])
+def FullModel_(T):
+    class Impl(LeafSystem_[T]):
+        """Full dynamic model (section 2.4, Appendix A).
+
+        Inputs ``voltages`` (4, V) and ``wind`` (3, earth axes, m/s, kinematic drift).
+        Outputs ``x`` (12, SPEC §1 order), ``position`` (3, no feedthrough), ``rotor_thrusts``
+        (4, N), ``rotor_speeds`` (4, rad/s) and ``specific_force`` (3, body axes, m/s^2).
+        Use :func:`full_state_from_control` to set the state from a SPEC §1 state.
+        """
+
+        def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
+            super().__init__(converter)
+            self.vehicle = vehicle
+            state = self.DeclareContinuousState(6, 6, 0)
+            self.DeclareVectorInputPort("voltages", 4)
+            self.DeclareVectorInputPort("wind", 3)
+            self.DeclareVectorOutputPort("x", 12, self._calc_x)
+            self.DeclareVectorOutputPort(
+                "position", 3, self._calc_position, prerequisites_of_calc={self.xc_ticket()}
+            )
+            self.DeclareVectorOutputPort("rotor_thrusts", 4, self._calc_thrusts)
+            self.DeclareVectorOutputPort("rotor_speeds", 4, self._calc_speeds)
+            self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
+            del state
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter, vehicle=other.vehicle)
+
+        def _state(self, context):
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            s = self._state(context)
+            volts = self.get_input_port(0).Eval(context)
+            wind = self.get_input_port(1).Eval(context)
+            derivatives.get_mutable_vector().SetFromVector(
+                full_model_derivatives(self.vehicle, s, volts, wind)
+            )
+
+        def _calc_x(self, context, output):
+            wind = self.get_input_port(1).Eval(context)
+            output.SetFromVector(control_state_from_full(self._state(context), wind))
+
+        def _calc_position(self, context, output):
+            output.SetFromVector(self._state(context)[:3])
+
+        def _calc_thrusts(self, context, output):
+            volts = self.get_input_port(0).Eval(context)
+            output.SetFromVector([rotor_thrust(self.vehicle, v) for v in volts])
+
+        def _calc_speeds(self, context, output):
+            volts = self.get_input_port(0).Eval(context)
+            output.SetFromVector([rotor_speed(self.vehicle, v) for v in volts])
+
+        def _calc_specific_force(self, context, output):
+            volts = self.get_input_port(0).Eval(context)
+            total = sum(rotor_thrust(self.vehicle, v) for v in volts)
+            output.SetFromVector([0.0 * total, 0.0 * total, -total / self.vehicle.mass])
+
+    return Impl
+
+
+FullModel = FullModel_[None]
+"""Default (double) instantiation of :func:`FullModel_`."""

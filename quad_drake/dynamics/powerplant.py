@@ -1,0 +1,43 @@
+"""Powerplant of the full model (section 2.4.2, Appendix A): voltage → thrust, speed, torque.
+
+Thrust ``tau = k v^2`` (eq. A.1), rotor speed ``Omega = c v`` (a linear fit of Fig. A.2, which the
+thesis does not print; linear because thrust ∝ Omega^2 and ∝ v^2), torque by blade-element theory
+(eq. 2.45–2.47). Negative voltages give no thrust (the motors do not reverse).
+Functions accept floats or Drake scalars.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _positive(v):
+    return v if v > 0 else 0.0 * v
+
+
+def rotor_thrust(vehicle, voltage):
+    """Thrust of one rotor (N) at ``voltage`` (V), eq. A.1."""
+    v = _positive(voltage)
+    return vehicle.thrust_per_volt_sq * v * v
+
+
+def rotor_speed(vehicle, voltage):
+    """Speed of one rotor (rad/s) at ``voltage`` (V)."""
+    return vehicle.speed_per_volt * _positive(voltage)
+
+
+def rotor_torque(vehicle, thrust, speed, climb_speed):
+    """Reaction torque of one rotor (N m), eq. 2.47.
+
+    ``Q = T (V_C + V_I) / Omega + 0.125 rho b c R^4 Omega^2 C_d`` with the induced velocity
+    ``V_I = sqrt(T / (2 rho A_d))`` (eq. 2.46) and ``V_C`` the climb speed through the disk (m/s).
+    ``T / Omega`` is taken as ``(k / c^2) Omega`` so the torque is smooth and zero at rest.
+    """
+    rho = vehicle.air_density
+    induced = np.sqrt(thrust / (2.0 * rho * vehicle.disk_area)) if thrust > 0 else 0.0 * thrust
+    thrust_per_speed = vehicle.thrust_per_volt_sq / vehicle.speed_per_volt**2 * speed
+    profile = (
+        0.125 * rho * vehicle.blades * vehicle.blade_chord * vehicle.rotor_radius**4
+        * vehicle.blade_drag_coefficient * speed * speed
+    )  # fmt: skip
+    return thrust_per_speed * (climb_speed + induced) + profile

@@ -1,0 +1,98 @@
+"""Running a built diagram with Drake's Simulator and collecting its logs."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from quad_drake.dynamics.control_model import set_ground_state
+from quad_drake.dynamics.full_model import FullModel, full_state_from_control
+
+DIVERGENCE_LIMIT = 1e4
+"""A state component beyond this (m, m/s, rad) means the flight diverged."""
+
+
+class FlightDivergedError(RuntimeError):
+    """The simulated flight left any physical range (non-finite or huge state)."""
+
+
+@dataclass
+class FlightLog:
+    """Logged signals of one flight: ``t`` (N,) and one (N, n) array per logged port."""
+
+    t: np.ndarray
+    signals: dict
+    wall_time_s: float
+    sample_times: dict = field(default_factory=dict)
+
+    def __getitem__(self, name) -> np.ndarray:
+        return self.signals[name]
+
+    def to_npz_dict(self) -> dict:
+        """Arrays for ``np.savez``: ``t`` plus every signal (sampled signals with ``<name>_t``)."""
+        out = {"t": self.t}
+        for name, values in self.signals.items():
+            out[name] = values
+            if name in self.sample_times:
+                out[f"{name}_t"] = self.sample_times[name]
+        return out
+
+
+def initial_wind(wind_source, position) -> np.ndarray:
+    """The wind the vehicle feels at t = 0 at ``position``."""
+    config = wind_source.config
+    if config.calm is not None and config.calm.contains(position):
+        return np.zeros(3)
+    gust = wind_source.gust_sample(0) if config.gusty else np.zeros(3)
+    return np.asarray(config.constant, dtype=float) + gust
+
+
+def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
+    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the SPEC §1 state ``x0``.
+
+    The initial velocity is ground velocity; the delay line starts filled with ``x0`` (the vehicle
+    has been sitting there). Integration: Drake's error-controlled RK3 at ``accuracy``.
+    Raises :class:`FlightDivergedError` if the state becomes non-finite or huge.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+        raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
+    if not duration_s > 0:
+        raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
+    diagram = built.diagram
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
+    simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
+    context = simulator.get_mutable_context()
+    wind = initial_wind(diagram.GetSubsystemByName("wind"), x0[:3])
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    if isinstance(built.plant, FullModel):
+        plant_context.SetContinuousState(full_state_from_control(x0, wind))
+    else:
+        set_ground_state(built.plant, plant_context, x0, wind)
+    delay_context = built.delay.GetMyMutableContextFromRoot(context)
+    if delay_context.num_discrete_state_groups() == 1:
+        size = delay_context.get_discrete_state(0).size()
+        delay_context.SetDiscreteState(np.tile(x0, size // 12))
+    start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(duration_s)
+    except RuntimeError as err:
+        raise FlightDivergedError(f"simulation failed at t = {context.get_time():.3f} s: {err}") from None
+    wall = time.perf_counter() - start
+    t = built.loggers["x"].FindLog(context).sample_times().copy()
+    signals, sample_times = {}, {}
+    for name, logger in built.loggers.items():
+        log = logger.FindLog(context)
+        signals[name] = log.data().T.copy()
+        if log.num_samples() != len(t) or not np.array_equal(log.sample_times(), t):
+            sample_times[name] = log.sample_times().copy()
+    x = signals["x"]
+    if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_LIMIT:
+        bad = int(np.argmax(~np.isfinite(x).all(axis=1) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=1)))
+        raise FlightDivergedError(f"flight diverged: state out of range at t = {t[bad]:.2f} s")
+    return FlightLog(t=t, signals=signals, wall_time_s=wall, sample_times=sample_times)

@@ -1,0 +1,1 @@
+"""LeafSystems around the plant: LQR tracker, wind, latency and sensors."""

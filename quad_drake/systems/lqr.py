@@ -1,0 +1,74 @@
+"""LQR trajectory follower (section 4.2.1): ``u = u_ref − K (x − x_ref)``, eq. 4.7."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.controllers import LinearQuadraticRegulator
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from quad_drake.dynamics.linear import hover_linearization
+from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
+
+THESIS_Q = np.diag([1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-3, 1e-3, 1e-3, 1e-5, 1e-5, 1e-5])
+"""State weight of eq. 4.8–4.9."""
+THESIS_R = np.diag([1e-5, 1e8, 1e8, 1e8])
+"""Input weight of eq. 4.10."""
+
+WEIGHTS = {
+    "thesis": (THESIS_Q, THESIS_R),
+    "identity": (np.eye(12), np.eye(4)),
+}
+"""Named LQR weight sets ``(Q, R)`` on the control model's own states and inputs (SPEC §5)."""
+
+
+def weight_matrices(weights: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(Q, R)`` of a named weight set; raises ``ValueError`` naming the known sets."""
+    try:
+        return WEIGHTS[weights]
+    except KeyError:
+        raise ValueError(f"unknown LQR weights {weights!r}; known: {', '.join(WEIGHTS)}") from None
+
+
+def lqr_gain(vehicle: Vehicle = DRAGANFLYER_V, weights: str = "thesis") -> np.ndarray:
+    """K (4×12) from Drake's ``LinearQuadraticRegulator`` on the hover linearisation (eq. 4.3–4.4)."""
+    Q, R = weight_matrices(weights)
+    lin = hover_linearization(vehicle)
+    K, _ = LinearQuadraticRegulator(lin.A, lin.B, Q, R)
+    return np.asarray(K)
+
+
+@TemplateSystem.define("LqrTracker_")
+def LqrTracker_(T):
+    class Impl(LeafSystem_[T]):
+        """``u = u_ref − K (x − x_ref)`` (eq. 4.7) with a fixed gain K (4×12).
+
+        Inputs ``x`` (12, measured state), ``x_ref`` (12), ``u_ref`` (4); output ``u`` (4).
+        Reference ports are inputs so a trajectory generator can drive them; for regulation feed
+        constants (see :func:`quad_drake.diagrams.regulation.build_regulation_diagram`).
+        """
+
+        def _construct(self, converter=None, K=None):
+            super().__init__(converter)
+            self.K = np.array(K, dtype=float)
+            if self.K.shape != (4, 12):
+                raise ValueError(f"K must be 4×12, got {self.K.shape}")
+            self.DeclareVectorInputPort("x", 12)
+            self.DeclareVectorInputPort("x_ref", 12)
+            self.DeclareVectorInputPort("u_ref", 4)
+            self.DeclareVectorOutputPort("u", 4, self._calc_u)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, converter=converter, K=other.K)
+
+        def _calc_u(self, context, output):
+            x = self.get_input_port(0).Eval(context)
+            x_ref = self.get_input_port(1).Eval(context)
+            u_ref = self.get_input_port(2).Eval(context)
+            output.SetFromVector(u_ref - self.K @ (x - x_ref))
+
+    return Impl
+
+
+LqrTracker = LqrTracker_[None]
+"""Default (double) instantiation of :func:`LqrTracker_`."""

@@ -1,0 +1,141 @@
+"""Vehicle parameter sets (SPEC §2; thesis section 2.5, Appendices A and B).
+
+Two vehicles: the small Draganflyer V (Appendix A, the default) and the Draganflyer X-Pro
+(Appendix B, used for the LQR hover demo of section 4.2.3). Values the thesis does not print are
+chosen and justified in ``docs/decisions.md``; each field's doc gives its unit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+G = 9.81
+"""Gravitational acceleration (m/s^2), SPEC §1."""
+
+
+@dataclass(frozen=True)
+class ControlLimits:
+    """Control-input limits used by controllers and planners (eq. 2.72–2.75, SPEC §2)."""
+
+    u1_min: float = 0.5
+    """Lower bound on thrust/mass (m/s^2): a small positive floor, never free fall."""
+    u1_max: float = 12.18
+    """Upper bound on thrust/mass (m/s^2), eq. 2.72."""
+    angular_accel_max: float = 0.5
+    """Bound on |u2|, |u3|, |u4| (rad/s^2), eq. 2.73–2.75."""
+    tilt_max: float = math.radians(90.0)
+    """Bound on |phi| and |theta| (rad), section 3.4."""
+    speed_max: float = 5.0
+    """Speed bound (m/s), section 3.4."""
+    stability_disk: float = math.radians(60.0)
+    """Radius r_s of the optional stability disk theta^2 + phi^2 <= r_s^2 (rad), eq. 4.13."""
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A quadrotor's physical parameters.
+
+    Rotor layout (body axes x forward, y right, z down), following eq. 2.2–2.5:
+    rotor 1 front (+x), 2 back (-x), 3 right (+y), 4 left (-y), each at distance ``arm_length``.
+    Rotors 1 and 2 spin so that their reaction torque is -z; rotors 3 and 4 give +z, so the yaw
+    moment is ``Q3 + Q4 - Q1 - Q2`` (eq. 2.5; eq. 2.49 and 2.51 use the opposite convention, SPEC §9).
+    """
+
+    name: str
+    """Registry name, e.g. ``"draganflyer-v"``."""
+    mass: float
+    """Mass m (kg)."""
+    inertia: tuple[float, float, float]
+    """Principal moments of inertia (Ix, Iy, Iz) (kg m^2)."""
+    arm_length: float
+    """Distance l from the centre of mass to each rotor axis (m)."""
+    thrust_per_volt_sq: float
+    """Powerplant thrust law tau = k v^2, k in N/V^2 (eq. A.1: k = 1/37)."""
+    speed_per_volt: float
+    """Powerplant speed law Omega = c v (rad/s per V); a linear fit of Fig. A.2 (not printed)."""
+    max_rotor_thrust: float
+    """Largest thrust of one rotor (N), eq. 2.62; sets the voltage limit."""
+    air_density: float = 1.225
+    """Air density rho (kg/m^3), ISA sea level."""
+    blades: int = 2
+    """Blades per rotor b (-)."""
+    blade_chord: float = 0.025
+    """Blade chord c (m)."""
+    rotor_radius: float = 0.14
+    """Rotor radius R_b (m)."""
+    blade_drag_coefficient: float = 0.02
+    """Blade profile-drag coefficient C_d (-), eq. 2.45."""
+    limits: ControlLimits = field(default_factory=ControlLimits)
+    """Control-input limits for controllers and planners."""
+
+    @property
+    def max_voltage(self) -> float:
+        """Voltage at which one rotor gives ``max_rotor_thrust`` (V)."""
+        return math.sqrt(self.max_rotor_thrust / self.thrust_per_volt_sq)
+
+    @property
+    def max_rotor_speed(self) -> float:
+        """Rotor speed at ``max_voltage`` (rad/s), eq. 2.63."""
+        return self.speed_per_volt * self.max_voltage
+
+    @property
+    def disk_area(self) -> float:
+        """Rotor disk area A_d (m^2), eq. 2.46."""
+        return math.pi * self.rotor_radius**2
+
+    @property
+    def u1_max_static(self) -> float:
+        """Thrust/mass with every rotor at full thrust (m/s^2), eq. 2.64."""
+        return 4.0 * self.max_rotor_thrust / self.mass
+
+    @property
+    def hover_voltage(self) -> float:
+        """Voltage of each rotor in hover (V)."""
+        return math.sqrt(self.mass * G / 4.0 / self.thrust_per_volt_sq)
+
+    @cached_property
+    def torque_per_thrust(self) -> float:
+        """C_T of eq. 2.32–2.35: rotor torque/thrust at hover from eq. 2.47 (m)."""
+        from quad_drake.dynamics.powerplant import rotor_torque
+
+        v = self.hover_voltage
+        thrust = self.thrust_per_volt_sq * v * v
+        return float(rotor_torque(self, thrust, self.speed_per_volt * v, 0.0)) / thrust
+
+
+DRAGANFLYER_V = Vehicle(
+    name="draganflyer-v",
+    mass=4.0 * 1.364 / 12.28,
+    inertia=(8.33e-3, 7.14e-3, 1.24e-3),
+    arm_length=0.19,
+    thrust_per_volt_sq=1.0 / 37.0,
+    speed_per_volt=216.0 / math.sqrt(37.0 * 1.364),
+    max_rotor_thrust=1.364,
+)
+"""The small quadrotor of Appendix A (default vehicle)."""
+
+XPRO = Vehicle(
+    name="x-pro",
+    mass=2.3,
+    inertia=(0.045, 0.045, 0.088),
+    arm_length=0.38,
+    thrust_per_volt_sq=1.0 / 11.2,
+    speed_per_volt=262.0 / 11.1,
+    max_rotor_thrust=11.1**2 / 11.2,
+    blade_chord=0.04,
+    rotor_radius=0.254,
+    limits=ControlLimits(u1_max=0.95 * 4.0 * (11.1**2 / 11.2) / 2.3),
+)
+"""The Draganflyer X-Pro of Appendix B (section 4.2.3 hover demo); published-spec estimates."""
+
+VEHICLES: dict[str, Vehicle] = {v.name: v for v in (DRAGANFLYER_V, XPRO)}
+
+
+def get_vehicle(name: str) -> Vehicle:
+    """Return the vehicle called ``name``; raises ``KeyError`` listing the known names."""
+    try:
+        return VEHICLES[name]
+    except KeyError:
+        raise KeyError(f"unknown vehicle {name!r}; known: {', '.join(VEHICLES)}") from None
