@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 
 from quad_drake.dynamics.control_model import set_ground_state
 from quad_drake.dynamics.full_model import FullModel, full_state_from_control
+from quad_drake.systems.latency import BluetoothLink, fill_delay
 
 DIVERGENCE_LIMIT = 1e4
 """A state component beyond this (m, m/s, rad) means the flight diverged."""
@@ -73,10 +74,8 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         plant_context.SetContinuousState(full_state_from_control(x0, wind))
     else:
         set_ground_state(built.plant, plant_context, x0, wind)
-    delay_context = built.delay.GetMyMutableContextFromRoot(context)
-    if delay_context.num_discrete_state_groups() == 1:
-        size = delay_context.get_discrete_state(0).size()
-        delay_context.SetDiscreteState(np.tile(x0, size // 12))
+    if not isinstance(built.delay, BluetoothLink):  # the link samples its input at t = 0 itself
+        fill_delay(built.delay, built.delay.GetMyMutableContextFromRoot(context), x0)
     start = time.perf_counter()
     try:
         simulator.Initialize()

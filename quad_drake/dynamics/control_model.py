@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
@@ -49,7 +49,7 @@ def ControlModel_(T):
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            state_index = self.DeclareContinuousState(6, 6, 0)
+            self.DeclareContinuousState(6, 6, 0)
             self.DeclareVectorInputPort("u", 4)
             self.DeclareVectorInputPort("wind", 3)
             self.DeclareVectorOutputPort("x", 12, self._calc_x)
@@ -57,7 +57,6 @@ def ControlModel_(T):
                 "position", 3, self._calc_position, prerequisites_of_calc={self.xc_ticket()}
             )
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
-            del state_index
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
@@ -66,12 +65,13 @@ def ControlModel_(T):
             x = context.get_continuous_state_vector().CopyToVector()
             u = self.get_input_port(0).Eval(context)
             wind = self.get_input_port(1).Eval(context)
-            derivatives.get_mutable_vector().SetFromVector(control_model_derivatives(x, u, wind))
+            with np.errstate(invalid="ignore"):  # Drake's symbolic sparsity probe, not a NaN
+                derivatives.get_mutable_vector().SetFromVector(control_model_derivatives(x, u, wind))
 
         def _calc_x(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            x[3:6] = x[3:6] + self.get_input_port(1).Eval(context)
-            output.SetFromVector(x)
+            wind = self.get_input_port(1).Eval(context)
+            output.SetFromVector([*x[:3], x[3] + wind[0], x[4] + wind[1], x[5] + wind[2], *x[6:]])
 
         def _calc_position(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:3])
@@ -93,5 +93,3 @@ def set_ground_state(plant, context, x, wind=(0.0, 0.0, 0.0)):
     internal[3:6] -= np.asarray(wind, dtype=float)
     context.SetContinuousState(internal)
 
-
-del BasicVector_

@@ -94,7 +94,7 @@ def FullModel_(T):
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            state = self.DeclareContinuousState(6, 6, 0)
+            self.DeclareContinuousState(6, 6, 0)
             self.DeclareVectorInputPort("voltages", 4)
             self.DeclareVectorInputPort("wind", 3)
             self.DeclareVectorOutputPort("x", 12, self._calc_x)
@@ -104,7 +104,6 @@ def FullModel_(T):
             self.DeclareVectorOutputPort("rotor_thrusts", 4, self._calc_thrusts)
             self.DeclareVectorOutputPort("rotor_speeds", 4, self._calc_speeds)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
-            del state
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)

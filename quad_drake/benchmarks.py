@@ -1,0 +1,111 @@
+"""Benchmark runner behind ``quad-drake bench`` (ARCHITECTURE.md's benchmark contract).
+
+Benchmarks live in the repository's ``benchmarks/`` folder, one module per topic; each registers
+functions with :func:`benchmark`. Every benchmark is timed as the median of repeated runs, in the
+same process as its baseline, so ratios hold on a noisy machine.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+BENCHMARKS_DIR = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@dataclass
+class Benchmark:
+    """One timed workload: ``setup()`` returns the argument of ``run`` (setup is not timed)."""
+
+    name: str
+    run: Callable
+    setup: Callable = lambda: None
+    repeats: int = 5
+    target: str = ""
+    """Human-readable target, e.g. ``"≤ 0.75 s"``."""
+    check: Callable | None = None
+    """``check(results) -> (extra figures dict, met: bool | None)`` after all benchmarks ran."""
+    extras: dict = field(default_factory=dict)
+
+
+REGISTRY: dict[str, Benchmark] = {}
+
+
+def benchmark(name, *, setup=lambda: None, repeats=5, target="", check=None):
+    """Decorator registering ``run(setup_value)`` as benchmark ``name``."""
+
+    def register(run):
+        REGISTRY[name] = Benchmark(name, run, setup, repeats, target, check)
+        return run
+
+    return register
+
+
+def load_benchmarks() -> dict[str, Benchmark]:
+    """Import every ``benchmarks/*.py`` module (they register themselves)."""
+    for path in sorted(BENCHMARKS_DIR.glob("bench_*.py")):
+        spec = importlib.util.spec_from_file_location(f"quad_drake_benchmarks.{path.stem}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    return REGISTRY
+
+
+def time_benchmark(bench: Benchmark) -> dict:
+    """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run)."""
+    value = bench.setup()
+    bench.run(value)
+    times = []
+    for _ in range(bench.repeats):
+        value = bench.setup()
+        start = time.perf_counter()
+        bench.run(value)
+        times.append(time.perf_counter() - start)
+    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": len(times)}
+
+
+def run_benchmarks(names=(), json_path=None) -> int:
+    """Run the named benchmarks (all when empty), print a table, optionally write JSON."""
+    registry = load_benchmarks()
+    unknown = [n for n in names if n not in registry]
+    if unknown:
+        print(f"quad-drake: unknown benchmark(s) {', '.join(unknown)}; known: {', '.join(registry)}", file=sys.stderr)
+        return 2
+    selected = [registry[n] for n in (names or registry)]
+    # Baselines a selected benchmark compares against run too, in this same process.
+    for bench in list(selected):
+        for dep in getattr(bench.check, "needs", ()):
+            if registry[dep] not in selected:
+                selected.insert(0, registry[dep])
+    results = {}
+    for bench in selected:
+        print(f"running {bench.name} ...", file=sys.stderr, flush=True)
+        results[bench.name] = time_benchmark(bench)
+    verdicts = {}
+    for bench in selected:
+        met = None
+        if bench.check is not None:
+            extra, met = bench.check(results)
+            results[bench.name].update(extra)
+        verdicts[bench.name] = met
+    print(f"{'benchmark':28s} {'median s':>10s} {'min s':>9s}  target                          met")
+    for bench in selected:
+        r = results[bench.name]
+        met = {True: "yes", False: "NO", None: "-"}[verdicts[bench.name]]
+        print(f"{bench.name:28s} {r['median_s']:10.4f} {r['min_s']:9.4f}  {bench.target:30s}  {met}")
+        for key, value in r.items():
+            if key not in ("median_s", "min_s", "max_s", "runs"):
+                print(f"{'':30s}{key} = {value:.4g}" if isinstance(value, float) else f"{'':30s}{key} = {value}")
+    if json_path:
+        fd, tmp = tempfile.mkstemp(dir=Path(json_path).resolve().parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump({"results": results}, f, indent=2)
+        os.replace(tmp, json_path)
+    return 0

@@ -1,0 +1,105 @@
+"""The ``quad-drake`` command (ARCHITECTURE.md's CLI contract).
+
+Exit codes: 0 success; 1 a run that completed but failed its goal; 2 bad input (one line, no
+traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse's default prints the usage too)
+        raise SystemExit(_fail(f"{self.prog}: {message}"))
+
+
+def _fail(message: str) -> int:
+    print(f"quad-drake: {message}" if not message.startswith("quad-drake") else message, file=sys.stderr)
+    return 2
+
+
+def cmd_missions(args) -> int:
+    from quad_drake.missions import list_missions
+
+    for mission in list_missions():
+        print(f"{mission.id:14s} {mission.kind:11s} {mission.description}")
+    return 0
+
+
+def cmd_fly(args) -> int:
+    from quad_drake import flight, missions
+    from quad_drake.simulation import FlightDivergedError
+
+    mission = missions.load(args.mission)
+    out = Path(args.out) if args.out else Path("out") / mission.id
+    try:
+        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out)
+    except FlightDivergedError as err:
+        print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
+        return 1
+    print(json.dumps(summary, indent=2))
+    print(f"wrote {out}/summary.json, log.npz and figures", file=sys.stderr)
+    return 1 if summary["reached_goal"] is False else 0
+
+
+def cmd_diagrams(args) -> int:
+    from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
+
+    written, rendered = write_diagrams(Path(args.out) if args.out else DIAGRAMS_DIR)
+    for path in written:
+        print(path)
+    if not rendered:
+        print("Graphviz 'dot' not found: wrote .dot files only (install graphviz for SVG)", file=sys.stderr)
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from quad_drake.benchmarks import run_benchmarks
+
+    return run_benchmarks(args.names, json_path=args.json)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="quad-drake", description="Quadrotor autonomy (Cowling's thesis) on Drake")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub.add_parser("missions", help="list missions with one-line descriptions").set_defaults(run=cmd_missions)
+
+    fly = sub.add_parser("fly", help="fly a hover or regulation mission under LQR")
+    fly.add_argument("mission", help="mission id (see 'quad-drake missions') or path to a mission file")
+    fly.add_argument("--controller", choices=["lqr"], default="lqr")
+    fly.add_argument("--model", choices=["control", "full"], default=None,
+                     help="plant (default: the mission's, normally full)")
+    fly.add_argument("--seed", type=int, default=0, help="seed of gusts, sensor noise and link jitter")
+    fly.add_argument("--out", help="output directory (default out/<mission>)")
+    fly.set_defaults(run=cmd_fly)
+
+    diagrams = sub.add_parser("diagrams", help="write every builder's block diagram")
+    diagrams.add_argument("--out", help="directory (default: the repository's diagrams/)")
+    diagrams.set_defaults(run=cmd_diagrams)
+
+    bench = sub.add_parser("bench", help="run the benchmarks (all, or the named ones)")
+    bench.add_argument("names", nargs="*")
+    bench.add_argument("--json", help="write results as JSON to this file")
+    bench.set_defaults(run=cmd_bench)
+    return parser
+
+
+def main(argv=None) -> int:
+    from quad_drake.flight import UnsupportedMissionError
+    from quad_drake.missions import MissionError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (MissionError, UnsupportedMissionError) as err:
+        return _fail(str(err))
+    except KeyboardInterrupt:
+        return _fail("interrupted")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,59 @@
+"""Write every builder's block diagram (Drake's ``GetGraphvizString``) to ``diagrams/``.
+
+System ids in Drake's Graphviz text change from run to run; :func:`canonical_graphviz` renumbers
+them in order of appearance so the committed files are stable and a test can spot stale ones.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+
+BUILDERS = {
+    "regulation_full": lambda: build_regulation_diagram(RegulationConfig(model="full")).diagram,
+    "regulation_control": lambda: build_regulation_diagram(RegulationConfig(model="control")).diagram,
+}
+"""Diagram name → function building it with default settings."""
+
+DIAGRAMS_DIR = Path(__file__).resolve().parents[2] / "diagrams"
+_ID = re.compile(r"\b(_|cluster|s)(\d+)")
+
+
+def canonical_graphviz(text: str) -> str:
+    """``text`` with Drake's system ids renumbered 0, 1, 2, … in order of first appearance."""
+    ids: dict[str, str] = {}
+
+    def renumber(match):
+        number = ids.setdefault(match.group(2), str(len(ids)))
+        return match.group(1) + number
+
+    return _ID.sub(renumber, text)
+
+
+def graphviz_texts() -> dict[str, str]:
+    """Canonical Graphviz text of every builder's diagram."""
+    return {name: canonical_graphviz(build().GetGraphvizString(max_depth=1)) for name, build in BUILDERS.items()}
+
+
+def write_diagrams(out: Path = DIAGRAMS_DIR) -> tuple[list[Path], bool]:
+    """Write ``<name>.dot`` (and ``<name>.svg`` when Graphviz's ``dot`` is installed).
+
+    Returns the written paths and whether SVGs were rendered.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    dot = shutil.which("dot")
+    written = []
+    for name, text in graphviz_texts().items():
+        path = out / f"{name}.dot"
+        path.write_text(text)
+        written.append(path)
+        if dot:
+            svg = out / f"{name}.svg"
+            subprocess.run([dot, "-Tsvg", str(path), "-o", str(svg)], check=True)
+            written.append(svg)
+    return written, dot is not None

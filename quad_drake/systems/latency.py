@@ -1,0 +1,154 @@
+"""Measurement latency (section 4.2.3) and the Bluetooth downlink of section 7.2.3 (SPEC §3).
+
+* :func:`measurement_delay` is the fixed 0.1 s delay "between measurement and control" of
+  section 4.2.3, built from Drake's own C++ primitives.
+* :class:`BluetoothLink` is chapter 7's downlink: sensor data "streamed to the ground station with
+  a transmission latency of 50 ms (+/-5 ms)" at the 20 Hz instrumentation rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
+
+
+def measurement_delay(size: int, delay_s: float = 0.1, sample_period_s: float = 0.01):
+    """A sampled pure delay of ``delay_s`` on a ``size``-vector (section 4.2.3).
+
+    Returns Drake's ``DiscreteTimeDelay(sample_period_s, n, size)`` with ``n = delay_s /
+    sample_period_s`` (ports ``u`` and ``delayed_u``): between samples ``t_k <= t < t_{k+1}`` the
+    output is the input sampled at ``t_k - delay_s``. ``delay_s = 0`` gives a ``ZeroOrderHold`` at
+    the period (ports ``u`` and ``y``). Both output zeros until their first samples arrive
+    (Drake's default); use :func:`fill_delay` to start them from a known value instead.
+
+    Raises ValueError unless ``sample_period_s > 0``, ``delay_s >= 0`` and ``delay_s`` is a whole
+    number of periods.
+    """
+    if not (isinstance(size, (int, np.integer)) and size >= 1):
+        raise ValueError(f"delay size must be a positive integer, got {size!r}")
+    if not sample_period_s > 0:
+        raise ValueError(f"sample_period_s must be > 0, got {sample_period_s!r}")
+    if not delay_s >= 0:
+        raise ValueError(f"delay_s must be >= 0, got {delay_s!r}")
+    steps = round(delay_s / sample_period_s)
+    if abs(steps * sample_period_s - delay_s) > 1e-9 * max(1.0, delay_s):
+        raise ValueError(
+            f"delay_s = {delay_s} s is not a whole number of sample periods ({sample_period_s} s)"
+        )
+    if steps == 0:
+        return ZeroOrderHold(sample_period_s, int(size))
+    return DiscreteTimeDelay(sample_period_s, int(steps), int(size))
+
+
+def fill_delay(delay, context, value) -> None:
+    """Set every stored sample of a :func:`measurement_delay` system to ``value``.
+
+    ``context`` is the delay's own context (e.g. ``delay.GetMyMutableContextFromRoot(root)``);
+    afterwards the output reads ``value`` until the first real sample has passed through.
+    """
+    value = np.asarray(value, dtype=float).ravel()
+    state = context.get_mutable_discrete_state_vector()
+    if state.size() % value.size:
+        raise ValueError(f"value of size {value.size} does not fit a delay state of size {state.size()}")
+    state.SetFromVector(np.tile(value, state.size() // value.size))
+
+
+class BluetoothLink(LeafSystem):
+    """Chapter 7's Bluetooth downlink: sampled, delivered 50 +/- 5 ms later (section 7.2.3).
+
+    Input ``measured_in`` (size), output ``delivered`` (size). Sample k is taken at
+    ``t_k = k * sample_period_s`` (k = 0 by an initialization event, k >= 1 by a periodic event)
+    and delivered at ``t_k + latency_s + j_k``, ``j_k ~ U(-jitter_s, +jitter_s)`` drawn from
+    ``np.random.default_rng([seed, k, 2])`` (see :meth:`delivery_time`; the tag 2 keeps the stream
+    apart from ``WindSource``'s ``[seed, k]`` and ``SensorModel``'s ``[seed, k, 1]`` when one seed
+    is shared). The output at time t is the
+    newest sample delivered by t; before the first delivery, the initial input sample.
+
+    The samples still in flight and their delivery times are discrete state (a buffer of
+    ``ceil((latency + jitter) / period) + 1`` samples, newest first: the oldest is always already
+    delivered). The output is computed from the context time, so no event marks a delivery: a
+    sampled consumer (a controller) reads it exactly, while an error-controlled integrator of a
+    continuous consumer sees the delivery instant as a step change inside a step (and shortens
+    its step around it). A consumer sampling at the same instant as a delivery sees it (the test
+    is ``delivery <= t``). A system feeding this one and updated at the same instants (e.g. the
+    20 Hz ``SensorModel``) is read before its update; pass ``sample_offset_s`` (e.g. 1e-4 s) to
+    sample just after it instead.
+    """
+
+    def __init__(
+        self,
+        size: int,
+        latency_s: float = 0.05,
+        jitter_s: float = 0.005,
+        sample_period_s: float = 0.05,
+        seed: int = 0,
+        sample_offset_s: float = 0.0,
+    ):
+        super().__init__()
+        if not (isinstance(size, (int, np.integer)) and size >= 1):
+            raise ValueError(f"BluetoothLink size must be a positive integer, got {size!r}")
+        if not sample_period_s > 0:
+            raise ValueError(f"BluetoothLink sample_period_s must be > 0, got {sample_period_s!r}")
+        if not latency_s >= 0:
+            raise ValueError(f"BluetoothLink latency_s must be >= 0, got {latency_s!r}")
+        if not jitter_s >= 0 or (jitter_s > 0 and jitter_s >= latency_s):
+            raise ValueError(
+                f"BluetoothLink jitter_s must be >= 0 and < latency_s, got jitter {jitter_s!r}, "
+                f"latency {latency_s!r}"
+            )
+        if not 0 <= sample_offset_s < sample_period_s:
+            raise ValueError(f"BluetoothLink sample_offset_s must be in [0, period), got {sample_offset_s!r}")
+        self.size = int(size)
+        self.latency_s, self.jitter_s = float(latency_s), float(jitter_s)
+        self.sample_period_s, self.sample_offset_s = float(sample_period_s), float(sample_offset_s)
+        self.seed = int(seed)
+        self.slots = math.ceil((latency_s + jitter_s) / sample_period_s) + 1
+        """Buffer length: samples in flight plus one surely delivered."""
+
+        self._values = self.DeclareDiscreteState(self.slots * self.size)  # newest first
+        self._deliveries = self.DeclareDiscreteState(self.slots)
+        self.DeclareVectorInputPort("measured_in", self.size)
+        self.DeclareVectorOutputPort(
+            "delivered", self.size, self._calc_delivered,
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
+        )  # fmt: skip
+        self.DeclareInitializationDiscreteUpdateEvent(self._initial_sample)
+        first = sample_offset_s if sample_offset_s > 0 else sample_period_s
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, first, self._sample)
+
+    def delivery_time(self, k: int) -> float:
+        """When sample k (taken at ``offset + k * period``) reaches the ground station (s)."""
+        jitter = np.random.default_rng([self.seed, k, 2]).uniform(-self.jitter_s, self.jitter_s)
+        return self.sample_offset_s + k * self.sample_period_s + self.latency_s + jitter
+
+    def _initial_sample(self, context, discrete_state):
+        """Fill the buffer with the input at start: the output until the first delivery."""
+        u = self.get_input_port(0).Eval(context)
+        discrete_state.set_value(self._values, np.tile(u, self.slots))
+        deliveries = np.full(self.slots, -np.inf)
+        if self.sample_offset_s == 0:
+            deliveries[0] = self.delivery_time(self._index(context))  # this is sample 0 itself
+        discrete_state.set_value(self._deliveries, deliveries)
+
+    def _sample(self, context, discrete_state):
+        """Take sample k: shift the buffer and insert it, newest first."""
+        values = context.get_discrete_state(self._values).value()
+        deliveries = context.get_discrete_state(self._deliveries).value()
+        u = self.get_input_port(0).Eval(context)
+        discrete_state.set_value(self._values, np.concatenate([u, values[: -self.size]]))
+        discrete_state.set_value(
+            self._deliveries, np.concatenate([[self.delivery_time(self._index(context))], deliveries[:-1]])
+        )
+
+    def _index(self, context) -> int:
+        return int(round((context.get_time() - self.sample_offset_s) / self.sample_period_s))
+
+    def _calc_delivered(self, context, output):
+        t = context.get_time()
+        values = context.get_discrete_state(self._values).value().reshape(self.slots, self.size)
+        deliveries = context.get_discrete_state(self._deliveries).value()
+        arrived = np.flatnonzero(deliveries <= t)
+        output.SetFromVector(values[arrived[0]] if arrived.size else values[-1])
