@@ -26,7 +26,7 @@ def cmd_missions(args) -> int:
     from quad_drake.missions import list_missions
 
     for mission in list_missions():
-        print(f"{mission.id:14s} {mission.kind:11s} {mission.description}")
+        print(mission.summary())
     return 0
 
 
@@ -99,6 +99,9 @@ def main(argv=None) -> int:
         return _fail(str(err))
     except KeyboardInterrupt:
         return _fail("interrupted")
+    except BrokenPipeError:  # e.g. `quad-drake missions | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

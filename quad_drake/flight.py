@@ -17,7 +17,6 @@ from quad_drake import plots
 from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
 from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.simulation import FlightLog, simulate
-from quad_drake.systems.wind import CalmShaft, WindConfig
 from quad_drake.vehicle import get_vehicle
 
 FLYABLE_KINDS = ("hover", "regulation")
@@ -26,21 +25,6 @@ FLYABLE_KINDS = ("hover", "regulation")
 
 class UnsupportedMissionError(ValueError):
     """The mission needs a capability that this command does not provide."""
-
-
-def wind_config(mission) -> WindConfig:
-    """The :class:`WindConfig` of a mission, with the calm shaft of mission iii if asked."""
-    spec = mission.wind
-    calm = None
-    if spec.calm_below_ground_in_shaft:
-        shafts = [o for o in mission.obstacles if type(o).__name__ == "Mineshaft"]
-        if shafts:
-            top = shafts[0].top
-            calm = CalmShaft(x=top[0], y=top[1], radius=shafts[0].radius, ground_z=top[2])
-    return WindConfig(
-        constant=tuple(spec.constant), gust_variance=tuple(spec.gust_variance),
-        gust_mean=tuple(spec.gust_mean), gust_period_s=spec.gust_period_s, calm=calm,
-    )  # fmt: skip
 
 
 def hover_state(mission) -> np.ndarray:
@@ -77,7 +61,7 @@ def regulation_config(mission, model: str | None = None, seed: int = 0) -> Regul
         model=model or mission.control.model,
         weights=mission.control.weights,
         setpoints=setpoint_schedule(mission),
-        wind=wind_config(mission),
+        wind=mission.wind_config(),
         seed=seed,
         delay_s=mission.control.delay_s,
         link=mission.control.link,
@@ -98,7 +82,7 @@ def summarise(mission, config: RegulationConfig, log: FlightLog, seed: int) -> d
     """The summary.json of a flight (ARCHITECTURE.md's flight output contract)."""
     position = log["x"][:, :3]
     tracking = np.linalg.norm(position - log["x_ref"][:, :3], axis=1)
-    goal = hover_state(mission)[:3]
+    goal = log["x_ref"][-1, :3]  # the goal, or a regulation mission's last set-point
     tolerance = mission.goal.tolerance_m if mission.goal is not None else 0.25
     final_error = float(np.linalg.norm(position[-1] - goal))
     in_box = bool(np.all(np.abs(position[-1] - goal) <= tolerance))
@@ -110,6 +94,7 @@ def summarise(mission, config: RegulationConfig, log: FlightLog, seed: int) -> d
         "weights": config.weights,
         "seed": seed,
         "reached_goal": in_box if mission.goal is not None else None,
+        "goal_in_box": in_box,
         "final_position_error_m": final_error,
         "min_clearance_m": None,
         "max_tracking_error_m": float(tracking.max()),

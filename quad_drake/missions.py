@@ -11,7 +11,8 @@ seconds. Angles are written in **degrees** in the files (keys ending ``_deg``, `
 ``value`` of a step in an angle or rate) and stored in radians. Field paths in error messages use
 0-based indices: ``obstacles[1].radius`` is the radius of the second ``[[obstacles]]`` table.
 
-Schema (every key but ``description``, ``kind`` and ``duration_s`` is optional)::
+Schema (at the top level only ``description``, ``kind`` and ``duration_s`` are required; inside a
+table, the keys without a default below are)::
 
     description = "Vertical climb of 5 m in 7 s"   # one line
     kind = "trajectory"          # hover | regulation | trajectory | retarget | rendezvous
@@ -42,14 +43,14 @@ Schema (every key but ``description``, ``kind`` and ``duration_s`` is optional):
     link = "fixed"               # fixed | bluetooth
     model = "full"               # control | full
 
-    [planner]
-    method = "output-space"      # output-space | direct
+    [planner]                    # default: output-space, flying in exactly duration_s
+    method = "direct"            # output-space | direct
     w = 1.0                      # direct only: weight of eq. 5.49, in [0, 1]
-    arrival_s = 7.0              # direct only: T of eq. 5.49, 0 = minimum time
+    arrival_s = 7.0              # direct only: T of eq. 5.49, 0 = minimum time (default duration_s)
 
     [[obstacles]]                # kind sphere: centre (3), radius
     kind = "sphere"              # building: centre (x, y), half_width (2), exponent, radius
-    name = "ball"                # mineshaft: top (3), radius, depth
+    name = "ball"                # mineshaft: top (3), radius, depth; name default "<kind>-<n>"
     centre = [3, 0, 0]
     radius = 1.0
     appears_at_s = 0.0           # > 0: detected during the flight (needs an obstacle-appears event)
@@ -560,17 +561,18 @@ class _Context:
                 name = tuple(s.strip() for s in m.group(1).split("."))
                 counts[name] = counts.get(name, -1) + 1
                 prefix = (*name, counts[name])
-                candidate = prefix
+                candidates = [prefix, name]
             elif m := re.match(r"\s*\[\s*([\w\-. ]+?)\s*\]", raw):
                 prefix = tuple(s.strip() for s in m.group(1).split("."))
-                candidate = prefix
+                candidates = [prefix]
             elif m := re.match(r"\s*([\w\-]+(?:\s*\.\s*[\w\-]+)*)\s*=", raw):
-                candidate = (*prefix, *(s.strip() for s in m.group(1).split(".")))
+                candidates = [(*prefix, *(s.strip() for s in m.group(1).split(".")))]
             else:
                 continue
-            n = len(candidate)
-            if n > best_len and tuple(path[:n]) == candidate:
-                best, best_len = number, n
+            for candidate in candidates:
+                n = len(candidate)
+                if n > best_len and tuple(path[:n]) == candidate:
+                    best, best_len = number, n
         return best
 
 
@@ -619,13 +621,13 @@ class _Table:
             out.append(_Table(self.context, item, (*self.path, key, index)))
         return out
 
-    def check_keys(self, allowed) -> None:
+    def check_keys(self, allowed, where: str = "") -> None:
         """Reject keys outside ``allowed``, naming them and the allowed ones."""
         for key in self.data:
             if key not in allowed:
                 close = difflib.get_close_matches(key, list(allowed), n=1)
                 hint = f"did you mean {close[0]!r}? " if close else ""
-                self.fail(key, f"unknown key {key!r}; {hint}allowed: {', '.join(allowed)}")
+                self.fail(key, f"unknown key {key!r}{where}; {hint}allowed: {', '.join(allowed)}")
 
 
 # Field readers: ``reader(table, key) -> value``; they see a value that is present.
@@ -746,11 +748,12 @@ class _Field:
     convert: Callable[[Any], Any] | None = None
 
 
-def _read_fields(table: _Table | None, fields: tuple[_Field, ...], *, extra=()) -> dict[str, Any]:
+def _read_fields(table: _Table | None, fields: tuple[_Field, ...], *, extra=(),
+                 where: str = "") -> dict[str, Any]:
     """Read ``fields`` from ``table`` (None: all defaults), rejecting any other key."""
     if table is None:
         table = _Table(_Context("", ""), {}, ())
-    table.check_keys([f.key for f in fields] + list(extra))
+    table.check_keys([f.key for f in fields] + list(extra), where)
     out = {}
     for f in fields:
         if table.has(f.key):
@@ -888,7 +891,7 @@ def _read_obstacles(root: _Table) -> tuple[Obstacle, ...]:
             table.fail("kind", f"missing required field (one of {', '.join(_OBSTACLE_KINDS)})")
         kind = _choice(*_OBSTACLE_KINDS)(table, "kind")
         cls, fields = _OBSTACLE_KINDS[kind]
-        values = _read_fields(table, _OBSTACLE_COMMON + fields)
+        values = _read_fields(table, _OBSTACLE_COMMON + fields, where=f" for a {kind}")
         values.pop("kind")
         values["name"] = values["name"] or f"{kind}-{index + 1}"
         values["appears_at_s"] = values["appears_at_s"] or 0.0
@@ -908,7 +911,7 @@ def _read_events(root: _Table, duration: float, obstacles: tuple[Obstacle, ...],
         if not table.has("kind"):
             table.fail("kind", f"missing required field (one of {', '.join(EVENT_KINDS)})")
         kind = _choice(*EVENT_KINDS)(table, "kind")
-        values = _read_fields(table, _EVENT_COMMON + _EVENT_KINDS[kind])
+        values = _read_fields(table, _EVENT_COMMON + _EVENT_KINDS[kind], where=f" for {kind}")
         t = values["t_s"]
         if t > duration:
             table.fail("t_s", f"{_fmt_num(t)} s is after the end of the flight "

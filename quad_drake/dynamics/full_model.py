@@ -96,8 +96,11 @@ def FullModel_(T):
             self.vehicle = vehicle
             self.DeclareContinuousState(6, 6, 0)
             self.DeclareVectorInputPort("voltages", 4)
-            self.DeclareVectorInputPort("wind", 3)
-            self.DeclareVectorOutputPort("x", 12, self._calc_x)
+            wind = self.DeclareVectorInputPort("wind", 3)
+            self.DeclareVectorOutputPort(  # x depends on the state and the wind only
+                "x", 12, self._calc_x,
+                prerequisites_of_calc={self.xc_ticket(), self.input_port_ticket(wind.get_index())},
+            )
             self.DeclareVectorOutputPort(
                 "position", 3, self._calc_position, prerequisites_of_calc={self.xc_ticket()}
             )

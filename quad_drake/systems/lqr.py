@@ -65,7 +65,8 @@ def LqrTracker_(T):
             x = self.get_input_port(0).Eval(context)
             x_ref = self.get_input_port(1).Eval(context)
             u_ref = self.get_input_port(2).Eval(context)
-            output.SetFromVector(u_ref - self.K @ (x - x_ref))
+            with np.errstate(invalid="ignore"):  # Drake's symbolic sparsity probe, not a NaN
+                output.SetFromVector(u_ref - self.K @ (x - x_ref))
 
     return Impl
 
