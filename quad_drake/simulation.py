@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from quad_drake.dynamics.control_model import set_ground_state
 from quad_drake.dynamics.full_model import FullModel, full_state_from_control
 from quad_drake.systems.latency import BluetoothLink, fill_delay
 
@@ -42,20 +41,11 @@ class FlightLog:
         return out
 
 
-def initial_wind(wind_source, position) -> np.ndarray:
-    """The wind the vehicle feels at t = 0 at ``position``."""
-    config = wind_source.config
-    if config.calm is not None and config.calm.contains(position):
-        return np.zeros(3)
-    gust = wind_source.gust_sample(0) if config.gusty else np.zeros(3)
-    return np.asarray(config.constant, dtype=float) + gust
-
-
 def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
     """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the SPEC §1 state ``x0``.
 
-    The initial velocity is ground velocity; the delay line starts filled with ``x0`` (the vehicle
-    has been sitting there). Integration: Drake's error-controlled RK3 at ``accuracy``.
+    The wind starts blowing at t = 0 on a vehicle at rest in still air; the delay line starts
+    filled with ``x0`` (the vehicle has been sitting there). Integration: Drake's error-controlled RK3 at ``accuracy``.
     Raises :class:`FlightDivergedError` if the state becomes non-finite or huge.
     """
     x0 = np.asarray(x0, dtype=float)
@@ -68,14 +58,18 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
     context = simulator.get_mutable_context()
-    wind = initial_wind(diagram.GetSubsystemByName("wind"), x0[:3])
     plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    # The wind starts at t = 0: the vehicle was at rest in still air (section 3.1.1's "initial
+    # disturbance"), so x0's velocity is its air-relative velocity.
     if isinstance(built.plant, FullModel):
-        plant_context.SetContinuousState(full_state_from_control(x0, wind))
+        plant_context.SetContinuousState(full_state_from_control(x0))
     else:
-        set_ground_state(built.plant, plant_context, x0, wind)
+        plant_context.SetContinuousState(x0)
     if not isinstance(built.delay, BluetoothLink):  # the link samples its input at t = 0 itself
         fill_delay(built.delay, built.delay.GetMyMutableContextFromRoot(context), x0)
+    for hold, source in getattr(built, "holds", ()):
+        value = source.Eval(source.get_system().GetMyContextFromRoot(context))
+        hold.GetMyMutableContextFromRoot(context).SetDiscreteState(value)
     start = time.perf_counter()
     try:
         simulator.Initialize()

@@ -4,7 +4,11 @@
 
     wind ──► plant ──x──► delay ──x_meas──► LqrTracker ──u──► Mixer ──voltages──► plant
      ▲         │                               ▲  ▲                (full model only)
-     └position─┘──► SensorModel            x_ref  u_ref (set-point schedule, hover thrust)
+     └position─┘──► SensorModel         x_ref ZOH  u_ref ZOH (set-points, hover thrust)
+
+Everything the controller sees is sampled at ``control_period_s`` (a digital controller). In the
+logs, a sampled signal recorded at ``t_k`` is the value held on ``[t_(k-1), t_k)``: Drake
+publishes before the discrete updates of the same instant.
 """
 
 from __future__ import annotations
@@ -13,7 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    TrajectorySource,
+    ZeroOrderHold,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 from quad_drake.dynamics.control_model import ControlModel
@@ -75,6 +84,9 @@ class RegulationDiagram:
     delay: object
     loggers: dict
     config: RegulationConfig
+    holds: list = field(default_factory=list)
+    """``(ZeroOrderHold, source output port)`` pairs; a simulation starts each hold at its source's
+    t = 0 value."""
 
 
 def _reference_source(setpoints):
@@ -109,14 +121,22 @@ def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> R
     builder.Connect(plant.GetOutputPort("x"), delay.get_input_port(0))
     measured = delay.get_output_port(0)
 
-    tracker = builder.AddNamedSystem("lqr", LqrTracker(K=lqr_gain(vehicle, config.weights)))
-    x_ref = builder.AddNamedSystem("x_ref", _reference_source(config.setpoints))
-    u_ref = builder.AddNamedSystem("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0]))
-    builder.Connect(measured, tracker.GetInputPort("x"))
-    builder.Connect(x_ref.get_output_port(), tracker.GetInputPort("x_ref"))
-    builder.Connect(u_ref.get_output_port(), tracker.GetInputPort("u_ref"))
-
     period = config.control_period_s
+    tracker = builder.AddNamedSystem("lqr", LqrTracker(K=lqr_gain(vehicle, config.weights)))
+    builder.Connect(measured, tracker.GetInputPort("x"))
+    # The controller is digital: it samples its references at its own rate, like the state.
+    holds = []
+    for name, source in (
+        ("x_ref", _reference_source(config.setpoints)),
+        ("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0])),
+    ):
+        signal = builder.AddNamedSystem(name, source).get_output_port()
+        hold = builder.AddNamedSystem(f"{name}_hold", ZeroOrderHold(period, signal.size()))
+        builder.Connect(signal, hold.get_input_port())
+        builder.Connect(hold.get_output_port(), tracker.GetInputPort(name))
+        holds.append((hold, signal))
+    x_ref, u_ref = (hold for hold, _ in holds)
+
     loggers = {
         "x": LogVectorOutput(plant.GetOutputPort("x"), builder, period),
         "x_ref": LogVectorOutput(x_ref.get_output_port(), builder, period),
@@ -150,4 +170,4 @@ def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> R
 
     diagram = builder.Build()
     diagram.set_name(f"regulation_{config.model}")
-    return RegulationDiagram(diagram, plant, delay, loggers, config)
+    return RegulationDiagram(diagram, plant, delay, loggers, config, holds)

@@ -88,11 +88,3 @@ def ControlModel_(T):
 
 ControlModel = ControlModel_[None]
 """Default (double) instantiation of :func:`ControlModel_`."""
-
-
-def set_ground_state(plant, context, x, wind=(0.0, 0.0, 0.0)):
-    """Set a plant's state from a SPEC §1 state whose velocity is ground velocity in ``wind``."""
-    internal = np.array(x, dtype=float).copy()
-    internal[3:6] -= np.asarray(wind, dtype=float)
-    context.SetContinuousState(internal)
-
