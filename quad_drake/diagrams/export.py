@@ -24,14 +24,24 @@ _ID = re.compile(r"\b(_|cluster|s)(\d+)")
 
 
 def canonical_graphviz(text: str) -> str:
-    """``text`` with Drake's system ids renumbered 0, 1, 2, … in order of first appearance."""
+    """``text`` with Drake's system ids renumbered 0, 1, 2, … in order of first appearance and
+    each run of edge lines sorted (Drake emits edges in pointer order)."""
     ids: dict[str, str] = {}
 
     def renumber(match):
         number = ids.setdefault(match.group(2), str(len(ids)))
         return match.group(1) + number
 
-    return _ID.sub(renumber, text)
+    lines, edges = [], []
+    for line in _ID.sub(renumber, text).splitlines():
+        if " -> " in line:
+            edges.append(line)
+            continue
+        lines.extend(sorted(edges))
+        edges = []
+        lines.append(line)
+    lines.extend(sorted(edges))
+    return "\n".join(lines) + "\n"
 
 
 def graphviz_texts() -> dict[str, str]:

@@ -168,6 +168,8 @@ def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> R
         for name in ("gyro", "accel", "altitude", "altitude_valid"):
             loggers[name] = LogVectorOutput(sensors.GetOutputPort(name), builder, sample)
 
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name(f"regulation_{config.model}")
     return RegulationDiagram(diagram, plant, delay, loggers, config, holds)
