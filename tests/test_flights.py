@@ -76,3 +76,16 @@ def test_full_model_flown_with_control_model_inputs_stays_close():
     full_x = logger.FindLog(context).data().T
     gap = np.linalg.norm(full_x[:, :3] - control_log["x"][: len(full_x), :3], axis=1).max()
     assert gap < 2e-3, f"full vs control model gap {gap:.2e} m"  # measured 2.6e-4 m over 20 s
+
+
+def test_bluetooth_downlink_flight_is_stable_and_seeded():
+    from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+    from quad_drake.simulation import simulate
+
+    x0 = np.zeros(12)
+    x0[0] = 0.5
+    logs = [simulate(build_regulation_diagram(RegulationConfig(model="full", weights="identity",
+                                                               link="bluetooth", seed=s)), x0, 10.0)
+            for s in (1, 1)]
+    assert abs(logs[0]["x"][-1, 0]) < 0.05  # the 0.5 m offset is corrected through the jittery link
+    np.testing.assert_array_equal(logs[0]["x"], logs[1]["x"])

@@ -1,0 +1,17 @@
+"""The README's 'Compose your own diagram' example runs and does what it says."""
+
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_readme_example_flies_to_hover_in_wind(capsys):
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    assert len(blocks) == 1
+    namespace = {}
+    exec(compile(blocks[0], str(README), "exec"), namespace)
+    x = namespace["x"]
+    assert abs(-x[2, -1] - 2.0) < 0.1  # reached 2 m altitude
+    assert abs(x[0, -1]) < 0.1  # the 0.5 m/s wind drift was corrected
+    assert "altitude after 15 s" in capsys.readouterr().out
