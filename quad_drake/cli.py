@@ -97,6 +97,8 @@ def main(argv=None) -> int:
         return args.run(args)
     except (MissionError, UnsupportedMissionError) as err:
         return _fail(str(err))
+    except OSError as err:  # e.g. an --out directory that cannot be written
+        return _fail(f"{err.filename or ''}: {err.strerror or err}")
     except KeyboardInterrupt:
         return _fail("interrupted")
     except BrokenPipeError:  # e.g. `quad-drake missions | head`

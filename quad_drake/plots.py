@@ -19,34 +19,32 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_position(log, path: Path, title: str = "") -> Path:
-    """North, east and altitude (−z, SPEC §1) against time, with the reference dashed."""
+def _plot_state_rows(log, path: Path, rows, title: str) -> Path:
+    """One panel per ``(state index, label, scale)``: flown solid, reference dashed."""
     t, x, ref = log.t, log["x"], log["x_ref"]
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
-    for ax, i, label, sign in zip(axes, range(3), ("north x (m)", "east y (m)", "altitude −z (m)"), (1, 1, -1)):
-        ax.plot(t, sign * x[:, i], label="flown")
-        ax.plot(t, sign * ref[:, i], "--", label="reference")
+    fig, axes = plt.subplots(len(rows), 1, sharex=True, figsize=(7, 6))
+    for ax, (i, label, scale) in zip(axes, rows):
+        ax.plot(t, scale * x[:, i], label="flown")
+        ax.plot(t, scale * ref[:, i], "--", label="reference")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best")
-    axes[0].set_title(title or "Position")
+    axes[0].set_title(title)
     axes[-1].set_xlabel("time (s)")
     return _save(fig, path)
+
+
+def plot_position(log, path: Path, title: str = "") -> Path:
+    """North, east and altitude (−z, SPEC §1) against time, with the reference dashed."""
+    rows = ((0, "north x (m)", 1.0), (1, "east y (m)", 1.0), (2, "altitude −z (m)", -1.0))
+    return _plot_state_rows(log, path, rows, title or "Position")
 
 
 def plot_attitude(log, path: Path, title: str = "") -> Path:
     """Roll, pitch and yaw (deg) against time (control-model Euler set, eq. 2.21)."""
-    t, x, ref = log.t, log["x"], log["x_ref"]
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6))
-    for ax, i, label in zip(axes, (6, 7, 8), ("roll φ (deg)", "pitch θ (deg)", "yaw ψ (deg)")):
-        ax.plot(t, np.degrees(x[:, i]), label="flown")
-        ax.plot(t, np.degrees(ref[:, i]), "--", label="reference")
-        ax.set_ylabel(label)
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best")
-    axes[0].set_title(title or "Attitude")
-    axes[-1].set_xlabel("time (s)")
-    return _save(fig, path)
+    deg = np.degrees(1.0)
+    rows = ((6, "roll φ (deg)", deg), (7, "pitch θ (deg)", deg), (8, "yaw ψ (deg)", deg))
+    return _plot_state_rows(log, path, rows, title or "Attitude")
 
 
 def plot_inputs(log, path: Path, limits=None, title: str = "") -> Path:

@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from quad_drake.dynamics.ports import declare_state_outputs
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
@@ -52,13 +53,7 @@ def ControlModel_(T):
             self.DeclareContinuousState(6, 6, 0)
             self.DeclareVectorInputPort("u", 4)
             wind = self.DeclareVectorInputPort("wind", 3)
-            self.DeclareVectorOutputPort(  # x depends on the state and the wind only
-                "x", 12, self._calc_x,
-                prerequisites_of_calc={self.xc_ticket(), self.input_port_ticket(wind.get_index())},
-            )
-            self.DeclareVectorOutputPort(
-                "position", 3, self._calc_position, prerequisites_of_calc={self.xc_ticket()}
-            )
+            declare_state_outputs(self, wind, self._calc_x, self._calc_position)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
 
         def _construct_copy(self, other, converter=None):

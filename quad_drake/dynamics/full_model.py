@@ -16,15 +16,18 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
 from quad_drake.dynamics.powerplant import rotor_speed, rotor_thrust, rotor_torque
+from quad_drake.dynamics.ports import declare_state_outputs
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 
 def rotor_forces(vehicle, voltages, w_body):
-    """Thrusts ``T_i``, speeds ``Omega_i`` and torques ``Q_i`` of the four rotors."""
+    """Thrusts ``T_i`` and torques ``Q_i`` of the four rotors (eq. A.1, 2.47).
+
+    The climb speed through each disk is ``-w_body`` (air-relative, body z down).
+    """
     thrusts = [rotor_thrust(vehicle, v) for v in voltages]
-    speeds = [rotor_speed(vehicle, v) for v in voltages]
-    torques = [rotor_torque(vehicle, t, s, -w_body) for t, s in zip(thrusts, speeds)]
-    return thrusts, speeds, torques
+    torques = [rotor_torque(vehicle, t, rotor_speed(vehicle, v), -w_body) for t, v in zip(thrusts, voltages)]
+    return thrusts, torques
 
 
 def propulsive_wrench(vehicle, thrusts, torques):
@@ -43,7 +46,7 @@ def full_model_derivatives(vehicle, s, voltages, wind, g=G):
     u, v, w = s[3], s[4], s[5]
     phi, theta, psi = s[6], s[7], s[8]
     p, q, r = s[9], s[10], s[11]
-    thrusts, _, torques = rotor_forces(vehicle, voltages, w)
+    thrusts, torques = rotor_forces(vehicle, voltages, w)
     z_force, l_mom, m_mom, n_mom = propulsive_wrench(vehicle, thrusts, torques)
     dcm = kin.dcm_xyz(phi, theta, psi)
     gx, gy, gz = dcm[0, 2] * g, dcm[1, 2] * g, dcm[2, 2] * g  # gravity in body axes, eq. 2.52
@@ -97,13 +100,7 @@ def FullModel_(T):
             self.DeclareContinuousState(6, 6, 0)
             self.DeclareVectorInputPort("voltages", 4)
             wind = self.DeclareVectorInputPort("wind", 3)
-            self.DeclareVectorOutputPort(  # x depends on the state and the wind only
-                "x", 12, self._calc_x,
-                prerequisites_of_calc={self.xc_ticket(), self.input_port_ticket(wind.get_index())},
-            )
-            self.DeclareVectorOutputPort(
-                "position", 3, self._calc_position, prerequisites_of_calc={self.xc_ticket()}
-            )
+            declare_state_outputs(self, wind, self._calc_x, self._calc_position)
             self.DeclareVectorOutputPort("rotor_thrusts", 4, self._calc_thrusts)
             self.DeclareVectorOutputPort("rotor_speeds", 4, self._calc_speeds)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
