@@ -46,6 +46,31 @@ def cmd_fly(args) -> int:
     return 1 if summary["reached_goal"] is False else 0
 
 
+def cmd_plan(args) -> int:
+    from quad_drake import missions
+    from quad_drake.planning.export import plan_json, write_json_atomic, write_plan_figures
+    from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+
+    if args.method != "output-space":
+        return _fail(f"plan: method {args.method!r} is not available yet (chapter 5's direct method)")
+    if args.samples < 2:
+        return _fail(f"plan: --samples must be >= 2, got {args.samples}")
+    mission = missions.load(args.mission)
+    options = PlannerOptions(basis=args.basis, solver=args.solver, order=args.order, nodes=args.nodes,
+                             stability_disk=args.stability_disk)
+    problem = PlanningProblem.from_mission(mission, stability_disk=options.stability_disk)
+    result = OutputSpacePlanner(problem, options).solve()
+    data = plan_json(mission.id, args.method, result, args.samples)
+    if args.json:
+        write_json_atomic(Path(args.json), data)
+    out = Path(args.out) if args.out else Path("out") / f"plan-{mission.id}"
+    write_plan_figures(out, mission.id, problem, result, args.samples)
+    verdict = "feasible" if result.success else "INFEASIBLE"
+    print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']} m/s, "
+          f"{result.iterations} iterations, {1e3 * result.solve_time_s:.1f} ms; figures in {out}")
+    return 0 if result.success else 1
+
+
 def cmd_diagrams(args) -> int:
     from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
 
@@ -77,6 +102,19 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--out", help="output directory (default out/<mission>)")
     fly.set_defaults(run=cmd_fly)
 
+    plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3)")
+    plan.add_argument("mission", help="mission id or path to a mission file")
+    plan.add_argument("--method", choices=["output-space", "direct"], default="output-space")
+    plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default="laguerre")
+    plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
+    plan.add_argument("--order", type=int, default=5, help="polynomial order M (default 5)")
+    plan.add_argument("--nodes", type=int, default=12, help="optimisation nodes (default 12)")
+    plan.add_argument("--stability-disk", action="store_true", help="add eq. 4.13's tilt disk")
+    plan.add_argument("--samples", type=int, default=501, help="points in the JSON samples (default 501)")
+    plan.add_argument("--json", help="write the plan JSON here")
+    plan.add_argument("--out", help="figure directory (default out/plan-<mission>)")
+    plan.set_defaults(run=cmd_plan)
+
     diagrams = sub.add_parser("diagrams", help="write every builder's block diagram")
     diagrams.add_argument("--out", help="directory (default: the repository's diagrams/)")
     diagrams.set_defaults(run=cmd_diagrams)
@@ -91,11 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     from quad_drake.flight import UnsupportedMissionError
     from quad_drake.missions import MissionError
+    from quad_drake.planning.output_space import PlanningError
 
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
-    except (MissionError, UnsupportedMissionError) as err:
+    except (MissionError, UnsupportedMissionError, PlanningError) as err:
         return _fail(str(err))
     except OSError as err:  # e.g. an --out directory that cannot be written
         return _fail(f"{err.filename or ''}: {err.strerror or err}")

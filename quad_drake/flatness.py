@@ -167,8 +167,13 @@ def _check_finite(arrays, what: str):
             )
 
 
-def _thrust_geometry(s: np.ndarray, g: float, tol: float):
-    """q, q', q'' (each (3, N)), h = u1 cos(phi), u1 = |q|; raise on singular points."""
+def _thrust_geometry(s: np.ndarray, g: float, tol: float, pitch_beyond_90: bool = False):
+    """q, q', q'' (each (3, N)), h = u1 cos(phi), u1 = |q|; raise on singular points.
+
+    ``pitch_beyond_90`` skips the pitch check: atan2 is defined past ±90° (only u1 = 0 and
+    |phi| = 90° are true singularities of the map), which lets an optimiser's iterates stray there
+    while a tilt constraint pulls them back.
+    """
     _check_finite([s], "flat map input")
     q = _SIGN[:, None] * s[2, :3]
     q[2] += g
@@ -186,7 +191,7 @@ def _thrust_geometry(s: np.ndarray, g: float, tol: float):
             (h <= tol * u1, "roll", lambda i: (
                 f"|phi| reaches 90 deg: cos(phi) = {h[i] / u1[i]:.3g} <= {tol:g} "
                 f"(ydd = {s[2, 1, i]:.6g} m/s^2 carries all the thrust, eq. 3.31)")),
-            (q[2] <= tol * h, "pitch", lambda i: (
+            ((q[2] <= tol * h) & (not pitch_beyond_90), "pitch", lambda i: (
                 f"|theta| reaches or exceeds 90 deg: cos(theta) = {q[2, i] / h[i]:.3g} <= {tol:g} "
                 f"(g - zdd = {q[2, i]:.6g} m/s^2, xdd = {s[2, 0, i]:.6g} m/s^2, eq. 3.32)")),
         ],
@@ -288,7 +293,8 @@ def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL):
     return x, u
 
 
-def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_TOL):
+def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_TOL,
+                                 pitch_beyond_90: bool = False):
     """:func:`flat_to_state_input` plus its analytic Jacobian.
 
     Returns ``(x, u, dx, du)``: ``dx[n, i, k, j] = d x_i / d sigma[k, j]`` at point n, shape
@@ -298,10 +304,10 @@ def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_T
     ``d thetad/d q = (d theta/dq)'``, ``d u3/d q' = 2 (d theta/dq)'``, ``d u3/d q = (d theta/dq)''``
     (same for phi, phid, u2); ``d u1/dq = q/u1``; positions, velocities and psi terms are
     identities.
-    Most entries are structurally zero.
+    Most entries are structurally zero. ``pitch_beyond_90``: see :func:`_thrust_geometry`.
     """
     s, single = _as_sigma(sigma)
-    q, qd, qdd, D, h, U, u1 = _thrust_geometry(s, g, tol)
+    q, qd, qdd, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
     Gr, Gr1, Gr2, Fr, Fr1, Fr2 = _attitude_terms(q, qd, qdd, D, h, U)
     x, u = _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1)
     n = s.shape[2]

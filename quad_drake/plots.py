@@ -102,3 +102,76 @@ def plot_sensors(log, path: Path, title: str = "") -> Path:
     axes[0].set_title(title or "Sensors (chapter 7)")
     axes[-1].set_xlabel("time (s)")
     return _save(fig, path)
+
+
+def _draw_obstacle(ax, obstacle):
+    """Draw a planning obstacle in 3-D (north, east, altitude = −z)."""
+    kind = type(obstacle).__name__
+    if kind == "SphereObstacle":
+        u, v = np.mgrid[0 : 2 * np.pi : 24j, 0 : np.pi : 12j]
+        c, r = obstacle.centre, obstacle.radius
+        ax.plot_wireframe(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
+                          -(c[2] + r * np.cos(v)), color="grey", lw=0.4)
+    elif kind == "BuildingObstacle":
+        (x0, y0), (ax_, ay) = obstacle.centre, obstacle.half_width
+        for z in (0.0, -4.0):
+            xs = [x0 - ax_, x0 + ax_, x0 + ax_, x0 - ax_, x0 - ax_]
+            ys = [y0 - ay, y0 - ay, y0 + ay, y0 + ay, y0 - ay]
+            ax.plot(xs, ys, [-z] * 5, color="grey", lw=0.8)
+    elif kind == "MineshaftObstacle":
+        theta = np.linspace(0, 2 * np.pi, 40)
+        top, r = obstacle.top, obstacle.radius
+        for depth in (0.0, obstacle.depth):
+            ax.plot(top[0] + r * np.cos(theta), top[1] + r * np.sin(theta), np.full(40, -(top[2] + depth)),
+                    color="grey", lw=0.8)
+
+
+def plot_plan_3d(t, x, obstacles, goal, path: Path, title: str = "") -> Path:
+    """3-D path (Fig. 3.12–3.14) with obstacles and the goal; altitude is −z."""
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(x[:, 0], x[:, 1], -x[:, 2], lw=2, label="plan")
+    ax.scatter([x[0, 0]], [x[0, 1]], [-x[0, 2]], color="g", label="start")
+    ax.scatter([goal[0]], [goal[1]], [-goal[2]], color="r", marker="x", label="goal")
+    for obstacle in obstacles:
+        _draw_obstacle(ax, obstacle)
+    ax.set_xlabel("north x (m)")
+    ax.set_ylabel("east y (m)")
+    ax.set_zlabel("altitude −z (m)")
+    ax.set_title(title or "Planned path")
+    ax.legend(loc="upper left", fontsize=8)
+    return _save(fig, path)
+
+
+def plot_plan_states(t, x, u, limits, path: Path, title: str = "") -> Path:
+    """Position, speed, attitude and inputs of a plan against their limits (section 3.4)."""
+    fig, axes = plt.subplots(4, 2, sharex=True, figsize=(10, 9))
+    for i, label, sign in ((0, "north x", 1), (1, "east y", 1), (2, "altitude −z", -1)):
+        axes[0, 0].plot(t, sign * x[:, i], label=label)
+    axes[0, 0].set_ylabel("position (m)")
+    axes[0, 0].legend(fontsize=8)
+    axes[1, 0].plot(t, np.linalg.norm(x[:, 3:6], axis=1))
+    axes[1, 0].axhline(limits.speed_max, color="r", ls=":", lw=0.8)
+    axes[1, 0].set_ylabel("speed (m/s)")
+    for i, label in ((6, "roll φ"), (7, "pitch θ"), (8, "yaw ψ")):
+        axes[2, 0].plot(t, np.degrees(x[:, i]), label=label)
+    axes[2, 0].set_ylabel("attitude (deg)")
+    axes[2, 0].legend(fontsize=8)
+    for i, label in ((9, "φ̇"), (10, "θ̇"), (11, "ψ̇")):
+        axes[3, 0].plot(t, np.degrees(x[:, i]), label=label)
+    axes[3, 0].set_ylabel("rates (deg/s)")
+    axes[3, 0].legend(fontsize=8)
+    labels = ("u1 (m/s²)", "u2 φ̈ (rad/s²)", "u3 θ̈ (rad/s²)", "u4 ψ̈ (rad/s²)")
+    for i, label in enumerate(labels):
+        ax = axes[i, 1]
+        ax.plot(t, u[:, i])
+        lo, hi = (limits.u1_min, limits.u1_max) if i == 0 else (-limits.angular_accel_max, limits.angular_accel_max)
+        ax.axhline(lo, color="r", ls=":", lw=0.8)
+        ax.axhline(hi, color="r", ls=":", lw=0.8)
+        ax.set_ylabel(label)
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel("time (s)")
+    axes[-1, 1].set_xlabel("time (s)")
+    fig.suptitle(title or "Plan: states and inputs against their limits")
+    return _save(fig, path)

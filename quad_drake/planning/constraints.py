@@ -1,0 +1,647 @@
+"""Inequality constraints of the trajectory optimisers (thesis section 3.4, eq. 3.33–3.42, 4.13, 5.56).
+
+Every constraint is a small object evaluated on many time points at once. The planner evaluates
+it on the states and inputs given by the flat map and chains its Jacobians through that map.
+
+Protocol (:class:`Constraint`)
+------------------------------
+``name``
+    Identifies the constraint (an obstacle constraint takes the obstacle's name).
+``size``
+    Rows per time point; ``row_names`` names each row, e.g. ``"u1 <= u1_max"``.
+``evaluate(x, u) -> g``
+    ``x`` is ``(N, 12)`` = ``[x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]`` (SPEC §1,
+    z down: ground at z = 0, below ground is z > 0), ``u`` is ``(N, 4)`` =
+    ``[u1, phi_dd, theta_dd, psi_dd]``; a single point ``(12,)`` / ``(4,)`` counts as ``N = 1``.
+    Returns ``g`` with shape ``(N, size)``; the point is feasible iff every ``g <= 0``. Values are
+    in natural units (m, m/s, rad, m/s^2) so that a violation reads as "how far over the limit".
+    Constraints that do not depend on the input (``uses_input`` false) accept ``u = None``.
+``jacobian(x, u) -> (g, dg_dx, dg_du)``
+    Analytic and vectorised: ``dg_dx`` is ``(N, size, 12)``, ``dg_du`` is ``(N, size, 4)``
+    (zeros when the constraint does not depend on the input).
+``active_from_s``
+    When the constraint becomes known (an obstacle's detection time; 0 otherwise).
+    Informational: nothing here filters on it.
+``terminal``
+    True for :class:`TerminalBox`, which applies to the final state only
+    (:func:`worst_violation` evaluates it at the last point only).
+
+Obstacle constraints (:class:`ObstacleConstraint`) also give the **exact** signed distance
+``clearance(p)`` in metres (positive in free space, negative inside the obstacle); the smooth
+``g`` is what the optimiser sees, ``clearance`` is what the flight summary (``min_clearance_m``)
+and the dense feasibility check report.
+
+Decisions (the thesis leaves these open)
+----------------------------------------
+- **Speed and stability disk** are written as ``(|v|^2 - v_max^2) / (2 v_max)`` and
+  ``(phi^2 + theta^2 - r_s^2) / (2 r_s)``: eq. 3.38 / 4.13 squared (smooth everywhere, unlike the
+  norm at zero speed) and scaled by a positive constant, so feasibility is unchanged while ``g``
+  equals ``|v| - v_max`` (m/s) and ``sqrt(phi^2 + theta^2) - r_s`` (rad) to first order at the
+  limit.
+- **Tilt** uses the limit as given (90° by default) with ``g <= 0``; the flat map itself raises at
+  exactly 90°.
+- **Building** ``g`` is eq. 3.41 exactly as :meth:`quad_drake.missions.Building.constraint`
+  (metres only along an axis whose half-width equals ``R``); it is evaluated in a scaled form
+  (``R·||(dx/a_x, dy/a_y)||_N``) that cannot overflow for distant points.
+- **Mineshaft** ("ground plus the shaft cylinder") — one smooth (C^1) row
+  ``g = z - z_top - depth · S(s)``, ``S(s) = 3 s^2 - 2 s^3``,
+  ``s = clip((R^2 - r^2) / (R^2 - (R - b)^2), 0, 1)``, r the horizontal distance to the axis and
+  b the band width (default 0.25 m). Outside the cylinder the vehicle must stay above ground
+  (``z <= z_top``); within ``R - b`` of the axis it may descend to the bottom; inside the band
+  ``R - b < r < R`` the allowed depth tapers smoothly to 0 at the wall. Because ``S <= 1`` the
+  same row also keeps ``z <= z_top + depth`` everywhere (the bottom), so no second row is needed
+  (a redundant row would be degenerate at the goal, which lies on the bottom). The constraint is
+  conservative: wherever ``g <= 0`` the exact clearance is ``>= 0``.
+- **Gradients at singular points** (sphere centre, building centre) are returned as zero rows,
+  never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, NamedTuple, Sequence
+
+import numpy as np
+
+from quad_drake.vehicle import ControlLimits
+
+__all__ = [
+    "Constraint",
+    "ObstacleConstraint",
+    "InputLimits",
+    "TiltLimits",
+    "StabilityDisk",
+    "SpeedLimit",
+    "SphereObstacle",
+    "BuildingObstacle",
+    "MineshaftObstacle",
+    "TerminalBox",
+    "Violation",
+    "mission_constraints",
+    "obstacle_constraint",
+    "worst_violation",
+    "min_clearance",
+    "DEFAULT_SHAFT_BAND_M",
+]
+
+NX = 12
+"""State dimension (SPEC §1)."""
+NU = 4
+"""Input dimension (SPEC §1)."""
+DEFAULT_SHAFT_BAND_M = 0.25
+"""Width b of the band inside the shaft wall over which the allowed depth tapers to 0 (m)."""
+
+# state indices
+_P = slice(0, 3)
+_V = slice(3, 6)
+_PHI, _THETA = 6, 7
+
+
+def _as_points(a, width: int, what: str) -> np.ndarray:
+    """``a`` as a float array (N, width); a single point (width,) becomes N = 1."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{what} must have shape (N, {width}) or ({width},), got {a.shape}")
+    return a
+
+
+def _as_positions(p) -> np.ndarray:
+    p = np.asarray(p, dtype=float)
+    if p.shape[-1:] != (3,):
+        raise ValueError(f"positions must have shape (..., 3), got {p.shape}")
+    return p
+
+
+class Constraint:
+    """Base class of the constraints: see the module docstring for the protocol.
+
+    Subclasses set ``name``, ``size``, ``row_names`` and implement ``_evaluate(x, u)`` and
+    ``_jacobian(x, u)`` on validated ``(N, 12)`` / ``(N, 4)`` (or None) arrays; ``_jacobian``
+    returns ``(g, dg_dx, dg_du)`` where ``dg_du`` may be None for state-only constraints.
+    """
+
+    name: str = "constraint"
+    size: int = 0
+    row_names: tuple[str, ...] = ()
+    active_from_s: float = 0.0
+    terminal: bool = False
+    """Applies to the final state only."""
+    uses_input: bool = False
+    """Whether ``g`` depends on ``u`` (otherwise ``u`` may be None)."""
+
+    def _prepare(self, x, u):
+        x = _as_points(x, NX, "x")
+        if u is None:
+            if self.uses_input:
+                raise ValueError(f"constraint {self.name!r} needs the inputs u (N, 4)")
+        else:
+            u = _as_points(u, NU, "u")
+            if u.shape[0] != x.shape[0]:
+                raise ValueError(f"x has {x.shape[0]} points but u has {u.shape[0]}")
+        return x, u
+
+    def evaluate(self, x, u=None) -> np.ndarray:
+        """``g`` (N, size) at states ``x`` (N, 12) and inputs ``u`` (N, 4); feasible iff ``g <= 0``."""
+        x, u = self._prepare(x, u)
+        return self._evaluate(x, u)
+
+    def jacobian(self, x, u=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(g (N, size), dg_dx (N, size, 12), dg_du (N, size, 4))``, analytic."""
+        x, u = self._prepare(x, u)
+        g, dg_dx, dg_du = self._jacobian(x, u)
+        if dg_du is None:
+            dg_du = np.zeros((x.shape[0], self.size, NU))
+        return g, dg_dx, dg_du
+
+    def _evaluate(self, x, u) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _jacobian(self, x, u):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r}, size={self.size})"
+
+
+# --------------------------------------------------------------------------------------------
+# Control and state limits (eq. 3.33–3.38, 4.13)
+
+
+class InputLimits(Constraint):
+    """``u1_min <= u1 <= u1_max`` and ``|u2|, |u3|, |u4| <= angular_accel_max`` (eq. 3.33–3.37).
+
+    Eight rows in m/s^2 (u1) and rad/s^2 (u2–u4): each two-sided bound is two rows.
+    """
+
+    uses_input = True
+
+    def __init__(self, limits: ControlLimits | None = None, name: str = "input limits"):
+        self.limits = limits = ControlLimits() if limits is None else limits
+        self.name = name
+        a = float(limits.angular_accel_max)
+        # g = A u + b  with constant A (8, 4)
+        A = np.zeros((8, NU))
+        b = np.zeros(8)
+        A[0, 0], b[0] = -1.0, float(limits.u1_min)
+        A[1, 0], b[1] = 1.0, -float(limits.u1_max)
+        rows = ["u1 >= u1_min", "u1 <= u1_max"]
+        for k, uname in enumerate(("u2", "u3", "u4"), start=1):
+            A[2 * k, k], b[2 * k] = 1.0, -a
+            A[2 * k + 1, k], b[2 * k + 1] = -1.0, -a
+            rows += [f"{uname} <= angular_accel_max", f"{uname} >= -angular_accel_max"]
+        self._A, self._b = A, b
+        self.size = 8
+        self.row_names = tuple(rows)
+
+    def _evaluate(self, x, u):
+        return u @ self._A.T + self._b
+
+    def _jacobian(self, x, u):
+        n = x.shape[0]
+        return (self._evaluate(x, u), np.zeros((n, self.size, NX)),
+                np.broadcast_to(self._A, (n, self.size, NU)).copy())
+
+
+class TiltLimits(Constraint):
+    """``|phi| <= tilt_max`` and ``|theta| <= tilt_max`` (eq. 3.31–3.32), four rows in rad.
+
+    The limit is used as given (90° by default); the flat map itself raises at exactly 90°.
+    """
+
+    def __init__(self, limits: ControlLimits | float | None = None, name: str = "tilt limits"):
+        if limits is None:
+            limits = ControlLimits()
+        self.tilt_max = float(limits.tilt_max if isinstance(limits, ControlLimits) else limits)
+        self.name = name
+        self.size = 4
+        self.row_names = ("phi <= tilt_max", "phi >= -tilt_max",
+                          "theta <= tilt_max", "theta >= -tilt_max")
+        A = np.zeros((4, NX))
+        A[0, _PHI], A[1, _PHI], A[2, _THETA], A[3, _THETA] = 1.0, -1.0, 1.0, -1.0
+        self._A = A
+
+    def _evaluate(self, x, u):
+        return x @ self._A.T - self.tilt_max
+
+    def _jacobian(self, x, u):
+        n = x.shape[0]
+        return self._evaluate(x, u), np.broadcast_to(self._A, (n, 4, NX)).copy(), None
+
+
+class StabilityDisk(Constraint):
+    """Stability envelope ``phi^2 + theta^2 <= r_s^2`` (eq. 4.13), one row in rad.
+
+    ``g = (phi^2 + theta^2 - r_s^2) / (2 r_s)``: eq. 4.13 scaled by ``1 / (2 r_s)`` so that ``g``
+    is ``sqrt(phi^2 + theta^2) - r_s`` to first order at the limit.
+    """
+
+    def __init__(self, radius: float | ControlLimits | None = None, name: str = "stability disk"):
+        if radius is None:
+            radius = ControlLimits()
+        r = float(radius.stability_disk if isinstance(radius, ControlLimits) else radius)
+        if not r > 0:
+            raise ValueError(f"stability disk radius must be > 0, got {r}")
+        self.radius = r
+        self.name = name
+        self.size = 1
+        self.row_names = ("phi^2 + theta^2 <= r_s^2",)
+
+    def _evaluate(self, x, u):
+        phi, theta = x[:, _PHI], x[:, _THETA]
+        r = self.radius
+        return ((phi**2 + theta**2 - r * r) / (2.0 * r))[:, None]
+
+    def _jacobian(self, x, u):
+        n = x.shape[0]
+        d = np.zeros((n, 1, NX))
+        d[:, 0, _PHI] = x[:, _PHI] / self.radius
+        d[:, 0, _THETA] = x[:, _THETA] / self.radius
+        return self._evaluate(x, u), d, None
+
+
+class SpeedLimit(Constraint):
+    """Speed ``sqrt(xd^2 + yd^2 + zd^2) <= v_max`` (eq. 3.38), one smooth row in m/s.
+
+    ``g = (|v|^2 - v_max^2) / (2 v_max)``: smooth (also at zero speed) and equal to
+    ``|v| - v_max`` to first order at the limit.
+    """
+
+    def __init__(self, v_max: float | ControlLimits | None = None, name: str = "speed limit"):
+        if v_max is None:
+            v_max = ControlLimits()
+        v = float(v_max.speed_max if isinstance(v_max, ControlLimits) else v_max)
+        if not v > 0:
+            raise ValueError(f"v_max must be > 0, got {v}")
+        self.v_max = v
+        self.name = name
+        self.size = 1
+        self.row_names = ("|v| <= v_max",)
+
+    def _evaluate(self, x, u):
+        v2 = np.einsum("ij,ij->i", x[:, _V], x[:, _V])
+        return ((v2 - self.v_max**2) / (2.0 * self.v_max))[:, None]
+
+    def _jacobian(self, x, u):
+        n = x.shape[0]
+        d = np.zeros((n, 1, NX))
+        d[:, 0, _V] = x[:, _V] / self.v_max
+        return self._evaluate(x, u), d, None
+
+
+class TerminalBox(Constraint):
+    """Relaxed terminal condition: the final position within ``goal ± tolerance`` (eq. 3.42).
+
+    Six rows in m (upper and lower bound per axis). ``terminal`` is True: it applies to the final
+    state only — pass that state alone to ``evaluate`` (:func:`worst_violation` does so).
+    ``tolerance`` is one half-width for all axes or one per axis (default 0.25 m).
+    """
+
+    terminal = True
+
+    def __init__(self, goal: Sequence[float], tolerance: float | Sequence[float] = 0.25,
+                 name: str = "terminal box"):
+        self.goal = np.asarray(goal, dtype=float).reshape(3)
+        self.tolerance = np.broadcast_to(np.asarray(tolerance, dtype=float), (3,)).copy()
+        if np.any(self.tolerance < 0):
+            raise ValueError(f"tolerance must be >= 0, got {self.tolerance}")
+        self.name = name
+        self.size = 6
+        rows = []
+        A = np.zeros((6, NX))
+        for i, axis in enumerate("xyz"):
+            rows += [f"{axis} <= {axis}_T + tol", f"{axis} >= {axis}_T - tol"]
+            A[2 * i, i], A[2 * i + 1, i] = 1.0, -1.0
+        self.row_names = tuple(rows)
+        self._A = A
+        self._b = np.empty(6)
+        self._b[0::2] = -(self.goal + self.tolerance)
+        self._b[1::2] = self.goal - self.tolerance
+
+    def _evaluate(self, x, u):
+        return x @ self._A.T + self._b
+
+    def _jacobian(self, x, u):
+        n = x.shape[0]
+        return self._evaluate(x, u), np.broadcast_to(self._A, (n, 6, NX)).copy(), None
+
+
+# --------------------------------------------------------------------------------------------
+# Obstacles (section 3.4.1)
+
+
+class ObstacleConstraint(Constraint):
+    """A constraint on the position only, with an exact signed distance ``clearance``.
+
+    Subclasses implement ``_g(p) -> (N,)``, ``_g_grad(p) -> (g (N,), dg_dp (N, 3))`` and
+    ``clearance(p)``.
+    """
+
+    size = 1
+
+    def _evaluate(self, x, u):
+        return self._g(x[:, _P])[:, None]
+
+    def _jacobian(self, x, u):
+        g, dp = self._g_grad(x[:, _P])
+        d = np.zeros((x.shape[0], 1, NX))
+        d[:, 0, _P] = dp
+        return g[:, None], d, None
+
+    def clearance(self, p) -> np.ndarray:  # pragma: no cover - abstract
+        """Exact signed distance (m) from points ``p`` (..., 3) to the obstacle: > 0 outside."""
+        raise NotImplementedError
+
+
+class SphereObstacle(ObstacleConstraint):
+    """Sphere, ``g = R - |p - c|`` (eq. 3.39), in m.
+
+    At ``p = c`` the gradient is undefined; a zero row is returned there (never NaN).
+    """
+
+    def __init__(self, centre: Sequence[float], radius: float, name: str = "sphere",
+                 active_from_s: float = 0.0):
+        self.centre = np.asarray(centre, dtype=float).reshape(3)
+        self.radius = float(radius)
+        if not self.radius > 0:
+            raise ValueError(f"sphere radius must be > 0, got {radius}")
+        self.name = name
+        self.active_from_s = float(active_from_s)
+        self.row_names = ("R - |p - c| <= 0",)
+
+    def _g(self, p):
+        return self.radius - np.linalg.norm(p - self.centre, axis=-1)
+
+    def _g_grad(self, p):
+        d = p - self.centre
+        dist = np.linalg.norm(d, axis=-1)
+        safe = np.where(dist > 0, dist, 1.0)
+        grad = np.where((dist > 0)[:, None], -d / safe[:, None], 0.0)
+        return self.radius - dist, grad
+
+    def clearance(self, p) -> np.ndarray:
+        """``|p - c| - R`` (m) at points ``p`` (..., 3)."""
+        p = _as_positions(p)
+        return np.linalg.norm(p - self.centre, axis=-1) - self.radius
+
+
+class BuildingObstacle(ObstacleConstraint):
+    """Infinitely tall cuboid building as a superellipse (eq. 3.40–3.41, 5.56).
+
+    ``g = R - ((x - X)^N / w_x + (y - Y)^N / w_y)^(1/N)`` with ``w = (a / R)^N`` for half-widths
+    ``(a_x, a_y)``, exactly :meth:`quad_drake.missions.Building.constraint` (z is ignored).
+    ``R`` defaults to ``max(a_x, a_y)``; ``N = 12`` as in the thesis. ``g`` is in metres along an
+    axis whose half-width equals ``R`` (``R (1 - d / a)`` along an axis of half-width a).
+    At the centre the gradient is undefined; a zero row is returned there.
+    """
+
+    def __init__(self, centre: Sequence[float], half_width: Sequence[float], exponent: int = 12,
+                 radius: float | None = None, name: str = "building",
+                 active_from_s: float = 0.0):
+        self.centre = np.asarray(centre, dtype=float).reshape(-1)[:2].copy()
+        self.half_width = np.asarray(half_width, dtype=float).reshape(2)
+        if np.any(self.half_width <= 0):
+            raise ValueError(f"half_width must be > 0, got {self.half_width}")
+        self.exponent = int(exponent)
+        if self.exponent < 2:
+            raise ValueError(f"exponent must be >= 2, got {exponent}")
+        self.radius = float(self.half_width.max() if radius is None else radius)
+        if not self.radius > 0:
+            raise ValueError(f"radius must be > 0, got {radius}")
+        self.w_x = (self.half_width[0] / self.radius) ** self.exponent
+        self.w_y = (self.half_width[1] / self.radius) ** self.exponent
+        self._scale = self.radius / self.half_width  # e = |d| R / a, so that e^N = d^N / w
+        self.name = name
+        self.active_from_s = float(active_from_s)
+        self.row_names = ("R - ((x-X)^N/w_x + (y-Y)^N/w_y)^(1/N) <= 0",)
+
+    def _norm(self, p):
+        """``(h, e, sign)``: h = ||e||_N with e = |p_xy - c| R / a (computed without overflow)."""
+        d = p[:, :2] - self.centre
+        e = np.abs(d) * self._scale
+        m = e.max(axis=1)
+        safe = np.where(m > 0, m, 1.0)
+        n = self.exponent
+        h = m * np.sum((e / safe[:, None]) ** n, axis=1) ** (1.0 / n)
+        return h, e, np.sign(d)
+
+    def _g(self, p):
+        return self.radius - self._norm(p)[0]
+
+    def _g_grad(self, p):
+        h, e, sign = self._norm(p)
+        safe = np.where(h > 0, h, 1.0)
+        # dh/de_i = (e_i / h)^(N - 1); de_i/dp_i = sign_i R / a_i
+        dh = np.where((h > 0)[:, None], (e / safe[:, None]) ** (self.exponent - 1), 0.0)
+        grad = np.zeros((p.shape[0], 3))
+        grad[:, :2] = -dh * sign * self._scale
+        return self.radius - h, grad
+
+    def clearance(self, p) -> np.ndarray:
+        """Exact signed distance (m) to the infinitely tall box of half-widths ``(a_x, a_y)``.
+
+        Outside: Euclidean distance to the footprint rectangle; inside: minus the distance to
+        the nearest face.
+        """
+        p = _as_positions(p)
+        q = np.abs(p[..., :2] - self.centre) - self.half_width
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+        inside = np.minimum(np.max(q, axis=-1), 0.0)
+        return outside + inside
+
+
+class MineshaftObstacle(ObstacleConstraint):
+    """Ground plus a vertical shaft: stay above ground except inside the shaft (mission iii).
+
+    The solid is the ground ``z >= z_top`` outside the cylinder ``r < R`` around the shaft's axis,
+    plus everything below the bottom ``z >= z_top + depth`` (z down). The smooth (C^1)
+    conservative row for the optimiser, in m::
+
+        g = z - z_top - depth * S(s),  S(s) = 3 s^2 - 2 s^3,
+        s = clip((R^2 - r^2) / (R^2 - (R - b)^2), 0, 1)
+
+    with r the horizontal distance to the axis and ``b = band`` (default 0.25 m): within
+    ``R - b`` of the axis the vehicle may go down to the bottom; inside the band
+    ``R - b < r < R`` the allowed depth tapers smoothly to 0 at the wall; outside it must stay
+    at or above ground. Since ``S <= 1`` the row also enforces the bottom everywhere. Wherever
+    ``g <= 0`` the exact :meth:`clearance` is ``>= 0``.
+    """
+
+    def __init__(self, top: Sequence[float], radius: float = 2.0, depth: float = 5.0,
+                 name: str = "mineshaft", band: float = DEFAULT_SHAFT_BAND_M,
+                 active_from_s: float = 0.0):
+        self.top = np.asarray(top, dtype=float).reshape(3)
+        self.radius = float(radius)
+        self.depth = float(depth)
+        self.band = float(band)
+        if not self.radius > 0:
+            raise ValueError(f"shaft radius must be > 0, got {radius}")
+        if not self.depth > 0:
+            raise ValueError(f"shaft depth must be > 0, got {depth}")
+        if not 0 < self.band <= self.radius:
+            raise ValueError(f"band must be in (0, radius = {self.radius}], got {band}")
+        self.name = name
+        self.active_from_s = float(active_from_s)
+        self.row_names = ("z <= z_top + depth * smoothstep(s)",)
+        R, b = self.radius, self.band
+        self._den = R * R - (R - b) ** 2
+
+    @property
+    def bottom_z(self) -> float:
+        """z of the shaft's floor (m, z down)."""
+        return float(self.top[2] + self.depth)
+
+    def _s(self, p):
+        dxy = p[:, :2] - self.top[:2]
+        r2 = np.einsum("ij,ij->i", dxy, dxy)
+        s = np.clip((self.radius**2 - r2) / self._den, 0.0, 1.0)
+        return s, dxy
+
+    def _g(self, p):
+        s, _ = self._s(p)
+        return p[:, 2] - self.top[2] - self.depth * s * s * (3.0 - 2.0 * s)
+
+    def _g_grad(self, p):
+        s, dxy = self._s(p)
+        g = p[:, 2] - self.top[2] - self.depth * s * s * (3.0 - 2.0 * s)
+        # dS/ds = 6 s (1 - s) vanishes where s is clipped (s = 0 or 1): C^1 across the clip.
+        ds_dxy = -2.0 * dxy / self._den
+        grad = np.empty((p.shape[0], 3))
+        grad[:, :2] = -self.depth * (6.0 * s * (1.0 - s))[:, None] * ds_dxy
+        grad[:, 2] = 1.0
+        return g, grad
+
+    def clearance(self, p) -> np.ndarray:
+        """Exact signed distance (m) from ``p`` (..., 3) to the ground-with-hole solid.
+
+        Positive above ground or inside the shaft (distance to the nearest rock: ground, rim,
+        wall or floor); negative inside the rock (below ground outside the cylinder, or below
+        the bottom: minus the distance to the nearest free point).
+        """
+        p = _as_positions(p)
+        r = np.hypot(p[..., 0] - self.top[0], p[..., 1] - self.top[1])
+        z, z_top, z_bot, R = p[..., 2], self.top[2], self.bottom_z, self.radius
+        # rock = A ∪ B: A = {z >= z_top, r >= R} (ground around the hole), B = {z >= z_bot}
+        d_a = np.hypot(np.maximum(R - r, 0.0), np.maximum(z_top - z, 0.0))
+        d_b = np.maximum(z_bot - z, 0.0)
+        d_rock = np.minimum(d_a, d_b)
+        # free = F1 ∪ F2: F1 = {z <= z_top} (air), F2 = {r <= R, z <= z_bot} (the shaft)
+        d_f1 = np.maximum(z - z_top, 0.0)
+        d_f2 = np.hypot(np.maximum(r - R, 0.0), np.maximum(z - z_bot, 0.0))
+        d_free = np.minimum(d_f1, d_f2)
+        return d_rock - d_free
+
+
+# --------------------------------------------------------------------------------------------
+# Factories and checks
+
+
+def obstacle_constraint(obstacle, band: float = DEFAULT_SHAFT_BAND_M) -> ObstacleConstraint:
+    """The constraint object of a mission obstacle (:mod:`quad_drake.missions` dataclass).
+
+    ``Sphere`` → :class:`SphereObstacle`, ``Building`` → :class:`BuildingObstacle`,
+    ``Mineshaft`` → :class:`MineshaftObstacle` (with shaft band ``band``). The name and
+    ``appears_at_s`` (as ``active_from_s``) are carried over. An :class:`ObstacleConstraint` is
+    returned unchanged.
+    """
+    from quad_drake.missions import Building, Mineshaft, Sphere
+
+    if isinstance(obstacle, ObstacleConstraint):
+        return obstacle
+    if isinstance(obstacle, Sphere):
+        return SphereObstacle(obstacle.centre, obstacle.radius, name=obstacle.name,
+                              active_from_s=obstacle.appears_at_s)
+    if isinstance(obstacle, Building):
+        return BuildingObstacle(obstacle.centre, obstacle.half_width, exponent=obstacle.exponent,
+                                radius=obstacle.radius, name=obstacle.name,
+                                active_from_s=obstacle.appears_at_s)
+    if isinstance(obstacle, Mineshaft):
+        return MineshaftObstacle(obstacle.top, obstacle.radius, obstacle.depth,
+                                 name=obstacle.name, band=band,
+                                 active_from_s=obstacle.appears_at_s)
+    raise TypeError(f"not a mission obstacle: {obstacle!r}")
+
+
+def mission_constraints(mission, limits: ControlLimits | None = None, stability_disk: bool = False,
+                        include_late_obstacles: bool = False, terminal: bool = False,
+                        band: float = DEFAULT_SHAFT_BAND_M) -> list[Constraint]:
+    """The inequality constraints of ``mission`` (a :class:`quad_drake.missions.Mission`).
+
+    :class:`InputLimits`, :class:`TiltLimits`, :class:`SpeedLimit`, :class:`StabilityDisk` (if
+    ``stability_disk``), then one constraint per obstacle known at t = 0 (``appears_at_s == 0``;
+    all obstacles if ``include_late_obstacles``), and the :class:`TerminalBox` around the goal if
+    ``terminal`` and the mission has a goal. ``limits`` defaults to the mission vehicle's.
+    """
+    if limits is None:
+        from quad_drake.vehicle import get_vehicle
+
+        limits = get_vehicle(mission.vehicle).limits
+    out: list[Constraint] = [InputLimits(limits), TiltLimits(limits), SpeedLimit(limits)]
+    if stability_disk:
+        out.append(StabilityDisk(limits))
+    for obstacle in mission.obstacles:
+        if include_late_obstacles or obstacle.appears_at_s == 0:
+            out.append(obstacle_constraint(obstacle, band=band))
+    if terminal and mission.goal is not None:
+        out.append(TerminalBox(mission.goal.position, mission.goal.tolerance_m))
+    return out
+
+
+class Violation(NamedTuple):
+    """Result of :func:`worst_violation` (unpacks as a 4-tuple)."""
+
+    value: float
+    """Largest g (> 0 is a violation, in the row's units)."""
+    constraint: str | None
+    """Name of the constraint it belongs to."""
+    row: str | None
+    """Name of the row."""
+    time: float | None
+    """Time of the point (s)."""
+
+
+def worst_violation(constraints: Iterable[Constraint], t, x, u=None) -> Violation:
+    """The largest ``g`` over all ``constraints`` and time points: ``(value, name, row, time)``.
+
+    ``t`` (N,), ``x`` (N, 12), ``u`` (N, 4) (None only if no constraint uses the inputs).
+    Terminal constraints are evaluated at the last point only. ``active_from_s`` is not
+    applied: pass the constraints that hold. With no constraints or points the value is
+    ``-inf`` and the other fields None.
+    """
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    x = _as_points(x, NX, "x")
+    if u is not None:
+        u = _as_points(u, NU, "u")
+    if t.shape != (x.shape[0],):
+        raise ValueError(f"t has shape {t.shape} but x has {x.shape[0]} points")
+    best = Violation(-math.inf, None, None, None)
+    if x.shape[0] == 0:
+        return best
+    for c in constraints:
+        if c.terminal:
+            idx = np.array([x.shape[0] - 1])
+            g = c.evaluate(x[-1:], None if u is None else u[-1:])
+        else:
+            idx = np.arange(x.shape[0])
+            g = c.evaluate(x, u)
+        k = int(np.argmax(g))
+        i, j = divmod(k, c.size)
+        if g[i, j] > best.value:
+            best = Violation(float(g[i, j]), c.name, c.row_names[j], float(t[idx[i]]))
+    return best
+
+
+def min_clearance(obstacles, positions) -> float:
+    """Smallest exact clearance (m) over ``obstacles`` and ``positions`` (N, 3).
+
+    ``obstacles`` may be mission obstacle dataclasses or :class:`ObstacleConstraint` objects;
+    ``+inf`` when there are none (or no positions).
+    """
+    p = _as_positions(positions).reshape(-1, 3)
+    best = math.inf
+    if p.shape[0] == 0:
+        return best
+    for obstacle in obstacles:
+        best = min(best, float(np.min(obstacle_constraint(obstacle).clearance(p))))
+    return best

@@ -1,0 +1,67 @@
+"""The plan JSON contract (ARCHITECTURE.md) and a plan's figures."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from quad_drake import plots
+
+
+def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
+    """``{"mission", "method", "basis", "solver", "success", "cost", "iterations", "solve_time_s",
+    "t_final", "samples": {"t", "x", "u"}}`` plus the feasibility verdict; states and inputs come
+    from the flat map, so ``x`` is what eq. 2.31 produces from ``u``."""
+    if samples < 2:
+        raise ValueError(f"--samples must be >= 2, got {samples}")
+    t, x, u = result.reference.sample(samples)
+    return {
+        "mission": mission_id,
+        "method": method,
+        "basis": result.basis,
+        "solver": result.solver,
+        "success": bool(result.success),
+        "message": result.message,
+        "cost": None if not np.isfinite(result.cost) else float(result.cost),
+        "iterations": result.iterations,
+        "solve_time_s": result.solve_time_s,
+        "t_final": float(result.reference.duration),
+        "worst_violation": None if not np.isfinite(result.worst_violation) else float(result.worst_violation),
+        "worst_constraint": result.worst_constraint,
+        "worst_time_s": float(result.worst_time_s),
+        "refinements": result.refinements,
+        "nodes": result.nodes,
+        "coefficients": result.coefficients.tolist(),
+        "samples": {"t": t.tolist(), "x": x.tolist(), "u": u.tolist()},
+    }
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write ``data`` as JSON to ``path`` via a temporary file renamed into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int = 501) -> list[Path]:
+    """The 3-D path with obstacles and the states/inputs against their limits (Fig. 3.12–3.14)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t, x, u = result.reference.sample(samples)
+    verdict = "feasible" if result.success else "FAILED"
+    title = f"{mission_id}: {result.basis} basis, {result.solver}, cost {result.cost:.3f} m/s ({verdict})"
+    return [
+        plots.plot_plan_3d(t, x, problem.obstacles, problem.goal, out / "path3d.png", title),
+        plots.plot_plan_states(t, x, u, problem.vehicle.limits, out / "states.png", title),
+    ]

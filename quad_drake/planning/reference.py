@@ -1,0 +1,45 @@
+"""A planned reference: flat outputs as basis polynomials in time → states and inputs at any time."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quad_drake.flatness import flat_to_state_input
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Flat outputs ``(x, y, z, psi)`` = ``basis(t) @ coefficients`` on ``[0, duration]``.
+
+    ``coefficients`` has shape ``(M+1, 4)``. Before 0 the reference is its start; after
+    ``duration`` it hovers at its end position and yaw (all derivatives zero).
+    States and inputs come from the flat map (section 3.3), so they are mutually consistent:
+    integrating eq. 2.31 from ``states(0)`` with ``inputs(t)`` reproduces ``states(t)``.
+    """
+
+    basis: object
+    coefficients: np.ndarray
+    duration: float
+
+    def flat(self, t) -> np.ndarray:
+        """Flat derivatives (5, 4, N) at times ``t`` (s, within or outside ``[0, duration]``)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        inside = np.clip(t, 0.0, self.duration)
+        matrices = self.basis.matrices(inside, self.duration, 4)  # (5, N, M+1)
+        sigma = np.einsum("dnk,kj->djn", matrices, self.coefficients)
+        after = t > self.duration
+        if after.any():
+            sigma[1:, :, after] = 0.0
+        return sigma
+
+    def states_inputs(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """States (N, 12) and inputs (N, 4) at times ``t`` (SPEC §1 orders)."""
+        return flat_to_state_input(self.flat(t))
+
+    def sample(self, n: int = 501) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(t, x, u)`` on a uniform grid of ``n`` points from 0 to ``duration``."""
+        t = np.linspace(0.0, self.duration, n)
+        x, u = self.states_inputs(t)
+        return t, x, u

@@ -1,0 +1,326 @@
+"""Planner constraints (thesis section 3.4, eq. 3.33–3.42, 4.13, 5.56; SPEC §2, §4)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quad_drake.missions import Building, Mineshaft, Sphere, load
+from quad_drake.planning.constraints import (
+    BuildingObstacle,
+    InputLimits,
+    MineshaftObstacle,
+    SpeedLimit,
+    SphereObstacle,
+    StabilityDisk,
+    TerminalBox,
+    TiltLimits,
+    min_clearance,
+    mission_constraints,
+    obstacle_constraint,
+    worst_violation,
+)
+from quad_drake.vehicle import ControlLimits
+
+LIMITS = ControlLimits()
+
+
+def _all_constraints():
+    return [
+        InputLimits(LIMITS),
+        TiltLimits(LIMITS),
+        StabilityDisk(LIMITS.stability_disk),
+        SpeedLimit(LIMITS.speed_max),
+        SphereObstacle((3.0, 0.0, 0.0), 1.0, name="ball"),
+        BuildingObstacle((2.5, 0.6), (1.0, 1.0), name="square"),
+        BuildingObstacle((5.0, -0.9), (1.5, 0.7), name="rectangle"),
+        MineshaftObstacle((10.0, 0.0, 0.0), 2.0, 5.0, name="shaft"),
+        TerminalBox((7.0, 0.0, -1.0), 0.25),
+    ]
+
+
+IDS = [type(c).__name__ + ":" + c.name for c in _all_constraints()]
+
+
+def _random_points(rng, n):
+    x = rng.normal(size=(n, 12))
+    # positions spread over the obstacles (sphere near x=3, buildings near x=2.5..5, shaft x=10)
+    x[:, 0] = rng.uniform(-1.0, 13.0, n)
+    x[:, 1] = rng.uniform(-3.0, 3.0, n)
+    x[:, 2] = rng.uniform(-2.0, 6.0, n)
+    x[:, 3:6] *= 3.0
+    x[:, 6:8] = rng.uniform(-1.4, 1.4, (n, 2))
+    u = rng.normal(size=(n, 4))
+    u[:, 0] = rng.uniform(0.0, 14.0, n)
+    return x, u
+
+
+@pytest.mark.parametrize("c", _all_constraints(), ids=IDS)
+def test_protocol_shapes(c):
+    x, u = _random_points(np.random.default_rng(0), 7)
+    assert len(c.row_names) == c.size and isinstance(c.name, str)
+    assert c.active_from_s == 0.0
+    g = c.evaluate(x, u)
+    assert g.shape == (7, c.size)
+    g2, gx, gu = c.jacobian(x, u)
+    assert gx.shape == (7, c.size, 12) and gu.shape == (7, c.size, 4)
+    np.testing.assert_array_equal(g, g2)
+    # one point as (12,), (4,)
+    assert c.evaluate(x[0], u[0]).shape == (1, c.size)
+    if not c.uses_input:
+        np.testing.assert_array_equal(c.evaluate(x), g)
+        assert not np.any(gu)
+
+
+@pytest.mark.parametrize("c", _all_constraints(), ids=IDS)
+def test_jacobian_matches_central_differences(c):
+    rng = np.random.default_rng(1)
+    x, u = _random_points(rng, 300)
+    if isinstance(c, MineshaftObstacle):
+        # also many points in and around the taper band, where the gradient is non-zero
+        k = 200
+        r = rng.uniform(1.5, 2.1, k)
+        a = rng.uniform(0, 2 * math.pi, k)
+        x[:k, 0] = 10.0 + r * np.cos(a)
+        x[:k, 1] = r * np.sin(a)
+    g, gx, gu = c.jacobian(x, u)
+    h = 1e-6
+    num_x = np.empty_like(gx)
+    for j in range(12):
+        e = np.zeros(12)
+        e[j] = h
+        num_x[:, :, j] = (c.evaluate(x + e, u) - c.evaluate(x - e, u)) / (2 * h)
+    num_u = np.empty_like(gu)
+    for j in range(4):
+        e = np.zeros(4)
+        e[j] = h
+        num_u[:, :, j] = (c.evaluate(x, u + e) - c.evaluate(x, u - e)) / (2 * h)
+    np.testing.assert_allclose(gx, num_x, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(gu, num_u, rtol=1e-5, atol=1e-6)
+
+
+def test_input_limits_signs():
+    c = InputLimits(LIMITS)
+    x = np.zeros((1, 12))
+    assert np.all(c.evaluate(x, [9.81, 0.0, 0.0, 0.0]) < 0)
+    g = c.evaluate(x, [13.18, 0.7, -0.6, 0.0])[0]
+    rows = dict(zip(c.row_names, g))
+    assert rows["u1 <= u1_max"] == pytest.approx(1.0)
+    assert rows["u2 <= angular_accel_max"] == pytest.approx(0.2)
+    assert rows["u3 >= -angular_accel_max"] == pytest.approx(0.1)
+    assert rows["u1 >= u1_min"] < 0 and rows["u4 <= angular_accel_max"] < 0
+    assert c.evaluate(x, [0.0, 0, 0, 0])[0, 0] == pytest.approx(LIMITS.u1_min)
+    with pytest.raises(ValueError, match="needs the inputs"):
+        c.evaluate(x)
+
+
+def test_tilt_disk_speed_signs_and_units():
+    x = np.zeros((3, 12))
+    x[0, 6] = math.radians(91.0)
+    x[1, 7] = -math.radians(91.0)
+    x[2, 6:8] = math.radians(30.0)
+    tilt = TiltLimits(LIMITS).evaluate(x)
+    assert tilt[0, 0] == pytest.approx(math.radians(1.0))
+    assert tilt[1, 3] == pytest.approx(math.radians(1.0))
+    assert np.all(tilt[2] < 0)
+    disk = StabilityDisk(math.radians(60.0)).evaluate(x)[:, 0]
+    assert disk[0] > 0 and disk[1] > 0 and disk[2] < 0  # 42.4° inside the 60° disk
+    # first order in rad near the rim
+    xr = np.zeros(12)
+    xr[6] = math.radians(60.5)
+    assert StabilityDisk(math.radians(60.0)).evaluate(xr)[0, 0] == pytest.approx(
+        math.radians(0.5), rel=1e-2)
+    v = np.zeros((2, 12))
+    v[0, 3:6] = (3.0, 0.0, 4.0)  # exactly 5 m/s
+    v[1, 3:6] = (0.0, 5.1, 0.0)
+    s = SpeedLimit(5.0).evaluate(v)[:, 0]
+    assert s[0] == pytest.approx(0.0, abs=1e-12)
+    assert s[1] == pytest.approx(0.1, rel=2e-2)
+
+
+def test_sphere_signs_clearance_and_centre_gradient():
+    c = SphereObstacle((3.0, 0.0, 0.0), 1.0, name="ball")
+    x = np.zeros((3, 12))
+    x[0, :3] = (3.0, 0.0, 0.0)  # centre
+    x[1, :3] = (3.0, 0.5, 0.0)  # inside
+    x[2, :3] = (3.0, 0.0, -2.0)  # 2 m above the centre
+    g, gx, _ = c.jacobian(x)
+    np.testing.assert_allclose(g[:, 0], [1.0, 0.5, -1.0])
+    assert np.all(np.isfinite(gx))
+    np.testing.assert_array_equal(gx[0], 0.0)
+    np.testing.assert_allclose(gx[2, 0, :3], [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(c.clearance(x[:, :3]), [-1.0, -0.5, 1.0])
+    np.testing.assert_allclose(c.evaluate(x)[:, 0], Sphere("ball", (3, 0, 0), 1.0).constraint(x[:, :3]))
+
+
+def test_building_matches_mission_dataclass():
+    rng = np.random.default_rng(2)
+    p = rng.uniform(-6, 6, (500, 3))
+    for b in (Building("sq", (2.5, 0.6), (1.0, 1.0)),
+              Building("rect", (-1.0, 2.0), (2.0, 0.5), exponent=12),
+              Building("r", (0.0, 0.0), (1.5, 1.0), exponent=8, radius=1.2)):
+        c = obstacle_constraint(b)
+        assert isinstance(c, BuildingObstacle)
+        assert c.w_x == pytest.approx(b.w_x) and c.w_y == pytest.approx(b.w_y)
+        x = np.zeros((500, 12))
+        x[:, :3] = p
+        np.testing.assert_allclose(c.evaluate(x)[:, 0], b.constraint(p), rtol=1e-12, atol=1e-12)
+
+
+def test_building_signs_clearance_and_far_points():
+    c = BuildingObstacle((2.0, 1.0), (1.0, 0.5))  # x in [1, 3], y in [0.5, 1.5]
+    p = np.array([
+        [2.0, 1.0, -100.0],  # centre, any height (infinitely tall)
+        [2.8, 1.0, 0.0],  # inside, 0.2 m from the north face
+        [2.0, 1.3, 0.0],  # inside, 0.2 m from the east face
+        [4.0, 1.0, 0.0],  # 1 m north of the north face
+        [4.0, 2.5, 0.0],  # 1 m north, 1 m east of the corner (3, 1.5)
+        [3.0, 0.0, 5.0],  # 0.5 m west of the face y = 0.5, at the corner's x
+    ])
+    np.testing.assert_allclose(c.clearance(p), [-0.5, -0.2, -0.2, 1.0, math.sqrt(2), 0.5],
+                               atol=1e-12)
+    x = np.zeros((len(p), 12))
+    x[:, :3] = p
+    g, gx, _ = c.jacobian(x)
+    assert np.all(g[:3, 0] > 0) and np.all(g[3:, 0] < 0)
+    np.testing.assert_array_equal(gx[0], 0.0)  # centre: zero row, not NaN
+    # on the x axis g = R (1 - d / a_x)
+    assert g[1, 0] == pytest.approx(1.0 * (1 - 0.8 / 1.0))
+    # far away: no overflow
+    far = np.zeros((1, 12))
+    far[0, :2] = (1e30, -1e30)
+    g, gx, _ = c.jacobian(far)
+    assert np.all(np.isfinite(g)) and np.all(np.isfinite(gx)) and g[0, 0] < 0
+
+
+def test_mineshaft_signs_and_clearance():
+    c = MineshaftObstacle((10.0, 0.0, 0.0), 2.0, 5.0, name="shaft")
+    assert c.bottom_z == 5.0 and c.band == 0.25
+    p = np.array([
+        [0.0, 0.0, -1.0],  # 1 m above the ground, far from the shaft
+        [0.0, 0.0, 0.0],  # on the ground (start of mission iii)
+        [0.0, 0.0, 0.5],  # 0.5 m into the rock, far from the shaft
+        [10.0, 0.0, 3.0],  # on the axis, 3 m down: 2 m to the wall and the floor
+        [10.0, 0.0, 4.5],  # on the axis, 0.5 m above the floor
+        [11.5, 0.0, 1.0],  # 0.5 m from the wall
+        [10.0, 0.0, 6.0],  # 1 m below the floor
+        [12.5, 0.0, 1.0],  # in the rock 0.5 m outside the wall, 1 m below ground
+        [12.5, 0.0, 0.2],  # in the rock 0.5 m outside the wall, 0.2 m below ground
+        [13.0, 0.0, 6.0],  # below the floor, outside: 1 m to the floor's rim (12, 5)
+        [11.5, 0.0, -0.5],  # above the hole: 0.5 m to the rim (12, 0) diagonally
+        [10.0, 0.0, -1.0],  # above the centre: to the rim (12, 0), sqrt(2^2 + 1^2)
+    ])
+    expected = [1.0, 0.0, -0.5, 2.0, 0.5, 0.5, -1.0, -0.5, -0.2, -math.sqrt(2),
+                math.hypot(0.5, 0.5), math.hypot(2.0, 1.0)]
+    np.testing.assert_allclose(c.clearance(p), expected, atol=1e-12)
+    x = np.zeros((len(p), 12))
+    x[:, :3] = p
+    g = c.evaluate(x)[:, 0]
+    np.testing.assert_allclose(g[:5], [-1.0, 0.0, 0.5, -2.0, -0.5])
+    assert g[6] == pytest.approx(1.0)  # bottom everywhere
+    assert g[7] == pytest.approx(1.0) and g[8] == pytest.approx(0.2)  # outside: ground
+    # the band: full depth within R - b, none at the wall
+    q = np.zeros((3, 12))
+    q[:, 2] = 5.0
+    q[:, 0] = 10.0 + np.array([1.75, 1.875, 2.0])
+    gq = c.evaluate(q)[:, 0]
+    assert gq[0] == pytest.approx(0.0, abs=1e-12) and gq[2] == pytest.approx(5.0)
+    assert 0.0 < gq[1] < 5.0
+    # the mission dataclass agrees on which points are below ground and outside
+    m = Mineshaft("shaft", (10.0, 0.0, 0.0), 2.0, 5.0)
+    assert obstacle_constraint(m).clearance(p[7:8]) < 0 and m.constraint(p[7:8]) > 0
+
+
+def test_mineshaft_smooth_constraint_is_conservative():
+    c = MineshaftObstacle((1.0, -2.0, 0.5), 2.0, 5.0, band=0.25)
+    rng = np.random.default_rng(3)
+    n = 200_000
+    r = 2.0 * np.sqrt(rng.uniform(0, 1.8, n))  # dense near and across the wall
+    a = rng.uniform(0, 2 * math.pi, n)
+    p = np.column_stack([1.0 + r * np.cos(a), -2.0 + r * np.sin(a), rng.uniform(-1.0, 6.5, n)])
+    x = np.zeros((n, 12))
+    x[:, :3] = p
+    g = c.evaluate(x)[:, 0]
+    clear = c.clearance(p)
+    feasible = g <= 0
+    assert feasible.sum() > n // 4 and (~feasible).sum() > n // 4
+    assert np.all(clear[feasible] >= -1e-12)
+    # deep inside the shaft's core it allows the whole depth
+    core = (r < 1.7) & (p[:, 2] < 5.5)
+    assert np.all(feasible[core])
+
+
+def test_terminal_box():
+    c = TerminalBox((6.0, 0.0, 0.0), 0.25)
+    assert c.terminal
+    x = np.zeros((2, 12))
+    x[0, :3] = (6.1, -0.2, 0.0)
+    x[1, :3] = (6.5, 0.0, -0.3)
+    g = c.evaluate(x)
+    assert np.all(g[0] <= 0)
+    rows = dict(zip(c.row_names, g[1]))
+    assert rows["x <= x_T + tol"] == pytest.approx(0.25)
+    assert rows["z >= z_T - tol"] == pytest.approx(0.05)
+    per_axis = TerminalBox((0, 0, 0), (0.1, 0.2, 0.3)).evaluate(np.zeros(12))
+    np.testing.assert_allclose(per_axis[0], [-0.1, -0.1, -0.2, -0.2, -0.3, -0.3])
+
+
+def test_vectorised_2000_points():
+    x, u = _random_points(np.random.default_rng(4), 2000)
+    for c in _all_constraints():
+        g = c.evaluate(x, u)
+        g2, gx, gu = c.jacobian(x, u)
+        assert g.shape == (2000, c.size) and gx.shape == (2000, c.size, 12)
+        assert gu.shape == (2000, c.size, 4)
+        assert np.all(np.isfinite(g)) and np.all(np.isfinite(gx)) and np.all(np.isfinite(gu))
+        np.testing.assert_array_equal(g, g2)
+        if isinstance(c, SphereObstacle | BuildingObstacle | MineshaftObstacle):
+            assert c.clearance(x[:, :3]).shape == (2000,)
+
+
+def test_mission_constraints_factory():
+    ii = load("ii-a")
+    cs = mission_constraints(ii, LIMITS)
+    kinds = [type(c) for c in cs]
+    assert kinds == [InputLimits, TiltLimits, SpeedLimit, SphereObstacle]
+    assert cs[3].radius == 1.0
+    with_disk = mission_constraints(ii, LIMITS, stability_disk=True, terminal=True)
+    assert StabilityDisk in map(type, with_disk) and with_disk[-1].terminal
+    vii = load("vii")
+    now = [c for c in mission_constraints(vii, None) if isinstance(c, BuildingObstacle)]
+    every = [c for c in mission_constraints(vii, None, include_late_obstacles=True)
+             if isinstance(c, BuildingObstacle)]
+    assert [c.name for c in now] == ["building-1"]
+    assert [c.name for c in every] == ["building-1", "building-2"]
+    assert every[1].active_from_s == 3.0
+    iii = load("iii-a")
+    shaft = [c for c in mission_constraints(iii, LIMITS) if isinstance(c, MineshaftObstacle)]
+    assert len(shaft) == 1 and shaft[0].bottom_z == 5.0
+    with pytest.raises(TypeError):
+        obstacle_constraint("not an obstacle")
+
+
+def test_worst_violation_and_min_clearance():
+    cs = [InputLimits(LIMITS), SpeedLimit(5.0), SphereObstacle((3, 0, 0), 1.0, name="ball"),
+          TerminalBox((6.0, 0.0, 0.0), 0.25)]
+    t = np.linspace(0, 1, 5)
+    x = np.zeros((5, 12))
+    x[:, 0] = np.linspace(0, 6, 5)  # passes through x = 3 at t = 0.5 (the sphere's centre)
+    u = np.tile([9.81, 0, 0, 0], (5, 1))
+    value, name, row, time = worst_violation(cs, t, x, u)
+    assert (value, name, time) == (pytest.approx(1.0), "ball", 0.5)
+    assert row == cs[2].row_names[0]
+    # terminal box only at the last point: the start (6 m away) is not a violation
+    x2 = x.copy()
+    x2[:, 1] = 3.0  # away from the sphere; final point 3 m east of the goal
+    v = worst_violation(cs, t, x2, u)
+    assert v.constraint == "terminal box" and v.row == "y <= y_T + tol"
+    assert v.value == pytest.approx(2.75) and v.time == 1.0
+    assert worst_violation([], t, x, u).value == -math.inf
+    # min clearance over mission dataclasses or constraint objects
+    ball = Sphere("ball", (3.0, 0.0, 0.0), 1.0)
+    assert min_clearance([ball], x2[:, :3]) == pytest.approx(2.0)
+    assert min_clearance([cs[2], obstacle_constraint(ball)], x[:, :3]) == pytest.approx(-1.0)
+    assert min_clearance([], x[:, :3]) == math.inf
