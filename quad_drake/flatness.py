@@ -123,7 +123,8 @@ def _as_sigma(sigma) -> tuple[np.ndarray, bool]:
         s = sigma.data
         single = False
     else:
-        s = np.asarray(sigma, dtype=float)
+        s = np.asarray(sigma)
+        s = s if s.dtype == object else s.astype(float)  # object: Drake AutoDiffXd scalars
         single = s.ndim == 2
         if single:
             s = s[:, :, None]
@@ -156,6 +157,8 @@ def _raise_first(conditions, what: str):
 def _check_finite(arrays, what: str):
     """Raise on the first time index (last axis) where any array holds a non-finite value."""
     for a in arrays:
+        if a.dtype == object:  # AutoDiffXd: check the values
+            a = np.vectorize(lambda v: v.value(), otypes=[float])(a)
         ok = np.isfinite(a)
         if not ok.all():
             flat = ok.reshape(-1, ok.shape[-1]).all(axis=0)
@@ -258,7 +261,7 @@ def _attitude_terms(q, qd, qdd, D, h, U, second: bool = True):
 def _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1):
     """States (N, 12) and inputs (N, 4) from the flat derivatives and attitude terms."""
     n = s.shape[2]
-    x = np.empty((n, 12))
+    x = np.empty((n, 12), dtype=s.dtype)
     x[:, 0:3] = s[0, :3].T
     x[:, 3:6] = s[1, :3].T
     x[:, 6] = np.arctan2(q[1], h)
@@ -267,7 +270,7 @@ def _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1):
     x[:, 9] = _dot(Fr, qd)
     x[:, 10] = _dot(Gr, qd)
     x[:, 11] = s[1, 3]
-    u = np.empty((n, 4))
+    u = np.empty((n, 4), dtype=s.dtype)
     u[:, 0] = u1
     u[:, 1] = _dot(Fr1, qd) + _dot(Fr, qdd)
     u[:, 2] = _dot(Gr1, qd) + _dot(Gr, qdd)

@@ -9,6 +9,7 @@ import pytest
 
 from quad_drake.missions import Building, Mineshaft, Sphere, load
 from quad_drake.planning.constraints import (
+    DEFAULT_SHAFT_SMOOTHING_M,
     BuildingObstacle,
     InputLimits,
     MineshaftObstacle,
@@ -74,17 +75,31 @@ def test_protocol_shapes(c):
         assert not np.any(gu)
 
 
+def _shaft_edge_points(rng, n, centre=(10.0, 0.0), R=2.0, z_top=0.0, z_bot=5.0):
+    """Points around the shaft (radius R) of _all_constraints: near the rim corner (r = R,
+    z = z_top), the wall, the floor, the bottom corner and the axis (r in [1e-3, 0.3])."""
+    kind = np.arange(n) % 5
+    r = np.where(kind == 0, R + rng.uniform(-0.1, 0.1, n),  # rim corner
+        np.where(kind == 1, R + rng.uniform(-0.1, 0.1, n),  # wall
+        np.where(kind == 2, rng.uniform(0.3, R - 0.3, n),  # floor
+        np.where(kind == 3, R + rng.uniform(-0.1, 0.1, n),  # bottom corner
+                 rng.uniform(1e-3, 0.3, n)))))  # near the axis
+    z = np.where(kind == 0, z_top + rng.uniform(-0.1, 0.1, n),
+        np.where(kind == 1, rng.uniform(z_top + 0.5, z_bot - 0.5, n),
+        np.where(kind == 2, z_bot + rng.uniform(-0.1, 0.1, n),
+        np.where(kind == 3, z_bot + rng.uniform(-0.1, 0.1, n),
+                 rng.uniform(z_top - 1.0, z_bot + 1.0, n)))))
+    a = rng.uniform(0, 2 * math.pi, n)
+    return np.column_stack([centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), z])
+
+
 @pytest.mark.parametrize("c", _all_constraints(), ids=IDS)
 def test_jacobian_matches_central_differences(c):
     rng = np.random.default_rng(1)
     x, u = _random_points(rng, 300)
     if isinstance(c, MineshaftObstacle):
-        # also many points in and around the taper band, where the gradient is non-zero
-        k = 200
-        r = rng.uniform(1.5, 2.1, k)
-        a = rng.uniform(0, 2 * math.pi, k)
-        x[:k, 0] = 10.0 + r * np.cos(a)
-        x[:k, 1] = r * np.sin(a)
+        # also many points near the rock's edges, where the smooth min / max blend
+        x[:200, :3] = _shaft_edge_points(rng, 200)
     g, gx, gu = c.jacobian(x, u)
     h = 1e-6
     num_x = np.empty_like(gx)
@@ -197,7 +212,8 @@ def test_building_signs_clearance_and_far_points():
 
 def test_mineshaft_signs_and_clearance():
     c = MineshaftObstacle((10.0, 0.0, 0.0), 2.0, 5.0, name="shaft")
-    assert c.bottom_z == 5.0 and c.band == 0.25
+    assert c.bottom_z == 5.0 and c.smoothing == DEFAULT_SHAFT_SMOOTHING_M == 0.02
+    assert c.size == 1 and len(c.row_names) == 1
     p = np.array([
         [0.0, 0.0, -1.0],  # 1 m above the ground, far from the shaft
         [0.0, 0.0, 0.0],  # on the ground (start of mission iii)
@@ -218,38 +234,105 @@ def test_mineshaft_signs_and_clearance():
     x = np.zeros((len(p), 12))
     x[:, :3] = p
     g = c.evaluate(x)[:, 0]
-    np.testing.assert_allclose(g[:5], [-1.0, 0.0, 0.5, -2.0, -0.5])
-    assert g[6] == pytest.approx(1.0)  # bottom everywhere
-    assert g[7] == pytest.approx(1.0) and g[8] == pytest.approx(0.2)  # outside: ground
-    # the band: full depth within R - b, none at the wall
-    q = np.zeros((3, 12))
-    q[:, 2] = 5.0
-    q[:, 0] = 10.0 + np.array([1.75, 1.875, 2.0])
-    gq = c.evaluate(q)[:, 0]
-    assert gq[0] == pytest.approx(0.0, abs=1e-12) and gq[2] == pytest.approx(5.0)
-    assert 0.0 < gq[1] < 5.0
+    # a distance in metres, within eps of the exact penetration away from the rock's corners
+    eps = c.smoothing
+    np.testing.assert_allclose(g[[0, 2, 3, 4, 5, 6, 7, 8]],
+                               [-1.0, 0.5, -2.0, -0.5, -0.5, 1.0, 0.5, 0.2], atol=eps)
+    assert np.all(g[[0, 3, 4, 5, 10, 11]] < 0)  # free
+    assert np.all(g[[2, 6, 7, 8, 9]] > 0)  # rock
+    assert g[10] == pytest.approx(-0.5 - eps / 2, abs=1e-4)  # a = b = -0.5: smin's eps/2
+    # the exact penetration for the dense check
+    dv = c.dense_violation(x)
+    assert dv.shape == (len(p), 1)
+    np.testing.assert_allclose(dv[:, 0], -np.asarray(expected), atol=1e-12)
+    assert c.dense_violation(x[0]).shape == (1, 1)
     # the mission dataclass agrees on which points are below ground and outside
     m = Mineshaft("shaft", (10.0, 0.0, 0.0), 2.0, 5.0)
     assert obstacle_constraint(m).clearance(p[7:8]) < 0 and m.constraint(p[7:8]) > 0
+    with pytest.raises(ValueError, match="smoothing"):
+        MineshaftObstacle((0.0, 0.0, 0.0), 2.0, 5.0, smoothing=0.0)
 
 
-def test_mineshaft_smooth_constraint_is_conservative():
-    c = MineshaftObstacle((1.0, -2.0, 0.5), 2.0, 5.0, band=0.25)
+def test_mineshaft_start_on_the_ground_is_strictly_feasible():
+    """Mission iii starts on the ground 8 m from the shaft's wall: g ≈ -eps^2 / (4 * 8) < 0."""
+    iii = load("iii-a")
+    (c,) = [c for c in mission_constraints(iii, LIMITS) if isinstance(c, MineshaftObstacle)]
+    x = np.zeros((1, 12))
+    x[0, :3] = iii.start.position
+    eps = c.smoothing
+    g = c.evaluate(x)[0, 0]
+    assert g < 0
+    assert g == pytest.approx(-eps**2 / (4 * 8.0), rel=1e-3)
+    # everywhere on the ground outside the rim: strictly feasible, the closer the more so
+    q = np.zeros((50, 12))
+    q[:, 0] = 10.0 + np.linspace(2.05, 40.0, 50)
+    gq = c.evaluate(q)[:, 0]
+    assert np.all(gq < 0) and np.all(np.diff(gq) > 0)
+    # the smoothing is passed through the factories
+    (c2,) = [c for c in mission_constraints(iii, LIMITS, smoothing=0.05)
+             if isinstance(c, MineshaftObstacle)]
+    assert c2.smoothing == 0.05
+    assert obstacle_constraint(iii.obstacles[0], smoothing=0.01).smoothing == 0.01
+
+
+def test_mineshaft_gradient_well_conditioned_and_finite_on_the_axis():
+    c = MineshaftObstacle((10.0, 0.0, 0.0), 2.0, 5.0)
+    rng = np.random.default_rng(5)
+    x = np.zeros((5000, 12))
+    x[:, :3] = _shaft_edge_points(rng, 5000)
+    x[:1000, 0] = rng.uniform(5.0, 15.0, 1000)  # and a wider cloud
+    x[:1000, 1] = rng.uniform(-5.0, 5.0, 1000)
+    x[:1000, 2] = rng.uniform(-2.0, 7.0, 1000)
+    _, gx, _ = c.jacobian(x)
+    assert np.all(np.isfinite(gx))
+    assert np.max(np.linalg.norm(gx[:, 0, :3], axis=1)) <= 1.0 + 1e-9
+    # on the axis exactly: zero lateral gradient, matching central differences
+    axis = np.zeros((4, 12))
+    axis[:, 0] = 10.0
+    axis[:, 2] = [-1.0, 0.0, 2.5, 5.0]
+    g, gx, _ = c.jacobian(axis)
+    assert np.all(np.isfinite(g)) and np.all(np.isfinite(gx))
+    np.testing.assert_array_equal(gx[:, 0, :2], 0.0)
+    h = 1e-6
+    for j in range(3):
+        e = np.zeros(12)
+        e[j] = h
+        num = (c.evaluate(axis + e) - c.evaluate(axis - e))[:, 0] / (2 * h)
+        np.testing.assert_allclose(gx[:, 0, j], num, rtol=1e-5, atol=1e-6)
+    # the rim corner (r = R, z = z_top): the gradient is a blend of the two faces
+    rim = np.zeros((1, 12))
+    rim[0, 0] = 12.0
+    g, gx, _ = c.jacobian(rim)
+    assert g[0, 0] == pytest.approx(-c.smoothing / 2, abs=1e-4)  # smin is eps/2 optimistic
+    np.testing.assert_allclose(gx[0, 0, :3], [0.5, 0.0, 0.5], atol=1e-3)
+
+
+def test_mineshaft_smooth_constraint_brackets_the_exact_geometry():
+    c = MineshaftObstacle((1.0, -2.0, 0.5), 2.0, 5.0, smoothing=0.02)
+    eps = c.smoothing
     rng = np.random.default_rng(3)
     n = 200_000
     r = 2.0 * np.sqrt(rng.uniform(0, 1.8, n))  # dense near and across the wall
     a = rng.uniform(0, 2 * math.pi, n)
     p = np.column_stack([1.0 + r * np.cos(a), -2.0 + r * np.sin(a), rng.uniform(-1.0, 6.5, n)])
+    # and a dense layer around the rim corner and the floor
+    k = n // 4
+    p[:k, 2] = 0.5 + rng.uniform(-0.1, 0.1, k)
+    p[k:2 * k, 2] = 5.5 + rng.uniform(-0.1, 0.1, k)
     x = np.zeros((n, 12))
     x[:, :3] = p
     g = c.evaluate(x)[:, 0]
     clear = c.clearance(p)
-    feasible = g <= 0
-    assert feasible.sum() > n // 4 and (~feasible).sum() > n // 4
+    np.testing.assert_array_equal(c.dense_violation(x)[:, 0], -clear)
+    feasible = g <= -eps / 2
+    assert feasible.sum() > n // 4 and (g > 0).sum() > n // 4
+    # with the eps/2 margin the smooth row never lets a point into the rock
     assert np.all(clear[feasible] >= -1e-12)
+    # and it detects every real penetration (deeper than eps)
+    assert np.all(g[clear < -eps] > 0)
     # deep inside the shaft's core it allows the whole depth
-    core = (r < 1.7) & (p[:, 2] < 5.5)
-    assert np.all(feasible[core])
+    core = (r < 1.7) & (p[:, 2] > 0.6) & (p[:, 2] < 5.4)
+    assert core.sum() > 1000 and np.all(g[core] < 0)
 
 
 def test_terminal_box():

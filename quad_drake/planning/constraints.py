@@ -29,7 +29,9 @@ Protocol (:class:`Constraint`)
 Obstacle constraints (:class:`ObstacleConstraint`) also give the **exact** signed distance
 ``clearance(p)`` in metres (positive in free space, negative inside the obstacle); the smooth
 ``g`` is what the optimiser sees, ``clearance`` is what the flight summary (``min_clearance_m``)
-and the dense feasibility check report.
+and the dense feasibility check report. :class:`MineshaftObstacle` additionally has
+``dense_violation(x)`` (``-clearance``, ``(N, 1)``), which the planner's dense check prefers when
+a constraint has it.
 
 Decisions (the thesis leaves these open)
 ----------------------------------------
@@ -43,15 +45,30 @@ Decisions (the thesis leaves these open)
 - **Building** ``g`` is eq. 3.41 exactly as :meth:`quad_drake.missions.Building.constraint`
   (metres only along an axis whose half-width equals ``R``); it is evaluated in a scaled form
   (``R·||(dx/a_x, dy/a_y)||_N``) that cannot overflow for distant points.
-- **Mineshaft** ("ground plus the shaft cylinder") — one smooth (C^1) row
-  ``g = z - z_top - depth · S(s)``, ``S(s) = 3 s^2 - 2 s^3``,
-  ``s = clip((R^2 - r^2) / (R^2 - (R - b)^2), 0, 1)``, r the horizontal distance to the axis and
-  b the band width (default 0.25 m). Outside the cylinder the vehicle must stay above ground
-  (``z <= z_top``); within ``R - b`` of the axis it may descend to the bottom; inside the band
-  ``R - b < r < R`` the allowed depth tapers smoothly to 0 at the wall. Because ``S <= 1`` the
-  same row also keeps ``z <= z_top + depth`` everywhere (the bottom), so no second row is needed
-  (a redundant row would be degenerate at the goal, which lies on the bottom). The constraint is
-  conservative: wherever ``g <= 0`` the exact clearance is ``>= 0``.
+- **Mineshaft** ("ground plus the shaft cylinder") — one smooth, well-conditioned row whose value
+  is approximately a distance in metres and whose gradient has magnitude <= 1. With
+  ``a = z - z_top`` (depth below ground), ``b = r - R`` (r the horizontal distance to the axis,
+  computed as ``sqrt(dx^2 + dy^2 + delta^2)``, delta = 1e-9, so the gradient is finite — zero
+  laterally — on the axis) and ``d = z - z_bottom``, the rock is ``A ∪ B``,
+  ``A = {a >= 0, b >= 0}`` (the ground around the hole) and ``B = {d >= 0}`` (the floor). Since
+  ``d < a`` this is ``{min(a, max(b, d)) >= 0}``, and the row is
+  ``g = smin(a, smax(b, d))`` with ``smin(p, q) = (p + q - sqrt((p - q)^2 + eps^2)) / 2``
+  (``<= min``) and ``smax(p, q) = (p + q + sqrt((p - q)^2 + eps^2)) / 2`` (``>= max``),
+  ``eps = smoothing`` (default 0.02 m). The equivalent ``smax(smin(a, b), d)`` (same set) is not
+  used: with smin outermost the row is strictly negative on the ground away from the shaft
+  (``a = 0``, ``b > 0``: ``g ≈ -eps^2 / (4 b)``), so the start of mission iii is feasible without
+  any margin, whereas ``smax(smin(a, b), d)`` there is ``≈ -eps^2 / (4 b) + eps^2 / (4 depth)``,
+  positive whenever ``b > depth`` (+7.5e-6 m at the start of mission iii). ``smin`` is slightly
+  optimistic (by at most ``eps/2``, at the rim corner where ``a = b``) and ``smax`` slightly
+  pessimistic (at the bottom corner of the shaft, and by about ``eps^2 / (4 R)`` on the floor at
+  the axis: a point exactly on the floor there, like mission iii's goal, reads ``g ≈ +3e-5 m``;
+  the terminal box lets the final point sit above the floor). The planner tightens obstacle rows
+  by a 5 cm margin at every node after the start, which more than covers ``eps/2``, and its
+  dense feasibility check uses the exact geometry through
+  :meth:`MineshaftObstacle.dense_violation` (``-clearance``). Guarantees: wherever
+  ``g <= -eps/2`` the exact clearance is ``>= 0``, and wherever the clearance is ``< -eps`` (a
+  real penetration) ``g > 0``. One row also covers the floor everywhere, so no second, redundant
+  row is needed (it would be degenerate at the goal, which lies on the floor).
 - **Gradients at singular points** (sphere centre, building centre) are returned as zero rows,
   never NaN.
 """
@@ -81,15 +98,18 @@ __all__ = [
     "obstacle_constraint",
     "worst_violation",
     "min_clearance",
-    "DEFAULT_SHAFT_BAND_M",
+    "DEFAULT_SHAFT_SMOOTHING_M",
 ]
 
 NX = 12
 """State dimension (SPEC §1)."""
 NU = 4
 """Input dimension (SPEC §1)."""
-DEFAULT_SHAFT_BAND_M = 0.25
-"""Width b of the band inside the shaft wall over which the allowed depth tapers to 0 (m)."""
+DEFAULT_SHAFT_SMOOTHING_M = 0.02
+"""Smoothing eps of the mineshaft row's smooth min / max (m): the row is optimistic by at most
+eps/2 at the rim corner."""
+_SHAFT_AXIS_DELTA_M = 1e-9
+"""delta in ``r = sqrt(dx^2 + dy^2 + delta^2)``: finite (zero lateral) gradient on the axis."""
 
 # state indices
 _P = slice(0, 3)
@@ -454,63 +474,84 @@ class BuildingObstacle(ObstacleConstraint):
 class MineshaftObstacle(ObstacleConstraint):
     """Ground plus a vertical shaft: stay above ground except inside the shaft (mission iii).
 
-    The solid is the ground ``z >= z_top`` outside the cylinder ``r < R`` around the shaft's axis,
-    plus everything below the bottom ``z >= z_top + depth`` (z down). The smooth (C^1)
-    conservative row for the optimiser, in m::
+    The rock is the ground ``z >= z_top`` outside the cylinder ``r < R`` around the shaft's axis,
+    plus everything below the floor ``z >= z_bottom = z_top + depth`` (z down). With
+    ``a = z - z_top``, ``b = r - R`` and ``d = z - z_bottom`` a point is outside the rock iff
+    ``min(a, max(b, d)) <= 0`` (equivalently ``max(min(a, b), d) <= 0``, as ``d < a``). The
+    optimiser's single row, in m, with gradient magnitude <= 1::
 
-        g = z - z_top - depth * S(s),  S(s) = 3 s^2 - 2 s^3,
-        s = clip((R^2 - r^2) / (R^2 - (R - b)^2), 0, 1)
+        g = smin(a, smax(b, d)),
+        smin(p, q) = (p + q - sqrt((p - q)^2 + eps^2)) / 2   (<= min(p, q))
+        smax(p, q) = (p + q + sqrt((p - q)^2 + eps^2)) / 2   (>= max(p, q))
 
-    with r the horizontal distance to the axis and ``b = band`` (default 0.25 m): within
-    ``R - b`` of the axis the vehicle may go down to the bottom; inside the band
-    ``R - b < r < R`` the allowed depth tapers smoothly to 0 at the wall; outside it must stay
-    at or above ground. Since ``S <= 1`` the row also enforces the bottom everywhere. Wherever
-    ``g <= 0`` the exact :meth:`clearance` is ``>= 0``.
+    with ``eps = smoothing`` (default 0.02 m) and ``r = sqrt(dx^2 + dy^2 + delta^2)``
+    (delta = 1e-9: zero lateral gradient on the axis, never NaN). ``smin`` is slightly optimistic
+    (by at most ``eps/2``, at the rim corner ``a = b``), ``smax`` slightly pessimistic; the
+    planner's 5 cm node margin covers ``eps/2`` and its dense check uses the exact geometry
+    (:meth:`dense_violation`). On the ground away from the shaft (``a = 0``, ``b > 0``)
+    ``g ≈ -eps^2 / (4 b) < 0``: the start of mission iii is feasible without a margin. Wherever
+    ``g <= -eps/2`` the exact :meth:`clearance` is ``>= 0``; wherever the clearance is ``< -eps``,
+    ``g > 0``. See the module docstring for why smin is the outer operation.
     """
 
     def __init__(self, top: Sequence[float], radius: float = 2.0, depth: float = 5.0,
-                 name: str = "mineshaft", band: float = DEFAULT_SHAFT_BAND_M,
+                 name: str = "mineshaft", smoothing: float = DEFAULT_SHAFT_SMOOTHING_M,
                  active_from_s: float = 0.0):
         self.top = np.asarray(top, dtype=float).reshape(3)
         self.radius = float(radius)
         self.depth = float(depth)
-        self.band = float(band)
+        self.smoothing = float(smoothing)
         if not self.radius > 0:
             raise ValueError(f"shaft radius must be > 0, got {radius}")
         if not self.depth > 0:
             raise ValueError(f"shaft depth must be > 0, got {depth}")
-        if not 0 < self.band <= self.radius:
-            raise ValueError(f"band must be in (0, radius = {self.radius}], got {band}")
+        if not (math.isfinite(self.smoothing) and self.smoothing > 0):
+            raise ValueError(f"smoothing must be finite and > 0, got {smoothing}")
         self.name = name
         self.active_from_s = float(active_from_s)
-        self.row_names = ("z <= z_top + depth * smoothstep(s)",)
-        R, b = self.radius, self.band
-        self._den = R * R - (R - b) ** 2
+        self.row_names = ("rock penetration (smooth): "
+                          "smin(z - z_top, smax(r - R, z - z_bottom)) <= 0",)
 
     @property
     def bottom_z(self) -> float:
         """z of the shaft's floor (m, z down)."""
         return float(self.top[2] + self.depth)
 
-    def _s(self, p):
+    def _g_grad(self, p):
+        eps2 = self.smoothing**2
         dxy = p[:, :2] - self.top[:2]
-        r2 = np.einsum("ij,ij->i", dxy, dxy)
-        s = np.clip((self.radius**2 - r2) / self._den, 0.0, 1.0)
-        return s, dxy
+        r = np.sqrt(np.einsum("ij,ij->i", dxy, dxy) + _SHAFT_AXIS_DELTA_M**2)
+        a = p[:, 2] - self.top[2]
+        b = r - self.radius
+        d = p[:, 2] - self.bottom_z
+        # inner: m = smax(b, d)
+        db = b - d
+        sq_in = np.sqrt(db * db + eps2)
+        m = 0.5 * (b + d + sq_in)
+        wb = 0.5 * (1.0 + db / sq_in)  # dm/db; dm/dd = 1 - wb
+        # outer: g = smin(a, m)
+        am = a - m
+        sq_out = np.sqrt(am * am + eps2)
+        g = 0.5 * (a + m - sq_out)
+        wa = 0.5 * (1.0 - am / sq_out)  # dg/da; dg/dm = 1 - wa
+        wm = 1.0 - wa
+        grad = np.empty((p.shape[0], 3))
+        # da/dz = dd/dz = 1, db/dxy = dxy / r
+        grad[:, :2] = (wm * wb / r)[:, None] * dxy
+        grad[:, 2] = wa + wm * (1.0 - wb)
+        return g, grad
 
     def _g(self, p):
-        s, _ = self._s(p)
-        return p[:, 2] - self.top[2] - self.depth * s * s * (3.0 - 2.0 * s)
+        return self._g_grad(p)[0]
 
-    def _g_grad(self, p):
-        s, dxy = self._s(p)
-        g = p[:, 2] - self.top[2] - self.depth * s * s * (3.0 - 2.0 * s)
-        # dS/ds = 6 s (1 - s) vanishes where s is clipped (s = 0 or 1): C^1 across the clip.
-        ds_dxy = -2.0 * dxy / self._den
-        grad = np.empty((p.shape[0], 3))
-        grad[:, :2] = -self.depth * (6.0 * s * (1.0 - s))[:, None] * ds_dxy
-        grad[:, 2] = 1.0
-        return g, grad
+    def dense_violation(self, x, u=None) -> np.ndarray:
+        """Exact penetration into the rock (m), ``-clearance``, as ``(N, 1)``: > 0 inside.
+
+        For the planner's dense feasibility check (the smooth row is only for the optimiser).
+        ``x`` is ``(N, 12)`` or ``(12,)``; ``u`` is ignored.
+        """
+        x = _as_points(x, NX, "x")
+        return -self.clearance(x[:, _P])[:, None]
 
     def clearance(self, p) -> np.ndarray:
         """Exact signed distance (m) from ``p`` (..., 3) to the ground-with-hole solid.
@@ -537,11 +578,12 @@ class MineshaftObstacle(ObstacleConstraint):
 # Factories and checks
 
 
-def obstacle_constraint(obstacle, band: float = DEFAULT_SHAFT_BAND_M) -> ObstacleConstraint:
+def obstacle_constraint(obstacle,
+                        smoothing: float = DEFAULT_SHAFT_SMOOTHING_M) -> ObstacleConstraint:
     """The constraint object of a mission obstacle (:mod:`quad_drake.missions` dataclass).
 
     ``Sphere`` → :class:`SphereObstacle`, ``Building`` → :class:`BuildingObstacle`,
-    ``Mineshaft`` → :class:`MineshaftObstacle` (with shaft band ``band``). The name and
+    ``Mineshaft`` → :class:`MineshaftObstacle` (with smoothing ``smoothing``, m). The name and
     ``appears_at_s`` (as ``active_from_s``) are carried over. An :class:`ObstacleConstraint` is
     returned unchanged.
     """
@@ -558,20 +600,21 @@ def obstacle_constraint(obstacle, band: float = DEFAULT_SHAFT_BAND_M) -> Obstacl
                                 active_from_s=obstacle.appears_at_s)
     if isinstance(obstacle, Mineshaft):
         return MineshaftObstacle(obstacle.top, obstacle.radius, obstacle.depth,
-                                 name=obstacle.name, band=band,
+                                 name=obstacle.name, smoothing=smoothing,
                                  active_from_s=obstacle.appears_at_s)
     raise TypeError(f"not a mission obstacle: {obstacle!r}")
 
 
 def mission_constraints(mission, limits: ControlLimits | None = None, stability_disk: bool = False,
                         include_late_obstacles: bool = False, terminal: bool = False,
-                        band: float = DEFAULT_SHAFT_BAND_M) -> list[Constraint]:
+                        smoothing: float = DEFAULT_SHAFT_SMOOTHING_M) -> list[Constraint]:
     """The inequality constraints of ``mission`` (a :class:`quad_drake.missions.Mission`).
 
     :class:`InputLimits`, :class:`TiltLimits`, :class:`SpeedLimit`, :class:`StabilityDisk` (if
     ``stability_disk``), then one constraint per obstacle known at t = 0 (``appears_at_s == 0``;
     all obstacles if ``include_late_obstacles``), and the :class:`TerminalBox` around the goal if
-    ``terminal`` and the mission has a goal. ``limits`` defaults to the mission vehicle's.
+    ``terminal`` and the mission has a goal. ``limits`` defaults to the mission vehicle's;
+    ``smoothing`` (m) is passed to each :class:`MineshaftObstacle`.
     """
     if limits is None:
         from quad_drake.vehicle import get_vehicle
@@ -582,7 +625,7 @@ def mission_constraints(mission, limits: ControlLimits | None = None, stability_
         out.append(StabilityDisk(limits))
     for obstacle in mission.obstacles:
         if include_late_obstacles or obstacle.appears_at_s == 0:
-            out.append(obstacle_constraint(obstacle, band=band))
+            out.append(obstacle_constraint(obstacle, smoothing=smoothing))
     if terminal and mission.goal is not None:
         out.append(TerminalBox(mission.goal.position, mission.goal.tolerance_m))
     return out

@@ -35,7 +35,13 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, Solve
 
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian
 from quad_drake.planning.bases import make_basis, refit
-from quad_drake.planning.constraints import InputLimits, TiltLimits, mission_constraints, worst_violation
+from quad_drake.planning.constraints import (
+    InputLimits,
+    ObstacleConstraint,
+    TiltLimits,
+    mission_constraints,
+    worst_violation,
+)
 from quad_drake.planning.reference import Reference
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle, get_vehicle
 
@@ -70,9 +76,11 @@ class PlannerOptions:
     """Obstacle rows are tightened to ``g ≤ -obstacle_margin`` (m): a safety factor (section
     4.2.3: "in reality a factor of safety would be introduced here") that also covers the corner
     a path cuts between nodes (sagitta (v Δt)²/8R ≈ 2 cm for mission ii at 15 nodes)."""
+    obstacle_factor: int = 4
+    """Obstacle rows use a grid this many times finer than the nodes (cheap: positions only)."""
     dense_tolerance: float = 1e-6
     """Largest constraint value accepted on the dense grid."""
-    max_refinements: int = 3
+    max_refinements: int = 8
     """Re-solves with extra nodes at dense-grid violations before giving up."""
     speed_smoothing: float = 1e-2
     """ε of the cost's sqrt(v² + ε²) (m/s)."""
@@ -87,7 +95,10 @@ class PlannerOptions:
             raise PlanningError(f"nodes must be >= 4, got {self.nodes}")
         if self.dense_factor < 1 or self.max_refinements < 0:
             raise PlanningError("dense_factor must be >= 1 and max_refinements >= 0")
-        make_basis(self.basis, self.order)  # validates the name and order
+        try:
+            make_basis(self.basis, self.order)
+        except ValueError as err:
+            raise PlanningError(str(err)) from None
 
 
 @dataclass(frozen=True)
@@ -255,12 +266,17 @@ class OutputSpacePlanner:
         prog.AddCost(_autodiff(self._cost, scalar=True), self.a)
         A0, b0 = self._initial_linear_rows()
         self._initial_linear = prog.AddLinearEqualityConstraint(A0, b0, self.a)
-        prog.AddConstraint(_autodiff(self._initial_rates), np.zeros(2), np.zeros(2), self.a)
-        self._bounded, self._general = _split_constraints(problem.constraints)
+        self._bounded, self._general, self._obstacles = _split_constraints(problem.constraints)
+        # Obstacles need only positions, linear in the coefficients (no flat map): check them on
+        # a grid `obstacle_factor` times finer than the nodes, so paths cannot cut corners.
+        factor = self.options.obstacle_factor
+        self._obstacle_tau = np.union1d(tau, np.linspace(0.0, 1.0, factor * (len(tau) - 1) + 1))
+        self._obstacle_B0 = self.basis.matrices(self._obstacle_tau, 1.0, 0)[0]  # (No, M+1)
         lower, upper = self._node_bounds(len(tau))
         self._node_rows = len(lower)
-        if self._node_rows:
-            prog.AddConstraint(_autodiff(self._node_constraints), lower, upper, self.a)
+        # One binding for everything evaluated through the flat map at the nodes (fewer
+        # Python round trips): the initial roll and pitch rates (equalities), then the limits.
+        prog.AddConstraint(_autodiff(self._node_constraints), lower, upper, self.a)
         # Terminal box (eq. 3.42) and final yaw: linear in the coefficients.
         A = np.zeros((4, n))
         for j in range(4):
@@ -314,29 +330,23 @@ class OutputSpacePlanner:
         rows.append(row(2, 2, sf, into=r)); rhs.append(G * sf)
         return np.array(rows), np.array(rhs)
 
-    def _initial_rates(self, a):
-        """Eq. 3.29's two nonlinear rows: the roll and pitch rates at t = 0 (node 0)."""
-        cached = self.evaluator.evaluate(a)
-        if cached is None:
-            return np.full(2, 1e3), np.zeros((2, a.size))
-        x, _, Jx, _ = cached
-        return x[0, 9:11] - self.start[9:11], Jx[0, 9:11]
-
     def _node_bounds(self, n):
         """Bounds of the node rows: state/input boxes, then ``g <= 0`` rows; all tightened by
         ``margin`` except at the start node (the start state is given and may sit on a boundary,
         like mission iii's ground)."""
         margin = np.where(np.arange(n) == 0, 0.0, self.options.margin)
-        lower, upper = [], []
+        lower, upper = [np.zeros(2)], [np.zeros(2)]  # the initial-rate rows
         for _, _, lo, hi in self._bounded:
             lower.append(lo + margin)
             upper.append(hi - margin)
-        obstacle_margin = np.where(np.arange(n) == 0, 0.0, self.options.obstacle_margin)
         for c in self._general:
             lower.append(np.full(n * c.size, -np.inf))
-            upper.append(-np.repeat(obstacle_margin if hasattr(c, "clearance") else margin, c.size))
-        if not lower:
-            return np.zeros(0), np.zeros(0)
+            upper.append(-np.repeat(margin, c.size))
+        n_obstacle = len(self._obstacle_tau)
+        obstacle_margin = np.where(np.arange(n_obstacle) == 0, 0.0, self.options.obstacle_margin)
+        for c in self._obstacles:
+            lower.append(np.full(n_obstacle * c.size, -np.inf))
+            upper.append(-np.repeat(obstacle_margin, c.size))
         return np.concatenate(lower), np.concatenate(upper)
 
     def _node_constraints(self, a):
@@ -344,7 +354,8 @@ class OutputSpacePlanner:
         if cached is None:  # a degenerate iterate (zero thrust or 90° roll): push back hard
             return np.full(self._node_rows, 1e3), np.zeros((self._node_rows, a.size))
         x, u, Jx, Ju = cached
-        values, jacobians = [], []
+        values = [x[0, 9:11] - self.start[9:11]]  # eq. 3.29's nonlinear rows (node 0 is t = 0)
+        jacobians = [Jx[0, 9:11]]
         for which, index, _, _ in self._bounded:
             values.append((x if which == "x" else u)[:, index])
             jacobians.append((Jx if which == "x" else Ju)[:, index, :])
@@ -353,6 +364,16 @@ class OutputSpacePlanner:
             jac = gx @ Jx if not c.uses_input else gx @ Jx + gu @ Ju
             values.append(g.ravel())
             jacobians.append(jac.reshape(-1, a.size))
+        if self._obstacles:
+            B0 = self._obstacle_B0
+            positions = np.zeros((len(B0), 12))
+            positions[:, :3] = B0 @ a.reshape(self.n_coef, 4)[:, :3]
+            for c in self._obstacles:
+                g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
+                jac = np.zeros((len(B0), c.size, self.n_coef, 4))
+                jac[..., :3] = np.einsum("nmj,nk->nmkj", gx[:, :, :3], B0)
+                values.append(g.ravel())
+                jacobians.append(jac.reshape(-1, a.size))
         return np.concatenate(values), np.vstack(jacobians)
 
     # -- solving ---------------------------------------------------------------------------------
@@ -423,7 +444,7 @@ class OutputSpacePlanner:
             if not converged or refinements >= self.options.max_refinements:
                 break
             # Corner cut between nodes: add the violating instants as nodes and re-solve warm.
-            tau = np.union1d(tau, self._violating_tau(reference))
+            tau = np.union1d(tau, self._violating_tau(reference, tau))
             self._build(tau)
             guess = coefficients.ravel()
             fallbacks = [self.zero_guess, self.line_guess]
@@ -489,26 +510,66 @@ class OutputSpacePlanner:
 
     # -- feasibility -----------------------------------------------------------------------------
     def dense_times(self) -> np.ndarray:
-        return np.linspace(0.0, self.problem.duration, self.options.dense_factor * self.options.nodes)
+        """The feasibility grid: ``dense_factor`` × nodes points, and at least one per 10 ms."""
+        count = max(self.options.dense_factor * self.options.nodes, int(np.ceil(self.problem.duration / 0.01)) + 1)
+        return np.linspace(0.0, self.problem.duration, count)
+
+    def _pointwise_worst(self, reference, t):
+        """Largest violation over every constraint at each time (and which constraint gives it).
+
+        A constraint whose optimiser row only approximates its geometry (the mineshaft) is
+        judged by its exact ``dense_violation`` instead."""
+        x, u = reference.states_inputs(t)
+        per = np.array([getattr(c, "dense_violation", c.evaluate)(x, u).max(axis=1)
+                        for c in self.problem.constraints])
+        return per.max(axis=0), per.argmax(axis=0)
 
     def _dense_check(self, reference):
+        """Worst constraint value over the whole plan: on the dense grid, then maximised between
+        grid points around its highest local maxima (so a narrow violation cannot hide)."""
         t = self.dense_times()
-        try:
-            x, u = reference.states_inputs(t)
-        except FlatnessSingularityError as err:
-            return np.inf, f"flat map ({err.condition})", float(t[err.index])
         if not self.problem.constraints:
             return -np.inf, "", 0.0
-        value, constraint, row, at = worst_violation(self.problem.constraints, t, x, u)
-        return float(value), f"{constraint}: {row}", float(at)
+        try:
+            worst, which = self._pointwise_worst(reference, t)
+        except FlatnessSingularityError as err:
+            return np.inf, f"flat map ({err.condition})", float(t[err.index])
+        # Zoom twice into the five highest local maxima (vectorised sub-grids of 33 points).
+        interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
+        peaks = np.r_[0, np.flatnonzero(interior) + 1, len(t) - 1]
+        centres = t[peaks[np.argsort(worst[peaks])[::-1][:5]]]
+        half = t[1] - t[0]
+        for _ in range(2):
+            offsets = np.linspace(-half, half, 33)
+            sub = np.clip(centres[:, None] + offsets[None, :], 0.0, self.problem.duration)
+            values, _ = self._pointwise_worst(reference, sub.ravel())
+            values = values.reshape(sub.shape)
+            centres = sub[np.arange(len(sub)), values.argmax(axis=1)]
+            half = offsets[1] - offsets[0]
+        best = int(np.argmax(values.max(axis=1)))
+        best_value, best_time = float(values[best].max()), float(centres[best])
+        if worst.max() > best_value:
+            best_value, best_time = float(worst.max()), float(t[int(worst.argmax())])
+        _, index = self._pointwise_worst(reference, [best_time])
+        constraint = self.problem.constraints[int(index[0])]
+        x, u = reference.states_inputs([best_time])
+        values = getattr(constraint, "dense_violation", constraint.evaluate)(x, u)[0]
+        row = constraint.row_names[int(np.argmax(values))]
+        return float(best_value), f"{constraint.name}: {row}", float(best_time)
 
-    def _violating_tau(self, reference, most=8):
+    def _violating_tau(self, reference, tau):
+        """New nodes (in τ) for a plan that cuts corners: the midpoint of every node interval
+        that holds a violation (mesh bisection) and the worst instant inside it."""
         t = self.dense_times()
-        x, u = reference.states_inputs(t)
-        worst = np.max([c.evaluate(x, u).max(axis=1) for c in self.problem.constraints], axis=0)
-        bad = np.flatnonzero(worst > -self.options.margin / 2)
-        order = bad[np.argsort(worst[bad])[::-1]][:most]
-        return t[order] / self.problem.duration
+        worst, _ = self._pointwise_worst(reference, t)
+        bad = t[worst > self.options.dense_tolerance] / self.problem.duration
+        interval = np.searchsorted(tau, bad, side="right") - 1
+        new = []
+        for i in np.unique(np.clip(interval, 0, len(tau) - 2)):
+            inside = (interval == i)
+            new.append(0.5 * (tau[i] + tau[i + 1]))
+            new.append(bad[inside][np.argmax(worst[worst > self.options.dense_tolerance][inside])])
+        return np.array(new)
 
     def _goal_blocked(self) -> str | None:
         """A reason the goal box lies entirely inside an obstacle, else None."""
@@ -529,9 +590,10 @@ class OutputSpacePlanner:
 
 
 def _split_constraints(constraints):
-    """Input and tilt limits become two-sided bounds on u and (phi, theta) rows; the rest stay
-    ``g <= 0`` rows. Returns ``([(which, index, lower, upper)], [general constraints])``."""
-    bounded, general = [], []
+    """Input and tilt limits become two-sided bounds on u and (phi, theta) rows; obstacles
+    (positions only) go to the fine obstacle grid; the rest stay ``g <= 0`` node rows.
+    Returns ``([(which, index, lower, upper)], [general constraints], [obstacles])``."""
+    bounded, general, obstacles = [], [], []
     for c in constraints:
         if isinstance(c, InputLimits):
             a = c.limits.angular_accel_max
@@ -539,9 +601,11 @@ def _split_constraints(constraints):
             bounded += [("u", k, -a, a) for k in (1, 2, 3)]
         elif isinstance(c, TiltLimits):
             bounded += [("x", 6, -c.tilt_max, c.tilt_max), ("x", 7, -c.tilt_max, c.tilt_max)]
+        elif isinstance(c, ObstacleConstraint):
+            obstacles.append(c)
         else:
             general.append(c)
-    return bounded, general
+    return bounded, general, obstacles
 
 
 def _status(result, solver) -> str:

@@ -1,0 +1,112 @@
+"""Issue 3's speed targets: output-space planning of missions i–iii, Drake's DirectCollocation on
+mission ii (31 and 61 knots) in the same run, and the warm-started re-plan.
+
+Each output-space run builds a fresh planner (not timed) and times ``solve()`` whole: every
+solver call, dense feasibility check and node refinement. The thesis's times (Table 3.2, MATLAB
+fmincon on a 3 GHz PC) are reported beside ours.
+"""
+
+import numpy as np
+
+from quad_drake import missions
+from quad_drake.benchmarks import benchmark
+from quad_drake.planning.dircol import build_program, solve_program
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+
+THESIS_S = {"i": 1.8, "ii": 2.0, "iii": 7.2}
+TARGET_S = {"i": 0.020, "ii": 0.020, "iii": 0.050}
+MISSION = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
+_last = {}
+
+
+def planner_for(key):
+    problem = PlanningProblem.from_mission(missions.load(MISSION[key]))
+    return lambda: OutputSpacePlanner(problem, PlannerOptions(count_iterations=False))
+
+
+def solve_and_keep(key):
+    def run(planner):
+        _last[key] = planner.solve()
+
+    return run
+
+
+def output_space_check(key):
+    name = f"plan_output_space_{key}"
+
+    def check(results):
+        result, median = _last[key], results[name]["median_s"]
+        extra = {
+            "success_dense_check": bool(result.success),
+            "cost_m_per_s": result.cost,
+            "evaluations": result.evaluations,
+            "refinements": result.refinements,
+            "thesis_s": THESIS_S[key],
+            "speedup_vs_thesis": THESIS_S[key] / median,
+        }
+        return extra, bool(result.success) and median <= TARGET_S[key]
+
+    return check
+
+
+for _key in ("i", "ii", "iii"):
+    benchmark(f"plan_output_space_{_key}", setup=planner_for(_key), repeats=7,
+              target=f"≤ {1e3 * TARGET_S[_key]:.0f} ms, dense check passes",
+              check=output_space_check(_key))(solve_and_keep(_key))
+
+
+def dircol(knots):
+    mission = missions.load("ii-b")
+    return lambda: build_program(mission, knots=knots)
+
+
+def dircol_run(knots):
+    def run(program):
+        _last[f"dircol_{knots}"] = solve_program(program, record_iterations=False)
+
+    return run
+
+
+def dircol_check(knots):
+    name = f"plan_dircol_ii_{knots}"
+
+    def check(results):
+        result = _last[f"dircol_{knots}"]
+        ours = results["plan_output_space_ii"]["median_s"]
+        extra = {
+            "solver_success": result.solver_success,
+            "cost_m_per_s": result.cost,
+            "min_clearance_knots_m": result.min_clearance_knots_m,
+            "min_clearance_dense_m": result.min_clearance_dense_m,
+            "ours_speedup": results[name]["median_s"] / ours,
+        }
+        return extra, (extra["ours_speedup"] >= 100.0) if knots == 31 else None
+
+    check.needs = ("plan_output_space_ii",)
+    return check
+
+
+for _knots in (31, 61):
+    benchmark(f"plan_dircol_ii_{_knots}", setup=dircol(_knots), repeats=3,
+              target="ours ≥ 100× faster" if _knots == 31 else "reported",
+              check=dircol_check(_knots))(dircol_run(_knots))
+
+
+def warm_setup():
+    problem = PlanningProblem.from_mission(missions.load("ii-b"))
+    planner = OutputSpacePlanner(problem, PlannerOptions(count_iterations=False))
+    first = planner.solve()
+    shifted, _ = first.reference.states_inputs([0.1])
+    return planner, first, shifted[0]
+
+
+@benchmark("replan_warm_ii", setup=warm_setup, repeats=9, target="≤ 5 ms",
+           check=lambda results: ({"success": bool(_last["warm"].success),
+                                   "evaluations": _last["warm"].evaluations},
+                                  bool(_last["warm"].success) and results["replan_warm_ii"]["median_s"] <= 0.005))
+def _warm(state):
+    planner, first, start = state
+    _last["warm"] = planner.replan(start, first.reference.duration - 0.1, previous=first, shift=0.1)
+
+
+del np
