@@ -71,6 +71,15 @@ def cmd_plan(args) -> int:
     return 0 if result.success else 1
 
 
+def cmd_report(args) -> int:
+    from quad_drake.planning.report import write_report
+
+    path = write_report(Path(args.out), quick=args.quick)
+    print(path.read_text())
+    print(f"wrote {path} and figures", file=sys.stderr)
+    return 0
+
+
 def cmd_diagrams(args) -> int:
     from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
 
@@ -114,6 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--json", help="write the plan JSON here")
     plan.add_argument("--out", help="figure directory (default out/plan-<mission>)")
     plan.set_defaults(run=cmd_plan)
+
+    report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients")
+    report.add_argument("--out", default="out/report", help="directory (default out/report)")
+    report.add_argument("--quick", action="store_true", help="fewer bases, repeats and grid points")
+    report.set_defaults(run=cmd_report)
 
     diagrams = sub.add_parser("diagrams", help="write every builder's block diagram")
     diagrams.add_argument("--out", help="directory (default: the repository's diagrams/)")

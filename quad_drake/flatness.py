@@ -278,7 +278,7 @@ def _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1):
     return x, u
 
 
-def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL):
+def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL, pitch_beyond_90: bool = False):
     """States and inputs from flat derivatives (corrected eq. 3.7–3.27, SPEC §9).
 
     ``sigma``: ``(5, 4, N)`` array (or ``(5, 4)``, or :class:`FlatDerivatives`), orders 0..4 of
@@ -288,7 +288,7 @@ def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL):
     input.
     """
     s, single = _as_sigma(sigma)
-    q, qd, qdd, D, h, U, u1 = _thrust_geometry(s, g, tol)
+    q, qd, qdd, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
     Gr, Gr1, _, Fr, Fr1, _ = _attitude_terms(q, qd, qdd, D, h, U, second=False)
     x, u = _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1)
     if single:

@@ -138,6 +138,8 @@ def plot_plan_3d(t, x, obstacles, goal, path: Path, title: str = "") -> Path:
     ax.set_xlabel("north x (m)")
     ax.set_ylabel("east y (m)")
     ax.set_zlabel("altitude −z (m)")
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    ax.set_box_aspect(np.maximum(limits[:, 1] - limits[:, 0], 1.0))  # equal metres on every axis
     ax.set_title(title or "Planned path")
     ax.legend(loc="upper left", fontsize=8)
     return _save(fig, path)

@@ -118,8 +118,10 @@ _PHI, _THETA = 6, 7
 
 
 def _as_points(a, width: int, what: str) -> np.ndarray:
-    """``a`` as a float array (N, width); a single point (width,) becomes N = 1."""
-    a = np.asarray(a, dtype=float)
+    """``a`` as a float array (N, width) — or an object array of Drake AutoDiffXd scalars, which
+    ``evaluate`` propagates (the gradient study) —; a single point (width,) becomes N = 1."""
+    a = np.asarray(a)
+    a = a if a.dtype == object else a.astype(float)
     if a.ndim == 1:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] != width:
@@ -391,7 +393,8 @@ class SphereObstacle(ObstacleConstraint):
         self.row_names = ("R - |p - c| <= 0",)
 
     def _g(self, p):
-        return self.radius - np.linalg.norm(p - self.centre, axis=-1)
+        d = p - self.centre
+        return self.radius - np.sqrt((d * d).sum(axis=-1))
 
     def _g_grad(self, p):
         d = p - self.centre
@@ -535,14 +538,14 @@ class MineshaftObstacle(ObstacleConstraint):
         g = 0.5 * (a + m - sq_out)
         wa = 0.5 * (1.0 - am / sq_out)  # dg/da; dg/dm = 1 - wa
         wm = 1.0 - wa
-        grad = np.empty((p.shape[0], 3))
+        grad = np.empty((p.shape[0], 3), dtype=p.dtype)
         # da/dz = dd/dz = 1, db/dxy = dxy / r
         grad[:, :2] = (wm * wb / r)[:, None] * dxy
         grad[:, 2] = wa + wm * (1.0 - wb)
         return g, grad
 
     def _g(self, p):
-        return self._g_grad(p)[0]
+        return self._g_grad(p)[0]  # works on AutoDiffXd arrays too (the gradient study)
 
     def dense_violation(self, x, u=None) -> np.ndarray:
         """Exact penetration into the rock (m), ``-clearance``, as ``(N, 1)``: > 0 inside.

@@ -88,6 +88,7 @@ DENSE_TOL = 1e-6
 """Tolerance of the dense check: limits (their units) and clearance (m)."""
 SOLVERS = ("snopt", "ipopt")
 INITIAL_GUESSES = ("line", "zeros")
+COST_RULES = ("trapezoid", "simpson")
 
 
 # --------------------------------------------------------------------------------------------
@@ -176,6 +177,30 @@ def _line_guess(x0, goal, spheres, T, g):
     return u_traj, x_traj
 
 
+def _speed(v):
+    return sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2 + SPEED_EPS**2)
+
+
+def _add_simpson_speed_cost(dircol, knots, h, T, g):
+    """Simpson's rule on the speed, using the collocation point's velocity.
+
+    On each interval the Hermite state at the midpoint is ``(x_k + x_k1)/2 + h/8 (f_k - f_k1)``,
+    so its velocity is ``(v_k + v_k1)/2 + h/8 (a_k - a_k1)`` with ``a`` the accelerations of
+    eq. 2.31 at the knots. The interval cost is ``h/6 (s_k + 4 s_mid + s_k1) / T``.
+    """
+
+    def accel(xk, uk):
+        phi, theta, u1 = xk[6], xk[7], uk[0]
+        return np.array([-u1 * sin(theta) * cos(phi), u1 * sin(phi), g - u1 * cos(theta) * cos(phi)])
+
+    prog = dircol.prog()
+    for k in range(knots - 1):
+        xa, xb = dircol.state(k), dircol.state(k + 1)
+        ua, ub = dircol.input(k), dircol.input(k + 1)
+        v_mid = (xa[3:6] + xb[3:6]) / 2 + h / 8 * (accel(xa, ua) - accel(xb, ub))
+        prog.AddCost(h / 6 * (_speed(xa[3:6]) + 4 * _speed(v_mid) + _speed(xb[3:6])) / T)
+
+
 def build_program(
     mission,
     knots: int = 31,
@@ -183,12 +208,17 @@ def build_program(
     vehicle: Vehicle = DRAGANFLYER_V,
     tilt_bound_deg: float = TILT_BOUND_DEG,
     terminal_yaw: float | None = None,
+    cost_rule: str = "trapezoid",
     g: float = G,
 ) -> DirColProgram:
     """Build the DirectCollocation program of the module docstring for ``mission``.
 
     ``terminal_yaw``: None leaves the final yaw free; a number (rad) fixes it.
+    ``cost_rule``: ``"trapezoid"`` (``AddRunningCost``, knots only) or ``"simpson"`` (also the
+    speed at each interval's collocation point; see the module docstring).
     """
+    if cost_rule not in COST_RULES:
+        raise ValueError(f"cost_rule must be one of {COST_RULES}, got {cost_rule!r}")
     if knots < 3:
         raise ValueError(f"knots must be >= 3, got {knots}")
     if initial_guess not in INITIAL_GUESSES:
@@ -232,8 +262,11 @@ def build_program(
         sphere = QuadraticConstraint(2.0 * np.eye(3), -2.0 * c, s.radius**2 - c @ c, np.inf)
         dircol.AddConstraintToAllKnotPoints(sphere, x[:3])
 
-    # Cost: mean speed (eq. 3.48), trapezoidal integral of the speed over T.
-    dircol.AddRunningCost(sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + SPEED_EPS**2) / T)
+    # Cost: mean speed (eq. 3.48), the integral of the speed over T.
+    if cost_rule == "trapezoid":
+        dircol.AddRunningCost(sqrt(x[3] ** 2 + x[4] ** 2 + x[5] ** 2 + SPEED_EPS**2) / T)
+    else:
+        _add_simpson_speed_cost(dircol, knots, h, T, g)
 
     if initial_guess == "line":
         u_traj, x_traj = _line_guess(x0, goal, spheres, T, g)

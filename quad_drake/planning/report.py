@@ -1,0 +1,167 @@
+"""Chapter 3 reproduction report: Tables 3.1–3.2, Fig. 3.5–3.11 and section 4.4's gradient study.
+
+``quad-drake report [--out DIR] [--quick]`` writes ``report.md`` (ours beside the thesis's), a
+``report.json`` with every figure and the PNGs into DIR.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quad_drake import missions
+from quad_drake.planning import gradients
+from quad_drake.planning.bases import BASES, condition_table, plot_conditioning
+from quad_drake.planning.export import write_json_atomic
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.plots import _save, plt
+
+MISSIONS = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
+THESIS_ITERATIONS = {  # Table 3.1 (fmincon iterations): columns vertical (i), obstacle (ii), well (iii)
+    "monomial": {"i": 85, "ii": 17, "iii": 30},
+    "laguerre": {"i": 33, "ii": 18, "iii": 21},
+    "chebyshev": {"i": 33, "ii": 17, "iii": 15},
+    "taylor": {"i": 30, "ii": 20, "iii": 30},
+}
+THESIS_TIME_S = {"i": 1.8, "ii": 2.0, "iii": 7.2}  # Table 3.2, 5th-order Laguerre, fmincon, 3 GHz
+
+
+def _problem(key):
+    return PlanningProblem.from_mission(missions.load(MISSIONS[key]))
+
+
+def iterations_table(bases=BASES) -> dict:
+    """Table 3.1: per basis and mission, SNOPT function evaluations, IPOPT iterations, success."""
+    table = {}
+    for basis in bases:
+        table[basis] = {}
+        for key in MISSIONS:
+            problem = _problem(key)
+            snopt = OutputSpacePlanner(problem, PlannerOptions(basis=basis)).solve()
+            ipopt = OutputSpacePlanner(problem, PlannerOptions(basis=basis, solver="ipopt")).solve()
+            table[basis][key] = {
+                "snopt_evaluations": snopt.evaluations, "snopt_success": snopt.success,
+                "snopt_cost": snopt.cost, "snopt_refinements": snopt.refinements,
+                "ipopt_iterations": ipopt.iterations, "ipopt_success": ipopt.success,
+                "ipopt_cost": ipopt.cost, "thesis_iterations": THESIS_ITERATIONS[basis][key],
+            }  # fmt: skip
+    return table
+
+
+def timing_table(repeats: int = 7) -> dict:
+    """Table 3.2: median wall time of a whole ``solve()`` (5th-order Laguerre, SNOPT)."""
+    table = {}
+    for key in MISSIONS:
+        problem = _problem(key)
+        samples, result = [], None
+        for _ in range(repeats):
+            planner = OutputSpacePlanner(problem, PlannerOptions(count_iterations=False))
+            start = time.perf_counter()
+            result = planner.solve()
+            samples.append(time.perf_counter() - start)
+        median = statistics.median(samples)
+        table[key] = {"median_s": median, "thesis_s": THESIS_TIME_S[key], "speedup": THESIS_TIME_S[key] / median,
+                      "success": result.success, "cost": result.cost}
+    return table
+
+
+def topology(basis: str, pairs=((0, 1), (2, 3), (4, 5)), half_width: float = 1.0, points: int = 41):
+    """Cost (eq. 3.48) of mission ii over pairs of x-coefficients around the optimum (Fig. 3.10–3.11).
+
+    Returns ``(optimum coefficients, {pair: (grid offsets, cost grid)})``.
+    """
+    problem = _problem("ii")
+    planner = OutputSpacePlanner(problem, PlannerOptions(basis=basis))
+    optimum = planner.solve().coefficients.ravel()
+    offsets = np.linspace(-half_width, half_width, points)
+    grids = {}
+    for i, j in pairs:
+        cost = np.empty((points, points))
+        for r, di in enumerate(offsets):
+            for c, dj in enumerate(offsets):
+                a = optimum.copy()
+                a[4 * i] += di  # coefficient i of the x output (layout a[k, j] -> 4k + j)
+                a[4 * j] += dj
+                cost[r, c] = planner._cost(a)[0][0]
+        grids[(i, j)] = (offsets, cost)
+    return optimum, grids
+
+
+def plot_topology(path: Path, basis: str, **kwargs) -> Path:
+    """Contours of the cost over three coefficient pairs (Fig. 3.10 Laguerre, 3.11 monomial)."""
+    _, grids = topology(basis, **kwargs)
+    fig, axes = plt.subplots(1, len(grids), figsize=(5 * len(grids), 4), layout="constrained")
+    for ax, ((i, j), (offsets, cost)) in zip(np.atleast_1d(axes), grids.items()):
+        contour = ax.contourf(offsets, offsets, cost, levels=25, cmap="viridis")
+        fig.colorbar(contour, ax=ax)
+        ax.plot(0, 0, "r+")
+        ax.set_xlabel(f"Δ a{j} (x)")
+        ax.set_ylabel(f"Δ a{i} (x)")
+    fig.suptitle(f"Mission ii cost (eq. 3.48) around the optimum, {basis} basis")
+    return _save(fig, path)
+
+
+def gradient_study() -> dict:
+    """Section 4.4: the three gradient routes at mission ii's optimum."""
+    problem = _problem("ii")
+    optimum = OutputSpacePlanner(problem).solve().coefficients.ravel()
+    result = gradients.study(OutputSpacePlanner(problem), optimum)
+    return {"rows": result.rows, "variables": result.variables, "time_s": result.time_s,
+            "max_difference_from_analytic": result.max_difference, "value_check": result.value_check,
+            "thesis_s": {"analytic": gradients.THESIS_ANALYTIC_S, "matlab_ad": gradients.THESIS_AD_S}}
+
+
+def _markdown(data) -> str:
+    lines = ["# Chapter 3 reproduction (generated by `quad-drake report`)", "",
+             "## Table 3.1 — iterations per basis (ours: SNOPT function evaluations / IPOPT iterations; thesis: fmincon iterations)", "",
+             "| basis | vertical (i) | obstacle (ii) | well (iii) |", "|---|---|---|---|"]
+    for basis, row in data["iterations"].items():
+        cells = []
+        for key in MISSIONS:
+            c = row[key]
+            flag = "" if c["snopt_success"] and c["ipopt_success"] else " (failed)"
+            cells.append(f"{c['snopt_evaluations']} / {c['ipopt_iterations']} — thesis {c['thesis_iterations']}{flag}")
+        lines.append(f"| {basis} | " + " | ".join(cells) + " |")
+    lines += ["", "## Table 3.2 — solve time, 5th-order Laguerre (ours: median wall time of a whole solve incl. dense check)", "",
+              "| mission | ours | thesis | speed-up | cost (m/s) |", "|---|---|---|---|---|"]
+    for key, row in data["timing"].items():
+        lines.append(f"| {key} | {1e3 * row['median_s']:.1f} ms | {row['thesis_s']} s | {row['speedup']:.0f}× | {row['cost']:.4f} |")
+    g = data["gradients"]
+    lines += ["", f"## Section 4.4 — gradient of cost + {g['rows'] - 1} constraint rows w.r.t. {g['variables']} coefficients", "",
+              "| route | time per gradient | max |difference| from analytic |", "|---|---|---|",
+              f"| analytic (chain rule, used by the planner) | {1e3 * g['time_s']['analytic']:.3f} ms | — |",
+              f"| Drake AutoDiffXd | {1e3 * g['time_s']['autodiff']:.3f} ms | {g['max_difference_from_analytic']['autodiff']:.1e} |",
+              f"| central finite differences | {1e3 * g['time_s']['finite_difference']:.3f} ms | {g['max_difference_from_analytic']['finite_difference']:.1e} |",
+              f"| thesis: analytic / MATLAB AD | {1e3 * g['thesis_s']['analytic']:.1f} ms / {1e3 * g['thesis_s']['matlab_ad']:.1f} ms | — |",
+              "", "## Conditioning (Fig. 3.5–3.9): condition number of the basis matrix on [0, T]", "",
+              "| basis | T | raw t | scaled |", "|---|---|---|---|"]
+    cond = data["conditioning"]
+    for basis in BASES:
+        for T in (7.0, 25.0):
+            lines.append(f"| {basis} | {T:g} s | {cond[f'{basis}|{T}|raw']:.3g} | {cond[f'{basis}|{T}|scaled']:.3g} |")
+    lines += ["", "Figures: `conditioning.png`, `topology_laguerre.png` (Fig. 3.10), `topology_monomial.png` (Fig. 3.11).", ""]
+    return "\n".join(lines)
+
+
+def write_report(out: Path, quick: bool = False) -> Path:
+    """Run every study and write report.md, report.json and the figures into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cond = condition_table(5, (7.0, 25.0))
+    data = {
+        "iterations": iterations_table(("laguerre", "monomial") if quick else BASES),
+        "timing": timing_table(repeats=2 if quick else 7),
+        "gradients": gradient_study(),
+        "conditioning": {f"{name}|{T}|{'scaled' if scaled else 'raw'}": v for (name, T, scaled), v in cond.items()},
+    }
+    plot_conditioning(out / "conditioning.png")
+    points = 11 if quick else 41
+    plot_topology(out / "topology_laguerre.png", "laguerre", points=points)
+    plot_topology(out / "topology_monomial.png", "monomial", points=points)
+    write_json_atomic(out / "report.json", json.loads(json.dumps(data, default=float)))
+    (out / "report.md").write_text(_markdown(data))
+    return out / "report.md"
