@@ -6,12 +6,21 @@ from pathlib import Path
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
+def blocks():
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
 def test_readme_example_flies_to_hover_in_wind(capsys):
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert len(blocks) == 1
     namespace = {}
-    exec(compile(blocks[0], str(README), "exec"), namespace)
+    exec(compile(blocks()[0], str(README), "exec"), namespace)
     x = namespace["x"]
     assert abs(-x[2, -1] - 2.0) < 0.1  # reached 2 m altitude
     assert abs(x[0, -1]) < 0.1  # the 0.5 m/s wind drift was corrected
     assert "altitude after 15 s" in capsys.readouterr().out
+
+
+def test_readme_planning_example_plans_mission_ii(capsys):
+    namespace = {}
+    exec(compile(blocks()[1], str(README), "exec"), namespace)
+    assert namespace["result"].success and namespace["x"].shape == (501, 12)
+    assert "True" in capsys.readouterr().out

@@ -15,7 +15,8 @@ competent use of ``pydrake.planning.DirectCollocation``:
 Formulation (SPEC §2, §4; thesis section 3.4, eq. 3.42, 3.48):
 
 - fixed total time ``T = mission.duration_s``: every time step is ``T / (knots - 1)``
-  (``minimum_time_step == maximum_time_step``), so there is no time decision variable;
+  (``minimum_time_step == maximum_time_step``: DirectCollocation keeps the steps as decision
+  variables pinned by equal bounds, which SNOPT and IPOPT treat as fixed);
 - initial state equality (``mission.start.state()``); final position inside the terminal box
   ``goal ± tolerance_m`` on each axis (eq. 3.42); final velocity, attitude and yaw free
   (optionally ``terminal_yaw``) — exactly the constraints of the output-space planner;
@@ -25,7 +26,15 @@ Formulation (SPEC §2, §4; thesis section 3.4, eq. 3.42, 3.48):
   sphere, ``|p - c|^2 >= R^2`` (the standard way to put an obstacle in a collocation program);
 - running cost ``sqrt(xd^2 + yd^2 + zd^2 + eps^2) / T`` integrated by
   ``DirectCollocation.AddRunningCost`` (trapezoidal on the knots): the mean speed of eq. 3.48,
-  i.e. path length / T; ``eps = 1e-3`` m/s keeps the gradient finite at rest (bias <= eps);
+  i.e. path length / T; ``eps = 1e-3`` m/s keeps the gradient finite at rest (bias <= eps).
+  Caveat, measured on mission ii: the trapezoid sees the knots only, and with first-order-hold
+  thrust the solver can alternate ``u1`` between knots so the knot velocities are ~0 while the
+  Hermite-Simpson state moves in between (e.g. a 9 cm vertical bounce every 0.5 s): the
+  knot cost (0.390 m/s at 31 knots) is then below the true path length / T of the result
+  (``mean_speed_dense``, 0.517 m/s). ``cost_rule="simpson"`` adds the collocation point's speed
+  (Simpson's rule on the same Hermite interpolant, via ``prog.AddCost``), which removes that
+  exploit (cost = dense mean speed to 1e-4); the default stays ``"trapezoid"``, the standard
+  ``AddRunningCost``. Compare planners by ``mean_speed_dense``, never by the knot cost alone;
 - first-order-hold inputs and cubic-Hermite states between knots (DirectCollocation's default).
 
 Initial guess. ``"line"`` (default, used by the benchmark): the position goes in straight lines at
@@ -64,6 +73,7 @@ import numpy as np
 from pydrake.planning import DirectCollocation
 from pydrake.solvers import (
     BoundingBoxConstraint,
+    CommonSolverOption,
     IpoptSolver,
     MathematicalProgram,
     QuadraticConstraint,
@@ -356,15 +366,14 @@ def _solver(name: str):
     return solver
 
 
-def _solver_options(name: str, print_file: str | None) -> SolverOptions:
-    options = SolverOptions()
+def _solver_options(name: str, print_file: str | None, options: dict | None) -> SolverOptions:
+    solver_options = SolverOptions()
     if print_file is not None:
-        if name == "snopt":
-            options.SetOption(SnoptSolver.id(), "Print file", print_file)
-        else:
-            options.SetOption(IpoptSolver.id(), "output_file", print_file)
-            options.SetOption(IpoptSolver.id(), "file_print_level", 3)
-    return options
+        solver_options.SetOption(CommonSolverOption.kPrintFileName, print_file)
+    solver_id = SnoptSolver.id() if name == "snopt" else IpoptSolver.id()
+    for key, value in (options or {}).items():
+        solver_options.SetOption(solver_id, key, value)
+    return solver_options
 
 
 def _parse_iterations(name: str, print_file: str) -> int | None:
@@ -400,6 +409,7 @@ def _derivatives(x, u, g=G):
 def solve_program(
     program: DirColProgram,
     solver: str = "snopt",
+    options: dict | None = None,
     record_iterations: bool = True,
     dense_per_knot: int = DENSE_PER_KNOT,
     dense_tol: float = DENSE_TOL,
@@ -407,17 +417,18 @@ def solve_program(
 ) -> DirColResult:
     """Solve a built program and judge the result on a dense grid.
 
-    ``record_iterations`` makes the solver write a print file (a few ms) to count iterations;
-    :func:`time_dircol` switches it off.
+    ``options``: solver-specific options (e.g. ``{"Major iterations limit": 500}`` for SNOPT,
+    ``{"max_iter": 500}`` for IPOPT); Drake's defaults otherwise. ``record_iterations`` makes the
+    solver write a print file to count iterations; :func:`time_dircol` switches it off.
     """
     drake_solver = _solver(solver)
     tmpdir = tempfile.mkdtemp(prefix="dircol_") if record_iterations else None
     print_file = os.path.join(tmpdir, f"{solver}.out") if tmpdir else None
-    options = _solver_options(solver, print_file)
+    solver_options = _solver_options(solver, print_file, options)
     prog, dircol = program.prog, program.dircol
     try:
         t0 = time.perf_counter()
-        result = drake_solver.Solve(prog, None, options)
+        result = drake_solver.Solve(prog, None, solver_options)
         solve_time = time.perf_counter() - t0
         iterations = _parse_iterations(solver, print_file) if print_file else None
     finally:
@@ -488,11 +499,16 @@ def solve_dircol(
     knots: int = 31,
     solver: str = "snopt",
     initial_guess: str = "line",
+    options: dict | None = None,
     **build_kwargs,
 ) -> DirColResult:
-    """Build and solve the DirectCollocation baseline for ``mission`` (see module docstring)."""
+    """Build and solve the DirectCollocation baseline for ``mission`` (see module docstring).
+
+    ``build_kwargs`` go to :func:`build_program` (``vehicle``, ``tilt_bound_deg``,
+    ``terminal_yaw``, ``cost_rule``); ``options`` to the solver.
+    """
     program = build_program(mission, knots=knots, initial_guess=initial_guess, **build_kwargs)
-    return solve_program(program, solver=solver)
+    return solve_program(program, solver=solver, options=options)
 
 
 def time_dircol(
@@ -501,6 +517,7 @@ def time_dircol(
     repeats: int = 3,
     solver: str = "snopt",
     initial_guess: str = "line",
+    options: dict | None = None,
     **build_kwargs,
 ) -> float:
     """Median wall time (s) of ``Solve`` over ``repeats`` solves of one built program.
@@ -512,10 +529,10 @@ def time_dircol(
         raise ValueError("repeats must be >= 1")
     program = build_program(mission, knots=knots, initial_guess=initial_guess, **build_kwargs)
     drake_solver = _solver(solver)
-    options = _solver_options(solver, None)
+    solver_options = _solver_options(solver, None, options)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        drake_solver.Solve(program.prog, None, options)
+        drake_solver.Solve(program.prog, None, solver_options)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
