@@ -6,13 +6,15 @@ from pathlib import Path
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def blocks():
-    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+def block(containing):
+    found = [b for b in re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S) if containing in b]
+    assert len(found) == 1, f"one README example using {containing}"
+    return found[0]
 
 
 def test_readme_example_flies_to_hover_in_wind(capsys):
     namespace = {}
-    exec(compile(blocks()[0], str(README), "exec"), namespace)
+    exec(compile(block("DiagramBuilder"), str(README), "exec"), namespace)
     x = namespace["x"]
     assert abs(-x[2, -1] - 2.0) < 0.1  # reached 2 m altitude
     assert abs(x[0, -1]) < 0.1  # the 0.5 m/s wind drift was corrected
@@ -21,6 +23,6 @@ def test_readme_example_flies_to_hover_in_wind(capsys):
 
 def test_readme_planning_example_plans_mission_ii(capsys):
     namespace = {}
-    exec(compile(blocks()[1], str(README), "exec"), namespace)
+    exec(compile(block("OutputSpacePlanner"), str(README), "exec"), namespace)
     assert namespace["result"].success and namespace["x"].shape == (501, 12)
     assert "True" in capsys.readouterr().out
