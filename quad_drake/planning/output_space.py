@@ -384,6 +384,7 @@ class OutputSpacePlanner:
             options.SetOption(sid, "Major feasibility tolerance", 1e-7)
             options.SetOption(sid, "Major optimality tolerance", 1e-4)
             options.SetOption(sid, "Major iterations limit", 500)
+            options.SetOption(sid, "Verify level", -1)  # our gradients are tested, not re-checked
         else:
             sid = IpoptSolver().solver_id()
             options.SetOption(sid, "tol", 1e-7)
