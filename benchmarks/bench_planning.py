@@ -76,6 +76,7 @@ def dircol_check(knots):
         extra = {
             "solver_success": result.solver_success,
             "cost_m_per_s": result.cost,
+            "mean_speed_dense_m_per_s": result.mean_speed_dense,  # its knot cost understates this
             "min_clearance_knots_m": result.min_clearance_knots_m,
             "min_clearance_dense_m": result.min_clearance_dense_m,
             "ours_speedup": results[name]["median_s"] / ours,
