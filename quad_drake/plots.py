@@ -1,14 +1,11 @@
-"""Matplotlib figures of a flight (Fig. 4.7–4.9 style): one PNG per signal group."""
+"""Matplotlib figures of flights and plans, saved as PNG (the CLI runs matplotlib headless: Agg)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def _save(fig, path: Path) -> Path:

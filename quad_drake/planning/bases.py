@@ -291,9 +291,6 @@ def plot_conditioning(path, order: int = 5, t_values=(1, 2, 3, 4, 5), durations=
                       n_points: int = 201) -> Path:
     """PNG: monomial vs Taylor sensitivities ``|Γ_k(t)|`` at each ``t`` (as Fig. 3.5–3.9, raw time)
     and a bar chart of the basis-matrix condition numbers, raw vs scaled, per basis and duration."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     path = Path(path)

@@ -19,7 +19,7 @@ Formulation (SPEC §2, §4; thesis section 3.4, eq. 3.42, 3.48):
   variables pinned by equal bounds, which SNOPT and IPOPT treat as fixed);
 - initial state equality (``mission.start.state()``); final position inside the terminal box
   ``goal ± tolerance_m`` on each axis (eq. 3.42); final velocity, attitude and yaw free
-  (optionally ``terminal_yaw``) — exactly the constraints of the output-space planner;
+  (optionally ``terminal_yaw``) — the constraints SPEC §4 gives the output-space planner;
 - at every knot: ``u1_min <= u1 <= u1_max``, ``|u2|, |u3|, |u4| <= angular_accel_max``,
   ``|phi|, |theta| <= tilt_bound`` (89.9° by default, just inside the vehicle's 90° so the
   formulation stays off the singularity of the flat map), ``|v|^2 <= speed_max^2`` and, per
@@ -28,7 +28,7 @@ Formulation (SPEC §2, §4; thesis section 3.4, eq. 3.42, 3.48):
   ``DirectCollocation.AddRunningCost`` (trapezoidal on the knots): the mean speed of eq. 3.48,
   i.e. path length / T; ``eps = 1e-3`` m/s keeps the gradient finite at rest (bias <= eps).
   Caveat, measured on mission ii: the trapezoid sees the knots only, and with first-order-hold
-  thrust the solver can alternate ``u1`` between knots so the knot velocities are ~0 while the
+  thrust SNOPT alternates ``u1`` between knots so the knot velocities are ~0 while the
   Hermite-Simpson state moves in between (e.g. a 9 cm vertical bounce every 0.5 s): the
   knot cost (0.390 m/s at 31 knots) is then below the true path length / T of the result
   (``mean_speed_dense``, 0.517 m/s). ``cost_rule="simpson"`` adds the collocation point's speed
@@ -44,14 +44,17 @@ lines, angles and rates zero, inputs hover ``u = (g, 0, 0, 0)``. It respects eve
 except the dynamics (the velocity jumps at the waypoint). A plain straight line from start to goal
 would run through the sphere's centre, where the gradient of ``|p - c|^2`` vanishes: that would be
 an unfair handicap, not a competent use. ``"zeros"`` is the all-zero guess the thesis uses for its
-own method (section 3.7.1). ``"line"`` is the fairer baseline: it is the kind of guess any
-practitioner would give DirectCollocation, and it makes the solver faster and more reliable than
-the zero guess. Missions without spheres use the straight line from start to goal.
+own method (section 3.7.1; it puts u1 = 0 below its bound). ``"line"`` is the fairer baseline: it
+is the kind of guess any practitioner would give DirectCollocation, and it is the more reliable
+one (on mission ii the zero guess converges at 31 knots but hits SNOPT's iteration limit at 61).
+Missions without spheres use the straight line from start to goal.
 
 What is judged. The solver's verdict covers the knots only. :func:`solve_program` also samples
 the reconstructed trajectories on a dense grid (>= 20 samples per knot) and reports the sphere
-clearance there (collocation cuts corners between knots, so it is typically slightly negative) and
-the largest violation of the input, speed and tilt limits. ``success`` needs both.
+clearance there and the largest violation of the input, speed and tilt limits. ``success`` needs
+both. Collocation cuts corners between knots, and here not slightly: eq. 3.48 does not depend on
+the timing, so the optimum flies the whole detour in a few intervals and the chord between two
+knots runs through the sphere (mission ii: -0.22 m at 31 knots, -0.02 m at 61).
 
 Wind is not modelled here (the planner plans in still air; the thesis's missions treat wind as a
 disturbance for the tracking loop). Only spheres known at the start (``appears_at_s <= 0``) are
@@ -201,7 +204,8 @@ def _add_simpson_speed_cost(dircol, knots, h, T, g):
 
     def accel(xk, uk):
         phi, theta, u1 = xk[6], xk[7], uk[0]
-        return np.array([-u1 * sin(theta) * cos(phi), u1 * sin(phi), g - u1 * cos(theta) * cos(phi)])
+        st, ct, sf, cf = sin(theta), cos(theta), sin(phi), cos(phi)
+        return np.array([-u1 * st * cf, u1 * sf, g - u1 * ct * cf])
 
     prog = dircol.prog()
     for k in range(knots - 1):
@@ -352,7 +356,8 @@ class DirColResult:
             f"dircol {self.solver} knots={self.knots} guess={self.initial_guess}: "
             f"{self.solution_result} success={self.success} solve={self.solve_time_s:.3f}s "
             f"iters={self.iterations} cost={self.cost:.4f} m/s (dense {self.mean_speed_dense:.4f}) "
-            f"clearance knots={self.min_clearance_knots_m:.2e} m dense={self.min_clearance_dense_m:.2e} m "
+            f"clearance knots={self.min_clearance_knots_m:.2e} m "
+            f"dense={self.min_clearance_dense_m:.2e} m "
             f"violations={ {k: float(f'{v:.2e}') for k, v in self.dense_max_violation.items()} }"
         )
 
@@ -382,7 +387,10 @@ def _parse_iterations(name: str, print_file: str) -> int | None:
             text = fh.read()
     except OSError:
         return None
-    pattern = r"No\. of major iterations\s+(\d+)" if name == "snopt" else r"Number of Iterations\.*:\s*(\d+)"
+    if name == "snopt":
+        pattern = r"No\. of major iterations\s+(\d+)"
+    else:
+        pattern = r"Number of Iterations\.*:\s*(\d+)"
     found = re.findall(pattern, text)
     return int(found[-1]) if found else None
 
