@@ -15,7 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from quad_drake.benchmarks import benchmark
-from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.simulation import simulate
 from quad_drake.systems.wind import WindConfig
 
@@ -25,8 +25,8 @@ WIND = WindConfig(constant=(0.1, 0.1, 0.1), gust_variance=(0.01, 0.01, 0.01))
 
 
 def regulation(model):
-    config = RegulationConfig(model=model, weights="identity", wind=WIND, seed=1)
-    return lambda: build_regulation_diagram(config)
+    config = LqrConfig(model=model, weights="identity", wind=WIND, seed=1)
+    return lambda: build_lqr_diagram(config)
 
 
 def drake_cpp_quadrotor():

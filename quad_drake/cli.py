@@ -39,14 +39,15 @@ def cmd_fly(args) -> int:
 
     mission = missions.load(args.mission)
     out = Path(args.out) if args.out else Path("out") / mission.id
+    overrides = flight.FlightOverrides(weights=args.weights)
     try:
-        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out)
-    except FlightDivergedError as err:
+        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides)
+    except (FlightDivergedError, flight.PlanFailedError) as err:
         print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
         return 1
     print(json.dumps(summary, indent=2))
     print(f"wrote {out}/summary.json, log.npz and figures", file=sys.stderr)
-    return 1 if summary["reached_goal"] is False else 0
+    return 1 if summary["reached_goal"] is False or summary.get("collided") else 0
 
 
 def cmd_plan(args) -> int:
@@ -105,12 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("missions", help="list missions with one-line descriptions").set_defaults(run=cmd_missions)
 
-    fly = sub.add_parser("fly", help="fly a hover or regulation mission under LQR")
+    fly = sub.add_parser("fly", help="fly a mission under LQR (trajectory missions are planned first)")
     fly.add_argument("mission", help="mission id (see 'quad-drake missions') or path to a mission file")
     fly.add_argument("--controller", choices=["lqr"], default="lqr")
     fly.add_argument("--model", choices=["control", "full"], default=None,
                      help="plant (default: the mission's, normally full)")
     fly.add_argument("--seed", type=int, default=0, help="seed of gusts, sensor noise and link jitter")
+    fly.add_argument("--weights", choices=["thesis", "identity"], default=None,
+                     help="LQR weights (default: the mission's)")
     fly.add_argument("--out", help="output directory (default out/<mission>)")
     fly.set_defaults(run=cmd_fly)
 

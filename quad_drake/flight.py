@@ -9,22 +9,52 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from quad_drake import plots
-from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
+from quad_drake.planning.constraints import obstacle_constraint
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 from quad_drake.dynamics.control_model import STATE_NAMES
+from quad_drake.missions import load as load_mission
 from quad_drake.simulation import FlightLog, simulate
 from quad_drake.vehicle import get_vehicle
 
-FLYABLE_KINDS = ("hover", "regulation")
-"""Mission kinds the regulation diagram flies; trajectory missions need a planner (chapter 3)."""
+SETPOINT_KINDS = ("hover", "regulation")
+"""Mission kinds flown to set-points (section 4.2.3)."""
+TRAJECTORY_KINDS = ("trajectory", "retarget")
+"""Mission kinds flown along a plan (section 4.2.3's missions i–iii; later events are ignored)."""
 
 
 class UnsupportedMissionError(ValueError):
     """The mission needs a capability that this command does not provide."""
+
+
+class PlanFailedError(RuntimeError):
+    """No feasible reference could be planned, so there is nothing to fly."""
+
+
+@dataclass(frozen=True)
+class FlightOverrides:
+    """Departures from a mission file for one flight (section 4.2.4's robustness studies)."""
+
+    wind_constant: tuple[float, float, float] | None = None
+    """Steady wind (m/s) instead of the mission's."""
+    gust_variance: tuple[float, float, float] | None = None
+    """Gust variance ((m/s)^2) instead of the mission's."""
+    start_offset: tuple[float, ...] = (0.0,) * 12
+    """Added to the mission's start state for the *vehicle* (the plan starts from the nominal
+    start: the state has moved while the plan was computed, Fig. 4.15)."""
+    plant_mass_kg: float | None = None
+    """The flown vehicle's true mass; the controller keeps the nominal model (Fig. 4.16)."""
+    weights: str | None = None
+    """LQR weight set instead of the mission's."""
+    delay_s: float | None = None
+    """Measurement delay instead of the mission's."""
 
 
 def hover_state(mission) -> np.ndarray:
@@ -49,21 +79,79 @@ def setpoint_schedule(mission) -> tuple:
     return tuple(schedule)
 
 
-def regulation_config(mission, model: str | None = None, seed: int = 0) -> RegulationConfig:
-    """The regulation diagram's configuration for a hover or regulation mission."""
-    if mission.kind not in FLYABLE_KINDS:
+FLIGHT_PLAN = PlannerOptions(order=9, terminal_rest=True, obstacle_margin=0.25)
+"""Plans made to be flown arrive hovering (order 9: 5th order leaves no freedom once
+start and end states are fixed) and keep 25 cm from obstacles, since the tracking loop lags its
+reference by about the 0.1 s delay (the thesis's "factor of safety", section 4.2.3)."""
+FLIGHT_GOAL_FRACTION = 0.4
+"""Plans made to be flown aim at this fraction of the goal box (the flight is judged on all of
+it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
+
+
+def clear_goal(goal, obstacles, margin):
+    """The goal moved away from any obstacle closer than ``margin`` along the clearance gradient
+    (mission iii's goal lies on the shaft's floor: a flight hovers half a goal box above it)."""
+    goal = np.array(goal, dtype=float)
+    for obstacle in obstacles:
+        for _ in range(20):
+            clearance = float(obstacle.clearance(goal[None, :])[0])
+            if clearance >= margin:
+                break
+            h = 1e-4
+            gradient = np.array([(obstacle.clearance((goal + h * e)[None, :])[0]
+                                  - obstacle.clearance((goal - h * e)[None, :])[0]) / (2 * h) for e in np.eye(3)])
+            if not np.linalg.norm(gradient) > 0:
+                break
+            goal += (margin - clearance + 1e-6) * gradient / np.linalg.norm(gradient) ** 2
+    return goal
+
+
+def plan_reference(mission, options: PlannerOptions = FLIGHT_PLAN):
+    """The mission's reference by output-space planning from its nominal start (chapter 3)."""
+    if mission.planner.method != "output-space":
         raise UnsupportedMissionError(
-            f"mission {mission.id!r} is a {mission.kind} mission; 'fly' flies "
-            f"{' and '.join(FLYABLE_KINDS)} missions so far (trajectory missions need the planner)"
+            f"mission {mission.id!r} asks for the {mission.planner.method} planner, not available yet")
+    problem = PlanningProblem.from_mission(mission)
+    problem = replace(problem, tolerance=problem.tolerance * FLIGHT_GOAL_FRACTION,
+                      goal=clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2))
+    planner = OutputSpacePlanner(problem, options)
+    result = planner.solve()
+    # Multi-start: also through 1 m above each shaft's mouth; keep the cheapest feasible plan.
+    for shaft in (o for o in problem.obstacles if hasattr(o, "bottom_z")):
+        above = np.array(shaft.top) - (0.0, 0.0, 1.0)
+        other = OutputSpacePlanner(problem, options).solve(planner.guess_through([above]))
+        if other.success and (not result.success or other.cost < result.cost):
+            result = other
+    if not result.success:
+        raise PlanFailedError(f"mission {mission.id}: no feasible plan: {result.message}")
+    return result
+
+
+def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
+               overrides: FlightOverrides = FlightOverrides()) -> LqrConfig:
+    """The LQR diagram's configuration for a mission (set-points, or ``reference`` to track)."""
+    vehicle = get_vehicle(mission.vehicle)
+    wind = mission.wind_config()
+    if overrides.wind_constant is not None or overrides.gust_variance is not None:
+        wind = replace(
+            wind,
+            constant=tuple(overrides.wind_constant) if overrides.wind_constant is not None else wind.constant,
+            gust_variance=tuple(overrides.gust_variance) if overrides.gust_variance is not None else wind.gust_variance,
         )
-    return RegulationConfig(
-        vehicle=get_vehicle(mission.vehicle),
+    plant_vehicle = None
+    if overrides.plant_mass_kg is not None:
+        plant_vehicle = replace(vehicle, name=f"{vehicle.name} ({overrides.plant_mass_kg:g} kg)",
+                                mass=float(overrides.plant_mass_kg))
+    return LqrConfig(
+        vehicle=vehicle,
+        plant_vehicle=plant_vehicle,
         model=model or mission.control.model,
-        weights=mission.control.weights,
+        weights=overrides.weights or mission.control.weights,
         setpoints=setpoint_schedule(mission),
-        wind=mission.wind_config(),
+        reference=reference,
+        wind=wind,
         seed=seed,
-        delay_s=mission.control.delay_s,
+        delay_s=mission.control.delay_s if overrides.delay_s is None else overrides.delay_s,
         link=mission.control.link,
     )
 
@@ -78,11 +166,18 @@ def settling_time(t, error, tolerance) -> float | None:
     return float(t[outside[-1] + 1])
 
 
-def summarise(mission, config: RegulationConfig, log: FlightLog, seed: int) -> dict:
+def obstacle_clearances(mission, positions) -> dict:
+    """Smallest exact clearance (m) to each of the mission's obstacles over a flight."""
+    return {o.name: float(obstacle_constraint(o).clearance(positions).min()) for o in mission.obstacles}
+
+
+def summarise(mission, config: LqrConfig, log: FlightLog, seed: int) -> dict:
     """The summary.json of a flight (ARCHITECTURE.md's flight output contract)."""
     position = log["x"][:, :3]
+    clearances = obstacle_clearances(mission, position)
     tracking = np.linalg.norm(position - log["x_ref"][:, :3], axis=1)
-    goal = log["x_ref"][-1, :3]  # the goal, or a regulation mission's last set-point
+    # The goal, or a regulation mission's last set-point.
+    goal = np.array(mission.goal.position) if mission.goal is not None else log["x_ref"][-1, :3]
     tolerance = mission.goal.tolerance_m if mission.goal is not None else 0.25
     final_error = float(np.linalg.norm(position[-1] - goal))
     in_box = bool(np.all(np.abs(position[-1] - goal) <= tolerance))
@@ -90,13 +185,15 @@ def summarise(mission, config: RegulationConfig, log: FlightLog, seed: int) -> d
         "mission": mission.id,
         "controller": "lqr",
         "model": config.model,
-        "vehicle": config.vehicle.name,
+        "vehicle": (config.plant_vehicle or config.vehicle).name,
         "weights": config.weights,
         "seed": seed,
         "reached_goal": in_box if mission.goal is not None else None,
         "goal_in_box": in_box,
         "final_position_error_m": final_error,
-        "min_clearance_m": None,
+        "min_clearance_m": min(clearances.values()) if clearances else None,
+        "obstacle_clearance_m": clearances,
+        "collided": any(c < -1e-9 for c in clearances.values()),  # touching (start on the ground) is not
         "max_tracking_error_m": float(tracking.max()),
         "settling_time_s": settling_time(log.t, np.linalg.norm(position - goal, axis=1), tolerance),
         "max_tilt_deg": float(np.degrees(np.abs(log["x"][:, 6:8]).max())),
@@ -121,7 +218,7 @@ def _write_atomic(path: Path, write) -> None:
             os.unlink(tmp)
 
 
-def write_flight(out: Path, summary: dict, log: FlightLog, config: RegulationConfig) -> list[Path]:
+def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission=None) -> list[Path]:
     """Write summary.json, log.npz and the figures into ``out``; returns the figure paths."""
     out.mkdir(parents=True, exist_ok=True)
 
@@ -145,15 +242,77 @@ def write_flight(out: Path, summary: dict, log: FlightLog, config: RegulationCon
         figures.append(plots.plot_voltages(log, out / "voltages.png", config.vehicle.max_voltage, title))
     if "gyro" in log.signals:
         figures.append(plots.plot_sensors(log, out / "sensors.png", title))
+    if mission is not None and mission.kind in TRAJECTORY_KINDS:
+        obstacles = [obstacle_constraint(o) for o in mission.obstacles]
+        figures.append(plots.plot_plan_3d(log.t, log["x"], obstacles, np.array(mission.goal.position),
+                                          out / "path3d.png", title, reference=log["x_ref"]))
     return figures
 
 
-def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = None):
-    """Fly a hover or regulation mission under LQR; returns ``(summary, log)``."""
-    config = regulation_config(mission, model=model, seed=seed)
-    built = build_regulation_diagram(config)
-    log = simulate(built, mission.start.state(), mission.duration_s)
+def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = None,
+        overrides: FlightOverrides = FlightOverrides(), plan_options: PlannerOptions = FLIGHT_PLAN):
+    """Fly a mission under LQR (Fig. 1.5): to its set-points, or along a plan made first.
+
+    Returns ``(summary, log)``; raises :class:`PlanFailedError` when no plan is feasible.
+    """
+    plan = None
+    if mission.kind in TRAJECTORY_KINDS:
+        plan = plan_reference(mission, plan_options)
+    elif mission.kind not in SETPOINT_KINDS:
+        raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; 'fly' flies "
+                                      f"{', '.join(SETPOINT_KINDS + TRAJECTORY_KINDS)} missions")
+    config = lqr_config(mission, model=model, seed=seed, reference=plan.reference if plan else None,
+                        overrides=overrides)
+    built = build_lqr_diagram(config)
+    start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
+    log = simulate(built, start, mission.duration_s)
     summary = summarise(mission, config, log, seed)
+    if plan is not None:
+        summary["plan"] = {"success": plan.success, "cost": plan.cost, "solve_time_s": plan.solve_time_s,
+                           "basis": plan.basis, "solver": plan.solver}
     if out is not None:
-        write_flight(Path(out), summary, log, config)
+        write_flight(Path(out), summary, log, config, mission)
     return summary, log
+
+
+@lru_cache(maxsize=32)
+def _mission_and_plan(mission_id: str):
+    """A mission and, for trajectory missions, its flight plan (planned once per process)."""
+    mission = load_mission(mission_id)
+    plan = plan_reference(mission) if mission.kind in TRAJECTORY_KINDS else None
+    return mission, plan
+
+
+def sweep_flight(mission: str, model: str = "full", seed: int = 0, wind_x: float | None = None,
+                 wind_y: float | None = None, wind_z: float | None = None,
+                 gust_variance: float | None = None, dx: float = 0.0, dy: float = 0.0, dz: float = 0.0,
+                 dvx: float = 0.0, dvy: float = 0.0, dvz: float = 0.0, droll_deg: float = 0.0,
+                 dpitch_deg: float = 0.0, mass_kg: float | None = None, weights: str | None = None,
+                 delay_s: float | None = None) -> dict:
+    """One flight of a robustness sweep (section 4.2.4) from flat, picklable parameters.
+
+    ``wind_*`` replace the mission's steady wind components (m/s), ``gust_variance`` its gust
+    variance on every axis ((m/s)^2), ``d*`` offset the vehicle's start from the plan's,
+    ``mass_kg`` is the true mass (the controller keeps the nominal model). Returns the flight's
+    scalar metrics; the plan is made once per process and reused.
+    """
+    mission_obj, plan = _mission_and_plan(mission)
+    wind = list(mission_obj.wind.constant)
+    for axis, value in enumerate((wind_x, wind_y, wind_z)):
+        if value is not None:
+            wind[axis] = float(value)
+    offset = np.zeros(12)
+    offset[:6] = (dx, dy, dz, dvx, dvy, dvz)
+    offset[6:8] = np.radians([droll_deg, dpitch_deg])
+    overrides = FlightOverrides(
+        wind_constant=tuple(wind),
+        gust_variance=None if gust_variance is None else (float(gust_variance),) * 3,
+        start_offset=tuple(offset), plant_mass_kg=mass_kg, weights=weights, delay_s=delay_s,
+    )  # fmt: skip
+    config = lqr_config(mission_obj, model=model, seed=seed, reference=plan.reference if plan else None,
+                        overrides=overrides)
+    log = simulate(build_lqr_diagram(config), mission_obj.start.state() + offset, mission_obj.duration_s)
+    summary = summarise(mission_obj, config, log, seed)
+    keys = ("reached_goal", "final_position_error_m", "min_clearance_m", "collided", "max_tracking_error_m",
+            "max_tilt_deg", "saturation_fraction", "wall_time_s")
+    return {key: summary.get(key) for key in keys}

@@ -38,7 +38,7 @@ table, the keys without a default below are)::
     calm_below_ground_in_shaft = false
 
     [control]
-    weights = "thesis"           # thesis | identity
+    weights = "identity"         # identity (default) | thesis
     delay_s = 0.1                # measurement-to-control latency, s
     link = "fixed"               # fixed | bluetooth
     model = "full"               # control | full
@@ -192,7 +192,7 @@ class WindSpec:
 class ControlSpec:
     """How the mission is flown."""
 
-    weights: str = "thesis"
+    weights: str = "identity"
     """LQR weights: ``"thesis"`` (eq. 4.8–4.10) or ``"identity"`` (Q = I12, R = I4, 4.2.3)."""
     delay_s: float = 0.1
     """Delay between state measurement and control action in s (section 4.2.3)."""
@@ -800,7 +800,7 @@ _WIND_FIELDS = (
     _Field("calm_below_ground_in_shaft", _flag, False),
 )
 _CONTROL_FIELDS = (
-    _Field("weights", _choice(*WEIGHTS), "thesis"),
+    _Field("weights", _choice(*WEIGHTS), "identity"),
     _Field("delay_s", _number(ge=0.0), 0.1),
     _Field("link", _choice(*LINKS), "fixed"),
     _Field("model", _choice(*MODELS), "full"),

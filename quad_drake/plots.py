@@ -123,11 +123,14 @@ def _draw_obstacle(ax, obstacle):
                     color="grey", lw=0.8)
 
 
-def plot_plan_3d(t, x, obstacles, goal, path: Path, title: str = "") -> Path:
-    """3-D path (Fig. 3.12–3.14) with obstacles and the goal; altitude is −z."""
+def plot_plan_3d(t, x, obstacles, goal, path: Path, title: str = "", reference=None) -> Path:
+    """3-D path (Fig. 3.12–3.14, 4.10–4.13) with obstacles and the goal; altitude is −z.
+    With ``reference``, ``x`` is a flown path and the reference is drawn dashed."""
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
-    ax.plot(x[:, 0], x[:, 1], -x[:, 2], lw=2, label="plan")
+    if reference is not None:
+        ax.plot(reference[:, 0], reference[:, 1], -reference[:, 2], "--", lw=1.2, label="reference")
+    ax.plot(x[:, 0], x[:, 1], -x[:, 2], lw=2, label="plan" if reference is None else "flown")
     ax.scatter([x[0, 0]], [x[0, 1]], [-x[0, 2]], color="g", label="start")
     ax.scatter([goal[0]], [goal[1]], [-goal[2]], color="r", marker="x", label="goal")
     for obstacle in obstacles:

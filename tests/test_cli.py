@@ -37,7 +37,7 @@ def test_bad_mission_file_exits_2_with_one_line_naming_the_field(path, capsys):
 
 def test_bad_input_from_a_real_process_has_no_traceback(tmp_path):
     for args in (["fly", str(BAD[0])], ["fly", "no-such-mission"], ["fly", "hover-xpro", "--model", "x"],
-                 ["fly", "ii-b"], ["bench", "no_such_benchmark"], ["frobnicate"]):
+                 ["fly", "rendezvous-1"], ["bench", "no_such_benchmark"], ["frobnicate"]):
         result = run_cli(*args)
         assert result.returncode == 2, (args, result.stderr)
         assert "Traceback" not in result.stderr

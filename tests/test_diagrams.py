@@ -23,6 +23,6 @@ def test_write_diagrams_renders_svg_when_dot_exists(tmp_path):
     assert rendered == (shutil.which("dot") is not None)
     assert {p.suffix for p in written} == ({".dot", ".svg"} if rendered else {".dot"})
     if rendered:
-        assert (tmp_path / "regulation_full.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
+        assert (tmp_path / "lqr_full.svg").read_text().lstrip().startswith(("<?xml", "<svg"))
     else:
         pytest.skip("Graphviz 'dot' not installed: only .dot written")

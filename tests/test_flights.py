@@ -79,12 +79,12 @@ def test_full_model_flown_with_control_model_inputs_stays_close():
 
 
 def test_bluetooth_downlink_flight_is_stable_and_seeded():
-    from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+    from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
     from quad_drake.simulation import simulate
 
     x0 = np.zeros(12)
     x0[0] = 0.5
-    logs = [simulate(build_regulation_diagram(RegulationConfig(model="full", weights="identity",
+    logs = [simulate(build_lqr_diagram(LqrConfig(model="full", weights="identity",
                                                                link="bluetooth", seed=s)), x0, 10.0)
             for s in (1, 1)]
     assert abs(logs[0]["x"][-1, 0]) < 0.05  # the 0.5 m offset is corrected through the jittery link

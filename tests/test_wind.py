@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import Linearize
 
-from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.full_model import full_state_from_control
 from quad_drake.simulation import simulate
 from quad_drake.systems.wind import CalmShaft, WindConfig, WindSource
@@ -28,8 +28,8 @@ def linear_steady_state(wind, weights="identity", full=False):
 
 @pytest.mark.parametrize("model", ["control", "full"])
 def test_constant_wind_settles_where_the_linear_closed_loop_predicts(model):
-    config = RegulationConfig(model=model, weights="identity", wind=WindConfig(constant=STEADY), sensors=None)
-    log = simulate(build_regulation_diagram(config), np.zeros(12), 40.0)
+    config = LqrConfig(model=model, weights="identity", wind=WindConfig(constant=STEADY), sensors=None)
+    log = simulate(build_lqr_diagram(config), np.zeros(12), 40.0)
     predicted = linear_steady_state(STEADY, full=(model == "full"))
     final = log["x"][-1]
     # Kinematic drift: the vehicle holds its ground position by flying at -wind through the air.
@@ -40,8 +40,8 @@ def test_constant_wind_settles_where_the_linear_closed_loop_predicts(model):
 
 
 def test_wind_pushes_the_vehicle_before_the_loop_reacts():
-    config = RegulationConfig(model="control", weights="identity", wind=WindConfig(constant=(1.0, 0, 0)), sensors=None)
-    log = simulate(build_regulation_diagram(config), np.zeros(12), 0.5)
+    config = LqrConfig(model="control", weights="identity", wind=WindConfig(constant=(1.0, 0, 0)), sensors=None)
+    log = simulate(build_lqr_diagram(config), np.zeros(12), 0.5)
     # During the first 0.1 s delay the controller sees nothing: the vehicle drifts at 1 m/s.
     i = np.searchsorted(log.t, 0.1)
     assert log["x"][i, 0] == pytest.approx(0.1, abs=0.01)
@@ -63,8 +63,8 @@ def test_same_seed_same_log_different_seed_different_log():
     wind = WindConfig(constant=(0.1, 0.1, 0.1), gust_variance=(0.01, 0.01, 0.01))
 
     def fly(seed):
-        config = RegulationConfig(model="full", weights="identity", wind=wind, seed=seed)
-        return simulate(build_regulation_diagram(config), np.zeros(12), 5.0)
+        config = LqrConfig(model="full", weights="identity", wind=wind, seed=seed)
+        return simulate(build_lqr_diagram(config), np.zeros(12), 5.0)
 
     a, b, c = fly(3), fly(3), fly(4)
     for name in ("x", "wind", "u", "gyro", "accel", "altitude"):

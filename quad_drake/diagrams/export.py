@@ -11,11 +11,11 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 
 BUILDERS = {
-    "regulation_full": lambda: build_regulation_diagram(RegulationConfig(model="full")).diagram,
-    "regulation_control": lambda: build_regulation_diagram(RegulationConfig(model="control")).diagram,
+    "lqr_full": lambda: build_lqr_diagram(LqrConfig(model="full")).diagram,
+    "lqr_control": lambda: build_lqr_diagram(LqrConfig(model="control")).diagram,
 }
 """Diagram name → function building it with default settings."""
 

@@ -80,6 +80,10 @@ class PlannerOptions:
     """Obstacle rows use a grid this many times finer than the nodes (cheap: positions only)."""
     dense_tolerance: float = 1e-6
     """Largest constraint value accepted on the dense grid."""
+    terminal_rest: bool = False
+    """Also require zero velocity and acceleration at T (arrive hovering). The thesis's terminal
+    constraint (eq. 3.42) is on position only, which lets plans arrive at speed (1.6 m/s for
+    mission ii); a vehicle that must stop at the goal wants this."""
     max_refinements: int = 8
     """Re-solves with extra nodes at dense-grid violations before giving up."""
     speed_smoothing: float = 1e-2
@@ -285,6 +289,13 @@ class OutputSpacePlanner:
         lower = np.r_[problem.goal - tol, problem.goal_yaw]
         upper = np.r_[problem.goal + tol, problem.goal_yaw]
         self._terminal = prog.AddLinearConstraint(A, lower, upper, self.a)
+        if opts.terminal_rest:
+            end = self.basis.matrices(np.ones(1), 1.0, 2)[1:, 0, :]  # d/dτ, d²/dτ² at τ = 1
+            rest = np.zeros((6, n))
+            for order in range(2):
+                for j in range(3):
+                    rest[3 * order + j, j::4] = end[order]
+            prog.AddLinearEqualityConstraint(rest, np.zeros(6), self.a)
         self.prog = prog
 
     def _cost(self, a):
@@ -343,7 +354,10 @@ class OutputSpacePlanner:
             lower.append(np.full(n * c.size, -np.inf))
             upper.append(-np.repeat(margin, c.size))
         n_obstacle = len(self._obstacle_tau)
-        obstacle_margin = np.where(np.arange(n_obstacle) == 0, 0.0, self.options.obstacle_margin)
+        # The start and the end are boundary conditions: a mission may start on the ground or
+        # end on a shaft's floor, so they are held to g <= 0 without the safety margin.
+        ends = (np.arange(n_obstacle) == 0) | (np.arange(n_obstacle) == n_obstacle - 1)
+        obstacle_margin = np.where(ends, 0.0, self.options.obstacle_margin)
         for c in self._obstacles:
             lower.append(np.full(n_obstacle * c.size, -np.inf))
             upper.append(-np.repeat(obstacle_margin, c.size))
@@ -478,13 +492,22 @@ class OutputSpacePlanner:
         return guess.ravel()
 
     def line_guess(self) -> np.ndarray:
-        """A rest-to-rest straight line from the start to the goal (quintic smoothstep in time),
-        fitted in this basis: the fallback when the zero guess fails."""
-        tau = np.linspace(0.0, 1.0, 50)
-        s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        """A rest-to-rest straight line from the start to the goal: the fallback guess."""
+        return self.guess_through(())
+
+    def guess_through(self, waypoints) -> np.ndarray:
+        """Coefficients of a rest-to-rest polyline start → waypoints → goal, equally timed
+        (quintic smoothstep per leg) and fitted in this basis by least squares."""
+        points = np.vstack([self.start[:3], *np.atleast_2d(np.asarray(waypoints, float)).reshape(-1, 3),
+                            self.problem.goal])
+        legs = len(points) - 1
+        tau = np.linspace(0.0, 1.0, 50 * legs)
+        leg = np.minimum((tau * legs).astype(int), legs - 1)
+        local = tau * legs - leg
+        s = 10 * local**3 - 15 * local**4 + 6 * local**5
         path = np.zeros((len(tau), 4))
-        path[:, :3] = self.start[:3] + np.outer(s, self.problem.goal - self.start[:3])
-        path[:, 3] = self.start[8] + s * (self.problem.goal_yaw - self.start[8])
+        path[:, :3] = points[leg] + s[:, None] * (points[leg + 1] - points[leg])
+        path[:, 3] = self.start[8] + tau * (self.problem.goal_yaw - self.start[8])
         B = self.basis.matrices(tau, 1.0, 0)[0]
         return np.linalg.lstsq(B, path, rcond=None)[0].ravel()
 

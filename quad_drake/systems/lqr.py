@@ -45,7 +45,7 @@ def LqrTracker_(T):
 
         Inputs ``x`` (12, measured state), ``x_ref`` (12), ``u_ref`` (4); output ``u`` (4).
         Reference ports are inputs so a trajectory generator can drive them; for regulation feed
-        constants (see :func:`quad_drake.diagrams.regulation.build_regulation_diagram`).
+        constants (see :func:`quad_drake.diagrams.lqr_tracking.build_lqr_diagram`).
         """
 
         def _construct(self, converter=None, K=None):

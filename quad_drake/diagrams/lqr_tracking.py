@@ -1,10 +1,13 @@
-"""Regulation diagram (section 4.2.3): plant + LQR + wind + measurement delay + sensors + loggers.
+"""LQR tracking diagram (Fig. 1.5, section 4.2): reference → LQR → mixer → plant, with wind,
+measurement delay, sensors and loggers. With set-points it is section 4.2.3's regulation demo;
+with a planned :class:`~quad_drake.planning.reference.Reference` it tracks a trajectory.
 
 ::
 
     wind ──► plant ──x──► delay ──x_meas──► LqrTracker ──u──► Mixer ──voltages──► plant
      ▲         │                               ▲  ▲                (full model only)
-     └position─┘──► SensorModel         x_ref ZOH  u_ref ZOH (set-points, hover thrust)
+     └position─┘──► SensorModel         x_ref ZOH  u_ref ZOH ◄── ReferenceSource (plan)
+                                                              or set-points + hover thrust
 
 Everything the controller sees is sampled at ``control_period_s`` (a digital controller). In the
 logs, a sampled signal recorded at ``t_k`` is the value held on ``[t_(k-1), t_k)``: Drake
@@ -30,6 +33,7 @@ from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
 from quad_drake.systems.lqr import LqrTracker, lqr_gain
+from quad_drake.systems.reference_source import ReferenceSource
 from quad_drake.systems.sensors import SensorConfig, SensorModel
 from quad_drake.systems.wind import WindConfig, WindSource
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
@@ -39,10 +43,16 @@ LINKS = ("fixed", "bluetooth")
 
 
 @dataclass(frozen=True)
-class RegulationConfig:
-    """Everything a regulation flight needs; defaults are the thesis's small-vehicle hover."""
+class LqrConfig:
+    """Everything an LQR flight needs; defaults are the thesis's small-vehicle hover."""
 
     vehicle: Vehicle = DRAGANFLYER_V
+    """The controller's model of the vehicle: LQR gain, mixer and planned feed-forward."""
+    plant_vehicle: Vehicle | None = None
+    """The vehicle actually flown, when it differs from the model (section 4.2.4's mass error)."""
+    reference: object = None
+    """A planned :class:`~quad_drake.planning.reference.Reference` to track; ``None`` flies
+    ``setpoints`` instead."""
     model: str = "full"
     """Plant: ``"control"`` (eq. 2.31) or ``"full"`` (Appendix A, flown through the mixer)."""
     weights: str = "thesis"
@@ -76,14 +86,14 @@ class RegulationConfig:
 
 
 @dataclass
-class RegulationDiagram:
-    """A built regulation diagram with handles to what a user inspects after a flight."""
+class LqrDiagram:
+    """A built LQR diagram with handles to what a user inspects after a flight."""
 
     diagram: object
     plant: object
     delay: object
     loggers: dict
-    config: RegulationConfig
+    config: LqrConfig
     holds: list = field(default_factory=list)
     """``(ZeroOrderHold, source output port)`` pairs; a simulation starts each hold at its source's
     t = 0 value."""
@@ -100,14 +110,15 @@ def _reference_source(setpoints):
     return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values))
 
 
-def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> RegulationDiagram:
-    """Build the regulation diagram of section 4.2.3 for ``config``."""
+def build_lqr_diagram(config: LqrConfig = LqrConfig()) -> LqrDiagram:
+    """Build the LQR diagram of Fig. 1.5 for ``config``."""
     vehicle = config.vehicle
+    flown = config.plant_vehicle or vehicle
     builder = DiagramBuilder()
     if config.model == "full":
-        plant = builder.AddNamedSystem("plant", FullModel(vehicle=vehicle))
+        plant = builder.AddNamedSystem("plant", FullModel(vehicle=flown))
     else:
-        plant = builder.AddNamedSystem("plant", ControlModel(vehicle=vehicle))
+        plant = builder.AddNamedSystem("plant", ControlModel(vehicle=flown))
     wind = builder.AddNamedSystem("wind", WindSource(config.wind, seed=config.seed))
     builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
     builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
@@ -126,11 +137,15 @@ def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> R
     builder.Connect(measured, tracker.GetInputPort("x"))
     # The controller is digital: it samples its references at its own rate, like the state.
     holds = []
-    for name, source in (
-        ("x_ref", _reference_source(config.setpoints)),
-        ("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0])),
-    ):
-        signal = builder.AddNamedSystem(name, source).get_output_port()
+    if config.reference is not None:
+        generator = builder.AddNamedSystem("reference", ReferenceSource(config.reference))
+        signals = {name: generator.GetOutputPort(name) for name in ("x_ref", "u_ref")}
+    else:
+        signals = {
+            "x_ref": builder.AddNamedSystem("x_ref", _reference_source(config.setpoints)).get_output_port(),
+            "u_ref": builder.AddNamedSystem("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0])).get_output_port(),
+        }
+    for name, signal in signals.items():
         hold = builder.AddNamedSystem(f"{name}_hold", ZeroOrderHold(period, signal.size()))
         builder.Connect(signal, hold.get_input_port())
         builder.Connect(hold.get_output_port(), tracker.GetInputPort(name))
@@ -171,5 +186,5 @@ def build_regulation_diagram(config: RegulationConfig = RegulationConfig()) -> R
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
-    diagram.set_name(f"regulation_{config.model}")
-    return RegulationDiagram(diagram, plant, delay, loggers, config, holds)
+    diagram.set_name(f"lqr_{config.model}")
+    return LqrDiagram(diagram, plant, delay, loggers, config, holds)

@@ -1,0 +1,1 @@
+"""Analysis: stability envelope, sweeps and metrics."""

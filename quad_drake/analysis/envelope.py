@@ -1,0 +1,679 @@
+"""Linearised stability envelope of the LQR loop (section 4.2.2, eq. 4.12–4.13, Fig. 4.5–4.6).
+
+The LQR gain K is designed at hover (u1 = g, level). Away from hover the control model of
+eq. 2.31 linearises to ``A(theta, phi, u1)``, ``B(theta, phi)``; the frozen-attitude closed loop
+``A − B K`` is stable where its spectral abscissa (largest real part of its eigenvalues) is < 0.
+
+Two readings of the stability set are computed:
+
+* ``"worst"`` — eq. 4.12 as printed: (theta, phi) belongs to S only if ``A − B K`` is stable for
+  **every** u1 in (0.5, u1_max). u1 is sampled (default: 9 values evenly over
+  [u1_min, u1_max], both ends included, plus g) and the worst (largest) abscissa is kept. Over the
+  Draganflyer V grid the worst u1 is always an end of the interval (u1_min near hover, u1_max at
+  the boundary), so the sampling loses nothing.
+* ``"hover"`` — the same at hover thrust u1 = g only.
+
+For each reading ``r_s`` is the radius of the largest origin-centred disk ``theta² + phi² <= r²``
+(eq. 4.13) inside the stable set: first the smallest radius of an unstable grid point, then a
+1-D bisection along rays near that direction (and a local search over the ray direction), so r_s
+is resolved far below the grid spacing.
+
+The grid uses :func:`closed_form_ab` (A, B derived by hand from eq. 2.31), vectorised; it is
+checked against Drake's AutoDiff linearisation :func:`quad_drake.dynamics.linear.linearize`
+(the independent route, used by :func:`spectral_abscissa`) in ``tests/test_envelope.py``.
+
+:func:`nonlinear_check` flies the nonlinear closed loop from tilted initial attitudes on rings of
+growing radius and :func:`compare` lists where that disagrees with the linear answer. The linear
+test is a frozen-attitude heuristic (the thesis: "not rigorous ... only an indicator"), so
+disagreements are expected and are what the comparison is for.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quad_drake.dynamics.linear import linearize
+from quad_drake.systems.lqr import lqr_gain
+from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
+
+READINGS = ("worst", "hover")
+"""Stability-set readings: ``"worst"`` (all u1 in (0.5, u1_max), eq. 4.12) and ``"hover"`` (u1 = g)."""
+
+PHI, THETA = 6, 7
+"""State indices of roll phi and pitch theta (SPEC §1 order)."""
+
+
+# --------------------------------------------------------------------------------------------
+# Linearisation and spectral abscissa
+# --------------------------------------------------------------------------------------------
+
+
+def closed_form_ab(theta, phi, u1):
+    """A (…, 12, 12) and B (…, 12, 4) of eq. 2.31 linearised at attitude (theta, phi), thrust u1.
+
+    Inputs broadcast against each other (scalars or arrays). Rows of eq. 2.31::
+
+        xdd = −u1 sinθ cosφ,   ydd = u1 sinφ,   zdd = g − u1 cosθ cosφ,   angle rates' = u2..u4
+
+    so A has the two integrator blocks plus the attitude columns (phi: 6, theta: 7) of the
+    translational rows, which depend on theta, phi and u1; B has the thrust column (depends on
+    theta and phi only) and the identity angular-acceleration block. Neither depends on position,
+    velocity, psi, the rates or g.
+    """
+    theta, phi, u1 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (theta, phi, u1)))
+    shape = theta.shape
+    A = np.zeros(shape + (12, 12))
+    B = np.zeros(shape + (12, 4))
+    for i in range(3):
+        A[..., i, 3 + i] = 1.0  # position' = velocity
+        A[..., 6 + i, 9 + i] = 1.0  # angles' = angle rates
+        B[..., 9 + i, 1 + i] = 1.0  # angle rates' = u2, u3, u4
+    st, ct, sf, cf = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
+    A[..., 3, PHI] = u1 * st * sf
+    A[..., 3, THETA] = -u1 * ct * cf
+    A[..., 4, PHI] = u1 * cf
+    A[..., 5, PHI] = u1 * ct * sf
+    A[..., 5, THETA] = u1 * st * cf
+    B[..., 3, 0] = -st * cf
+    B[..., 4, 0] = sf
+    B[..., 5, 0] = -ct * cf
+    return A, B
+
+
+def operating_point(theta: float, phi: float, u1: float):
+    """``(x0, u0)`` of the linearisation: the given angles, all other states zero, u = [u1, 0, 0, 0]."""
+    x0 = np.zeros(12)
+    x0[PHI], x0[THETA] = phi, theta
+    return x0, np.array([u1, 0.0, 0.0, 0.0])
+
+
+def spectral_abscissa(theta: float, phi: float, u1: float, K, vehicle: Vehicle = DRAGANFLYER_V) -> float:
+    """max Re eig(A(θ, φ, u1) − B(θ, φ) K), with A, B from Drake's ``linearize`` (not the closed form)."""
+    lin = linearize(*operating_point(theta, phi, u1), vehicle)
+    return float(np.max(np.linalg.eigvals(lin.A - lin.B @ np.asarray(K)).real))
+
+
+def _abscissa(theta, phi, u1, K) -> np.ndarray:
+    """Vectorised spectral abscissa from the closed form (inputs broadcast)."""
+    A, B = closed_form_ab(theta, phi, u1)
+    return np.linalg.eigvals(A - B @ K).real.max(axis=-1)
+
+
+def _abscissa_over_u1(theta, phi, u1_values, K):
+    """``(worst abscissa, index of the worst u1)`` at the points (theta, phi) (any equal shapes)."""
+    theta, phi = np.broadcast_arrays(np.asarray(theta, float), np.asarray(phi, float))
+    u1 = np.asarray(u1_values, float)
+    values = _abscissa(theta[..., None], phi[..., None], u1, K)  # (..., n_u1)
+    return values.max(axis=-1), values.argmax(axis=-1)
+
+
+def default_u1_values(vehicle: Vehicle = DRAGANFLYER_V, samples: int = 9) -> np.ndarray:
+    """``samples`` values evenly over [u1_min, u1_max] (both ends) plus g, sorted."""
+    lim = vehicle.limits
+    return np.unique(np.append(np.linspace(lim.u1_min, lim.u1_max, samples), G))
+
+
+# --------------------------------------------------------------------------------------------
+# Envelope and disk fit
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DiskFit:
+    """The largest origin-centred disk inside one reading's stable set (eq. 4.13)."""
+
+    r_s: float
+    """Radius (rad), resolved by bisection along rays."""
+    r_grid: float
+    """Smallest radius of an unstable grid point (rad): an upper bound on r_s (inf if none)."""
+    direction: float
+    """Ray angle alpha of the limiting boundary point, theta = r cos(alpha), phi = r sin(alpha) (rad)."""
+    u1: float
+    """Thrust (m/s^2) that makes the limiting point unstable."""
+
+    @property
+    def r_s_deg(self) -> float:
+        return math.degrees(self.r_s)
+
+    @property
+    def limiting_point(self) -> tuple[float, float]:
+        """``(theta, phi)`` (rad) where the disk touches the unstable set."""
+        return self.r_s * math.cos(self.direction), self.r_s * math.sin(self.direction)
+
+    def to_dict(self) -> dict:
+        theta, phi = self.limiting_point
+        return {
+            "r_s_deg": self.r_s_deg,
+            "r_grid_deg": math.degrees(self.r_grid) if math.isfinite(self.r_grid) else None,
+            "direction_deg": math.degrees(self.direction),
+            "limiting_theta_deg": math.degrees(theta),
+            "limiting_phi_deg": math.degrees(phi),
+            "u1": self.u1,
+        }
+
+
+@dataclass
+class EnvelopeResult:
+    """Spectral abscissa of ``A − B K`` over a (theta, phi) grid, both readings, and their disks.
+
+    ``abscissa[reading][i, j]`` is at ``theta[i]``, ``phi[j]``. Reading ``"worst"`` is eq. 4.12:
+    the largest abscissa over the sampled ``u1_values`` in [0.5, u1_max] (stable for all u1);
+    reading ``"hover"`` is at u1 = g.
+    """
+
+    weights: str
+    theta: np.ndarray
+    """Pitch grid (rad), shape (n,)."""
+    phi: np.ndarray
+    """Roll grid (rad), shape (n,)."""
+    u1_values: np.ndarray
+    """Thrusts sampled for the worst-case reading (m/s^2)."""
+    K: np.ndarray
+    """The hover LQR gain (4×12)."""
+    abscissa: dict
+    """Reading → (n, n) spectral abscissa (1/s)."""
+    worst_u1: np.ndarray
+    """(n, n): the sampled u1 giving the worst abscissa."""
+    disks: dict
+    """Reading → :class:`DiskFit`."""
+    vehicle: Vehicle = field(default=DRAGANFLYER_V, repr=False)
+
+    def stable(self, reading: str = "worst") -> np.ndarray:
+        """(n, n) boolean: abscissa < 0."""
+        return self.abscissa[reading] < 0.0
+
+    def r_s(self, reading: str = "worst") -> float:
+        """r_s (rad) of a reading."""
+        return self.disks[reading].r_s
+
+    def abscissa_at(self, theta, phi, reading: str = "worst"):
+        """Abscissa of a reading at arbitrary (theta, phi) (closed form, not grid interpolation)."""
+        u1 = self.u1_values if reading == "worst" else [G]
+        return _abscissa_over_u1(theta, phi, u1, self.K)[0]
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no grids)."""
+        return {
+            "weights": self.weights,
+            "grid_points": int(self.theta.size),
+            "max_angle_deg": math.degrees(float(self.theta.max())),
+            "u1_values": [float(u) for u in self.u1_values],
+            "readings": {
+                "worst": "stable for every sampled u1 in [u1_min, u1_max] (eq. 4.12)",
+                "hover": "stable at hover thrust u1 = g",
+            },
+            "r_s_deg": {name: self.disks[name].r_s_deg for name in READINGS},
+            "disks": {name: self.disks[name].to_dict() for name in READINGS},
+            "stable_fraction": {name: float(self.stable(name).mean()) for name in READINGS},
+        }
+
+
+def _ray_crossing(alpha, r_lo, r_hi, u1_values, K, step, tol):
+    """Smallest first-crossing radius over the rays ``alpha`` (worst abscissa becomes >= 0).
+
+    Vectorised over rays: a scan of [r_lo, r_hi] with ``step``, then a bisection to ``tol`` of the
+    rays whose bracket can still hold the minimum. Returns per-ray radii where the bisected rays
+    carry their crossing and the others (pruned, or stable over the whole interval) ``inf``.
+    Assumes the rays are stable at ``r_lo`` (checked by the caller).
+    """
+    alpha = np.atleast_1d(np.asarray(alpha, float))
+    radii = np.arange(r_lo, r_hi + step, step)
+    c, s = np.cos(alpha)[:, None], np.sin(alpha)[:, None]
+    worst, _ = _abscissa_over_u1(radii * c, radii * s, u1_values, K)  # (rays, radii)
+    unstable = worst >= 0.0
+    found = unstable.any(axis=1)
+    first = np.where(found, unstable.argmax(axis=1), 0)
+    hi = radii[first]
+    lo = np.where(first > 0, radii[np.maximum(first - 1, 0)], r_lo)
+    # first == 0 means unstable already at r_lo: leave lo == hi (the caller avoids this).
+    active = found.copy()
+    while True:
+        active &= lo <= hi[active].min() if active.any() else False  # cannot beat the best bracket
+        todo = active & (hi - lo > tol)
+        if not todo.any():
+            break
+        mid = 0.5 * (lo[todo] + hi[todo])
+        w, _ = _abscissa_over_u1(mid * c[todo, 0], mid * s[todo, 0], u1_values, K)
+        bad = w >= 0.0
+        hi[todo] = np.where(bad, mid, hi[todo])
+        lo[todo] = np.where(bad, lo[todo], mid)
+    return np.where(active, hi, np.inf)
+
+
+N_RAYS = 360
+"""Evenly spread rays of :func:`fit_disk`'s first pass (besides those through unstable grid points)."""
+
+
+def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
+    """Largest origin-centred disk inside ``abscissa < 0`` (grid), refined along rays.
+
+    1. ``r_grid`` = the smallest radius of an unstable grid point (an upper bound on r_s).
+    2. Rays at the directions of all unstable grid points within ~2 spacings of ``r_grid`` plus
+       360 evenly spread rays are scanned from ``r_grid − 2·spacing`` (from 0 on any ray that is
+       unstable there) to ``r_grid`` and bisected to ``tol`` at their first crossing (rays that
+       cannot beat the best bracket are dropped).
+    3. A golden-section search over the direction around the best ray.
+    """
+    TH, PH = np.meshgrid(theta, phi, indexing="ij")
+    R = np.hypot(TH, PH)
+    unstable = abscissa >= 0.0
+    spacing = float(min(np.diff(theta).min(), np.diff(phi).min()))
+    if not unstable.any():
+        r_max = float(R.max())
+        return DiskFit(r_s=r_max, r_grid=math.inf, direction=0.0, u1=float("nan"))
+    r_grid = float(R[unstable].min())
+    near = unstable & (R <= r_grid + 2 * spacing)
+    alphas = np.concatenate([np.arctan2(PH[near], TH[near]), np.linspace(-math.pi, math.pi, N_RAYS, endpoint=False)])
+    r_lo = max(0.0, r_grid - 2 * spacing)
+    r_hi = r_grid
+    step = spacing / 2
+
+    def crossing(alpha):
+        alpha = np.atleast_1d(np.asarray(alpha, float))
+        start = np.full(alpha.shape, r_lo)
+        if r_lo > 0:  # a ray already unstable at r_lo: scan it from the origin instead
+            w, _ = _abscissa_over_u1(r_lo * np.cos(alpha), r_lo * np.sin(alpha), u1_values, K)
+            start[w >= 0.0] = 0.0
+        out = np.full(alpha.shape, np.inf)
+        for s0 in np.unique(start):
+            sel = start == s0
+            out[sel] = _ray_crossing(alpha[sel], s0, r_hi, u1_values, K, step, tol)
+        return out
+
+    radii = crossing(alphas)
+    best = int(np.argmin(radii))
+    a_best, r_best = float(alphas[best]), float(radii[best])
+    # Golden-section search over the direction, within one even-ray spacing of the best ray.
+    span = 2 * math.pi / N_RAYS
+    a, b = a_best - span, a_best + span
+    invphi = (math.sqrt(5) - 1) / 2
+    c, d = b - invphi * (b - a), a + invphi * (b - a)
+    fc, fd = crossing(c)[0], crossing(d)[0]
+    for _ in range(40):
+        if b - a < 1e-9:
+            break
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - invphi * (b - a)
+            fc = crossing(c)[0]
+        else:
+            a, c, fc = c, d, fd
+            d = a + invphi * (b - a)
+            fd = crossing(d)[0]
+        for alpha_k, r_k in ((c, fc), (d, fd)):
+            if r_k < r_best:
+                a_best, r_best = float(alpha_k), float(r_k)
+    r_best = min(r_best, r_grid)
+    # The u1 that makes the limiting point unstable.
+    out = r_best + 10 * tol
+    _, idx = _abscissa_over_u1(out * math.cos(a_best), out * math.sin(a_best), u1_values, K)
+    a_best = math.remainder(a_best, 2 * math.pi)
+    return DiskFit(r_s=r_best, r_grid=r_grid, direction=a_best, u1=float(np.asarray(u1_values)[int(idx)]))
+
+
+def envelope(
+    weights: str = "thesis",
+    vehicle: Vehicle = DRAGANFLYER_V,
+    n: int = 61,
+    max_angle_deg: float = 90.0,
+    u1_values=None,
+) -> EnvelopeResult:
+    """Stability envelope of eq. 4.12–4.13 for the hover LQR gain of ``weights``.
+
+    Grid: theta, phi each ``n`` points on [−max_angle_deg, max_angle_deg]. Reading ``"worst"``
+    (eq. 4.12, "stable for all u1 in (0.5, u1_max)") keeps the largest abscissa over
+    ``u1_values`` (default :func:`default_u1_values`: 9 evenly spaced values over
+    [u1_min, u1_max], both ends included, plus g); reading ``"hover"`` uses u1 = g. Both get an
+    r_s (:func:`fit_disk`). A and B come from :func:`closed_form_ab`.
+    """
+    K = lqr_gain(vehicle, weights)
+    u1 = default_u1_values(vehicle) if u1_values is None else np.unique(np.asarray(u1_values, float))
+    grid = np.radians(np.linspace(-max_angle_deg, max_angle_deg, n))
+    TH, PH = np.meshgrid(grid, grid, indexing="ij")
+    worst, idx = _abscissa_over_u1(TH, PH, u1, K)
+    hover = _abscissa(TH, PH, G, K)
+    abscissa = {"worst": worst, "hover": hover}
+    disks = {
+        "worst": fit_disk(grid, grid, worst, u1, K),
+        "hover": fit_disk(grid, grid, hover, np.array([G]), K),
+    }
+    return EnvelopeResult(
+        weights=weights, theta=grid, phi=grid.copy(), u1_values=u1, K=K,
+        abscissa=abscissa, worst_u1=u1[idx], disks=disks, vehicle=vehicle,
+    )  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# Figures 4.5–4.6
+# --------------------------------------------------------------------------------------------
+
+
+def _disk_xy(r):
+    a = np.linspace(0, 2 * math.pi, 361)
+    return np.degrees(r * np.cos(a)), np.degrees(r * np.sin(a))
+
+
+def _contour_panel(ax, result, rows=None):
+    th, ph = np.degrees(result.theta), np.degrees(result.phi)
+    ax.contourf(th, ph, result.stable("worst").T.astype(float), levels=[0.5, 1.5], colors=["#cde7cd"])
+    styles = {"worst": ("k", "-"), "hover": ("tab:blue", "--")}
+    for name in READINGS:
+        colour, ls = styles[name]
+        ax.contour(th, ph, result.abscissa[name].T, levels=[0.0], colors=colour, linestyles=ls, linewidths=1.2)
+        r = result.disks[name].r_s
+        ax.plot(*_disk_xy(r), color="tab:red" if name == "worst" else "tab:orange", ls=ls,
+                label=f"$S_c$ ({name}): $r_s$ = {math.degrees(r):.1f}°")  # fmt: skip
+    ax.plot([], [], "k-", label="boundary of S (all u1)")
+    ax.plot([], [], color="tab:blue", ls="--", label="boundary at u1 = g")
+    if rows:
+        for row in rows:
+            for run in row["runs_detail"]:
+                ok = run["recovered"]
+                ax.plot(run["theta0_deg"], run["phi0_deg"], "o" if ok else "x",
+                        color="tab:green" if ok else "tab:red", ms=4, mew=1.2)  # fmt: skip
+        ax.plot([], [], "o", color="tab:green", ms=4, label="nonlinear: recovered")
+        ax.plot([], [], "x", color="tab:red", ms=4, label="nonlinear: not recovered")
+    ax.set_aspect("equal")
+    ax.set_xlabel("pitch θ (deg)")
+    ax.set_ylabel("roll φ (deg)")
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+
+
+def plot_envelope(result: EnvelopeResult, path, rows=None) -> Path:
+    """One PNG: Fig. 4.5 (worst-case spectral abscissa over θ, φ as a heat map) and Fig. 4.6
+    (the stable set's contour with the fitted disk r_s, both readings). With ``rows`` from
+    :func:`nonlinear_check` the initial attitudes flown are marked on the contour."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    th, ph = np.degrees(result.theta), np.degrees(result.phi)
+    a = result.abscissa["worst"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5.2))
+    vmin, vmax = float(a.min()), float(a.max())
+    norm = TwoSlopeNorm(vcenter=0.0, vmin=min(vmin, -1e-12), vmax=max(vmax, 1e-12))
+    mesh = ax1.pcolormesh(th, ph, a.T, shading="auto", cmap="RdBu_r", norm=norm)
+    ax1.contour(th, ph, a.T, levels=[0.0], colors="k", linewidths=1.0)
+    fig.colorbar(mesh, ax=ax1, label="spectral abscissa α(A − BK) (1/s), worst over u1")
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("pitch θ (deg)")
+    ax1.set_ylabel("roll φ (deg)")
+    ax1.set_title(f"Fig. 4.5: stability surface ({result.weights} weights)")
+    _contour_panel(ax2, result, rows)
+    ax2.set_title("Fig. 4.6: stability region S and disk $S_c$")
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
+    """One PNG: the stable set with the nonlinear initial attitudes marked, and the recovery
+    fraction per ring against radius with both r_s."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5.2))
+    _contour_panel(ax1, result, rows)
+    ax1.set_title(f"Nonlinear recovery from tilted attitudes ({result.weights} weights)")
+    radii = [row["radius_deg"] for row in rows]
+    ax2.plot(radii, [row["recovery_fraction"] for row in rows], "o-", label="recovered")
+    ax2.plot(radii, [row["diverged"] / row["runs"] for row in rows], "s--", label="diverged")
+    for name, colour in (("worst", "tab:red"), ("hover", "tab:orange")):
+        ax2.axvline(result.disks[name].r_s_deg, color=colour, ls=":", label=f"r_s ({name})")
+    ax2.set_ylim(-0.05, 1.05)
+    ax2.set_xlabel("initial tilt radius √(θ0² + φ0²) (deg)")
+    ax2.set_ylabel("fraction of directions")
+    if rows:
+        r0 = rows[0]
+        ax2.set_title(f"{r0['model']} model, delay {r0['delay_s']} s, {r0['duration_s']:g} s flights")
+    ax2.legend(loc="best", fontsize=8)
+    ax2.grid(True, alpha=0.3)
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+# --------------------------------------------------------------------------------------------
+# Nonlinear check
+# --------------------------------------------------------------------------------------------
+
+
+def _lqr_builder():
+    """The LQR regulation diagram builder and its config class (module renamed during development)."""
+    try:
+        from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
+
+        return LqrConfig, build_lqr_diagram
+    except ImportError:  # pragma: no cover - older layout
+        from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
+
+        return RegulationConfig, build_regulation_diagram
+
+
+def nonlinear_check(
+    weights: str = "thesis",
+    radii_deg=(10, 20, 30, 40, 50, 60, 70, 80),
+    directions: int = 8,
+    duration: float = 20.0,
+    model: str = "control",
+    delay_s: float = 0.0,
+    control_period_s: float = 0.05,
+    vehicle: Vehicle = DRAGANFLYER_V,
+    position_tol_m: float = 0.25,
+    attitude_tol_deg: float = 2.0,
+) -> list[dict]:
+    """Fly the nonlinear LQR loop (hover reference at the origin, no wind, no sensors) from
+    initial attitudes ``theta0 = r cos(alpha)``, ``phi0 = r sin(alpha)`` (``directions`` values of
+    alpha evenly over 360°, all other states zero) for each ring radius r.
+
+    A run *recovers* if it does not diverge (:class:`~quad_drake.simulation.FlightDivergedError`)
+    and after ``duration`` s its position error is < ``position_tol_m`` and its largest attitude
+    angle |phi|, |theta|, |psi| < ``attitude_tol_deg``. Returns one row per ring::
+
+        {"radius_deg", "runs", "recovered", "diverged", "recovery_fraction",
+         "worst_final_position_error_m", "worst_final_attitude_deg", "max_excursion_m",
+         "model", "delay_s", "duration_s", "runs_detail": [per-run dicts]}
+    """
+    from quad_drake.simulation import FlightDivergedError, simulate
+
+    Config, build = _lqr_builder()
+    config = Config(
+        vehicle=vehicle, model=model, weights=weights, delay_s=delay_s,
+        sensors=None, control_period_s=control_period_s,
+    )  # fmt: skip
+    built = build(config)
+    rows = []
+    for r_deg in radii_deg:
+        runs = []
+        for k in range(directions):
+            alpha = 2 * math.pi * k / directions
+            r = math.radians(r_deg)
+            theta0, phi0 = r * math.cos(alpha), r * math.sin(alpha)
+            x0, _ = operating_point(theta0, phi0, G)
+            run = {
+                "alpha_deg": math.degrees(alpha),
+                "theta0_deg": math.degrees(theta0),
+                "phi0_deg": math.degrees(phi0),
+            }
+            try:
+                log = simulate(built, x0, duration)
+            except FlightDivergedError as err:
+                run.update(diverged=True, recovered=False, final_position_error_m=math.inf,
+                           final_attitude_deg=math.inf, max_excursion_m=math.inf, error=str(err))  # fmt: skip
+            else:
+                x = log["x"]
+                pos_err = float(np.linalg.norm(x[-1, :3]))
+                att = float(np.degrees(np.max(np.abs(x[-1, 6:9]))))
+                run.update(
+                    diverged=False,
+                    recovered=bool(pos_err < position_tol_m and att < attitude_tol_deg),
+                    final_position_error_m=pos_err,
+                    final_attitude_deg=att,
+                    max_excursion_m=float(np.max(np.linalg.norm(x[:, :3], axis=1))),
+                )
+            runs.append(run)
+        recovered = sum(run["recovered"] for run in runs)
+        rows.append({
+            "radius_deg": float(r_deg),
+            "runs": len(runs),
+            "recovered": int(recovered),
+            "diverged": int(sum(run["diverged"] for run in runs)),
+            "recovery_fraction": recovered / len(runs) if runs else float("nan"),
+            "worst_final_position_error_m": max(run["final_position_error_m"] for run in runs),
+            "worst_final_attitude_deg": max(run["final_attitude_deg"] for run in runs),
+            "max_excursion_m": max(run["max_excursion_m"] for run in runs),
+            "model": model,
+            "delay_s": float(delay_s),
+            "duration_s": float(duration),
+            "runs_detail": runs,
+        })  # fmt: skip
+    return rows
+
+
+def compare(result: EnvelopeResult, rows: list[dict], reading: str = "worst") -> list[dict]:
+    """Linear against nonlinear, one row per ring, with the runs where they differ.
+
+    Two linear answers per initial attitude: the disk (inside r_s ⇒ "stable", outside: no claim,
+    since S_c is only a sufficient inner bound) and the stability set itself (abscissa of
+    ``reading`` at that attitude < 0 ⇒ "stable", else "unstable"). A difference is
+
+    * ``"disk stable, not recovered"`` — inside r_s but the nonlinear flight did not recover;
+    * ``"S stable, not recovered"`` — in S (outside the disk) but not recovered;
+    * ``"S unstable, recovered"`` — outside S but the nonlinear flight recovered.
+    """
+    r_s = result.disks[reading].r_s
+    table = []
+    for row in rows:
+        inside_disk = math.radians(row["radius_deg"]) < r_s
+        diffs, in_set = [], 0
+        for run in row["runs_detail"]:
+            th, ph = math.radians(run["theta0_deg"]), math.radians(run["phi0_deg"])
+            set_stable = bool(result.abscissa_at(th, ph, reading) < 0.0)
+            in_set += set_stable
+            nonlinear = "diverged" if run["diverged"] else ("recovered" if run["recovered"] else "not recovered")
+            kind = None
+            if inside_disk and not run["recovered"]:
+                kind = "disk stable, not recovered"
+            elif set_stable and not run["recovered"]:
+                kind = "S stable, not recovered"
+            elif not set_stable and run["recovered"]:
+                kind = "S unstable, recovered"
+            if kind:
+                diffs.append({
+                    "alpha_deg": run["alpha_deg"], "theta0_deg": run["theta0_deg"],
+                    "phi0_deg": run["phi0_deg"], "kind": kind, "nonlinear": nonlinear,
+                })  # fmt: skip
+        n = max(len(row["runs_detail"]), 1)
+        table.append({
+            "radius_deg": row["radius_deg"],
+            "linear_disk": "stable" if inside_disk else "no claim",
+            "linear_set_stable_fraction": in_set / n,
+            "recovery_fraction": row["recovery_fraction"],
+            "diverged": row["diverged"],
+            "agree": not diffs,
+            "differences": diffs,
+        })  # fmt: skip
+    return table
+
+
+def format_comparison(table: list[dict], r_s_deg: float | None = None) -> str:
+    """A plain-text table of :func:`compare`'s rows."""
+    head = "radius  disk      in S   recovered  diverged  differences"
+    lines = [head if r_s_deg is None else f"{head}   (r_s = {r_s_deg:.2f}°)"]
+    for row in table:
+        kinds = sorted({d["kind"] for d in row["differences"]})
+        lines.append(
+            f"{row['radius_deg']:5.0f}°  {row['linear_disk']:8s}  {row['linear_set_stable_fraction']:4.2f}"
+            f"   {row['recovery_fraction']:7.2f}   {row['diverged']:7d}   "
+            f"{len(row['differences'])}{' (' + '; '.join(kinds) + ')' if kinds else ''}"
+        )
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# Report (for ``quad-drake envelope``)
+# --------------------------------------------------------------------------------------------
+
+DEFAULT_DURATION_S = {"identity": 20.0, "thesis": 600.0}
+"""Default nonlinear flight length per weight set: the thesis weights' position loop has poles
+near −0.04 1/s (gains ~1e-7 on position), so it needs minutes, not 20 s, to come back."""
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def envelope_report(
+    weights: str = "thesis",
+    path_prefix="envelope",
+    vehicle: Vehicle = DRAGANFLYER_V,
+    n: int = 61,
+    radii_deg=(10, 20, 30, 40, 50, 60, 70, 80),
+    directions: int = 8,
+    duration: float | None = None,
+    model: str = "control",
+    delay_s: float = 0.0,
+) -> dict:
+    """Envelope, disk fits, nonlinear ring check and the comparison; writes two PNGs.
+
+    Figures: ``<path_prefix>_envelope.png`` (Fig. 4.5–4.6, :func:`plot_envelope`) and
+    ``<path_prefix>_nonlinear.png`` (:func:`plot_nonlinear`). ``duration=None`` uses
+    :data:`DEFAULT_DURATION_S` for the weight set (20 s otherwise). Returns a JSON-ready dict
+    (non-finite numbers become ``None``) with ``r_s_deg`` for both readings, the ring table
+    (``nonlinear``), the comparison (``comparison``, ``differences``) and the figure paths.
+    """
+    if duration is None:
+        duration = DEFAULT_DURATION_S.get(weights, 20.0)
+    result = envelope(weights, vehicle=vehicle, n=n)
+    rows = nonlinear_check(weights, radii_deg=radii_deg, directions=directions, duration=duration,
+                           model=model, delay_s=delay_s, vehicle=vehicle)  # fmt: skip
+    table = compare(result, rows, "worst")
+    prefix = str(path_prefix)
+    figures = [
+        str(plot_envelope(result, f"{prefix}_envelope.png", rows=None)),
+        str(plot_nonlinear(result, rows, f"{prefix}_nonlinear.png")),
+    ]
+    summary = result.to_dict()
+    differences = [{"radius_deg": row["radius_deg"], **d} for row in table for d in row["differences"]]
+    report = {
+        **summary,
+        "nonlinear": {
+            "model": model, "delay_s": delay_s, "duration_s": duration, "directions": directions,
+            "rings": [{k: v for k, v in row.items() if k != "runs_detail"} for row in rows],
+            "runs": [{"radius_deg": row["radius_deg"], **run} for row in rows for run in row["runs_detail"]],
+        },  # fmt: skip
+        "comparison": [{k: v for k, v in row.items() if k != "differences"} for row in table],
+        "differences": differences,
+        "comparison_text": format_comparison(table, result.disks["worst"].r_s_deg),
+        "figures": figures,
+    }
+    return _json_safe(report)
