@@ -1,0 +1,30 @@
+"""Issue 4's tracking and sweep targets.
+
+* ``fly_lqr_full_ii_b``: the LQR flight of mission ii-b on the full model with wind, 0.1 s delay
+  and sensors (plan and diagram built in setup, not timed): ≥ 20× real time.
+* ``sweep_200_1worker`` / ``sweep_200_2workers``: a 200-run robustness sweep (mission ii-b,
+  steady wind along x × gust seeds) on 1 and 2 local worker processes: 2 workers ≥ 1.7× faster.
+"""
+
+from quad_drake import missions
+from quad_drake.benchmarks import benchmark
+from quad_drake.diagrams.lqr_tracking import build_lqr_diagram
+from quad_drake.flight import lqr_config, plan_reference
+from quad_drake.simulation import simulate
+
+MISSION = missions.load("ii-b")
+
+
+def tracking_setup():
+    plan = plan_reference(MISSION)
+    return build_lqr_diagram(lqr_config(MISSION, model="full", reference=plan.reference))
+
+
+def realtime_check(results):
+    median = results["fly_lqr_full_ii_b"]["median_s"]
+    return {"realtime_factor": MISSION.duration_s / median}, MISSION.duration_s / median >= 20.0
+
+
+@benchmark("fly_lqr_full_ii_b", setup=tracking_setup, repeats=5, target="≥ 20× real time", check=realtime_check)
+def _fly(built):
+    simulate(built, MISSION.start.state(), MISSION.duration_s)

@@ -1,0 +1,633 @@
+"""Parameter sweeps of a flat, picklable function (e.g. robustness sweeps, section 4.2.4).
+
+A sweep is a TOML **spec** naming a function, the parameters fixed for every run and a design
+(a full-factorial grid, seeded random draws, or both, replicated over flight seeds)::
+
+    # sweep.toml
+    function = "quad_drake.flight:sweep_flight"   # default; any importable "module:function"
+
+    [fixed]                  # passed to every run
+    mission = "ii-b"
+    model = "full"
+
+    [grid]                   # full factorial; the last key varies fastest
+    wind_x = [0.0, 1.0, 2.0]
+    delay_s = [0.0, 0.02]
+
+    [random]                 # `runs` draws with numpy.random.default_rng(seed)
+    runs = 4
+    seed = 7
+    mass_kg = {uniform = [0.9, 1.1]}
+    dx = {normal = [0.0, 0.05]}
+    weights = {choice = ["default", "aggressive"]}
+
+    [seeds]                  # every design point flown with seed = start, ..., start + count - 1
+    count = 2
+    start = 0
+
+Runs are ordered grid point (``itertools.product`` of the ``[grid]`` lists, in the order the keys
+are written), then random draw, then seed (innermost); they are numbered ``run = 0, 1, ...``.
+Random parameters are drawn in the order they are written, each as one vector of ``runs``
+values from a single ``default_rng(seed)``, so the same spec always gives the same runs. With
+neither ``[grid]`` nor ``[random]`` the design is the single point ``[fixed]``.
+
+Every parameter name must be a keyword of the function (unless it takes ``**kwargs``), its
+required parameters must be given, and a name may appear in only one of ``[fixed]``, ``[grid]``,
+``[random]`` (and not as ``seed`` when ``[seeds]`` is used). Violations raise
+:class:`SweepSpecError` with a one-line message naming the field (``grid.wind_x: ...``).
+
+:func:`run_sweep` runs the design and returns one row per run (sorted by ``run``): ``run``, the
+parameters, ``ok``, ``error`` (``"Type: message"``, empty when ok), the function's returned
+metrics and ``elapsed_s`` (time of the call, measured in the worker). Backends:
+
+* ``backend="process"`` (default): a local :class:`concurrent.futures.ProcessPoolExecutor` with
+  ``workers`` processes (default ``os.cpu_count()``; ``workers=1`` runs in-process, no pool).
+  On Linux the pool forks (the function's module is imported in the parent first, so workers
+  start warm); pass ``mp_context="spawn"``/``"forkserver"`` to change that. If a worker dies
+  (``BrokenProcessPool``) the unfinished runs are re-submitted to a fresh pool once; runs lost
+  to a second break become error rows.
+* ``backend="dask"`` or ``scheduler="tcp://host:port"`` (or a :class:`distributed.Client`):
+  every run is a ``client.submit(..., retries=2, pure=False)`` task gathered with
+  ``as_completed``. Without a scheduler a ``LocalCluster`` of ``workers`` single-threaded worker
+  processes on loopback is started for the sweep. Tasks of a lost worker are re-run by the
+  scheduler on the remaining workers; a task that keeps killing workers (``KilledWorker``)
+  becomes an error row.
+
+The function runs inside the worker (it is imported there by its ``"module:function"`` path,
+and builds its own Drake diagram there). A run that raises becomes an error row, never a lost
+row. Seeded functions give identical tables on every backend (except ``elapsed_s`` and the
+function's own timings such as ``wall_time_s``).
+
+:func:`demo_function` is a tiny, cheap, deterministic built-in for tests and examples;
+:func:`main_sweep` is the ``quad-drake sweep`` command; :func:`write_parquet_atomic` writes the
+table without ever leaving a partial file.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import itertools
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "DEFAULT_FUNCTION",
+    "SweepSpecError",
+    "load_spec",
+    "validate_spec",
+    "design",
+    "run_sweep",
+    "write_parquet_atomic",
+    "main_sweep",
+    "demo_function",
+    "resolve_function",
+]
+
+DEFAULT_FUNCTION = "quad_drake.flight:sweep_flight"
+RESERVED = ("run", "ok", "error", "elapsed_s")
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+BACKENDS = ("process", "dask")
+_TOP_KEYS = ("function", "description", "fixed", "grid", "random", "seeds")
+
+
+class SweepSpecError(ValueError):
+    """A sweep spec is malformed; the message is one line naming the offending field."""
+
+
+# --------------------------------------------------------------------------- the built-in demo
+
+
+def demo_function(x: float = 0.0, y: float = 0.0, seed: int = 0, fail_if: float | None = None,
+                  sleep_s: float = 0.0, crash_if: float | None = None,
+                  crash_marker: str | None = None) -> dict:
+    """Cheap deterministic sweep target for tests and examples.
+
+    Returns ``f = x**2 + y**2``, ``noisy = f + 0.1 * N(0, 1)`` drawn from ``default_rng(seed)``
+    and ``positive = x > 0``. After sleeping ``sleep_s`` seconds it raises ``ValueError`` when
+    ``x == fail_if``, and kills its own process (``os._exit(3)``, like a crashing worker) when
+    ``x == crash_if`` — every time, or only the first time if ``crash_marker`` names a file
+    (created atomically on the crash; later calls see it and return normally).
+    """
+    noise = float(np.random.default_rng(int(seed)).normal())
+    if sleep_s:
+        time.sleep(float(sleep_s))
+    if fail_if is not None and x == fail_if:
+        raise ValueError(f"demo failure at x={x}")
+    if crash_if is not None and x == crash_if:
+        crash = True
+        if crash_marker is not None:
+            try:
+                os.close(os.open(crash_marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            except FileExistsError:
+                crash = False
+        if crash:
+            os._exit(3)
+    f = float(x) ** 2 + float(y) ** 2
+    return {"f": f, "noisy": f + 0.1 * noise, "positive": bool(x > 0)}
+
+
+# --------------------------------------------------------------------------- spec and design
+
+
+def resolve_function(path: str | Callable) -> Callable:
+    """The callable named by ``"package.module:function"`` (a callable is returned as is)."""
+    if callable(path):
+        return path
+    if not isinstance(path, str) or path.count(":") != 1 or not all(path.split(":")):
+        raise SweepSpecError(f"function: expected 'module:function', got {path!r}")
+    module_name, attr = path.split(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:
+        raise SweepSpecError(f"function: cannot import module {module_name!r} ({_one_line(exc)})") from None
+    obj = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise SweepSpecError(f"function: module {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise SweepSpecError(f"function: {path!r} is not callable")
+    return obj
+
+
+def load_spec(path: str | os.PathLike) -> dict:
+    """Parse and validate a sweep spec TOML file (see the module docstring)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            raw = tomllib.load(handle)
+    except OSError as exc:
+        raise SweepSpecError(f"{path}: cannot read spec ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepSpecError(f"{path}: invalid TOML ({_one_line(exc)})") from None
+    return validate_spec(raw)
+
+
+def validate_spec(raw: Mapping) -> dict:
+    """Check a parsed spec and return it normalised (defaults filled in; idempotent)."""
+    if not isinstance(raw, Mapping):
+        raise SweepSpecError(f"spec: expected a table, got {_type_name(raw)}")
+    for key in raw:
+        if key not in _TOP_KEYS:
+            raise SweepSpecError(f"{key}: unknown key (allowed: {', '.join(_TOP_KEYS)})")
+    function = raw.get("function", DEFAULT_FUNCTION)
+    if not isinstance(function, str) and not callable(function):  # a callable: programmatic use only
+        raise SweepSpecError(f"function: expected a string 'module:function', got {_type_name(function)}")
+    spec: dict[str, Any] = {"function": function}
+    if "description" in raw:
+        if not isinstance(raw["description"], str):
+            raise SweepSpecError(f"description: expected a string, got {_type_name(raw['description'])}")
+        spec["description"] = raw["description"]
+
+    owner: dict[str, str] = {}  # parameter -> the section that sets it
+
+    def claim(section: str, name: str) -> None:
+        if not isinstance(name, str) or not name.isidentifier():
+            raise SweepSpecError(f"{section}.{name}: not a valid parameter name")
+        if name in RESERVED:
+            raise SweepSpecError(f"{section}.{name}: reserved name (a result column)")
+        if name in owner:
+            raise SweepSpecError(f"{section}.{name}: parameter already set in [{owner[name]}]")
+        owner[name] = section
+
+    fixed = _table(raw, "fixed")
+    for name, value in fixed.items():
+        claim("fixed", name)
+        _check_scalar(f"fixed.{name}", value)
+    spec["fixed"] = dict(fixed)
+
+    if "grid" in raw:
+        grid = _table(raw, "grid")
+        if not grid:
+            raise SweepSpecError("grid: empty table (give each parameter a list of values)")
+        for name, values in grid.items():
+            claim("grid", name)
+            if not isinstance(values, list):
+                raise SweepSpecError(f"grid.{name}: expected a list of values, got {_type_name(values)}")
+            if not values:
+                raise SweepSpecError(f"grid.{name}: empty list")
+            for i, value in enumerate(values):
+                _check_scalar(f"grid.{name}[{i}]", value)
+        spec["grid"] = {name: list(values) for name, values in grid.items()}
+
+    if "random" in raw:
+        random = _table(raw, "random")
+        runs = random.get("runs")
+        if runs is None:
+            raise SweepSpecError("random.runs: missing (number of random draws)")
+        if not _is_int(runs) or runs < 1:
+            raise SweepSpecError(f"random.runs: expected an integer >= 1, got {runs!r}")
+        seed = random.get("seed", 0)
+        if not _is_int(seed) or seed < 0:
+            raise SweepSpecError(f"random.seed: expected an integer >= 0, got {seed!r}")
+        dists = {}
+        for name, dist in random.items():
+            if name in ("runs", "seed"):
+                continue
+            field = f"random.{name}"
+            claim("random", name)
+            if not isinstance(dist, Mapping) or len(dist) != 1 or next(iter(dist)) not in DISTRIBUTIONS:
+                raise SweepSpecError(f"{field}: expected one of {{uniform = [lo, hi]}}, {{normal = [mean, std]}}, "
+                                     f"{{choice = [...]}}, got {dist!r}")
+            kind, args = next(iter(dist.items()))
+            field = f"{field}.{kind}"
+            if not isinstance(args, list):
+                raise SweepSpecError(f"{field}: expected a list, got {_type_name(args)}")
+            if kind == "choice":
+                if not args:
+                    raise SweepSpecError(f"{field}: empty list")
+                for i, value in enumerate(args):
+                    _check_scalar(f"{field}[{i}]", value)
+            else:
+                if len(args) != 2 or not all(_is_number(a) for a in args):
+                    raise SweepSpecError(f"{field}: expected two numbers, got {args!r}")
+                if not all(math.isfinite(a) for a in args):
+                    raise SweepSpecError(f"{field}: expected finite numbers, got {args!r}")
+                if kind == "uniform" and args[0] > args[1]:
+                    raise SweepSpecError(f"{field}: lo > hi in {args!r}")
+                if kind == "normal" and args[1] < 0:
+                    raise SweepSpecError(f"{field}: negative std in {args!r}")
+            dists[name] = {kind: list(args)}
+        if not dists:
+            raise SweepSpecError("random: no parameter distributions (add e.g. x = {uniform = [0, 1]})")
+        spec["random"] = {"runs": int(runs), "seed": int(seed), **dists}
+
+    if "seeds" in raw:
+        seeds = _table(raw, "seeds")
+        for key in seeds:
+            if key not in ("count", "start"):
+                raise SweepSpecError(f"seeds.{key}: unknown key (allowed: count, start)")
+        count, start = seeds.get("count"), seeds.get("start", 0)
+        if count is None:
+            raise SweepSpecError("seeds.count: missing (number of flight seeds per design point)")
+        if not _is_int(count) or count < 1:
+            raise SweepSpecError(f"seeds.count: expected an integer >= 1, got {count!r}")
+        if not _is_int(start) or start < 0:
+            raise SweepSpecError(f"seeds.start: expected an integer >= 0, got {start!r}")
+        if "seed" in owner:
+            raise SweepSpecError(f"seeds: parameter 'seed' is also set in [{owner['seed']}]")
+        owner["seed"] = "seeds"
+        spec["seeds"] = {"count": int(count), "start": int(start)}
+
+    name = function if isinstance(function, str) else getattr(function, "__qualname__", repr(function))
+    _check_signature(resolve_function(function), name, owner)
+    return spec
+
+
+def design(spec: Mapping | str | os.PathLike) -> list[dict]:
+    """The runs of a spec (parsed dict or TOML path): ``[{"run": 0, **params}, ...]``."""
+    spec = load_spec(spec) if isinstance(spec, (str, os.PathLike)) else validate_spec(spec)
+    grid = spec.get("grid", {})
+    grid_points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] if grid else [{}]
+    random_points: list[dict] = [{}]
+    if "random" in spec:
+        random = spec["random"]
+        n = random["runs"]
+        rng = np.random.default_rng(random["seed"])
+        columns = {}
+        for name, dist in random.items():
+            if name in ("runs", "seed"):
+                continue
+            (kind, args), = dist.items()
+            if kind == "uniform":
+                columns[name] = [float(v) for v in rng.uniform(args[0], args[1], size=n)]
+            elif kind == "normal":
+                columns[name] = [float(v) for v in rng.normal(args[0], args[1], size=n)]
+            else:
+                columns[name] = [args[int(i)] for i in rng.integers(0, len(args), size=n)]
+        random_points = [{name: values[i] for name, values in columns.items()} for i in range(n)]
+    seeds = spec.get("seeds")
+    seed_points = [{"seed": s} for s in range(seeds["start"], seeds["start"] + seeds["count"])] if seeds else [{}]
+    runs = []
+    for g, r, s in itertools.product(grid_points, random_points, seed_points):
+        runs.append({"run": len(runs), **spec["fixed"], **g, **r, **s})
+    return runs
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _execute(function: str | Callable, params: dict) -> dict:
+    """Run one design point (inside the worker); never raises for an error of the function."""
+    start = time.perf_counter()
+    try:
+        out = resolve_function(function)(**params)
+        metrics = _as_metrics(out)
+        return {"ok": True, "error": "", "metrics": metrics, "elapsed_s": time.perf_counter() - start}
+    except Exception as exc:  # noqa: BLE001 - every failure becomes a row
+        return {"ok": False, "error": _one_line(exc), "metrics": {}, "elapsed_s": time.perf_counter() - start}
+
+
+def _error_result(message: str) -> dict:
+    return {"ok": False, "error": message, "metrics": {}, "elapsed_s": float("nan")}
+
+
+def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, workers: int | None = None,
+              scheduler: Any = None, progress: bool = True, function: str | Callable | None = None,
+              backend: str = "process", mp_context: str | None = None):
+    """Run every design point and return the results as a :class:`pandas.DataFrame`.
+
+    ``spec_or_runs`` is a spec (parsed dict or TOML path) or a list of runs from :func:`design`
+    (dicts with ``run`` and the parameters). ``function`` overrides the spec's function (needed
+    for a run list made for another function; default :data:`DEFAULT_FUNCTION`). See the module
+    docstring for the backends, failure handling and the table's columns.
+    """
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers is not None and (not _is_int(workers) or workers < 1):
+        raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    if isinstance(spec_or_runs, (str, os.PathLike, Mapping)):
+        spec = load_spec(spec_or_runs) if not isinstance(spec_or_runs, Mapping) else dict(spec_or_runs)
+        if function is not None:
+            spec["function"] = function
+        spec = validate_spec(spec)  # imports the function here, so forked workers start warm
+        runs = design(spec)
+        function = spec["function"]
+    else:
+        runs = _normalise_runs(spec_or_runs)
+        function = DEFAULT_FUNCTION if function is None else function
+        resolve_function(function)  # fail early, and import it here so forked workers start warm
+
+    results: dict[int, dict] = {}
+    with tqdm(total=len(runs), desc="sweep", unit="run", file=sys.stderr, disable=not progress) as bar:
+        if not runs:
+            pass
+        elif scheduler is not None or backend == "dask":
+            _run_dask(function, runs, workers, scheduler, results, bar)
+        elif (workers or os.cpu_count() or 1) == 1:
+            for run in runs:
+                results[run["run"]] = _execute(function, _params(run))
+                _tick(bar, results[run["run"]])
+        else:
+            _run_pool(function, runs, workers or os.cpu_count() or 1, mp_context, results, bar)
+    return _frame(pd, runs, results)
+
+
+def _run_pool(function, runs, workers, mp_context, results, bar) -> None:
+    """Local process pool; one fresh pool (re-submission) after a BrokenProcessPool."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    if mp_context is None and sys.platform.startswith("linux"):
+        mp_context = "fork"  # the function's module is already imported here: workers start warm
+    context = multiprocessing.get_context(mp_context)
+    pending = list(runs)
+    for attempt in range(2):
+        broken: BaseException | None = None
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context)
+        try:
+            futures = {pool.submit(_execute, function, _params(run)): run["run"] for run in pending}
+            for future in as_completed(futures):
+                try:
+                    result = future.result()
+                except BrokenProcessPool as exc:
+                    broken = exc
+                    break
+                except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
+                    result = _error_result(_one_line(exc))
+                results[futures[future]] = result
+                _tick(bar, result)
+            if broken is not None:  # keep whatever finished before the break
+                for future, index in futures.items():
+                    if index not in results and future.done() and not future.cancelled() \
+                            and future.exception() is None:
+                        results[index] = future.result()
+                        _tick(bar, results[index])
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+        pending = [run for run in pending if run["run"] not in results]
+        if broken is None or not pending:
+            return
+    message = _one_line(broken) + " (worker died; runs already re-submitted once)"
+    for run in pending:
+        results[run["run"]] = _error_result(message)
+        _tick(bar, results[run["run"]])
+
+
+def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
+    """Dask distributed: one task per run (retries=2), gathered as they complete."""
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = client = None
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1", dashboard_address=None)
+            client = Client(cluster, set_as_default=False)
+        elif isinstance(scheduler, Client):
+            client = scheduler
+        else:
+            client = Client(scheduler, set_as_default=False)
+        futures = {}
+        for run in runs:
+            future = client.submit(_execute, function, _params(run), retries=2, pure=False,
+                                   key=f"sweep-run-{run['run']}-{os.urandom(6).hex()}")
+            futures[future.key] = (future, run["run"])
+        try:
+            for future in as_completed([f for f, _ in futures.values()]):
+                index = futures[future.key][1]
+                try:
+                    result = future.result()
+                except Exception as exc:  # noqa: BLE001 - KilledWorker, lost data, ...
+                    result = _error_result(_one_line(exc))
+                results[index] = result
+                future.release()
+                _tick(bar, result)
+        except Exception as exc:  # noqa: BLE001 - the scheduler went away: keep what we have
+            for future, index in futures.values():
+                if index not in results:
+                    results[index] = _error_result(_one_line(exc))
+                    _tick(bar, results[index])
+    finally:
+        if client is not None and client is not scheduler:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _frame(pd, runs, results):
+    """Rows sorted by run: run, parameters, ok, error, metrics, elapsed_s (deterministic dtypes)."""
+    runs = sorted(runs, key=lambda run: run["run"])
+    params: list[str] = []
+    metrics: dict[str, str] = {}  # metric key -> column name
+    for run in runs:
+        for key in run:
+            if key != "run" and key not in params:
+                params.append(key)
+    for run in runs:
+        for key in results[run["run"]]["metrics"]:
+            if key not in metrics:
+                metrics[key] = key if key not in RESERVED and key not in params else f"result_{key}"
+    columns: dict[str, list] = {"run": [run["run"] for run in runs]}
+    for name in params:
+        columns[name] = [run.get(name) for run in runs]
+    columns["ok"] = [bool(results[run["run"]]["ok"]) for run in runs]
+    columns["error"] = [str(results[run["run"]]["error"]) for run in runs]
+    for key, name in metrics.items():
+        columns[name] = [results[run["run"]]["metrics"].get(key) for run in runs]
+    columns["elapsed_s"] = [float(results[run["run"]]["elapsed_s"]) for run in runs]
+    df = pd.DataFrame(columns)
+    for name in list(params) + list(metrics.values()):
+        values = [v for v in columns[name] if v is not None]
+        if values and len(values) < len(runs) and all(isinstance(v, (bool, np.bool_)) for v in values):
+            df[name] = pd.array(columns[name], dtype="boolean")  # bools with missing entries
+    df["run"] = df["run"].astype("int64")
+    return df
+
+
+# --------------------------------------------------------------------------- output and command
+
+
+def write_parquet_atomic(df, path: str | os.PathLike) -> Path:
+    """Write ``df`` to ``path`` as Parquet via a temporary file in the same directory + os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, scheduler: str | None = None,
+               out: str | os.PathLike = "sweep.parquet", backend: str = "process") -> int:
+    """``quad-drake sweep``: run a spec, write the table, print a one-line summary.
+
+    Returns 0 when every run is ok, 1 when some runs failed (the file still has every row),
+    2 for a bad spec (one-line message on stderr, nothing written).
+    """
+    try:
+        spec = load_spec(spec_path)
+        if backend not in BACKENDS:
+            raise SweepSpecError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+        if workers is not None and (not _is_int(workers) or workers < 1):
+            raise SweepSpecError(f"workers: expected an integer >= 1, got {workers!r}")
+    except SweepSpecError as exc:
+        print(f"quad-drake sweep: {exc}", file=sys.stderr)
+        return 2
+    start = time.perf_counter()
+    df = run_sweep(spec, workers=workers, scheduler=scheduler, progress=True, backend=backend)
+    elapsed = time.perf_counter() - start
+    path = write_parquet_atomic(df, out)
+    failed = int((~df["ok"]).sum())
+    n_workers = workers or os.cpu_count() or 1
+    where = (f"dask scheduler {scheduler}" if scheduler is not None
+             else f"dask LocalCluster ({n_workers} workers)" if backend == "dask"
+             else "in-process" if n_workers == 1 else f"process pool ({n_workers} workers)")
+    print(f"sweep: {len(df)} runs of {spec['function']}, {len(df) - failed} ok, {failed} failed, "
+          f"{elapsed:.1f} s on {where} -> {path}")
+    return 1 if failed else 0
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _check_signature(function: Callable, name: str, owner: Mapping[str, str]) -> None:
+    try:
+        signature = inspect.signature(function)
+    except (TypeError, ValueError):
+        return
+    parameters = signature.parameters
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()):
+        accepted = None
+    else:
+        accepted = {n for n, p in parameters.items()
+                    if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)}
+    for param, section in owner.items():
+        if accepted is not None and param not in accepted:
+            field = "seeds" if section == "seeds" else f"{section}.{param}"
+            raise SweepSpecError(f"{field}: unknown parameter {param!r} of {name} "
+                                 f"(accepted: {', '.join(sorted(accepted))})")
+    for n, p in parameters.items():
+        if p.default is inspect.Parameter.empty and n not in owner and p.kind in (
+                inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY):
+            raise SweepSpecError(f"fixed.{n}: missing required parameter {n!r} of {name}")
+
+
+def _table(raw: Mapping, key: str) -> Mapping:
+    value = raw.get(key, {})
+    if not isinstance(value, Mapping):
+        raise SweepSpecError(f"{key}: expected a table, got {_type_name(value)}")
+    return value
+
+
+def _check_scalar(field: str, value: Any) -> None:
+    if not isinstance(value, (bool, int, float, str)):
+        raise SweepSpecError(f"{field}: expected a number, string or boolean, got {_type_name(value)}")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _type_name(value: Any) -> str:
+    return {list: "array", dict: "table", str: "string", bool: "boolean", int: "integer",
+            float: "float"}.get(type(value), type(value).__name__)
+
+
+def _one_line(exc: BaseException) -> str:
+    message = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {message}" if message else type(exc).__name__
+
+
+def _as_metrics(out: Any) -> dict:
+    if isinstance(out, Mapping):
+        return {str(key): _plain(value) for key, value in out.items()}
+    return {"value": _plain(out)}
+
+
+def _plain(value: Any) -> Any:
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _params(run: Mapping) -> dict:
+    return {key: value for key, value in run.items() if key != "run"}
+
+
+def _normalise_runs(runs: Sequence[Mapping]) -> list[dict]:
+    out, seen = [], set()
+    for position, run in enumerate(runs):
+        if not isinstance(run, Mapping):
+            raise ValueError(f"runs[{position}]: expected a dict of parameters, got {type(run).__name__}")
+        run = dict(run)
+        run.setdefault("run", position)
+        if not _is_int(run["run"]) or run["run"] in seen:
+            raise ValueError(f"runs[{position}].run: expected a unique integer, got {run['run']!r}")
+        seen.add(run["run"])
+        out.append(run)
+    return out
+
+
+def _tick(bar, result: Mapping) -> None:
+    bar.update(1)
+    if not result["ok"]:
+        bar.set_postfix_str("failed: see table", refresh=False)
