@@ -33,17 +33,19 @@ class Benchmark:
     """Human-readable target, e.g. ``"≤ 0.75 s"``."""
     check: Callable | None = None
     """``check(results) -> (extra figures dict, met: bool | None)`` after all benchmarks ran."""
+    warmup: bool = True
+    """Run once untimed first (off for long workloads such as sweeps)."""
     extras: dict = field(default_factory=dict)
 
 
 REGISTRY: dict[str, Benchmark] = {}
 
 
-def benchmark(name, *, setup=lambda: None, repeats=5, target="", check=None):
+def benchmark(name, *, setup=lambda: None, repeats=5, target="", check=None, warmup=True):
     """Decorator registering ``run(setup_value)`` as benchmark ``name``."""
 
     def register(run):
-        REGISTRY[name] = Benchmark(name, run, setup, repeats, target, check)
+        REGISTRY[name] = Benchmark(name, run, setup, repeats, target, check, warmup)
         return run
 
     return register
@@ -60,8 +62,8 @@ def load_benchmarks() -> dict[str, Benchmark]:
 
 def time_benchmark(bench: Benchmark) -> dict:
     """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run)."""
-    value = bench.setup()
-    bench.run(value)
+    if bench.warmup:
+        bench.run(bench.setup())
     times = []
     for _ in range(bench.repeats):
         value = bench.setup()

@@ -84,6 +84,43 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from quad_drake.analysis.sweep import main_sweep
+
+    backend = "dask" if args.dask or args.scheduler else "process"
+    return main_sweep(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, backend=backend)
+
+
+def cmd_robustness(args) -> int:
+    from quad_drake.analysis.robustness import STUDIES, write_study
+
+    names = args.studies or list(STUDIES)
+    unknown = [n for n in names if n not in STUDIES]
+    if unknown:
+        return _fail(f"robustness: unknown study {', '.join(unknown)}; known: {', '.join(STUDIES)}")
+    failed = 0
+    for name in names:
+        result = write_study(name, Path(args.out), workers=args.workers, quick=args.quick)
+        failed += result["failed"]
+        print(f"## {name}: {result['recovered']}/{result['runs']} recovered\n{result['table']}\n")
+    return 1 if failed else 0
+
+
+def cmd_envelope(args) -> int:
+    from quad_drake.analysis.envelope import envelope_report
+    from quad_drake.planning.export import write_json_atomic
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid)
+    if args.json:
+        write_json_atomic(Path(args.json), report)
+    print(f"weights {args.weights}: r_s = {report['r_s_deg']} deg")
+    print(report["comparison_text"])
+    print(f"figures: {', '.join(report['figures'])}", file=sys.stderr)
+    return 0
+
+
 def cmd_diagrams(args) -> int:
     from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
 
@@ -129,6 +166,28 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--json", help="write the plan JSON here")
     plan.add_argument("--out", help="figure directory (default out/plan-<mission>)")
     plan.set_defaults(run=cmd_plan)
+
+    sweep = sub.add_parser("sweep", help="run a sweep spec (robustness studies) on local processes or Dask")
+    sweep.add_argument("spec", help="sweep spec (TOML), e.g. sweeps/wind_x.toml")
+    sweep.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
+    sweep.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
+    sweep.add_argument("--dask", action="store_true", help="use a local Dask cluster instead of a process pool")
+    sweep.add_argument("--out", required=True, help="result table (Parquet)")
+    sweep.set_defaults(run=cmd_sweep)
+
+    robust = sub.add_parser("robustness", help="section 4.2.4's robustness studies (sweeps with plots and tables)")
+    robust.add_argument("studies", nargs="*", help="wind_x, gusts, initial_errors, mass (default: all)")
+    robust.add_argument("--workers", type=int, default=None)
+    robust.add_argument("--quick", action="store_true", help="every fourth design point")
+    robust.add_argument("--out", default="out/robustness")
+    robust.set_defaults(run=cmd_robustness)
+
+    envelope = sub.add_parser("envelope", help="linearised stability envelope (section 4.2.2) and its nonlinear check")
+    envelope.add_argument("--weights", choices=["thesis", "identity"], default="thesis")
+    envelope.add_argument("--grid", type=int, default=61, help="points per angle axis (default 61)")
+    envelope.add_argument("--json", help="write the report as JSON here")
+    envelope.add_argument("--out", default="out/envelope", help="figure directory (default out/envelope)")
+    envelope.set_defaults(run=cmd_envelope)
 
     report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients")
     report.add_argument("--out", default="out/report", help="directory (default out/report)")

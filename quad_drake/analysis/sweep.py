@@ -325,8 +325,9 @@ def _execute(function: str | Callable, params: dict) -> dict:
     """Run one design point (inside the worker); never raises for an error of the function."""
     start = time.perf_counter()
     try:
-        out = resolve_function(function)(**params)
-        metrics = _as_metrics(out)
+        callable_ = resolve_function(function)  # the import (first run in a worker) is not timed
+        start = time.perf_counter()
+        metrics = _as_metrics(callable_(**params))
         return {"ok": True, "error": "", "metrics": metrics, "elapsed_s": time.perf_counter() - start}
     except Exception as exc:  # noqa: BLE001 - every failure becomes a row
         return {"ok": False, "error": _one_line(exc), "metrics": {}, "elapsed_s": time.perf_counter() - start}
@@ -430,7 +431,7 @@ def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
     try:
         if scheduler is None:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=None)
+                                   host="127.0.0.1", dashboard_address=":0")
             client = Client(cluster, set_as_default=False)
         elif isinstance(scheduler, Client):
             client = scheduler
@@ -442,7 +443,7 @@ def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
                                    key=f"sweep-run-{run['run']}-{os.urandom(6).hex()}")
             futures[future.key] = (future, run["run"])
         try:
-            for future in as_completed([f for f, _ in futures.values()]):
+            for future in as_completed([f for f, _ in futures.values()], loop=client.loop):
                 index = futures[future.key][1]
                 try:
                     result = future.result()

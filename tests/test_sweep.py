@@ -1,0 +1,268 @@
+"""Parameter sweeps: spec validation, design, local pool and Dask backends, worker loss, Parquet."""
+
+import os
+import threading
+import time
+
+import dask
+import numpy as np
+import pandas as pd
+import pytest
+
+from quad_drake.analysis.sweep import (
+    SweepSpecError,
+    demo_function,
+    design,
+    load_spec,
+    main_sweep,
+    run_sweep,
+    write_parquet_atomic,
+)
+
+DEMO = "quad_drake.analysis.sweep:demo_function"
+
+
+def demo_spec(xs=range(6), **fixed):
+    return {"function": DEMO, "fixed": dict(fixed), "grid": {"x": list(xs)}}
+
+
+def without_timings(df):
+    return df.drop(columns=[c for c in ("elapsed_s", "wall_time_s") if c in df.columns])
+
+
+def assert_every_row(df, n):
+    assert df["run"].tolist() == list(range(n))
+
+
+# --------------------------------------------------------------------------- design
+
+
+def test_grid_is_full_factorial_in_written_order_last_key_fastest():
+    runs = design({"function": DEMO, "fixed": {"y": 0.5},
+                   "grid": {"x": [1.0, 2.0], "fail_if": [7, 8, 9]}})
+    assert len(runs) == 6
+    assert [(r["x"], r["fail_if"]) for r in runs] == [(1.0, 7), (1.0, 8), (1.0, 9), (2.0, 7), (2.0, 8), (2.0, 9)]
+    assert [r["run"] for r in runs] == list(range(6))
+    assert all(r["y"] == 0.5 for r in runs)
+
+
+def test_random_design_is_reproducible_from_its_seed():
+    spec = {"function": DEMO, "random": {"runs": 50, "seed": 11, "x": {"uniform": [-1.0, 2.0]},
+                                         "y": {"normal": [10.0, 0.5]}, "fail_if": {"choice": [1, "a", True]}}}
+    runs = design(spec)
+    assert runs == design(spec)
+    assert len(runs) == 50
+    xs = np.array([r["x"] for r in runs])
+    assert xs.min() >= -1.0 and xs.max() <= 2.0
+    assert abs(np.mean([r["y"] for r in runs]) - 10.0) < 0.3
+    assert {r["fail_if"] for r in runs} <= {1, "a", True}
+    other = design({**spec, "random": {**spec["random"], "seed": 12}})
+    assert [r["x"] for r in other] != [r["x"] for r in runs]
+    rng = np.random.default_rng(11)  # documented: one vector per parameter, in written order
+    assert xs.tolist() == rng.uniform(-1.0, 2.0, size=50).tolist()
+
+
+def test_seeds_replicate_every_design_point_innermost():
+    runs = design({"function": DEMO, "grid": {"x": [0.0, 1.0]}, "seeds": {"count": 3, "start": 5}})
+    assert [(r["x"], r["seed"]) for r in runs] == [(0.0, 5), (0.0, 6), (0.0, 7), (1.0, 5), (1.0, 6), (1.0, 7)]
+
+
+def test_grid_crossed_with_random_and_no_design_is_one_point():
+    runs = design({"function": DEMO, "grid": {"x": [0.0, 1.0]}, "random": {"runs": 3, "y": {"uniform": [0, 1]}}})
+    assert len(runs) == 6 and [r["y"] for r in runs[:3]] == [r["y"] for r in runs[3:]]
+    assert design({"function": DEMO, "fixed": {"x": 2.0}}) == [{"run": 0, "x": 2.0}]
+
+
+def test_spec_file_defaults_to_the_flight_function(tmp_path):
+    path = tmp_path / "spec.toml"
+    path.write_text('[fixed]\nmission = "ii-b"\n[grid]\nwind_x = [0.0, 1.0]\n[seeds]\ncount = 2\n')
+    spec = load_spec(path)
+    assert spec["function"] == "quad_drake.flight:sweep_flight"
+    assert len(design(path)) == 4
+
+
+@pytest.mark.parametrize("spec, field", [
+    ({"function": DEMO, "grdi": {"x": [1]}}, "grdi"),
+    ({"function": DEMO, "grid": {"z": [1]}}, "grid.z"),
+    ({"function": DEMO, "grid": {"x": 1.0}}, "grid.x"),
+    ({"function": DEMO, "grid": {"x": []}}, "grid.x"),
+    ({"function": DEMO, "grid": {}}, "grid"),
+    ({"function": DEMO, "grid": {"x": [[1, 2]]}}, "grid.x[0]"),
+    ({"function": DEMO, "fixed": {"x": 1}, "grid": {"x": [1]}}, "grid.x"),
+    ({"function": DEMO, "random": {"runs": "10", "x": {"uniform": [0, 1]}}}, "random.runs"),
+    ({"function": DEMO, "random": {"x": {"uniform": [0, 1]}}}, "random.runs"),
+    ({"function": DEMO, "random": {"runs": 2, "x": {"uniform": [0]}}}, "random.x.uniform"),
+    ({"function": DEMO, "random": {"runs": 2, "x": {"normal": [0, -1]}}}, "random.x.normal"),
+    ({"function": DEMO, "random": {"runs": 2, "x": {"beta": [0, 1]}}}, "random.x"),
+    ({"function": DEMO, "seeds": {"count": 0}}, "seeds.count"),
+    ({"function": DEMO, "seeds": {"count": 2, "stride": 1}}, "seeds.stride"),
+    ({"function": DEMO, "fixed": {"seed": 1}, "seeds": {"count": 2}}, "seeds"),
+    ({"function": DEMO, "fixed": {"run": 1}}, "fixed.run"),
+    ({"function": "quad_drake.no_such_module:f"}, "function"),
+    ({"function": "quad_drake.analysis.sweep:no_such_function"}, "function"),
+    ({"function": "not-a-path"}, "function"),
+    ({"function": 3}, "function"),
+    ({"fixed": {"wind_x": 1.0}}, "fixed.mission"),  # required parameter of sweep_flight
+])
+def test_bad_spec_raises_one_line_naming_the_field(spec, field):
+    with pytest.raises(SweepSpecError) as info:
+        design(spec)
+    message = str(info.value)
+    assert message.startswith(f"{field}:") and "\n" not in message, message
+
+
+def test_bad_toml_is_a_spec_error(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[grid\nx = [1]\n")
+    with pytest.raises(SweepSpecError, match="invalid TOML"):
+        load_spec(path)
+    with pytest.raises(SweepSpecError, match="cannot read"):
+        load_spec(tmp_path / "missing.toml")
+
+
+# --------------------------------------------------------------------------- local backends
+
+
+def test_local_pool_returns_every_row_and_failures_are_rows():
+    df = run_sweep(demo_spec(range(8), fail_if=3), workers=2, progress=False)
+    assert_every_row(df, 8)
+    assert list(df.columns) == ["run", "fail_if", "x", "ok", "error", "f", "noisy", "positive", "elapsed_s"]
+    assert df["ok"].tolist() == [x != 3 for x in range(8)]
+    assert df.loc[3, "error"] == "ValueError: demo failure at x=3"
+    assert (df.loc[df["ok"], "error"] == "").all()
+    assert np.isnan(df.loc[3, "f"]) and df.loc[5, "f"] == 25.0
+    assert pd.isna(df.loc[3, "positive"]) and bool(df.loc[5, "positive"])
+    assert (df["elapsed_s"].dropna() >= 0).all()
+
+
+def test_in_process_equals_pool_and_accepts_a_run_list():
+    spec = {**demo_spec(range(4), y=1.0), "seeds": {"count": 2}}
+    serial = run_sweep(spec, workers=1, progress=False)
+    pool = run_sweep(design(spec), workers=2, progress=False, function=DEMO)
+    pd.testing.assert_frame_equal(without_timings(serial), without_timings(pool))
+    assert serial.loc[0, "noisy"] != serial.loc[1, "noisy"]  # the seed reaches the function
+
+
+def test_local_pool_resubmits_after_a_worker_dies(tmp_path):
+    marker = tmp_path / "crashed"
+    df = run_sweep(demo_spec(range(8), crash_if=2, crash_marker=str(marker), sleep_s=0.05), workers=2,
+                   progress=False)
+    assert marker.exists()  # a worker really died (once) ...
+    assert_every_row(df, 8)
+    assert df["ok"].all()  # ... and the fresh pool ran the unfinished runs
+
+
+def test_local_pool_keeps_every_row_when_a_run_always_kills_its_worker():
+    df = run_sweep(demo_spec(range(8), crash_if=2, sleep_s=0.05), workers=2, progress=False)
+    assert_every_row(df, 8)
+    assert not df.loc[2, "ok"] and "BrokenProcessPool" in df.loc[2, "error"]
+    assert df.loc[0, "ok"] and df.loc[1, "ok"]  # finished before the crash
+
+
+# --------------------------------------------------------------------------- Dask
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    # KilledWorker after 2 deaths; one task at a time per worker, so a death suspects only that task
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                           host="127.0.0.1", dashboard_address=":0")
+    yield cluster
+    cluster.close()
+
+
+def test_dask_returns_every_row_identical_to_the_local_pool(cluster):
+    spec = {**demo_spec(range(6), fail_if=4), "random": {"runs": 2, "seed": 3, "y": {"normal": [0, 1]}},
+            "seeds": {"count": 2}}
+    on_dask = run_sweep(spec, scheduler=cluster.scheduler_address, progress=False)
+    on_pool = run_sweep(spec, workers=2, progress=False)
+    assert_every_row(on_dask, 24)
+    assert on_dask["ok"].sum() == 20
+    pd.testing.assert_frame_equal(without_timings(on_dask), without_timings(on_pool))
+
+
+def test_dask_reruns_the_tasks_of_a_killed_worker(cluster):
+    distributed = pytest.importorskip("distributed")
+    out = {}
+    sweep = threading.Thread(target=lambda: out.update(df=run_sweep(
+        demo_spec(range(12), sleep_s=0.3), scheduler=cluster.scheduler_address, progress=False)))
+    with distributed.Client(cluster, set_as_default=False) as client:
+        client.wait_for_workers(2, timeout=30)
+        victim = sorted(client.scheduler_info()["workers"])[0]
+        sweep.start()
+        time.sleep(1.0)  # a few results in, both workers busy
+        try:
+            client.run(os._exit, 1, workers=[victim])
+        except Exception:  # noqa: BLE001 - the worker dies before it can answer
+            pass
+        sweep.join(60)
+    assert not sweep.is_alive()
+    df = out["df"]
+    assert_every_row(df, 12)
+    assert df["ok"].all()
+    assert df["f"].tolist() == [float(x * x) for x in range(12)]
+
+
+def test_dask_run_that_always_kills_its_worker_is_an_error_row(cluster):
+    df = run_sweep(demo_spec(range(5), crash_if=1), scheduler=cluster.scheduler_address, progress=False)
+    assert_every_row(df, 5)
+    assert not df.loc[1, "ok"] and df.loc[1, "error"].startswith("KilledWorker:")
+    for row in df.drop(index=1).itertuples():  # other runs: ok, or collateral KilledWorker rows
+        assert (row.ok and row.f == row.x ** 2) or row.error.startswith("KilledWorker:")
+
+
+# --------------------------------------------------------------------------- real flights
+
+
+def test_real_flight_sweep_on_the_local_pool():
+    spec = {"fixed": {"mission": "ii-b"}, "grid": {"wind_x": [0.0, 0.5]}}
+    df = run_sweep(spec, workers=2, progress=False)
+    assert_every_row(df, 2)
+    assert df["ok"].all(), df["error"].tolist()
+    for column in ("mission", "wind_x", "ok", "error", "reached_goal", "final_position_error_m",
+                   "min_clearance_m", "collided", "max_tracking_error_m", "max_tilt_deg",
+                   "saturation_fraction", "wall_time_s", "elapsed_s"):
+        assert column in df.columns
+    assert (df["final_position_error_m"] >= 0).all() and (df["elapsed_s"] > 0).all()
+
+
+# --------------------------------------------------------------------------- output and command
+
+
+def test_parquet_round_trip_and_atomic_write(tmp_path):
+    df = run_sweep(demo_spec(range(4), fail_if=1), workers=1, progress=False)
+    path = write_parquet_atomic(df, tmp_path / "out" / "sweep.parquet")
+    pd.testing.assert_frame_equal(pd.read_parquet(path), df)
+    assert os.listdir(path.parent) == ["sweep.parquet"]
+    bad = pd.DataFrame({"x": [object()]})  # cannot be written: the old file stays, no temp file left
+    with pytest.raises(Exception):
+        write_parquet_atomic(bad, path)
+    assert os.listdir(path.parent) == ["sweep.parquet"]
+    pd.testing.assert_frame_equal(pd.read_parquet(path), df)
+
+
+def test_main_sweep_exit_codes_and_summary(tmp_path, capsys):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(f'function = "{DEMO}"\n[grid]\nx = [0.0, 1.0, 2.0]\n')
+    assert main_sweep(spec, workers=1, out=tmp_path / "ok.parquet") == 0
+    summary = capsys.readouterr().out.strip()
+    assert len(summary.splitlines()) == 1 and "3 ok, 0 failed" in summary
+    spec.write_text(f'function = "{DEMO}"\n[fixed]\nfail_if = 1.0\n[grid]\nx = [0.0, 1.0, 2.0]\n')
+    assert main_sweep(spec, workers=2, out=tmp_path / "some.parquet") == 1
+    assert "2 ok, 1 failed" in capsys.readouterr().out
+    assert pd.read_parquet(tmp_path / "some.parquet")["run"].tolist() == [0, 1, 2]
+    spec.write_text(f'function = "{DEMO}"\n[grid]\nw = [0.0]\n')
+    assert main_sweep(spec, out=tmp_path / "bad.parquet") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "grid.w" in err
+    assert not (tmp_path / "bad.parquet").exists()
+
+
+def test_demo_function_is_deterministic():
+    assert demo_function(2.0, 1.0, seed=4) == demo_function(2.0, 1.0, seed=4)
+    assert demo_function(2.0, 1.0)["f"] == 5.0
+    with pytest.raises(ValueError, match="demo failure"):
+        demo_function(1.0, fail_if=1.0)
