@@ -1,0 +1,141 @@
+"""Stability envelope (section 4.2.2, eq. 4.12–4.13): closed form against Drake, r_s against an
+independent eigenvalue computation, and the nonlinear ring check."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from quad_drake.analysis.envelope import (
+    READINGS,
+    closed_form_ab,
+    compare,
+    envelope,
+    envelope_report,
+    nonlinear_check,
+    operating_point,
+    plot_envelope,
+    spectral_abscissa,
+)
+from quad_drake.dynamics.linear import linearize
+from quad_drake.systems.lqr import lqr_gain
+from quad_drake.vehicle import DRAGANFLYER_V, G
+
+N_TEST = 21
+"""Small grid for the tests: r_s is refined along rays, so it does not depend on the grid."""
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {w: envelope(w, n=N_TEST) for w in ("thesis", "identity")}
+
+
+def drake_abscissa(theta, phi, u1, K):
+    """max Re eig(A − B K) with A, B from Drake's AutoDiff ``linearize`` (not the closed form)."""
+    lin = linearize(*operating_point(theta, phi, u1))
+    return float(np.max(np.linalg.eigvals(lin.A - lin.B @ K).real))
+
+
+def test_closed_form_matches_drake_linearize():
+    rng = np.random.default_rng(42)
+    lim = DRAGANFLYER_V.limits
+    for _ in range(12):
+        theta, phi = rng.uniform(-math.pi / 2, math.pi / 2, 2)
+        u1 = rng.uniform(lim.u1_min, lim.u1_max)
+        x0, u0 = operating_point(theta, phi, u1)
+        x0[[0, 1, 2, 3, 4, 5, 8, 9, 10, 11]] = rng.normal(size=10)  # A, B do not depend on these
+        u0[1:] = rng.normal(size=3)
+        lin = linearize(x0, u0)
+        A, B = closed_form_ab(theta, phi, u1)
+        np.testing.assert_allclose(A, lin.A, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(B, lin.B, rtol=0, atol=1e-10)
+
+
+def test_closed_form_is_vectorised():
+    theta = np.array([[0.1, -0.4], [1.2, 0.0]])
+    A, B = closed_form_ab(theta, 0.3, np.array([2.0, 9.81]))
+    assert A.shape == (2, 2, 12, 12) and B.shape == (2, 2, 12, 4)
+    A01, B01 = closed_form_ab(-0.4, 0.3, 9.81)
+    np.testing.assert_array_equal(A[0, 1], A01)
+    np.testing.assert_array_equal(B[0, 1], B01)
+
+
+@pytest.mark.parametrize("weights", ["thesis", "identity"])
+def test_hover_is_stable_and_both_readings_have_a_disk(results, weights):
+    result = results[weights]
+    K = lqr_gain(DRAGANFLYER_V, weights)
+    assert spectral_abscissa(0.0, 0.0, G, K) < 0
+    centre = N_TEST // 2
+    assert result.theta[centre] == 0 and result.phi[centre] == 0
+    for name in READINGS:
+        assert result.abscissa[name][centre, centre] < 0
+        assert 0 < result.r_s(name) <= result.disks[name].r_grid
+    # Stable for all u1 is the stricter reading.
+    assert result.r_s("worst") <= result.r_s("hover")
+    assert np.all(result.abscissa["worst"] >= result.abscissa["hover"] - 1e-12)
+    json.dumps(result.to_dict())
+
+
+def test_thesis_weights_reproduce_the_thesis_disk(results):
+    """Eq. 4.13: r_s = 60° (fitted "by inspection") for the thesis's weights."""
+    assert abs(results["thesis"].disks["worst"].r_s_deg - 60.0) < 2.0
+
+
+def test_r_s_does_not_depend_on_the_grid(results):
+    finer = envelope("identity", n=2 * N_TEST + 3)
+    for name in READINGS:
+        assert finer.r_s(name) == pytest.approx(results["identity"].r_s(name), abs=1e-7)
+
+
+def test_worst_u1_is_an_end_of_the_interval(results):
+    """The sampled reading loses nothing: a dense u1 sweep gives the same worst abscissa."""
+    result = results["identity"]
+    TH, PH = np.meshgrid(result.theta, result.phi, indexing="ij")
+    dense = np.linspace(DRAGANFLYER_V.limits.u1_min, DRAGANFLYER_V.limits.u1_max, 40)
+    dense_worst = np.max([_closed_form_abscissa(TH, PH, u1, result.K) for u1 in dense], axis=0)
+    np.testing.assert_allclose(result.abscissa["worst"], np.maximum(dense_worst, result.abscissa["hover"]), atol=1e-12)
+
+
+def _closed_form_abscissa(theta, phi, u1, K):
+    A, B = closed_form_ab(theta, phi, u1)
+    return np.linalg.eigvals(A - B @ K).real.max(axis=-1)
+
+
+@pytest.mark.parametrize("reading", READINGS)
+def test_identity_r_s_against_independent_eigenvalues(results, reading):
+    """Just inside r_s (several rays, every sampled u1) the Drake-linearised loop is stable; just
+    outside along the limiting ray, at the limiting u1, it is not."""
+    result = results["identity"]
+    K = result.K
+    disk = result.disks[reading]
+    u1_values = result.u1_values if reading == "worst" else [G]
+    inside = disk.r_s * (1 - 1e-4)
+    rays = [disk.direction, *np.linspace(0, 2 * math.pi, 6, endpoint=False)]
+    for alpha in rays:
+        for u1 in u1_values:
+            theta, phi = inside * math.cos(alpha), inside * math.sin(alpha)
+            assert drake_abscissa(theta, phi, u1, K) < 0, (alpha, u1)
+    outside = disk.r_s * (1 + 1e-4)
+    theta, phi = outside * math.cos(disk.direction), outside * math.sin(disk.direction)
+    assert drake_abscissa(theta, phi, disk.u1, K) >= 0
+
+
+def test_nonlinear_small_ring_recovers_for_identity_weights(results):
+    rows = nonlinear_check("identity", radii_deg=(10,), directions=4, duration=20.0)
+    assert len(rows) == 1 and rows[0]["runs"] == 4
+    assert rows[0]["recovery_fraction"] == 1.0 and rows[0]["diverged"] == 0
+    table = compare(results["identity"], rows)
+    assert table[0]["linear_disk"] == "stable" and table[0]["agree"]
+
+
+def test_plot_and_report(results, tmp_path):
+    path = plot_envelope(results["thesis"], tmp_path / "fig.png")
+    assert path.exists() and path.stat().st_size > 1000
+    report = envelope_report("identity", tmp_path / "sub" / "id", n=N_TEST, radii_deg=(10, 60),
+                             directions=2, duration=10.0)  # fmt: skip
+    json.dumps(report)
+    assert set(report["r_s_deg"]) == set(READINGS)
+    assert [row["radius_deg"] for row in report["comparison"]] == [10.0, 60.0]
+    for figure in report["figures"]:
+        assert (tmp_path / "sub").joinpath(figure.rsplit("/", 1)[-1]).exists()
