@@ -48,14 +48,14 @@ def test_grid_is_full_factorial_in_written_order_last_key_fastest():
 
 def test_random_design_is_reproducible_from_its_seed():
     spec = {"function": DEMO, "random": {"runs": 50, "seed": 11, "x": {"uniform": [-1.0, 2.0]},
-                                         "y": {"normal": [10.0, 0.5]}, "fail_if": {"choice": [1, "a", True]}}}
+                                         "y": {"normal": [10.0, 0.5]}, "fail_if": {"choice": [1, 2.5, 4]}}}
     runs = design(spec)
     assert runs == design(spec)
     assert len(runs) == 50
     xs = np.array([r["x"] for r in runs])
     assert xs.min() >= -1.0 and xs.max() <= 2.0
     assert abs(np.mean([r["y"] for r in runs]) - 10.0) < 0.3
-    assert {r["fail_if"] for r in runs} <= {1, "a", True}
+    assert {r["fail_if"] for r in runs} == {1, 2.5, 4}
     other = design({**spec, "random": {**spec["random"], "seed": 12}})
     assert [r["x"] for r in other] != [r["x"] for r in runs]
     rng = np.random.default_rng(11)  # documented: one vector per parameter, in written order
@@ -88,6 +88,8 @@ def test_spec_file_defaults_to_the_flight_function(tmp_path):
     ({"function": DEMO, "grid": {"x": []}}, "grid.x"),
     ({"function": DEMO, "grid": {}}, "grid"),
     ({"function": DEMO, "grid": {"x": [[1, 2]]}}, "grid.x[0]"),
+    ({"function": DEMO, "grid": {"x": [1, "a"]}}, "grid.x"),
+    ({"function": DEMO, "random": {"runs": 2, "x": {"choice": [1.0, True]}}}, "random.x.choice"),
     ({"function": DEMO, "fixed": {"x": 1}, "grid": {"x": [1]}}, "grid.x"),
     ({"function": DEMO, "random": {"runs": "10", "x": {"uniform": [0, 1]}}}, "random.runs"),
     ({"function": DEMO, "random": {"x": {"uniform": [0, 1]}}}, "random.runs"),
@@ -153,7 +155,7 @@ def test_local_pool_resubmits_after_a_worker_dies(tmp_path):
 
 
 def test_local_pool_keeps_every_row_when_a_run_always_kills_its_worker():
-    df = run_sweep(demo_spec(range(8), crash_if=2, sleep_s=0.05), workers=2, progress=False)
+    df = run_sweep(demo_spec(range(8), crash_if=2, sleep_s=0.2), workers=2, progress=False)
     assert_every_row(df, 8)
     assert not df.loc[2, "ok"] and "BrokenProcessPool" in df.loc[2, "error"]
     assert df.loc[0, "ok"] and df.loc[1, "ok"]  # finished before the crash
@@ -199,6 +201,7 @@ def test_dask_reruns_the_tasks_of_a_killed_worker(cluster):
         except Exception:  # noqa: BLE001 - the worker dies before it can answer
             pass
         sweep.join(60)
+        assert victim not in client.scheduler_info()["workers"]  # it really died (and was replaced)
     assert not sweep.is_alive()
     df = out["df"]
     assert_every_row(df, 12)

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
@@ -127,7 +128,8 @@ class DiskFit:
     """The largest origin-centred disk inside one reading's stable set (eq. 4.13)."""
 
     r_s: float
-    """Radius (rad), resolved by bisection along rays."""
+    """Radius (rad), resolved by bisection along rays (the grid's inscribed radius if the whole
+    grid is stable)."""
     r_grid: float
     """Smallest radius of an unstable grid point (rad): an upper bound on r_s (inf if none)."""
     direction: float
@@ -262,9 +264,9 @@ def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
     R = np.hypot(TH, PH)
     unstable = abscissa >= 0.0
     spacing = float(min(np.diff(theta).min(), np.diff(phi).min()))
-    if not unstable.any():
-        r_max = float(R.max())
-        return DiskFit(r_s=r_max, r_grid=math.inf, direction=0.0, u1=float("nan"))
+    if not unstable.any():  # stable over the whole grid: the largest disk inside the grid
+        r_in = float(min(np.abs(theta).max(), np.abs(phi).max()))
+        return DiskFit(r_s=r_in, r_grid=math.inf, direction=0.0, u1=float("nan"))
     r_grid = float(R[unstable].min())
     near = unstable & (R <= r_grid + 2 * spacing)
     alphas = np.concatenate([np.arctan2(PH[near], TH[near]), np.linspace(-math.pi, math.pi, N_RAYS, endpoint=False)])
@@ -357,6 +359,13 @@ def _disk_xy(r):
     return np.degrees(r * np.cos(a)), np.degrees(r * np.sin(a))
 
 
+_RUN_STYLE = {
+    "recovered": ("o", "tab:green", "recovered"),
+    "returning": ("^", "tab:orange", "still returning"),
+    "failed": ("x", "tab:red", "not recovered / diverged"),
+}
+
+
 def _contour_panel(ax, result, rows=None):
     th, ph = np.degrees(result.theta), np.degrees(result.phi)
     ax.contourf(th, ph, result.stable("worst").T.astype(float), levels=[0.5, 1.5], colors=["#cde7cd"])
@@ -372,11 +381,11 @@ def _contour_panel(ax, result, rows=None):
     if rows:
         for row in rows:
             for run in row["runs_detail"]:
-                ok = run["recovered"]
-                ax.plot(run["theta0_deg"], run["phi0_deg"], "o" if ok else "x",
-                        color="tab:green" if ok else "tab:red", ms=4, mew=1.2)  # fmt: skip
-        ax.plot([], [], "o", color="tab:green", ms=4, label="nonlinear: recovered")
-        ax.plot([], [], "x", color="tab:red", ms=4, label="nonlinear: not recovered")
+                key = "recovered" if run["recovered"] else "returning" if run.get("returning") else "failed"
+                marker, colour, _ = _RUN_STYLE[key]
+                ax.plot(run["theta0_deg"], run["phi0_deg"], marker, color=colour, ms=4, mew=1.2)
+        for marker, colour, label in _RUN_STYLE.values():
+            ax.plot([], [], marker, color=colour, ms=4, label=f"nonlinear: {label}")
     ax.set_aspect("equal")
     ax.set_xlabel("pitch θ (deg)")
     ax.set_ylabel("roll φ (deg)")
@@ -434,6 +443,7 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
     ax1.set_title(f"Nonlinear recovery from tilted attitudes ({result.weights} weights)")
     radii = [row["radius_deg"] for row in rows]
     ax2.plot(radii, [row["recovery_fraction"] for row in rows], "o-", label="recovered")
+    ax2.plot(radii, [row["returning"] / row["runs"] for row in rows], "^-.", label="still returning")
     ax2.plot(radii, [row["diverged"] / row["runs"] for row in rows], "s--", label="diverged")
     for name, colour in (("worst", "tab:red"), ("hover", "tab:orange")):
         ax2.axvline(result.disks[name].r_s_deg, color=colour, ls=":", label=f"r_s ({name})")
@@ -458,16 +468,9 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
 # --------------------------------------------------------------------------------------------
 
 
-def _lqr_builder():
-    """The LQR regulation diagram builder and its config class (module renamed during development)."""
-    try:
-        from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
-
-        return LqrConfig, build_lqr_diagram
-    except ImportError:  # pragma: no cover - older layout
-        from quad_drake.diagrams.regulation import RegulationConfig, build_regulation_diagram
-
-        return RegulationConfig, build_regulation_diagram
+RETURNING_FRACTION = 0.01
+"""A non-recovered run whose final position error is below this fraction of its largest excursion
+(attitude within tolerance) is reported as still *returning*."""
 
 
 def nonlinear_check(
@@ -488,20 +491,22 @@ def nonlinear_check(
 
     A run *recovers* if it does not diverge (:class:`~quad_drake.simulation.FlightDivergedError`)
     and after ``duration`` s its position error is < ``position_tol_m`` and its largest attitude
-    angle |phi|, |theta|, |psi| < ``attitude_tol_deg``. Returns one row per ring::
+    angle |phi|, |theta|, |psi| < ``attitude_tol_deg``. A run that has not recovered but has not
+    diverged is *returning* if its attitude is within tolerance and its final position error is
+    below ``RETURNING_FRACTION`` (1 %) of its largest excursion: still converging, only slowly
+    (the thesis weights' position loop needs minutes). Returns one row per ring::
 
-        {"radius_deg", "runs", "recovered", "diverged", "recovery_fraction",
+        {"radius_deg", "runs", "recovered", "returning", "diverged", "recovery_fraction",
          "worst_final_position_error_m", "worst_final_attitude_deg", "max_excursion_m",
          "model", "delay_s", "duration_s", "runs_detail": [per-run dicts]}
     """
     from quad_drake.simulation import FlightDivergedError, simulate
 
-    Config, build = _lqr_builder()
-    config = Config(
+    config = LqrConfig(
         vehicle=vehicle, model=model, weights=weights, delay_s=delay_s,
         sensors=None, control_period_s=control_period_s,
     )  # fmt: skip
-    built = build(config)
+    built = build_lqr_diagram(config)
     rows = []
     for r_deg in radii_deg:
         runs = []
@@ -518,18 +523,22 @@ def nonlinear_check(
             try:
                 log = simulate(built, x0, duration)
             except FlightDivergedError as err:
-                run.update(diverged=True, recovered=False, final_position_error_m=math.inf,
+                run.update(diverged=True, recovered=False, returning=False, final_position_error_m=math.inf,
                            final_attitude_deg=math.inf, max_excursion_m=math.inf, error=str(err))  # fmt: skip
             else:
                 x = log["x"]
                 pos_err = float(np.linalg.norm(x[-1, :3]))
                 att = float(np.degrees(np.max(np.abs(x[-1, 6:9]))))
+                excursion = float(np.max(np.linalg.norm(x[:, :3], axis=1)))
+                recovered = bool(pos_err < position_tol_m and att < attitude_tol_deg)
                 run.update(
                     diverged=False,
-                    recovered=bool(pos_err < position_tol_m and att < attitude_tol_deg),
+                    recovered=recovered,
+                    returning=bool(not recovered and att < attitude_tol_deg
+                                   and pos_err < RETURNING_FRACTION * excursion),
                     final_position_error_m=pos_err,
                     final_attitude_deg=att,
-                    max_excursion_m=float(np.max(np.linalg.norm(x[:, :3], axis=1))),
+                    max_excursion_m=excursion,
                 )
             runs.append(run)
         recovered = sum(run["recovered"] for run in runs)
@@ -537,6 +546,7 @@ def nonlinear_check(
             "radius_deg": float(r_deg),
             "runs": len(runs),
             "recovered": int(recovered),
+            "returning": int(sum(run["returning"] for run in runs)),
             "diverged": int(sum(run["diverged"] for run in runs)),
             "recovery_fraction": recovered / len(runs) if runs else float("nan"),
             "worst_final_position_error_m": max(run["final_position_error_m"] for run in runs),
@@ -570,7 +580,8 @@ def compare(result: EnvelopeResult, rows: list[dict], reading: str = "worst") ->
             th, ph = math.radians(run["theta0_deg"]), math.radians(run["phi0_deg"])
             set_stable = bool(result.abscissa_at(th, ph, reading) < 0.0)
             in_set += set_stable
-            nonlinear = "diverged" if run["diverged"] else ("recovered" if run["recovered"] else "not recovered")
+            nonlinear = ("diverged" if run["diverged"] else "recovered" if run["recovered"]
+                         else "returning" if run.get("returning") else "not recovered")  # fmt: skip
             kind = None
             if inside_disk and not run["recovered"]:
                 kind = "disk stable, not recovered"
@@ -589,6 +600,7 @@ def compare(result: EnvelopeResult, rows: list[dict], reading: str = "worst") ->
             "linear_disk": "stable" if inside_disk else "no claim",
             "linear_set_stable_fraction": in_set / n,
             "recovery_fraction": row["recovery_fraction"],
+            "returning": row.get("returning", 0),
             "diverged": row["diverged"],
             "agree": not diffs,
             "differences": diffs,
@@ -598,13 +610,13 @@ def compare(result: EnvelopeResult, rows: list[dict], reading: str = "worst") ->
 
 def format_comparison(table: list[dict], r_s_deg: float | None = None) -> str:
     """A plain-text table of :func:`compare`'s rows."""
-    head = "radius  disk      in S   recovered  diverged  differences"
+    head = "radius  disk      in S   recovered  returning  diverged  differences"
     lines = [head if r_s_deg is None else f"{head}   (r_s = {r_s_deg:.2f}°)"]
     for row in table:
         kinds = sorted({d["kind"] for d in row["differences"]})
         lines.append(
             f"{row['radius_deg']:5.0f}°  {row['linear_disk']:8s}  {row['linear_set_stable_fraction']:4.2f}"
-            f"   {row['recovery_fraction']:7.2f}   {row['diverged']:7d}   "
+            f"   {row['recovery_fraction']:7.2f}   {row['returning']:8d}   {row['diverged']:7d}   "
             f"{len(row['differences'])}{' (' + '; '.join(kinds) + ')' if kinds else ''}"
         )
     return "\n".join(lines)

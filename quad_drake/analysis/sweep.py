@@ -25,6 +25,9 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
     count = 2
     start = 0
 
+Allowed top-level keys: ``function``, ``description`` (free text), ``[fixed]``, ``[grid]``,
+``[random]``, ``[seeds]``; values are numbers, strings or booleans (one type per parameter).
+
 Runs are ordered grid point (``itertools.product`` of the ``[grid]`` lists, in the order the keys
 are written), then random draw, then seed (innermost); they are numbered ``run = 0, 1, ...``.
 Random parameters are drawn in the order they are written, each as one vector of ``runs``
@@ -222,6 +225,7 @@ def validate_spec(raw: Mapping) -> dict:
                 raise SweepSpecError(f"grid.{name}: empty list")
             for i, value in enumerate(values):
                 _check_scalar(f"grid.{name}[{i}]", value)
+            _check_one_kind(f"grid.{name}", values)
         spec["grid"] = {name: list(values) for name, values in grid.items()}
 
     if "random" in raw:
@@ -252,6 +256,7 @@ def validate_spec(raw: Mapping) -> dict:
                     raise SweepSpecError(f"{field}: empty list")
                 for i, value in enumerate(args):
                     _check_scalar(f"{field}[{i}]", value)
+                _check_one_kind(field, args)
             else:
                 if len(args) != 2 or not all(_is_number(a) for a in args):
                     raise SweepSpecError(f"{field}: expected two numbers, got {args!r}")
@@ -348,7 +353,7 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
     docstring for the backends, failure handling and the table's columns.
     """
     import pandas as pd
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -520,7 +525,7 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
     """``quad-drake sweep``: run a spec, write the table, print a one-line summary.
 
     Returns 0 when every run is ok, 1 when some runs failed (the file still has every row),
-    2 for a bad spec (one-line message on stderr, nothing written).
+    2 for a bad spec or an unreachable scheduler (one-line message on stderr, nothing written).
     """
     try:
         spec = load_spec(spec_path)
@@ -532,7 +537,11 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
         print(f"quad-drake sweep: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()
-    df = run_sweep(spec, workers=workers, scheduler=scheduler, progress=True, backend=backend)
+    try:
+        df = run_sweep(spec, workers=workers, scheduler=scheduler, progress=True, backend=backend)
+    except OSError as exc:  # e.g. no scheduler at that address
+        print(f"quad-drake sweep: {_one_line(exc)}", file=sys.stderr)
+        return 2
     elapsed = time.perf_counter() - start
     path = write_parquet_atomic(df, out)
     failed = int((~df["ok"]).sum())
@@ -580,6 +589,14 @@ def _table(raw: Mapping, key: str) -> Mapping:
 def _check_scalar(field: str, value: Any) -> None:
     if not isinstance(value, (bool, int, float, str)):
         raise SweepSpecError(f"{field}: expected a number, string or boolean, got {_type_name(value)}")
+
+
+def _check_one_kind(field: str, values: list) -> None:
+    """One column type per parameter (numbers may mix ints and floats), so the table is writable."""
+    kinds = sorted({"boolean" if isinstance(v, bool) else "string" if isinstance(v, str) else "number"
+                    for v in values})
+    if len(kinds) > 1:
+        raise SweepSpecError(f"{field}: mixed value types ({' and '.join(kinds)})")
 
 
 def _is_int(value: Any) -> bool:
