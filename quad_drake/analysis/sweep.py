@@ -396,7 +396,7 @@ def _run_pool(function, runs, workers, mp_context, results, bar) -> None:
         mp_context = "fork"  # the function's module is already imported here: workers start warm
     context = multiprocessing.get_context(mp_context)
     pending = list(runs)
-    for attempt in range(2):
+    for _ in range(2):  # the first pool, then one fresh pool for the runs a dead worker lost
         broken: BaseException | None = None
         pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context)
         try:
@@ -509,6 +509,9 @@ def write_parquet_atomic(df, path: str | os.PathLike) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; give it a normal file's mode
         df.to_parquet(tmp, index=False)
         os.replace(tmp, path)
     except BaseException:
