@@ -48,9 +48,11 @@ def _drake_cpp(simulator):
 
 
 def peak_rss_mb(model) -> float:
+    # VmHWM is this process image's own peak (ru_maxrss would include the forking parent's).
     code = (
-        "import resource; from benchmarks_flight import fly_once; fly_once(%r);"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)" % model
+        "from benchmarks_flight import fly_once; fly_once(%r);"
+        "print([int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmHWM')][0] / 1024)"
+        % model
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                          cwd=__file__.rsplit("/", 1)[0])
