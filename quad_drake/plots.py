@@ -8,7 +8,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Save ``fig`` as PNG at ``path`` atomically (temporary file renamed into place) and close it."""
     tmp = path.with_name(path.stem + ".tmp.png")
     fig.savefig(tmp, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -28,7 +29,7 @@ def _plot_state_rows(log, path: Path, rows, title: str) -> Path:
     axes[0].legend(loc="best")
     axes[0].set_title(title)
     axes[-1].set_xlabel("time (s)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_position(log, path: Path, title: str = "") -> Path:
@@ -59,7 +60,7 @@ def plot_inputs(log, path: Path, limits=None, title: str = "") -> Path:
         ax.grid(True, alpha=0.3)
     axes[0].set_title(title or "Control inputs")
     axes[-1].set_xlabel("time (s)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_voltages(log, path: Path, max_voltage: float, title: str = "") -> Path:
@@ -74,7 +75,7 @@ def plot_voltages(log, path: Path, max_voltage: float, title: str = "") -> Path:
     ax.set_title(title or "Rotor voltages")
     ax.legend(loc="best", fontsize=8)
     ax.grid(True, alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_sensors(log, path: Path, title: str = "") -> Path:
@@ -98,7 +99,7 @@ def plot_sensors(log, path: Path, title: str = "") -> Path:
     axes[2].grid(True, alpha=0.3)
     axes[0].set_title(title or "Sensors (chapter 7)")
     axes[-1].set_xlabel("time (s)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _draw_obstacle(ax, obstacle):
@@ -142,7 +143,7 @@ def plot_plan_3d(t, x, obstacles, goal, path: Path, title: str = "", reference=N
     ax.set_box_aspect(np.maximum(limits[:, 1] - limits[:, 0], 1.0))  # equal metres on every axis
     ax.set_title(title or "Planned path")
     ax.legend(loc="upper left", fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_plan_states(t, x, u, limits, path: Path, title: str = "") -> Path:
@@ -176,4 +177,4 @@ def plot_plan_states(t, x, u, limits, path: Path, title: str = "") -> Path:
     axes[-1, 0].set_xlabel("time (s)")
     axes[-1, 1].set_xlabel("time (s)")
     fig.suptitle(title or "Plan: states and inputs against their limits")
-    return _save(fig, path)
+    return save_figure(fig, path)

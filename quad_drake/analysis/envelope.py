@@ -38,6 +38,7 @@ import numpy as np
 
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
+from quad_drake.plots import save_figure, plt
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
@@ -396,10 +397,6 @@ def plot_envelope(result: EnvelopeResult, path, rows=None) -> Path:
     """One PNG: Fig. 4.5 (worst-case spectral abscissa over θ, φ as a heat map) and Fig. 4.6
     (the stable set's contour with the fitted disk r_s, both readings). With ``rows`` from
     :func:`nonlinear_check` the initial attitudes flown are marked on the contour."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
 
     path = Path(path)
@@ -421,21 +418,12 @@ def plot_envelope(result: EnvelopeResult, path, rows=None) -> Path:
     _contour_panel(ax2, result, rows)
     ax2.set_title("Fig. 4.6: stability region S and disk $S_c$")
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
     """One PNG: the stable set with the nonlinear initial attitudes marked, and the recovery
     fraction per ring against radius with both r_s."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5.2))
@@ -456,11 +444,7 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
     ax2.legend(loc="best", fontsize=8)
     ax2.grid(True, alpha=0.3)
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------------------------

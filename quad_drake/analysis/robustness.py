@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake.analysis.sweep import design, run_sweep, write_parquet_atomic
-from quad_drake.plots import _save, plt
+from quad_drake.plots import save_figure, plt
 
 SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
 STUDIES = {
@@ -93,7 +93,7 @@ def plot_study(name: str, df, path: Path) -> Path:
     axes[0].axhline(0.25 * np.sqrt(3), color="grey", ls=":", lw=0.8)
     axes[0].legend(fontsize=8)
     fig.suptitle(f"Robustness study '{name}' (mission ii-b, full model, LQR)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_study(name: str, out: Path, workers: int | None = None, quick: bool = False) -> dict:

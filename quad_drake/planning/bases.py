@@ -291,7 +291,7 @@ def plot_conditioning(path, order: int = 5, t_values=(1, 2, 3, 4, 5), durations=
                       n_points: int = 201) -> Path:
     """PNG: monomial vs Taylor sensitivities ``|Γ_k(t)|`` at each ``t`` (as Fig. 3.5–3.9, raw time)
     and a bar chart of the basis-matrix condition numbers, raw vs scaled, per basis and duration."""
-    import matplotlib.pyplot as plt
+    from quad_drake.plots import plt, save_figure
 
     path = Path(path)
     t_values = tuple(float(t) for t in t_values)
@@ -332,8 +332,4 @@ def plot_conditioning(path, order: int = 5, t_values=(1, 2, 3, 4, 5), durations=
     ax.legend(fontsize=8, ncol=n_dur)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return save_figure(fig, path)

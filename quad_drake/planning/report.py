@@ -18,7 +18,7 @@ from quad_drake.planning import gradients
 from quad_drake.planning.bases import BASES, condition_table, plot_conditioning
 from quad_drake.planning.export import write_json_atomic
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
-from quad_drake.plots import _save, plt
+from quad_drake.plots import save_figure, plt
 
 MISSIONS = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
 THESIS_ITERATIONS = {  # Table 3.1 (fmincon iterations): columns vertical (i), obstacle (ii), well (iii)
@@ -102,7 +102,7 @@ def plot_topology(path: Path, basis: str, **kwargs) -> Path:
         ax.set_xlabel(f"Δ a{j} (x)")
         ax.set_ylabel(f"Δ a{i} (x)")
     fig.suptitle(f"Mission ii cost (eq. 3.48) around the optimum, {basis} basis")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def gradient_study() -> dict:

@@ -1,0 +1,1 @@
+"""Taranenko's direct method (chapter 5)."""
