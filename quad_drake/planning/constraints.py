@@ -252,64 +252,59 @@ class TiltLimits(Constraint):
         return self._evaluate(x, u), np.broadcast_to(self._A, (n, 4, NX)).copy(), None
 
 
-class StabilityDisk(Constraint):
-    """Stability envelope ``phi^2 + theta^2 <= r_s^2`` (eq. 4.13), one row in rad.
+class _NormBound(Constraint):
+    """``|x[indices]| <= bound`` as one smooth row, ``g = (|x[indices]|^2 - bound^2) / (2 bound)``:
+    the squared form is smooth everywhere (also at zero) and ``g`` equals ``|x[indices]| - bound``
+    to first order at the limit."""
 
-    ``g = (phi^2 + theta^2 - r_s^2) / (2 r_s)``: eq. 4.13 scaled by ``1 / (2 r_s)`` so that ``g``
-    is ``sqrt(phi^2 + theta^2) - r_s`` to first order at the limit.
-    """
+    indices: list[int] = []
+
+    def __init__(self, bound: float, name: str, row: str):
+        if not bound > 0:
+            raise ValueError(f"{name} bound must be > 0, got {bound}")
+        self.bound = float(bound)
+        self.name = name
+        self.size = 1
+        self.row_names = (row,)
+
+    def _evaluate(self, x, u):
+        part = x[:, self.indices]
+        return (((part * part).sum(axis=1) - self.bound**2) / (2.0 * self.bound))[:, None]
+
+    def _jacobian(self, x, u):
+        d = np.zeros((x.shape[0], 1, NX))
+        d[:, 0, self.indices] = x[:, self.indices] / self.bound
+        return self._evaluate(x, u), d, None
+
+
+class StabilityDisk(_NormBound):
+    """Stability envelope ``phi^2 + theta^2 <= r_s^2`` (eq. 4.13), one row in rad."""
+
+    indices = [_PHI, _THETA]
 
     def __init__(self, radius: float | ControlLimits | None = None, name: str = "stability disk"):
-        if radius is None:
-            radius = ControlLimits()
+        radius = ControlLimits() if radius is None else radius
         r = float(radius.stability_disk if isinstance(radius, ControlLimits) else radius)
-        if not r > 0:
-            raise ValueError(f"stability disk radius must be > 0, got {r}")
-        self.radius = r
-        self.name = name
-        self.size = 1
-        self.row_names = ("phi^2 + theta^2 <= r_s^2",)
+        super().__init__(r, name, "phi^2 + theta^2 <= r_s^2")
 
-    def _evaluate(self, x, u):
-        phi, theta = x[:, _PHI], x[:, _THETA]
-        r = self.radius
-        return ((phi**2 + theta**2 - r * r) / (2.0 * r))[:, None]
-
-    def _jacobian(self, x, u):
-        n = x.shape[0]
-        d = np.zeros((n, 1, NX))
-        d[:, 0, _PHI] = x[:, _PHI] / self.radius
-        d[:, 0, _THETA] = x[:, _THETA] / self.radius
-        return self._evaluate(x, u), d, None
+    @property
+    def radius(self) -> float:
+        return self.bound
 
 
-class SpeedLimit(Constraint):
-    """Speed ``sqrt(xd^2 + yd^2 + zd^2) <= v_max`` (eq. 3.38), one smooth row in m/s.
+class SpeedLimit(_NormBound):
+    """Speed ``sqrt(xd^2 + yd^2 + zd^2) <= v_max`` (eq. 3.38), one row in m/s."""
 
-    ``g = (|v|^2 - v_max^2) / (2 v_max)``: smooth (also at zero speed) and equal to
-    ``|v| - v_max`` to first order at the limit.
-    """
+    indices = [3, 4, 5]
 
     def __init__(self, v_max: float | ControlLimits | None = None, name: str = "speed limit"):
-        if v_max is None:
-            v_max = ControlLimits()
+        v_max = ControlLimits() if v_max is None else v_max
         v = float(v_max.speed_max if isinstance(v_max, ControlLimits) else v_max)
-        if not v > 0:
-            raise ValueError(f"v_max must be > 0, got {v}")
-        self.v_max = v
-        self.name = name
-        self.size = 1
-        self.row_names = ("|v| <= v_max",)
+        super().__init__(v, name, "|v| <= v_max")
 
-    def _evaluate(self, x, u):
-        v2 = np.einsum("ij,ij->i", x[:, _V], x[:, _V])
-        return ((v2 - self.v_max**2) / (2.0 * self.v_max))[:, None]
-
-    def _jacobian(self, x, u):
-        n = x.shape[0]
-        d = np.zeros((n, 1, NX))
-        d[:, 0, _V] = x[:, _V] / self.v_max
-        return self._evaluate(x, u), d, None
+    @property
+    def v_max(self) -> float:
+        return self.bound
 
 
 class TerminalBox(Constraint):
