@@ -27,7 +27,7 @@ import os
 import re
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
@@ -172,7 +172,6 @@ class PlanResult:
     refinements: int = 0
     nodes: int = 0
     evaluations: int = 0
-    extra: dict = field(default_factory=dict)
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -288,7 +287,7 @@ class OutputSpacePlanner:
         tol = problem.tolerance
         lower = np.r_[problem.goal - tol, problem.goal_yaw]
         upper = np.r_[problem.goal + tol, problem.goal_yaw]
-        self._terminal = prog.AddLinearConstraint(A, lower, upper, self.a)
+        prog.AddLinearConstraint(A, lower, upper, self.a)
         if opts.terminal_rest:
             end = self.basis.matrices(np.ones(1), 1.0, 2)[1:, 0, :]  # d/dτ, d²/dτ² at τ = 1
             rest = np.zeros((6, n))
@@ -649,10 +648,3 @@ def _read_iterations(path) -> int | None:
     except OSError:
         return None
     return int(found[-1]) if found else None
-
-
-def plan_mission(mission, options: PlannerOptions = PlannerOptions(), stability_disk=None) -> PlanResult:
-    """Plan a mission from its start state with the output-space planner."""
-    disk = options.stability_disk if stability_disk is None else stability_disk
-    problem = PlanningProblem.from_mission(mission, stability_disk=disk)
-    return OutputSpacePlanner(problem, options).solve()

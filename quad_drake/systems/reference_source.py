@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 
@@ -37,5 +36,3 @@ class ReferenceSource(LeafSystem):
     def _calc_u_ref(self, context, output):
         output.SetFromVector(self._evaluate(context)[1])
 
-
-del np
