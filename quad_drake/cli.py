@@ -55,23 +55,28 @@ def cmd_plan(args) -> int:
     from quad_drake.planning.export import plan_json, write_json_atomic, write_plan_figures
     from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 
-    if args.method != "output-space":
-        return _fail(f"plan: method {args.method!r} is not available yet (chapter 5's direct method)")
     if args.samples < 2:
         return _fail(f"plan: --samples must be >= 2, got {args.samples}")
     mission = missions.load(args.mission)
     options = PlannerOptions(basis=args.basis, solver=args.solver, order=args.order, nodes=args.nodes,
                              stability_disk=args.stability_disk)
     problem = PlanningProblem.from_mission(mission, stability_disk=options.stability_disk)
-    result = OutputSpacePlanner(problem, options).solve()
+    if args.method == "direct":  # chapter 5 (rest-to-rest flights so far)
+        from quad_drake.planning.direct.planner import DirectMethodPlanner
+
+        if mission.obstacles:
+            return _fail(f"plan: the direct method does not handle obstacle missions yet ({mission.id})")
+        result = DirectMethodPlanner(mission, solver=args.solver).solve()
+    else:
+        result = OutputSpacePlanner(problem, options).solve()
     data = plan_json(mission.id, args.method, result, args.samples)
     if args.json:
         write_json_atomic(Path(args.json), data)
     out = Path(args.out) if args.out else Path("out") / f"plan-{mission.id}"
     write_plan_figures(out, mission.id, problem, result, args.samples)
     verdict = "feasible" if result.success else "INFEASIBLE"
-    print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']} m/s, "
-          f"{result.iterations} iterations, {1e3 * result.solve_time_s:.1f} ms; figures in {out}")
+    print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {data['t_final']:.3f} s, "
+          f"{1e3 * result.solve_time_s:.1f} ms; figures in {out}")
     return 0 if result.success else 1
 
 

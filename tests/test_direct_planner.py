@@ -134,3 +134,21 @@ def test_refuses_unsupported_requests():
         DirectMethodPlanner(DirectProblem(moving, np.array([0.0, 0.0, -5.0]), 5.0, ()))
     with pytest.raises(PlanningError):
         DirectMethodPlanner(m, solver="nope")
+
+
+def test_plan_cli_direct_method_writes_the_json_contract(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "t5.json"
+    result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "i-t5", "--method", "direct",
+                             "--json", str(out), "--samples", "51", "--out", str(tmp_path / "fig")],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    data = json.loads(out.read_text())
+    assert data["method"] == "direct" and data["success"] and abs(data["t_final"] - 5.0) < 0.05
+    assert len(data["samples"]["x"]) == 51 and len(data["samples"]["u"][0]) == 4
+    refused = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct"],
+                             capture_output=True, text=True)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr

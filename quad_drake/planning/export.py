@@ -19,25 +19,29 @@ def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
     if samples < 2:
         raise ValueError(f"--samples must be >= 2, got {samples}")
     t, x, u = result.reference.sample(samples)
-    return {
+    data = {
         "mission": mission_id,
         "method": method,
-        "basis": result.basis,
-        "solver": result.solver,
+        "basis": getattr(result, "basis", "tau^k/max(1,k(k-1))"),
+        "solver": getattr(result, "solver", "snopt"),
         "success": bool(result.success),
         "message": result.message,
         "cost": None if not np.isfinite(result.cost) else float(result.cost),
-        "iterations": result.iterations,
+        "iterations": getattr(result, "iterations", None),
         "solve_time_s": result.solve_time_s,
         "t_final": float(result.reference.duration),
-        "worst_violation": None if not np.isfinite(result.worst_violation) else float(result.worst_violation),
-        "worst_constraint": result.worst_constraint,
-        "worst_time_s": float(result.worst_time_s),
-        "refinements": result.refinements,
         "nodes": result.nodes,
-        "coefficients": result.coefficients.tolist(),
         "samples": {"t": t.tolist(), "x": x.tolist(), "u": u.tolist()},
     }
+    if method == "output-space":
+        data.update({
+            "worst_violation": None if not np.isfinite(result.worst_violation) else float(result.worst_violation),
+            "worst_constraint": result.worst_constraint,
+            "worst_time_s": float(result.worst_time_s),
+            "refinements": result.refinements,
+            "coefficients": result.coefficients.tolist(),
+        })  # fmt: skip
+    return data
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
@@ -60,7 +64,8 @@ def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int
     out.mkdir(parents=True, exist_ok=True)
     t, x, u = result.reference.sample(samples)
     verdict = "feasible" if result.success else "FAILED"
-    title = f"{mission_id}: {result.basis} basis, {result.solver}, cost {result.cost:.3f} m/s ({verdict})"
+    how = f"{result.basis} basis, {result.solver}" if hasattr(result, "basis") else "direct method"
+    title = f"{mission_id}: {how}, cost {result.cost:.3f}, t_f {result.reference.duration:.2f} s ({verdict})"
     return [
         plots.plot_plan_3d(t, x, problem.obstacles, problem.goal, out / "path3d.png", title),
         plots.plot_plan_states(t, x, u, problem.vehicle.limits, out / "states.png", title),

@@ -97,6 +97,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 from scipy.interpolate import PchipInterpolator
 
+from quad_drake.planning.output_space import PlanningError
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input
 from quad_drake.planning.constraints import ObstacleConstraint, mission_constraints, worst_violation
 from quad_drake.planning.direct.boundary import (
@@ -121,10 +122,6 @@ SOLVERS = ("snopt", "ipopt")
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 _REST_TOL = 1e-9
 _POS_FACTOR = 4
-
-
-class PlanningError(ValueError):
-    """A direct-method problem that cannot be posed (bad input or an unsupported case)."""
 
 
 class ZeroSpeedError(PlanningError):
