@@ -8,15 +8,14 @@ same process as its baseline, so ratios hold on a noisy machine.
 from __future__ import annotations
 
 import importlib.util
-import json
-import os
 import statistics
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
+
+from quad_drake.atomic import write_json_atomic
 
 BENCHMARKS_DIR = Path(__file__).resolve().parents[1] / "benchmarks"
 
@@ -106,8 +105,5 @@ def run_benchmarks(names=(), json_path=None) -> int:
             if key not in ("median_s", "min_s", "max_s", "runs"):
                 print(f"{'':30s}{key} = {value:.4g}" if isinstance(value, float) else f"{'':30s}{key} = {value}")
     if json_path:
-        fd, tmp = tempfile.mkstemp(dir=Path(json_path).resolve().parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump({"results": results}, f, indent=2)
-        os.replace(tmp, json_path)
+        write_json_atomic(json_path, {"results": results}, indent=2)
     return 0

@@ -52,7 +52,8 @@ def cmd_fly(args) -> int:
 
 def cmd_plan(args) -> int:
     from quad_drake import missions
-    from quad_drake.planning.export import plan_json, write_json_atomic, write_plan_figures
+    from quad_drake.atomic import write_json_atomic
+    from quad_drake.planning.export import plan_json, write_plan_figures
     from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 
     if args.samples < 2:
@@ -113,7 +114,7 @@ def cmd_robustness(args) -> int:
 
 def cmd_envelope(args) -> int:
     from quad_drake.analysis.envelope import envelope_report
-    from quad_drake.planning.export import write_json_atomic
+    from quad_drake.atomic import write_json_atomic
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

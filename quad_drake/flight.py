@@ -6,9 +6,6 @@ in one directory, each written atomically (a temporary file renamed into place).
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -16,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake import plots
+from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.planning.constraints import obstacle_constraint
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
@@ -207,31 +205,16 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int) -> dict:
     return summary
 
 
-def _write_atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission=None) -> list[Path]:
     """Write summary.json, log.npz and the figures into ``out``; returns the figure paths."""
     out.mkdir(parents=True, exist_ok=True)
-
-    def write_json(tmp):
-        with open(tmp, "w") as f:
-            json.dump(summary, f, indent=2)
 
     def write_npz(tmp):
         with open(tmp, "wb") as f:
             np.savez_compressed(f, **log.to_npz_dict())
 
-    _write_atomic(out / "summary.json", write_json)
-    _write_atomic(out / "log.npz", write_npz)
+    write_json_atomic(out / "summary.json", summary, indent=2)
+    write_atomic(out / "log.npz", write_npz)
     title = f"{summary['mission']} ({config.vehicle.name}, {config.model} model, LQR {config.weights})"
     figures = [
         plots.plot_position(log, out / "position.png", title),

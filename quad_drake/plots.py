@@ -7,14 +7,15 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from quad_drake.atomic import write_atomic
+
 
 def save_figure(fig, path: Path) -> Path:
-    """Save ``fig`` as PNG at ``path`` atomically (temporary file renamed into place) and close it."""
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    """Save ``fig`` as PNG at ``path`` atomically and close it."""
+    try:
+        return write_atomic(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight"))
+    finally:
+        plt.close(fig)
 
 
 def _plot_state_rows(log, path: Path, rows, title: str) -> Path:

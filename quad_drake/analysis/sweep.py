@@ -74,13 +74,14 @@ import itertools
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from quad_drake.atomic import write_atomic
 
 try:  # Python >= 3.11
     import tomllib
@@ -503,24 +504,8 @@ def _frame(pd, runs, results):
 
 
 def write_parquet_atomic(df, path: str | os.PathLike) -> Path:
-    """Write ``df`` to ``path`` as Parquet via a temporary file in the same directory + os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; give it a normal file's mode
-        df.to_parquet(tmp, index=False)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    """Write ``df`` to ``path`` as Parquet atomically (:func:`quad_drake.atomic.write_atomic`)."""
+    return write_atomic(path, lambda tmp: df.to_parquet(tmp, index=False))
 
 
 def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, scheduler: str | None = None,

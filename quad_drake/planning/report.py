@@ -16,7 +16,7 @@ import numpy as np
 from quad_drake import missions
 from quad_drake.planning import gradients
 from quad_drake.planning.bases import BASES, condition_table, plot_conditioning
-from quad_drake.planning.export import write_json_atomic
+from quad_drake.atomic import write_json_atomic
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 from quad_drake.plots import save_figure, plt
 
