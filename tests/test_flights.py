@@ -29,7 +29,7 @@ def roll_step():
 
 
 def test_roll_step_rolls_then_reverses_then_settles_without_meeting_the_demand(roll_step):
-    t, x = roll_step.t, roll_step["x"]
+    x = roll_step["x"]
     roll = np.degrees(x[:, 6])
     first_peak = np.argmax(roll)
     assert roll[first_peak] > 8.0  # "initially the roll angle increases as demanded"

@@ -40,7 +40,6 @@ from quad_drake.planning.constraints import (
     ObstacleConstraint,
     TiltLimits,
     mission_constraints,
-    worst_violation,
 )
 from quad_drake.planning.reference import Reference
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle, get_vehicle

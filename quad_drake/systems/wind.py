@@ -78,11 +78,10 @@ class WindSource(LeafSystem):
         self._std = np.sqrt(np.asarray(config.gust_variance, dtype=float))
         self._mean = np.asarray(config.gust_mean, dtype=float)
         self._gust = self.DeclareDiscreteState(3)
-        position = self.DeclareVectorInputPort("position", 3)
+        self.DeclareVectorInputPort("position", 3)
         # Without a calm region the wind ignores position; saying so lets Drake cache it per step.
         needs = {self.all_sources_ticket()} if config.calm else {self.xd_ticket()}
         self.DeclareVectorOutputPort("wind", 3, self._calc_wind, prerequisites_of_calc=needs)
-        del position
         if config.gusty:
             self.DeclareInitializationDiscreteUpdateEvent(self._draw)
             self.DeclarePeriodicDiscreteUpdateEvent(config.gust_period_s, 0.0, self._draw)

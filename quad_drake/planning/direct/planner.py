@@ -106,7 +106,6 @@ from quad_drake.planning.direct.boundary import (
     rest_state,
     speed_coefficients,
 )
-from quad_drake.vehicle import G
 
 __all__ = [
     "PlanningError",
