@@ -15,7 +15,7 @@ import numpy as np
 from quad_drake import plots
 from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
-from quad_drake.planning.constraints import obstacle_constraint
+from quad_drake.planning.constraints import clear_goal, obstacle_constraint
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.missions import load as load_mission
@@ -84,24 +84,6 @@ reference by about the 0.1 s delay (the thesis's "factor of safety", section 4.2
 FLIGHT_GOAL_FRACTION = 0.4
 """Plans made to be flown aim at this fraction of the goal box (the flight is judged on all of
 it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
-
-
-def clear_goal(goal, obstacles, margin):
-    """The goal moved away from any obstacle closer than ``margin`` along the clearance gradient
-    (mission iii's goal lies on the shaft's floor: a flight hovers half a goal box above it)."""
-    goal = np.array(goal, dtype=float)
-    for obstacle in obstacles:
-        for _ in range(20):
-            clearance = float(obstacle.clearance(goal[None, :])[0])
-            if clearance >= margin:
-                break
-            h = 1e-4
-            gradient = np.array([(obstacle.clearance((goal + h * e)[None, :])[0]
-                                  - obstacle.clearance((goal - h * e)[None, :])[0]) / (2 * h) for e in np.eye(3)])
-            if not np.linalg.norm(gradient) > 0:
-                break
-            goal += (margin - clearance + 1e-6) * gradient / np.linalg.norm(gradient) ** 2
-    return goal
 
 
 def plan_reference(mission, options: PlannerOptions = FLIGHT_PLAN):

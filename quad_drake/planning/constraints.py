@@ -686,3 +686,21 @@ def min_clearance(obstacles, positions) -> float:
     for obstacle in obstacles:
         best = min(best, float(np.min(obstacle_constraint(obstacle).clearance(p))))
     return best
+
+
+def clear_goal(goal, obstacles, margin):
+    """The goal moved away from any obstacle closer than ``margin`` along the clearance gradient
+    (mission iii's goal lies on the shaft's floor: a flight hovers half a goal box above it)."""
+    goal = np.array(goal, dtype=float)
+    for obstacle in obstacles:
+        for _ in range(20):
+            clearance = float(obstacle.clearance(goal[None, :])[0])
+            if clearance >= margin:
+                break
+            h = 1e-4
+            gradient = np.array([(obstacle.clearance((goal + h * e)[None, :])[0]
+                                  - obstacle.clearance((goal - h * e)[None, :])[0]) / (2 * h) for e in np.eye(3)])
+            if not np.linalg.norm(gradient) > 0:
+                break
+            goal += (margin - clearance + 1e-6) * gradient / np.linalg.norm(gradient) ** 2
+    return goal

@@ -1,126 +1,112 @@
 """Taranenko's direct method (thesis chapter 5, sections 5.2–5.4; SPEC §4, §9).
 
-What is implemented
--------------------
-**Path.** Each flat output ``(x, y, z, psi)`` is a polynomial ``P_j(τ)`` of the virtual argument
-``τ ∈ [0, τ_f]`` (eq. 5.3) in the basis ``τ^k / max(1, k(k−1))`` (eq. 5.20–5.22), built by
-:func:`~quad_drake.planning.direct.boundary.boundary_coefficients`, which meets value and τ-
-derivatives 1–3 at both ends analytically (eq. 5.32–5.39 with the SPEC §9 corrections of 5.39).
+Path and speed
+--------------
+Each flat output ``(x, y, z, ψ)`` is a polynomial of the virtual argument (eq. 5.3), written
+here in ``s = τ/τ_f ∈ [0, 1]`` (:mod:`~quad_drake.planning.direct.plan`). Its coefficients come
+from the analytic boundary solution eq. 5.32–5.39 (as corrected, SPEC §9;
+:func:`~quad_drake.planning.direct.boundary.boundary_coefficients`, order 7 by default, 5 and
+higher selectable), which meets value and derivatives 1–3 at both ends for any free variables.
+The speed ``V`` (m/s) is a separate polynomial (eq. 5.9, 5.48); ``λ = dτ/dt = V/|P′|`` (eq. 5.15)
+and its derivatives give the time derivatives (eq. 5.16–5.18 and the 4th order), and the flat
+map (:func:`quad_drake.flatness.flat_to_state_input`) the states and inputs.
 
-**Rest-to-rest ends (eq. 5.30–5.31).** Start and goal are hovers: ``P′ = P″ = 0`` at both ends
-(both in τ and in t), the jerks ``P‴(0)``, ``P‴(τ_f)`` of x, y, z are free variables
-(:func:`~quad_drake.planning.direct.boundary.rest_state`); yaw goes from the start heading to
-the goal heading with zero jerks. A start or goal that is *not* at rest (non-zero velocity or
-acceleration) raises :class:`PlanningError` — eq. 5.24–5.29 for moving ends are not implemented.
+Boundary states (eq. 5.24–5.31)
+-------------------------------
+An end is either **at rest** (speed below ``rest_speed``) or **moving**.
 
-**Speed.** ``V(τ)`` (m/s) is a separate polynomial (eq. 5.9, 5.48), built by
-:func:`~quad_drake.planning.direct.boundary.speed_coefficients` with ``V = V′ = 0`` at both
-ends and the free coefficients ``a_4, a_5, …`` (two for the thesis's 5th-order speed polynomial).
+* *Moving* (a re-plan in flight, a tilted or accelerating vehicle): the thesis's eq. 5.24–5.25
+  turn time derivatives into τ-derivatives once ``λ`` and its derivatives are chosen at the end.
+  Here ``λ = 1, λ′ = λ″ = 0`` at that end (τ runs like time there), so ``P′, P″, P‴`` *equal*
+  the measured velocity, acceleration and jerk and position to jerk are continuous across a
+  re-plan. ``V`` then has to agree with ``λ|P′|`` to second order: ``V = |v|``,
+  ``V′ = v·a/|v|``, ``V″ = (|a|² + v·j)/|v| − (v·a)²/|v|³``. (The thesis's eq. 5.26–5.29
+  choose ``λ_0 = V_0``, i.e. ``|P′| = 1``; any choice works because τ_f is free, and ours keeps
+  the formulas free of ``1/λ``.) ``τ_f`` is a free variable.
+* *At rest* (eq. 5.30–5.31): ``P′ = P″ = 0`` in both domains and ``V = V′ = 0``; the jerk ``P‴``
+  of x, y, z is a free variable, yaw has zero derivatives. ``V`` and ``P′`` then have a double
+  root at that end, divided out exactly, so ``λ`` stays finite and positive (see
+  :mod:`~quad_drake.planning.direct.plan`): the singularity of eq. 5.26–5.29 at ``V = 0`` is
+  removed by polynomial division, not by "λ = 0". For a rest-to-rest flight ``τ_f`` only scales
+  the free jerks (``τ`` → ``cτ`` maps ``P‴`` to ``P‴/c³``): it is fixed at the straight-line
+  distance and not a variable.
 
-*Why V′ = 0 too (a decision):* near a rest end ``|P′| ≈ |P‴(0)| τ²/2``; with only ``V(0) = 0``
-(``V ∝ τ``) the speed factor ``λ = V/|P′|`` (eq. 5.15, 5.7) would blow up like ``1/τ`` and the
-acceleration like ``t^{-1/2}``. With ``V(0) = V′(0) = 0`` both ``V`` and every component of ``P′``
-have a double root at ``τ = 0`` (and at ``τ_f``), so the polynomial ``D(τ) = τ²(τ_f − τ)²``
-divides both exactly and
+A measured state has no jerk component along the thrust (``u̇1``): :meth:`Boundary.from_state`
+takes ``u1_dot`` (default 0) and ``u1`` (default: level flight, ``g/(cos φ cos θ)``).
 
-    λ(τ) = dτ/dt = V / |P′| = Ṽ(τ) / |Q(τ)|,     Ṽ = V / D,   Q = P′_xyz / D   (polynomials)
+Free variables (SPEC §4): ``τ_f`` (when an end moves), the jerks of the rest ends, the free speed
+coefficients (``speed_free``, 2 = the thesis's 5th-order V for rest-to-rest) and, for order > 7,
+the free path coefficients ``a_8..a_M`` of x, y, z.
 
-is a smooth, finite, positive function on the *closed* interval — the singularity of eq.
-5.26–5.29 at ``V_0 = 0`` that the thesis removes with eq. 5.30–5.31 is removed here by exact
-polynomial division. (The thesis writes "λ = 0 at the ends": what is zero there is ``V`` and
-``|P′|``; their ratio is ``λ_0 = 2 Ṽ(0) τ_f² / |P‴(0)|`` after cancellation.)
+Costs (eq. 5.49, 5.50, 5.53, or yours)
+--------------------------------------
+* ``"distance"`` (eq. 5.49): ``(1 − w) L/t_f + w (t_f − T)²`` with ``L = ∫ √(P₁ẋ² + P₂ẏ² + P₃ż²) dt``
+  (``speed_weights``); ``w = 1, T = 0`` minimum time, ``T > 0`` arrival at T, ``w = 0`` minimum
+  mean speed ("minimum distance", Table 5.1).
+* ``"fuel"`` (eq. 5.50): ``Φ_u = ∫ P₁ u₁² dt`` — see docs/decisions.md for why not ``1/t_f``.
+* ``"radial"`` (eq. 5.53–5.55): eq. 5.49 with ``P_γ ∫ |V_γ| / D² dt`` added to the path term, ``V_γ``
+  the radial velocity ``v·(p − c)/D`` towards each sphere obstacle's centre ``c``, ``D = |p − c|``
+  (``|·|`` smoothed by 1 cm/s).
+* a callable ``cost(t, x, u) -> float`` on the node times, states and inputs (gradient by
+  finite differences of the free variables).
 
-**Zero speed in mid-flight** (section 8.4, left open by the thesis): ``V(τ) ≤ 0`` or
-``P′(τ) = 0`` strictly inside ``(0, τ_f)`` makes ``λ`` zero/undefined; :meth:`DirectMethodPlanner.
-reference_from` raises :class:`ZeroSpeedError` for such a request (never NaN), and the optimiser
-keeps ``Ṽ > 0`` and ``|Q| > 0`` at every node (with the 5th-order speed polynomial ``Ṽ`` is linear
-in τ, so positivity at the nodes is positivity everywhere).
+Constraints, gradients, success
+-------------------------------
+All of :func:`~quad_drake.planning.constraints.mission_constraints` at the N nodes (equidistant in
+s, eq. 5.12), obstacles on an ``obstacle_factor``× finer grid (positions only: cheap), ``V > 0``
+and ``|P′| > 0`` inside, and ``t_f ≤`` the time budget. Times between nodes are the exact
+``∫ ds/λ`` by Gauss–Legendre (the thesis's eq. 5.12–5.14 trapezoid on chords is reported as
+``t_final_eq513``). Gradients are exact, forward-mode (:mod:`~quad_drake.planning.direct.jets`)
+chained with the flat map's and the constraints' analytic Jacobians. Success = solver converged
+AND every constraint holds on a dense grid; otherwise nodes are inserted around the worst
+violation and the plan re-solved warm (``max_refinements``).
 
-**Time derivatives (eq. 5.16–5.18 and the 4th order).** ``d/dt = λ d/dτ``. Applying this
-operator repeatedly to truncated Taylor series in τ (exact, no backward differences as in the
-thesis) gives::
-
-    ẋ = λ x′                                                            (5.16)
-    ẍ = λ² x″ + λ λ′ x′                                                 (5.17)
-    x⃛ = λ³ x‴ + 3 λ² λ′ x″ + (λ² λ″ + λ λ′²) x′                       (5.18)
-    x⁗ = λ⁴ x⁗′ + 6 λ³ λ′ x‴ + (7 λ² λ′² + 4 λ³ λ″) x″
-         + λ (λ′³ + 4 λ λ′ λ″ + λ² λ‴) x′                               (derived)
-
-(``′`` = d/dτ; the tests check the series result against these closed forms). States and
-inputs then follow from the flat map :func:`quad_drake.flatness.flat_to_state_input`.
-
-**Time map (eq. 5.12–5.14).** The thesis approximates ``Δt_j = 2 s_j / (V_j + V_{j−1})`` with
-``s_j`` the chord between nodes (eq. 5.12–5.13). That is the trapezoid rule for
-``t(τ) = ∫ dτ/λ = ∫ ds / V``; here the same integral is evaluated by 5-point Gauss–Legendre
-quadrature per node interval, so the times agree with the exact λ used for the derivatives (the
-reference's velocities integrate to its positions). The thesis's eq. 5.13 estimate of ``t_f`` is
-reported as ``DirectResult.t_final_eq513`` for comparison.
-
-**Cost (eq. 5.49)** with ``P_1 = P_2 = P_3 = 1``::
-
-    Φ = (1 − w) (1/t_f) ∫_0^{t_f} |v| dt + w (t_f − T)²  =  (1 − w) L / t_f + w (t_f − T)²
-
-with ``L = ∫ |P′| dτ`` (path length, Gauss–Legendre). ``w = 1, T = 0``: minimum time (``Φ =
-t_f²``); ``w = 1, T > 0``: fixed arrival time. ``w``, ``T`` come from the mission's
-``planner.w`` / ``planner.arrival_s``.
-
-**Free variables** (SPEC §4): ``τ_f``, the start and end jerks of x, y, z, the free speed
-coefficients (``speed_order − 3``), and, for ``order > 7``, the free path coefficients
-``a_8..a_M`` of x, y, z. (``τ_f`` and the jerks are partly redundant — scaling τ rescales the
-jerks — which SNOPT tolerates; ``τ_f`` is bounded to ``[0.05, 20]`` × the distance.)
-
-**Constraints at the N nodes (equidistant in τ, including both ends):** every constraint of
-:func:`~quad_drake.planning.constraints.mission_constraints` (input limits, tilt, speed,
-obstacles known at t = 0), tightened by ``margin`` (obstacles by ``obstacle_margin``);
-``Ṽ ≥ ε``, ``|Q|² ≥ ε (d/τ_f³)²`` (V > 0 inside) on a grid 4× finer than the nodes; ``t_f ≤`` the mission's time budget. The terminal
-position is met exactly by the boundary polynomial (inside the goal box).
-
-**Gradients.** Central finite differences of the (vectorised, float) evaluation, one evaluation
-per variable and direction; the problem has ~10 variables, so this is cheap and lets the planner
-use :mod:`~quad_drake.planning.direct.boundary` unchanged (which is float-only).
-
-**Success** = SNOPT/IPOPT converged AND every constraint holds (≤ ``dense_tolerance``) on a
-dense τ grid (``dense_factor × nodes`` points) via :func:`worst_violation`; otherwise the plan is
-re-solved, warm-started, with the node margin tightened by twice the dense violation
-(``max_refinements`` times).
+Zero speed in mid-flight (section 8.4)
+--------------------------------------
+``V = 0`` or ``P′ = 0`` strictly inside the flight makes time undefined. The optimiser keeps both
+positive, and :meth:`DirectMethodPlanner.reference_from` refuses such a polynomial with
+:class:`ZeroSpeedError`; a mission that needs to stop mid-way must be flown as two plans (stop at
+the waypoint, re-plan from rest) — never a NaN.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from typing import Callable
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
-from scipy.interpolate import PchipInterpolator
 
-from quad_drake.planning.output_space import PlanningError
-from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input
-from quad_drake.planning.constraints import ObstacleConstraint, mission_constraints, worst_violation
-from quad_drake.planning.direct.boundary import (
-    basis_weight,
-    boundary_coefficients,
-    rest_state,
-    speed_coefficients,
-)
+from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian, state_input_to_flat
+from quad_drake.planning.constraints import SphereObstacle, clear_goal, worst_violation
+from quad_drake.planning.direct import jets
+from quad_drake.planning.direct.boundary import basis_weight, boundary_coefficients, n_conditions
+from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan, gauss_points
+from quad_drake.planning.output_space import PlanningError, PlanningProblem, _split_constraints
+from quad_drake.vehicle import G
 
 __all__ = [
     "PlanningError",
     "ZeroSpeedError",
-    "DirectProblem",
-    "DirectReference",
+    "Boundary",
+    "DirectOptions",
     "DirectResult",
+    "DirectReference",
     "DirectMethodPlanner",
-    "time_derivatives",
+    "COSTS",
 ]
 
 SOLVERS = ("snopt", "ipopt")
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
-_REST_TOL = 1e-9
-_POS_FACTOR = 4
+COSTS = ("distance", "fuel", "radial")
+_V_FLOOR = 1e-9
+_RADIAL_EPS = 1e-2
+_TANGENT_MIN = 0.05
+"""Smallest |Q| / distance accepted inside the flight."""
 
 
 class ZeroSpeedError(PlanningError):
@@ -129,530 +115,817 @@ class ZeroSpeedError(PlanningError):
 
 
 # ---------------------------------------------------------------------------------------------
-# truncated Taylor series (normalised coefficients f_k = f^(k)/k!), vectorised over trailing axes
-def _series_mul(a, b, n):
-    out = np.zeros((n,) + np.broadcast_shapes(a.shape[1:], b.shape[1:]))
-    for k in range(n):
-        for i in range(k + 1):
-            if i < len(a) and k - i < len(b):
-                out[k] = out[k] + a[i] * b[k - i]
-    return out
+@dataclass(frozen=True)
+class Boundary:
+    """A boundary state as flat derivatives ``flat[k, j]`` = k-th time derivative (k = 0..3) of
+    output j ∈ (x, y, z, ψ); ``moving`` selects eq. 5.24–5.29 (else rest, eq. 5.30–5.31)."""
+
+    flat: np.ndarray
+    moving: bool
+
+    @classmethod
+    def rest(cls, position, yaw: float = 0.0) -> "Boundary":
+        flat = np.zeros((4, 4))
+        flat[0, :3] = np.asarray(position, dtype=float)
+        flat[0, 3] = float(yaw)
+        return cls(flat, False)
+
+    @classmethod
+    def from_flat(cls, flat, rest_speed: float = 0.05) -> "Boundary":
+        """From flat derivatives (≥ 4, 4) — e.g. ``reference.flat(t)[:, :, 0]`` of an earlier plan."""
+        flat = np.asarray(flat, dtype=float)[:4]
+        if flat.shape != (4, 4) or not np.all(np.isfinite(flat)):
+            raise PlanningError(f"a boundary needs finite flat derivatives (4, 4), got shape {flat.shape}")
+        if np.linalg.norm(flat[1, :3]) < rest_speed:
+            return cls.rest(flat[0, :3], flat[0, 3])
+        return cls(flat.copy(), True)
+
+    @classmethod
+    def from_state(cls, x, u1: float | None = None, u1_dot: float = 0.0, rest_speed: float = 0.05) -> "Boundary":
+        """From a measured SPEC §1 state; ``u1`` defaults to level flight (``z̈ = 0``)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (12,) or not np.all(np.isfinite(x)):
+            raise PlanningError(f"a start state must be 12 finite numbers, got {x!r}")
+        if u1 is None:
+            u1 = G / max(math.cos(x[6]) * math.cos(x[7]), 1e-3)
+        flat = state_input_to_flat(x, np.array([u1, 0.0, 0.0, 0.0]), u1_dot=u1_dot)
+        return cls.from_flat(flat, rest_speed)
 
 
-def _series_sqrt(s):
-    n = len(s)
-    r = np.zeros_like(s)
-    r[0] = np.sqrt(s[0])
-    for k in range(1, n):
-        acc = s[k] - sum(r[i] * r[k - i] for i in range(1, k))
-        r[k] = acc / (2.0 * r[0])
-    return r
+@dataclass(frozen=True)
+class DirectOptions:
+    """Settings of :class:`DirectMethodPlanner` (the defaults are the thesis's where it gives them)."""
 
-
-def _series_div(a, b):
-    n = len(a)
-    q = np.zeros(np.broadcast_shapes(a.shape, b.shape))
-    for k in range(n):
-        q[k] = (a[k] - sum(b[i] * q[k - i] for i in range(1, k + 1))) / b[0]
-    return q
-
-
-def _series_deriv(f):
-    k = np.arange(1, len(f)).reshape((-1,) + (1,) * (f.ndim - 1))
-    return f[1:] * k
-
-
-def _to_series(derivs):
-    """(K, ...) τ-derivatives → normalised Taylor coefficients."""
-    fact = np.array([math.factorial(k) for k in range(len(derivs))], dtype=float)
-    return derivs / fact.reshape((-1,) + (1,) * (derivs.ndim - 1))
-
-
-def time_derivatives(p_derivs, lam_derivs):
-    """Time derivatives 0..4 from τ-derivatives, by ``d/dt = λ d/dτ`` applied to Taylor series.
-
-    ``p_derivs`` (5, ...) = ``P, P′, …, P⁗`` at some τ; ``lam_derivs`` (4, ...) = ``λ, λ′, λ″, λ‴``
-    (broadcast against ``p_derivs[0]``). Returns (5, ...) = ``P, Ṗ, P̈, P⃛, P⁗(t)``.
-    """
-    f = _to_series(np.asarray(p_derivs, dtype=float))
-    lam = _to_series(np.asarray(lam_derivs, dtype=float))
-    out = [f[0]]
-    for _ in range(4):
-        f = _series_mul(lam, _series_deriv(f), len(f) - 1)
-        out.append(f[0])
-    return np.stack(out)
-
-
-# ---------------------------------------------------------------------------------------------
-def _monomial(coeffs):
-    """Boundary-basis coefficients (M+1, ...) → monomial coefficients (low to high)."""
-    w = np.array([basis_weight(k) for k in range(coeffs.shape[0])])
-    return coeffs * w.reshape((-1,) + (1,) * (coeffs.ndim - 1))
-
-
-def _divide_rest(c, tau_f):
-    """Exact quotient of the monomial polynomial ``c`` (1-D) by ``τ²(τ_f − τ)²`` (double roots at
-    both ends required; the remainder is discarded)."""
-    q = np.asarray(c, dtype=float)[2:]  # divide by τ²: c_0 = c_1 = 0
-    for _ in range(2):  # synthetic division by (τ − τ_f)
-        n = len(q) - 1
-        out = np.zeros(n)
-        acc = 0.0
-        for k in range(n, 0, -1):
-            acc = q[k] + acc * tau_f
-            out[k - 1] = acc
-        q = out
-    return q  # (τ − τ_f)² = (τ_f − τ)²
-
-
-def _poly_derivs(c, tau, k):
-    """τ-derivatives 0..k of the monomial polynomial ``c`` (1-D) at ``tau`` → (k+1, N)."""
-    out = []
-    for _ in range(k + 1):
-        out.append(npoly.polyval(tau, c) if len(c) else np.zeros_like(tau))
-        c = npoly.polyder(c) if len(c) > 1 else np.zeros(1)
-    return np.array(out)
-
-
-@dataclass
-class _Plan:
-    """Polynomials of one parameter vector (monomial coefficients, low to high)."""
-
-    tau_f: float
-    P: np.ndarray  # (M+1, 4) flat outputs
-    Vt: np.ndarray  # Ṽ = V / D
-    Q: np.ndarray  # (K, 3) = P′_xyz / D
-    V: np.ndarray  # V itself
-
-    def lam(self, tau, k=3, floor=0.0):
-        """λ and its τ-derivatives 0..k at ``tau`` (k+1, N) and the raw Ṽ, |Q|² values."""
-        vt = _poly_derivs(self.Vt, tau, k)
-        q = np.stack([_poly_derivs(self.Q[:, j], tau, k) for j in range(3)], axis=1)  # (k+1,3,N)
-        vs, qs = _to_series(vt), _to_series(q)
-        s = sum(_series_mul(qs[:, j], qs[:, j], k + 1) for j in range(3))
-        raw = (vt[0].copy(), s[0].copy())
-        if floor > 0.0:  # optimiser only: keep trial points finite
-            vs[0] = np.maximum(vs[0], floor)
-            s[0] = np.maximum(s[0], floor**2)
-        lam = _series_div(vs, _series_sqrt(s))
-        fact = np.array([math.factorial(i) for i in range(k + 1)], dtype=float)[:, None]
-        return lam * fact, raw
-
-    def flat(self, tau, floor=0.0):
-        """Flat derivatives (5, 4, N) in time at ``tau`` plus the raw (Ṽ, |Q|²)."""
-        lam, raw = self.lam(tau, 3, floor)
-        pd = np.stack([_poly_derivs(self.P[:, j], tau, 4) for j in range(4)], axis=1)  # (5,4,N)
-        return time_derivatives(pd, lam[:, None, :]), raw
-
-    def inv_lam(self, tau, floor=0.0):
-        vt = npoly.polyval(tau, self.Vt)
-        qq = sum(npoly.polyval(tau, self.Q[:, j]) ** 2 for j in range(3))
-        if floor > 0.0:
-            vt = np.maximum(vt, floor)
-        return np.sqrt(qq) / vt
-
-    def speed_abs_path(self, tau):
-        d = npoly.polyder(self.P[:, :3], axis=0)
-        return np.sqrt(sum(npoly.polyval(tau, d[:, j]) ** 2 for j in range(3)))
-
-    def cumulative_time(self, tau_nodes, floor=0.0):
-        """t at ``tau_nodes`` (sorted, starting at 0) by Gauss–Legendre per interval."""
-        a, b = tau_nodes[:-1], tau_nodes[1:]
-        half = 0.5 * (b - a)
-        pts = (0.5 * (a + b))[:, None] + half[:, None] * _GL_X[None, :]
-        f = self.inv_lam(pts.ravel(), floor).reshape(pts.shape)
-        dt = half * (f @ _GL_W)
-        return np.concatenate([[0.0], np.cumsum(dt)])
-
-    def length(self, n=64):
-        edges = np.linspace(0.0, self.tau_f, n + 1)
-        a, b = edges[:-1], edges[1:]
-        half = 0.5 * (b - a)
-        pts = (0.5 * (a + b))[:, None] + half[:, None] * _GL_X[None, :]
-        f = self.speed_abs_path(pts.ravel()).reshape(pts.shape)
-        return float(np.sum(half * (f @ _GL_W)))
-
-
-# ---------------------------------------------------------------------------------------------
-@dataclass
-class DirectReference:
-    """A direct-method plan as a function of time: ``t(τ) = ∫ dτ/λ`` inverted monotonically.
-
-    ``states_inputs(t)`` maps t → τ with a PCHIP interpolant of τ(t) on a dense grid refined by
-    two Newton steps (``dτ/dt = λ``), then evaluates the flat outputs exactly at τ. Before 0 it is
-    the start, after ``duration`` it hovers at the end (time derivatives zero).
-    """
-
-    plan: _Plan
-    n_table: int = 2001
-    duration: float = field(init=False)
+    order: int = 7
+    """Path polynomial order (5, 6, 7 or higher; eq. 5.23 / 5.32–5.39)."""
+    nodes: int = 30
+    speed_free: int = 2
+    """Free coefficients of the speed polynomial (2: 5th-order V of eq. 5.48 for rest-to-rest)."""
+    solver: str = "snopt"
+    cost: str | Callable = "distance"
+    """"distance" (eq. 5.49), "fuel" (5.50), "radial" (5.53) or ``callable(t, x, u) -> float``."""
+    w: float | None = None
+    """Weight of eq. 5.49; None: the mission's ``planner.w`` (1 if none)."""
+    arrival: float | None = None
+    """T of eq. 5.49 (s), 0 = minimum time; None: the mission's ``planner.arrival_s``."""
+    speed_weights: tuple = (1.0, 1.0, 1.0)
+    """P₁, P₂, P₃ of eq. 5.49."""
+    radial_weight: float = 1.0
+    """P_γ of eq. 5.53."""
+    margin: float = 1e-3
+    obstacle_margin: float = 0.05
+    obstacle_factor: int = 4
+    dense_factor: int = 20
+    dense_tolerance: float = 1e-6
+    max_refinements: int = 6
+    rest_speed: float = 0.05
+    """Below this speed (m/s) an end is at rest (eq. 5.30–5.31)."""
+    max_iterations: int = 300
+    speed: str = "lambda"
+    """"V": the speed polynomial of eq. 5.48, λ = V/|P′| (eq. 5.15); "lambda": λ = dτ/dt itself
+    is the polynomial (V = λ|P′| follows) — see the module docstring."""
+    gauge_weight: float = 0.0
+    """Weight of the arc-length regulariser (relative to the cost of the initial guess)."""
 
     def __post_init__(self):
-        self._tau = np.linspace(0.0, self.plan.tau_f, self.n_table)
-        self._t = self.plan.cumulative_time(self._tau)
-        self.duration = float(self._t[-1])
-        self._inv = PchipInterpolator(self._t, self._tau)
-
-    def tau(self, t):
-        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
-        tau = np.clip(self._inv(t), 0.0, self.plan.tau_f)
-        for _ in range(2):  # Newton on t(τ) − t = 0, t(τ) from the nearest table node
-            i = np.clip(np.searchsorted(self._tau, tau) - 1, 0, len(self._tau) - 2)
-            a = self._tau[i]
-            half = 0.5 * (tau - a)
-            pts = (0.5 * (a + tau))[:, None] + half[:, None] * _GL_X[None, :]
-            f = self.plan.inv_lam(pts.ravel()).reshape(pts.shape)
-            ti = self._t[i] + half * (f @ _GL_W)
-            tau = np.clip(tau - (ti - t) / self.plan.inv_lam(tau), 0.0, self.plan.tau_f)
-        return tau
-
-    def flat(self, t):
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        sigma, _ = self.plan.flat(self.tau(t))
-        after = t >= self.duration
-        sigma[1:, :, after] = 0.0
-        before = t <= 0.0
-        sigma[1:3, :, before] = 0.0
-        return sigma
-
-    def states_inputs(self, t):
-        """States (N, 12) and inputs (N, 4) at times ``t`` (SPEC §1 orders)."""
-        return flat_to_state_input(self.flat(t))
-
-    def sample(self, n: int = 501):
-        """``(t, x, u)`` on a uniform grid of ``n`` points from 0 to ``duration``."""
-        t = np.linspace(0.0, self.duration, n)
-        x, u = self.states_inputs(t)
-        return t, x, u
+        if self.solver not in SOLVERS:
+            raise PlanningError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
+        if not callable(self.cost) and self.cost not in COSTS:
+            raise PlanningError(f"unknown cost {self.cost!r}; known: {', '.join(COSTS)} or a callable")
+        if self.speed not in ("V", "lambda"):
+            raise PlanningError(f"unknown speed parametrisation {self.speed!r}; known: V, lambda")
+        if self.order < 5:
+            raise PlanningError(f"order must be >= 5 (eq. 5.23), got {self.order}")
+        if self.nodes < 4 or self.speed_free < 1:
+            raise PlanningError(f"nodes must be >= 4 and speed_free >= 1, got {self.nodes}, {self.speed_free}")
+        if self.w is not None and not 0.0 <= self.w <= 1.0:
+            raise PlanningError(f"w must be in [0, 1], got {self.w}")
+        if self.arrival is not None and not (np.isfinite(self.arrival) and self.arrival >= 0):
+            raise PlanningError(f"arrival T must be >= 0 s, got {self.arrival}")
 
 
 @dataclass
 class DirectResult:
+    """The outcome of a direct-method solve (fields shared with the output-space ``PlanResult``)."""
+
     success: bool
-    t_final: float
-    cost: float
-    solve_time_s: float
-    message: str
     reference: DirectReference | None
+    cost: float
+    iterations: int
+    solve_time_s: float
+    solver: str
+    status: str
+    message: str
+    worst_violation: float
+    worst_constraint: str
+    worst_time_s: float
+    refinements: int
+    nodes: int
+    variables: np.ndarray
     tau_f: float = float("nan")
     t_final_eq513: float = float("nan")
-    """t_f by the thesis's eq. 5.12–5.14 on the nodes (trapezoid on chords), for comparison."""
-    nodes: int = 0
-    worst: object = None
-    variables: np.ndarray | None = None
+    """t_f by the thesis's eq. 5.12–5.14 (trapezoid on chords between nodes), for comparison."""
+    basis: str = "tau^k/max(1,k(k-1))"
+
+    @property
+    def t_final(self) -> float:
+        return self.reference.duration if self.reference is not None else float("nan")
+
+    @property
+    def evaluations(self) -> int:
+        return self.iterations
+
+
+# ---------------------------------------------------------------------------------------------
+def _monomial_weights(n):
+    return np.array([basis_weight(k) for k in range(n)])
+
+
+def _derivative_matrix(n):
+    """(n−1, n): monomial coefficients of the derivative."""
+    D = np.zeros((max(n - 1, 1), n))
+    for k in range(1, n):
+        D[k - 1, k] = k
+    return D
+
+
+def _division_matrix(n, r0, rf):
+    """Linear map of a degree n−1 polynomial with double roots at 0 (``r0``) and 1 (``rf``) to its
+    quotient by ``s^{2r0} (1 − s)^{2rf}`` (exact for such polynomials; least squares otherwise)."""
+    d = np.array([1.0])
+    if r0:
+        d = npoly.polymul(d, [0.0, 0.0, 1.0])
+    if rf:
+        d = npoly.polymul(d, [1.0, -2.0, 1.0])
+    m = len(d) - 1
+    nq = n - m
+    Mul = np.zeros((n, nq))
+    for i in range(nq):
+        Mul[i:i + m + 1, i] = d
+    return np.linalg.pinv(Mul)
+
+
+def _eval_matrices(n, s, k):
+    """(k+1, len(s), n): derivatives 0..k of the monomials s^0..s^{n−1} at ``s``."""
+    out = np.zeros((k + 1, len(s), n))
+    for m in range(n):
+        c = np.zeros(n)
+        c[m] = 1.0
+        out[:, :, m] = np.array([npoly.polyval(s, npoly.polyder(c, d)) if d < n else 0 * s for d in range(k + 1)])
+    return out
+
+
+def _hermite(n_start, n_end, n_free):
+    """Speed polynomial: monomial coefficients = Mb @ [start derivs 0..n_start−1, end derivs] +
+    Mf @ free (the top ``n_free`` coefficients), in s."""
+    n = n_start + n_end + n_free
+    E = np.zeros((n_start + n_end, n))
+    for d in range(n_start):
+        E[d, d] = math.factorial(d)
+    for d in range(n_end):
+        for m in range(d, n):
+            E[n_start + d, m] = math.factorial(m) / math.factorial(m - d)
+    low, high = E[:, : n_start + n_end], E[:, n_start + n_end :]
+    inv = np.linalg.inv(low)
+    Mb = np.zeros((n, n_start + n_end))
+    Mf = np.zeros((n, n_free))
+    Mb[: n_start + n_end] = inv
+    Mf[: n_start + n_end] = -inv @ high
+    Mf[n_start + n_end :] = np.eye(n_free)
+    return Mb, Mf
 
 
 @dataclass
-class DirectProblem:
-    """Rest-to-rest problem: hover at ``start`` (12,) → hover at ``goal`` (3,) within ``budget`` s."""
+class _Structure:
+    """Everything that depends only on (order, speed_free, rest ends, nodes, grids)."""
 
-    start: np.ndarray
-    goal: np.ndarray
-    budget: float
-    constraints: tuple
-    w: float = 1.0
-    arrival: float = 0.0
-    goal_yaw: float = 0.0
-    tolerance: float = 0.25
-    name: str = "direct"
+    nb: int
+    n_pf: int
+    Mb: np.ndarray  # (M+1, 2nb) boundary → path coefficients (monomial in s)
+    Mf: np.ndarray  # (M+1, n_pf)
+    VMb: np.ndarray
+    VMf: np.ndarray
+    DQ: np.ndarray  # path coefficients → Q coefficients
+    DV: np.ndarray  # V → Ṽ
+    s_nodes: np.ndarray
+    Bp: np.ndarray  # (5, N, M+1)
+    Bq: np.ndarray  # (4, N, nq)
+    Bv: np.ndarray  # (4, N, nv)
+    Gq: np.ndarray  # time quadrature points between nodes
+    Gv: np.ndarray
+    g_half: np.ndarray
+    Lp: np.ndarray  # path length quadrature (first derivative of P)
+    l_half: np.ndarray
+    s_fine: np.ndarray
+    Fp: np.ndarray
+    Fq: np.ndarray
+    Fv: np.ndarray
 
-    @classmethod
-    def from_mission(cls, mission):
-        if mission.goal is None:
-            raise PlanningError(f"mission {mission.id!r} has no goal")
-        planner = getattr(mission, "planner", None)
-        return cls(
-            start=np.asarray(mission.start.state(), dtype=float),
-            goal=np.asarray(mission.goal.position, dtype=float),
-            budget=float(mission.duration_s),
-            constraints=tuple(mission_constraints(mission)),
-            w=float(getattr(planner, "w", 1.0)),
-            arrival=float(getattr(planner, "arrival_s", 0.0)),
-            goal_yaw=float(mission.goal.yaw),
-            tolerance=float(mission.goal.tolerance_m),
-            name=mission.id,
-        )
+    def __post_init__(self):
+        self.Bp2 = self.Bp.reshape(-1, self.Bp.shape[-1])  # (5N, M+1), derivative-major
+        self.Bq2 = self.Bq.reshape(-1, self.Bq.shape[-1])
+        self.Bv2 = self.Bv.reshape(-1, self.Bv.shape[-1])
 
 
+@lru_cache(maxsize=64)
+def _structure(order, speed_free, rest0, restf, s_nodes: tuple, obstacle_factor, speed: str) -> _Structure:
+    nb = n_conditions(order)
+    n_pf = order + 1 - 2 * nb
+    n_coef = order + 1
+    w = _monomial_weights(n_coef)
+    Mb = np.zeros((n_coef, 2 * nb))
+    for i in range(2 * nb):
+        e = np.zeros(2 * nb)
+        e[i] = 1.0
+        Mb[:, i] = boundary_coefficients(e[:nb], e[nb:], 1.0, order) * w
+    Mf = np.zeros((n_coef, n_pf))
+    for i in range(n_pf):
+        f = np.zeros(n_pf)
+        f[i] = 1.0
+        Mf[:, i] = boundary_coefficients(np.zeros(nb), np.zeros(nb), 1.0, order, f) * w
+    if speed == "V":  # V: V = V′ = 0 at rest, V, V′, V″ at a moving end; Ṽ = V / D
+        VMb, VMf = _hermite(2 if rest0 else 3, 2 if restf else 3, speed_free)
+        DV = _division_matrix(VMb.shape[0], rest0, restf)
+    else:  # λ itself: free at a rest end, λ = 1/τ_f, λ′ = λ″ = 0 at a moving end
+        VMb, VMf = _hermite(0 if rest0 else 3, 0 if restf else 3, speed_free)
+        DV = np.eye(VMb.shape[0])
+    DQ = _division_matrix(order, rest0, restf) @ _derivative_matrix(n_coef)
+    nq, nv = DQ.shape[0], DV.shape[0]
+    s = np.asarray(s_nodes, dtype=float)
+    pts, g_half = gauss_points(s)
+    lpts, l_half = gauss_points(np.linspace(0.0, 1.0, 33))
+    sub = np.linspace(0.0, 1.0, obstacle_factor + 1)[:-1]
+    fine = np.append((s[:-1, None] + np.diff(s)[:, None] * sub[None, :]).ravel(), 1.0)
+    return _Structure(
+        nb=nb, n_pf=n_pf, Mb=Mb, Mf=Mf, VMb=VMb, VMf=VMf, DQ=DQ, DV=DV, s_nodes=s,
+        Bp=_eval_matrices(n_coef, s, 4), Bq=_eval_matrices(nq, s, 3), Bv=_eval_matrices(nv, s, 3),
+        Gq=_eval_matrices(nq, pts.ravel(), 0)[0], Gv=_eval_matrices(nv, pts.ravel(), 0)[0], g_half=g_half,
+        Lp=_eval_matrices(n_coef, lpts.ravel(), 1)[1], l_half=l_half, s_fine=fine,
+        Fp=_eval_matrices(n_coef, fine, 0)[0], Fq=_eval_matrices(nq, fine, 0)[0], Fv=_eval_matrices(nv, fine, 0)[0],
+    )  # fmt: skip
+
+
+def _mission_weights(mission):
+    planner = getattr(mission, "planner", None)
+    return float(getattr(planner, "w", 1.0)), float(getattr(planner, "arrival_s", 0.0))
+
+
+# ---------------------------------------------------------------------------------------------
 class DirectMethodPlanner:
-    """Taranenko's direct method for a rest-to-rest mission (see the module docstring)."""
+    """The chapter 5 planner: ``DirectMethodPlanner(mission_or_problem, options).solve()``.
 
-    def __init__(self, mission_or_problem, order: int = 7, nodes: int = 30, solver: str = "snopt",
-                 speed_order: int = 5, margin: float = 1e-3, obstacle_margin: float = 0.05,
-                 dense_factor: int = 20, dense_tolerance: float = 1e-6, max_refinements: int = 2):
-        if isinstance(mission_or_problem, DirectProblem):
-            self.problem = mission_or_problem
+    ``start``/``end`` (:class:`Boundary`) override the problem's start state / hover at the goal;
+    :meth:`replan` starts again from a state in flight, reusing the structure.
+    """
+
+    def __init__(self, mission_or_problem, options: DirectOptions = DirectOptions(),
+                 start: Boundary | None = None, end: Boundary | None = None):
+        if isinstance(mission_or_problem, PlanningProblem):
+            problem, w, arrival = mission_or_problem, 1.0, 0.0
         else:
-            self.problem = DirectProblem.from_mission(mission_or_problem)
-        if solver not in SOLVERS:
-            raise PlanningError(f"unknown solver {solver!r}; known: {', '.join(SOLVERS)}")
-        if order < 7:
-            raise PlanningError(f"order must be >= 7 (free jerks, eq. 5.32–5.39), got {order}")
-        if speed_order < 4:
-            raise PlanningError(f"speed_order must be >= 4, got {speed_order}")
-        if nodes < 4:
-            raise PlanningError(f"nodes must be >= 4, got {nodes}")
-        self.order, self.nodes, self.solver = int(order), int(nodes), solver
-        self.speed_order = int(speed_order)
-        self.margin, self.obstacle_margin = margin, obstacle_margin
-        self.dense_factor, self.dense_tolerance = dense_factor, dense_tolerance
-        self.max_refinements = max_refinements
-        p = self.problem
-        s = p.start
-        if np.any(np.abs(s[3:6]) > _REST_TOL) or np.any(np.abs(s[6:8]) > _REST_TOL) or np.any(
-                np.abs(s[9:12]) > _REST_TOL):
-            raise PlanningError(
-                "the direct planner handles rest-to-rest flights only (eq. 5.30–5.31): the start "
-                f"must be a level hover with zero velocity and rates, got {s.tolist()}")
-        self.p0 = s[:3].copy()
-        self.psi0 = float(s[8])
-        self.distance = float(np.linalg.norm(p.goal - self.p0))
-        if self.distance < 1e-6:
-            raise ZeroSpeedError("start and goal coincide: a rest-to-rest flight of zero length has "
-                                 "no speed profile (V = 0 throughout)")
-        self.direction = (p.goal - self.p0) / self.distance
-        self.n_path_free = self.order - 7
-        self.n_speed_free = self.speed_order - 3
-        self.n_var = 1 + 6 + self.n_speed_free + 3 * self.n_path_free
-        self._cache_key = None
+            problem = PlanningProblem.from_mission(mission_or_problem)
+            w, arrival = _mission_weights(mission_or_problem)
+        self.problem = problem
+        self.options = options
+        self.w = w if options.w is None else float(options.w)
+        self.arrival = arrival if options.arrival is None else float(options.arrival)
+        self.start = start if start is not None else Boundary.from_state(problem.start, rest_speed=options.rest_speed)
+        if end is None:  # hover at the goal, moved off an obstacle's surface (a shaft's floor)
+            obstacles = [c for c in problem.constraints if hasattr(c, "clearance")]
+            end = Boundary.rest(clear_goal(problem.goal, obstacles, 2 * options.obstacle_margin), problem.goal_yaw)
+        self.end = end
+        self.distance = float(np.linalg.norm(self.end.flat[0, :3] - self.start.flat[0, :3]))
+        if not (self.start.moving or self.end.moving) and self.distance < 1e-6:
+            raise ZeroSpeedError("start and goal coincide: a rest-to-rest flight of zero length has no "
+                                 "speed profile (V = 0 throughout)")
+        # input and tilt limits become two-sided bounds on u and (φ, θ); the goal is met exactly
+        self.bounded, self.general, self.obstacles = _split_constraints(
+            [c for c in problem.constraints if not c.terminal])
+        self.spheres = tuple(c for c in self.obstacles if isinstance(c, SphereObstacle))
+        self._layout(np.linspace(0.0, 1.0, options.nodes))
 
-    # -- parameters ---------------------------------------------------------------------------
-    def split(self, z):
-        z = np.asarray(z, dtype=float)
-        tau_f = z[0]
-        j0, jf = z[1:4], z[4:7]
-        k = 7 + self.n_speed_free
-        speed_free = z[7:k]
-        path_free = z[k:].reshape(self.n_path_free, 3)
-        return tau_f, j0, jf, speed_free, path_free
+    # -- variables ----------------------------------------------------------------------------
+    def _layout(self, s_nodes):
+        """Variables and matrices for the nodes ``s_nodes`` (equidistant in s = τ/τ_f at first,
+        eq. 5.12; refinement inserts nodes where the dense check failed)."""
+        o = self.options
+        self.s_nodes = np.asarray(s_nodes, dtype=float)
+        self.nodes = len(self.s_nodes)
+        self.S = _structure(o.order, o.speed_free, not self.start.moving, not self.end.moving,
+                            tuple(self.s_nodes), o.obstacle_factor, o.speed)
+        jerk_free = self.S.nb == 4
+        i = 0
+        self.i_tau = None
+        if self.start.moving or self.end.moving:
+            self.i_tau, i = 0, 1
+        self.i_j0 = self.i_jf = None
+        if jerk_free and not self.start.moving:
+            self.i_j0, i = slice(i, i + 3), i + 3
+        if jerk_free and not self.end.moving:
+            self.i_jf, i = slice(i, i + 3), i + 3
+        self.i_speed, i = slice(i, i + o.speed_free), i + o.speed_free
+        self.i_path, i = slice(i, i + 3 * self.S.n_pf), i + 3 * self.S.n_pf
+        self.n_var = i
+        d = max(self.distance, 1.0)
+        self.scale = np.ones(i)
+        for sl in (self.i_j0, self.i_jf, self.i_path):
+            if sl is not None:
+                self.scale[sl] = 30.0 * d  # s-jerks of a smooth rest-to-rest flight: ~30 × distance
+        # free speed coefficients: V in tens of m/s; λ_s = ds/dt about 1/flight time
+        self.scale[self.i_speed] = 10.0 if o.speed == "V" else 1.0
+        self._key = None
+        self._gauge_scale = 0.0
+        self.evaluations = 0
 
-    def initial_guess(self, peak_speed=None):
-        """τ_f = distance, jerks along the flight direction, V = v̂·16 τ²(τ_f − τ)²/τ_f⁴."""
-        d = self.distance
-        tau_f = d
-        j = 30.0 * d / tau_f**3 * self.direction
-        if peak_speed is None:
-            peak_speed = min(2.0, 0.5 * self.distance)
-        k = 16.0 * peak_speed / tau_f**4
-        speed_free = np.zeros(self.n_speed_free)
-        speed_free[0] = 12.0 * k
-        z = np.concatenate([[tau_f], j, j, speed_free, np.zeros(3 * self.n_path_free)])
-        if self.problem.arrival > 0:  # scale the speed to the requested arrival time
-            try:
-                t = self.build(z).cumulative_time(np.array([0.0, tau_f]))[-1]
-                z[7:7 + self.n_speed_free] *= t / self.problem.arrival
-            except (PlanningError, FloatingPointError):
-                pass
-        return z
+    def tau_f(self, z) -> float:
+        return float(z[self.i_tau] * self.scale[self.i_tau]) if self.i_tau is not None else self.distance
 
-    def build(self, z) -> _Plan:
-        tau_f, j0, jf, speed_free, path_free = self.split(z)
-        if not (np.isfinite(tau_f) and tau_f > 0):
-            raise PlanningError(f"tau_f must be > 0, got {tau_f}")
-        p = self.problem
-        start = np.column_stack([rest_state(self.p0, j0), rest_state(self.psi0)])
-        end = np.column_stack([rest_state(p.goal, jf), rest_state(p.goal_yaw)])
-        free = None
-        if self.n_path_free:
-            free = np.column_stack([path_free, np.zeros(self.n_path_free)])
-        a = boundary_coefficients(start, end, tau_f, self.order, free)  # (M+1, 4)
-        P = _monomial(a)
-        v = speed_coefficients(0.0, 0.0, 0.0, 0.0, tau_f, speed_free)
-        V = _monomial(v)
-        dP = npoly.polyder(P[:, :3], axis=0)
-        Q = np.column_stack([_divide_rest(dP[:, j], tau_f) for j in range(3)])
-        return _Plan(float(tau_f), P, _divide_rest(V, tau_f), Q, V)
+    # -- polynomial coefficients as jets ------------------------------------------------------
+    def _coefficient_jets(self, zp):
+        """Path (1+n, M+1, 4), Ṽ (1+n, nv) and Q (1+n, nq, 3) coefficient jets at physical ``zp``."""
+        n, S, nb = self.n_var, self.S, self.S.nb
+        sc = self.scale
+        b = jets.constant(np.zeros((2 * nb, 4)), n)
+        vb = jets.constant(np.zeros(S.VMb.shape[1]), n)
+        tau = zp[self.i_tau] if self.i_tau is not None else self.distance
+        iv = 0
+        for end, row0, jerk in ((self.start, 0, self.i_j0), (self.end, nb, self.i_jf)):
+            f = end.flat
+            b[0, row0] = f[0]
+            if end.moving:
+                for k in range(1, nb):
+                    b[0, row0 + k] = tau**k * f[k]
+                    b[1 + self.i_tau, row0 + k] = k * tau ** (k - 1) * f[k] * sc[self.i_tau]
+                if self.options.speed == "lambda":
+                    vb[0, iv] = 1.0 / tau
+                    vb[1 + self.i_tau, iv] = -sc[self.i_tau] / tau**2
+                else:
+                    v, a, j = f[1, :3], f[2, :3], f[3, :3]
+                    sp = float(np.linalg.norm(v))
+                    va = float(v @ a)
+                    vs = va / sp
+                    vss = (a @ a + v @ j) / sp - va**2 / sp**3
+                    vb[0, iv:iv + 3] = [sp, tau * vs, tau**2 * vss]
+                    vb[1 + self.i_tau, iv + 1:iv + 3] = np.array([vs, 2 * tau * vss]) * sc[self.i_tau]
+                iv += 3
+            else:
+                if jerk is not None:
+                    b[0, row0 + 3, :3] = zp[jerk]
+                    for c in range(3):
+                        b[1 + jerk.start + c, row0 + 3, c] = sc[jerk.start + c]
+                iv += 2 if self.options.speed == "V" else 0
+        C = S.Mb @ b
+        if S.n_pf:
+            pf = jets.constant(np.zeros((S.n_pf, 4)), n)
+            pf[0, :, :3] = zp[self.i_path].reshape(S.n_pf, 3)
+            idx = np.arange(self.i_path.start, self.i_path.stop).reshape(S.n_pf, 3)
+            for r in range(S.n_pf):
+                for c in range(3):
+                    pf[1 + idx[r, c], r, c] = sc[idx[r, c]]
+            C = C + S.Mf @ pf
+        fv = jets.constant(zp[self.i_speed], n)
+        for c in range(self.options.speed_free):
+            fv[1 + self.i_speed.start + c, c] = sc[self.i_speed.start + c]
+        Vc = vb @ S.VMb.T + fv @ S.VMf.T
+        Vt = Vc @ S.DV.T
+        Q = S.DQ @ C[:, :, :3]
+        return C, Vt, Q, Vc
+
+    def plan_of(self, z) -> VirtualPlan:
+        zp = np.asarray(z, dtype=float) * self.scale
+        C, Vt, Q, Vc = self._coefficient_jets(zp)
+        return VirtualPlan(C[0], Vc[0], Vt[0], Q[0], self.tau_f(z), self.options.speed)
 
     def reference_from(self, z) -> DirectReference:
-        """The reference of parameters ``z``; raises :class:`ZeroSpeedError` if V or |P′| vanishes
-        (or V turns negative) anywhere strictly inside the flight or λ vanishes at an end."""
-        plan = self.build(z)
-        tau = np.linspace(0.0, plan.tau_f, 4001)
-        _, (vt, qq) = plan.lam(tau, 0)
-        # exact extrema: real roots of Ṽ and critical points of |Q|² (polynomials) inside (0, τ_f)
-        qq_poly = sum(npoly.polymul(plan.Q[:, j], plan.Q[:, j]) for j in range(3))
-        cand = []
-        for c in (plan.Vt, npoly.polyder(qq_poly)):
-            if len(c) > 1 and np.any(c[1:] != 0):
-                r = npoly.polyroots(np.trim_zeros(c, "b"))
-                r = r.real[(np.abs(r.imag) < 1e-9) & (r.real > 0) & (r.real < plan.tau_f)]
-                cand.append(r)
-        tau_c = np.concatenate([tau] + cand)
-        vt = npoly.polyval(tau_c, plan.Vt)
-        qq = npoly.polyval(tau_c, qq_poly)
-        scale_v = max(np.abs(vt).max(), 1e-300)
-        scale_q = max(qq.max(), 1e-300)
-        bad = (vt <= 1e-10 * scale_v) | (qq <= 1e-12 * scale_q)
-        if bad.any():
-            i = int(np.argmax(bad))
-            what = "speed V" if vt[i] <= 1e-10 * scale_v else "path tangent |P′|"
+        """The reference of scaled variables ``z``; :class:`ZeroSpeedError` if V or |P′| vanishes
+        (or V turns negative) anywhere in the flight."""
+        plan = self.plan_of(z)
+        zero = plan.zero_speed()
+        if zero is not None:
+            s, what = zero
             raise ZeroSpeedError(
-                f"{what} vanishes at τ = {tau_c[i]:.4g} of τ_f = {plan.tau_f:.4g}: zero speed during "
-                "flight makes λ = dτ/dt = 0 and time undefined (thesis section 8.4); the direct "
-                "method here plans only flights with V > 0 between rest ends")
+                f"{what} vanishes at s = τ/τ_f = {s:.4g}: zero speed during flight makes λ = dτ/dt = 0 "
+                "and time undefined (thesis section 8.4); the direct method plans only flights with "
+                "V > 0 between the ends (stop at a waypoint as two plans)")
         return DirectReference(plan)
 
     # -- evaluation ---------------------------------------------------------------------------
-    def _taus(self, plan, nodes):
-        return np.linspace(0.0, plan.tau_f, nodes)
+    def objective(self, z) -> float:
+        """The cost of scaled variables ``z`` as the optimiser sees it (topology plots, Fig. 5.4)."""
+        ev = self._evaluate(z)
+        if ev is None:
+            return float("nan")
+        return float(self._user_cost(z, ev)[0] if callable(self.options.cost) else self._cost_jet(ev)[0])
 
-    def _evaluate(self, z, nodes):
-        """(cost, constraint values) as floats; never NaN for positive τ_f."""
-        p = self.problem
-        plan = self.build(z)
-        tau = self._taus(plan, nodes)
-        floor = 1e-9
+    def nodes_of(self, z):
+        """``(t, x, u)`` at the nodes for scaled variables ``z`` (None at a flat-map singularity)."""
+        ev = self._evaluate(z)
+        return None if ev is None else (ev["t"][0], ev["x"], ev["u"])
+
+    def _evaluate(self, z):
+        """Node states/inputs with Jacobians, times, cost and constraint rows for scaled ``z``."""
+        S, n = self.S, self.n_var
+        zp = np.asarray(z, dtype=float) * self.scale
+        C, Vt, Q, _ = self._coefficient_jets(zp)
+        N = self.nodes
+        pd = jets.to_series((S.Bp2 @ C).reshape(1 + n, 5, N, 4))
+        qd = jets.to_series((S.Bq2 @ Q).reshape(1 + n, 4, N, 3))
+        vd = jets.to_series((Vt @ S.Bv2.T).reshape(1 + n, 4, N))
+        vd[:, 0] = jets.floor(vd[:, 0], _V_FLOOR)
+        if self.options.speed == "V":  # λ = Ṽ / |Q| (eq. 5.15)
+            norm2 = sum(jets.series_mul(qd[..., j], qd[..., j], 4) for j in range(3))
+            norm2[:, 0] = jets.floor(norm2[:, 0], _V_FLOOR**2)
+            lam = jets.series_div(vd, jets.series_sqrt(norm2))
+        else:  # λ is the polynomial
+            lam = vd
+        sigma = jets.time_series(pd, lam[..., None])  # (1+n, 5, N, 4)
         try:
-            sigma, (vt, qq) = plan.flat(tau, floor)
-            x, u = flat_to_state_input(sigma)
-        except (FlatnessSingularityError, FloatingPointError):
+            x, u, dx, du = flat_to_state_input_jacobian(sigma[0].transpose(0, 2, 1), pitch_beyond_90=True)
+        except FlatnessSingularityError:
             return None
-        t = plan.cumulative_time(tau, floor)
-        tf = t[-1]
-        L = plan.length()
-        cost = (1.0 - p.w) * L / tf + p.w * (tf - p.arrival) ** 2
-        g = [c.evaluate(x, u).ravel() for c in p.constraints]
-        g.append(np.array([tf - p.budget]))
-        # V > 0 inside: Ṽ > 0 and |Q|² > 0 on a grid _POS_FACTOR× finer than the nodes (cheap,
-        # polynomials only), |Q|² relative to its scale (d/τ_f³)²
-        fine = np.linspace(0.0, plan.tau_f, _POS_FACTOR * (nodes - 1) + 1)
-        g.append(-npoly.polyval(fine, plan.Vt))
-        qs = (self.distance / plan.tau_f**3) ** 2
-        g.append(-sum(npoly.polyval(fine, plan.Q[:, j]) ** 2 for j in range(3)) / qs)
-        return np.array([cost]), np.concatenate(g)
-
-    def _bounds(self, nodes, margin=None):
-        p = self.problem
-        margin = self.margin if margin is None else margin
-        ub = []
-        for c in p.constraints:
-            m = self.obstacle_margin if isinstance(c, ObstacleConstraint) else margin
-            rows = np.full((nodes, c.size), -m)
-            if isinstance(c, ObstacleConstraint):
-                rows[0] = 0.0  # the start may sit on an obstacle's boundary (ground)
-            ub.append(rows.ravel())
-        ub.append([0.0])
-        nf = _POS_FACTOR * (nodes - 1) + 1
-        ub.append(np.full(nf, -1e-8))
-        ub.append(np.full(nf, -1e-6))
-        ub = np.concatenate(ub)
-        return np.full_like(ub, -np.inf), ub
-
-    def _eval_fd(self, z, nodes):
-        key = (nodes, np.asarray(z, dtype=float).tobytes())
-        if key == self._cache_key:
-            return self._cache
-        z = np.asarray(z, dtype=float)
-        base = self._evaluate(z, nodes)
-        if base is None:
-            ncon = len(self._bounds(nodes)[1])
-            out = (np.array([1e6]), np.full(ncon, 1e3), np.zeros((1, z.size)), np.zeros((ncon, z.size)))
+        grad = sigma[1:].transpose(2, 1, 3, 0).reshape(N, 20, n)  # d sigma[k, :, j] / dz per node
+        Jx = dx.reshape(N, 12, 20) @ grad
+        Ju = du.reshape(N, 4, 20) @ grad
+        # node times: ∫ |Q|/Ṽ ds by Gauss–Legendre between nodes (eq. 5.12–5.14, exact λ)
+        vg = jets.floor(Vt @ S.Gv.T, _V_FLOOR)
+        if self.options.speed == "V":
+            qg = S.Gq @ Q
+            inv_lam = jets.div(jets.sqrt(jets.floor(sum(jets.square(qg[..., j]) for j in range(3)), _V_FLOOR**2)), vg)
         else:
-            jc, jg = np.zeros((1, z.size)), np.zeros((base[1].size, z.size))
-            for i in range(z.size):
-                h = 1e-6 * max(1.0, abs(z[i]))
-                zp, zm = z.copy(), z.copy()
-                zp[i] += h
-                zm[i] -= h
-                if i == 0:
-                    zm[i] = max(zm[i], 0.5 * z[i])
-                fp, fm = self._evaluate(zp, nodes), self._evaluate(zm, nodes)
-                if fp is None or fm is None:
-                    continue
-                jc[:, i] = (fp[0] - fm[0]) / (zp[i] - zm[i])
-                jg[:, i] = (fp[1] - fm[1]) / (zp[i] - zm[i])
-            out = (base[0], base[1], jc, jg)
-        self._cache_key, self._cache = key, out
+            inv_lam = jets.reciprocal(vg)
+        dt = S.g_half * (inv_lam.reshape(1 + n, -1, len(GL_W)) @ GL_W)
+        t = np.concatenate([np.zeros((1 + n, 1)), np.cumsum(dt, axis=1)], axis=1)
+        ev = {"C": C, "Vt": Vt, "Q": Q, "sigma": sigma, "x": x, "u": u, "Jx": Jx, "Ju": Ju, "dt": dt, "t": t}
+        return ev
+
+    def _length(self, C):
+        S = self.S
+        ps = S.Lp @ C[:, :, :3]
+        P = np.asarray(self.options.speed_weights, dtype=float)
+        speed = jets.sqrt(jets.floor(sum(P[j] * jets.square(ps[..., j]) for j in range(3)), 1e-18))
+        return (S.l_half * (speed.reshape(speed.shape[0], -1, len(GL_W)) @ GL_W)).sum(axis=1)
+
+    def _gauge(self, C):
+        """``∫|P_s|² ds / L² − 1`` (≥ 0, zero for a constant-speed parametrisation): a small cost
+        that makes s proportional to arc length, as the thesis's τ. Without it the path and speed
+        polynomials can trade a reparametrisation of the same flight, a nearly flat direction in
+        which SNOPT crawls."""
+        S = self.S
+        ps = S.Lp @ C[:, :, :3]
+        sq = sum(jets.square(ps[..., j]) for j in range(3))
+        speed = jets.sqrt(jets.floor(sq, 1e-18))
+        quad = lambda f: (S.l_half * (f.reshape(f.shape[0], -1, len(GL_W)) @ GL_W)).sum(axis=1)  # noqa: E731
+        L = quad(speed)
+        return jets.div(quad(sq), jets.square(L)) - np.eye(sq.shape[0])[0]
+
+    @staticmethod
+    def _trapezoid(f, dt):
+        """∫ f dt over the nodes (jets (1+n, N) and interval jets (1+n, N−1))."""
+        return (0.5 * (jets.mul(f[:, 1:], dt) + jets.mul(f[:, :-1], dt))).sum(axis=1)
+
+    def _cost_jet(self, ev):
+        o, n = self.options, self.n_var
+        tf = ev["t"][:, -1]
+        time_term = self.w * jets.square(tf - np.eye(1 + n)[0] * self.arrival)
+        if o.cost == "fuel":
+            u1 = np.concatenate([ev["u"][None, :, 0], ev["Ju"][:, 0, :].T], axis=0)
+            return self._trapezoid(jets.square(u1), ev["dt"])
+        path = self._length(ev["C"])
+        if o.cost == "radial" and self.spheres:
+            sig = ev["sigma"]
+            for sphere in self.spheres:
+                r = sig[:, 0, :, :3] - np.asarray(sphere.centre)[None, None, :]
+                d2 = sum(jets.square(r[..., j]) for j in range(3))
+                vr = jets.div(sum(jets.mul(sig[:, 1, :, j], r[..., j]) for j in range(3)), jets.sqrt(d2))
+                abs_vr = jets.sqrt(jets.square(vr) + np.eye(1 + n)[0][:, None] * _RADIAL_EPS**2)
+                abs_vr = abs_vr - np.eye(1 + n)[0][:, None] * _RADIAL_EPS
+                path = path + o.radial_weight * self._trapezoid(jets.div(abs_vr, d2), ev["dt"])
+        return (1.0 - self.w) * jets.div(path, tf) + time_term
+
+    def _rows(self, ev):
+        """Constraint values and Jacobians (rows, n) — the order matches :meth:`_bounds`."""
+        S = self.S
+        x, u, Jx, Ju = ev["x"], ev["u"], ev["Jx"], ev["Ju"]
+        vals, jacs = [], []
+        for which, index, _, _ in self.bounded:
+            vals.append((x if which == "x" else u)[:, index])
+            jacs.append((Jx if which == "x" else Ju)[:, index, :])
+        for c in self.general:
+            g, gx, gu = c.jacobian(x, u)
+            jacs.append((gx @ Jx + gu @ Ju).reshape(-1, self.n_var))
+            vals.append(g.ravel())
+        if self.obstacles:
+            pos = S.Fp @ ev["C"][:, :, :3]
+            p12 = np.zeros((pos.shape[1], 12))
+            p12[:, :3] = pos[0]
+            for c in self.obstacles:
+                g, gx, _ = c.jacobian(p12, None)
+                vals.append(g.ravel())
+                jacs.append(np.einsum("fmj,gfj->fmg", gx[:, :, :3], pos[1:]).reshape(-1, self.n_var))
+        vt = ev["Vt"] @ S.Fv.T  # V > 0, |Q| > 0 on the fine grid (polynomials only: cheap)
+        q = S.Fq @ ev["Q"]
+        qq = sum(jets.square(q[..., j]) for j in range(3))
+        # |P′| > 0 inside, relative to the scale of Q (≈ 16 × distance for a rest-to-rest flight):
+        # a path that folds back on itself would stop there (section 8.4)
+        qs = max(self.distance, 0.1) ** 2
+        for jet in (-vt, -qq / qs):
+            vals.append(jet[0])
+            jacs.append(jet[1:].T)
+        vals.append(ev["t"][:1, -1])
+        jacs.append(ev["t"][1:, -1][None, :])
+        return np.concatenate(vals), np.vstack(jacs)
+
+    def _bounds(self):
+        o, S = self.options, self.S
+        lb, ub = [], []
+        free_start = np.inf if self.start.moving else 0.0  # a measured start is what it is
+        for _, _, lo, hi in self.bounded:
+            rows_lo, rows_hi = np.full(self.nodes, lo + o.margin), np.full(self.nodes, hi - o.margin)
+            rows_lo[0], rows_hi[0] = lo - free_start, hi + free_start
+            lb.append(rows_lo)
+            ub.append(rows_hi)
+        for c in self.general:
+            rows = np.full((self.nodes, c.size), -o.margin)
+            rows[0] = free_start
+            ub.append(rows.ravel())
+        sf = S.s_fine
+        for c in self.obstacles:
+            # An end on an obstacle's boundary (mission iii's ground, a shaft's floor) leaves it
+            # like s³ at rest (P′ = P″ = 0): the margin ramps in over the first/last 20 % there.
+            ramp = np.ones_like(sf)
+            for end, dist in ((self.start, sf), (self.end, 1.0 - sf)):
+                p12 = np.zeros((1, 12))
+                p12[0, :3] = end.flat[0, :3]
+                if c.evaluate(p12, None).max() > -o.obstacle_margin:
+                    ramp = np.minimum(ramp, np.minimum(1.0, dist / 0.2) ** 3)
+            rows = np.repeat((-o.obstacle_margin * ramp)[:, None], c.size, axis=1)
+            rows[[0, -1]] = np.inf  # the ends' positions are boundary conditions, not variables
+            ub.append(rows.ravel())
+        ub += [np.full(len(sf), -1e-6), np.full(len(sf), -_TANGENT_MIN**2), [self.problem.duration]]
+        ub = np.concatenate(ub)
+        lb = np.concatenate(lb + [np.full(len(ub) - sum(map(len, lb)), -np.inf)])
+        return lb, ub
+
+    def _cached(self, z):
+        key = np.asarray(z, dtype=float).tobytes()
+        if key != self._key:
+            self._key = key
+            self.evaluations += 1
+            ev = self._evaluate(z)
+            if ev is None:
+                rows = len(self._bounds()[1])
+                self._cache = (np.array([1e6]), np.zeros((1, self.n_var)), np.full(rows, 1e3),
+                               np.zeros((rows, self.n_var)))
+            else:
+                cost = self._user_cost(z, ev) if callable(self.options.cost) else self._cost_jet(ev)
+                if self.options.gauge_weight > 0:
+                    cost = cost + self._gauge_scale * self._gauge(ev["C"])
+                g, jac = self._rows(ev)
+                self._cache = (cost[:1], cost[1:][None, :], g, jac)
+        return self._cache
+
+    def _user_cost(self, z, ev):
+        def value(zz, e):
+            return float(self.options.cost(e["t"][0], e["x"], e["u"]))
+
+        z = np.asarray(z, dtype=float)
+        out = np.zeros(1 + self.n_var)
+        out[0] = value(z, ev)
+        for i in range(self.n_var):
+            h = 1e-6 * max(1.0, abs(z[i]))
+            zh = z.copy()
+            zh[i] += h
+            e = self._evaluate(zh)
+            out[1 + i] = (value(zh, e) - out[0]) / h if e is not None else 0.0
         return out
 
-    def _wrap(self, which, nodes, scalar=False):
-        def f(z):
-            if z.dtype != object:
-                vals = self._eval_fd(z, nodes)
-                v = vals[0] if which == 0 else vals[1]
-                return v[0] if scalar else v
-            zv = ExtractValue(z).ravel()
-            vals = self._eval_fd(zv, nodes)
-            v, jac = (vals[0], vals[2]) if which == 0 else (vals[1], vals[3])
-            ad = InitializeAutoDiff(v, jac @ ExtractGradient(z))[:, 0]
-            return ad[0] if scalar else ad
+    def _program(self):
+        prog = MathematicalProgram()
+        z = prog.NewContinuousVariables(self.n_var, "z")
+        if self.i_tau is not None:
+            prog.AddBoundingBoxConstraint(1e-2, 1e3, z[self.i_tau])
 
-        return f
+        def cost(v):
+            if v.dtype != object:
+                return self._cached(v)[0][0]
+            c, dc, _, _ = self._cached(ExtractValue(v).ravel())
+            return InitializeAutoDiff(c, dc @ ExtractGradient(v))[0, 0]
 
-    def _options(self):
+        def constraints(v):
+            if v.dtype != object:
+                return self._cached(v)[2]
+            _, _, g, jac = self._cached(ExtractValue(v).ravel())
+            return InitializeAutoDiff(g, jac @ ExtractGradient(v))[:, 0]
+
+        prog.AddCost(cost, z)
+        lb, ub = self._bounds()
+        prog.AddConstraint(constraints, lb, ub, z)
+        return prog, z
+
+    def _solver_options(self):
         options = SolverOptions()
-        if self.solver == "snopt":
+        if self.options.solver == "snopt":
             sid = SnoptSolver().solver_id()
             options.SetOption(sid, "Major feasibility tolerance", 1e-7)
-            options.SetOption(sid, "Major optimality tolerance", 1e-5)
-            options.SetOption(sid, "Major iterations limit", 500)
-            options.SetOption(sid, "Verify level", -1)
+            options.SetOption(sid, "Major optimality tolerance", 1e-4)
+            options.SetOption(sid, "Major iterations limit", self.options.max_iterations)
+            options.SetOption(sid, "Verify level", -1)  # exact gradients, tested against differences
         else:
             sid = IpoptSolver().solver_id()
             options.SetOption(sid, "tol", 1e-7)
+            options.SetOption(sid, "constr_viol_tol", 1e-7)
             options.SetOption(sid, "print_level", 0)
-            options.SetOption(sid, "max_iter", 1000)
+            options.SetOption(sid, "max_iter", 3 * self.options.max_iterations)
         return options
 
-    def _solve_once(self, guess, nodes, margin):
-        prog = MathematicalProgram()
-        z = prog.NewContinuousVariables(self.n_var, "z")
-        d = self.distance
-        prog.AddBoundingBoxConstraint(0.05 * d, 20.0 * d, z[0])
-        prog.AddCost(self._wrap(0, nodes, scalar=True), z)
-        lb, ub = self._bounds(nodes, margin)
-        prog.AddConstraint(self._wrap(1, nodes), lb, ub, z)
-        solver = SnoptSolver() if self.solver == "snopt" else IpoptSolver()
-        result = solver.Solve(prog, guess, self._options())
-        return result, result.GetSolution(z)
+    # -- guesses ------------------------------------------------------------------------------
+    def initial_guess(self, remaining: float | None = None, speed: float | None = None) -> np.ndarray:
+        """Scaled variables: jerks along the flight direction, τ_f and the speed from a cruise
+        estimate, or from the ``remaining`` flight time of an earlier plan (:meth:`replan`)."""
+        S, o = self.S, self.options
+        zp = np.zeros(self.n_var)
+        delta = self.end.flat[0, :3] - self.start.flat[0, :3]
+        budget = self.problem.duration
+        if remaining is not None:
+            t_guess = max(remaining, 0.5)
+        elif self.arrival > 0:
+            t_guess = min(self.arrival, budget)
+        else:
+            cruise = speed if speed is not None else min(2.0, 0.5 * max(self.distance, 0.5))
+            t_guess = min(budget, max(self.distance, 0.5) * 1.875 / cruise)
+        if self.i_tau is not None:
+            zp[self.i_tau] = t_guess
+        for sl in (self.i_j0, self.i_jf):
+            if sl is not None:
+                zp[sl] = 30.0 * delta if self.distance > 1e-6 else 0.0
+        # speed: least squares on the free coefficients towards a target profile with the right t_f
+        zp[self.i_speed] = 0.0
+        s = np.linspace(0.0, 1.0, 41)
+        V0 = self._speed_basis(zp, s)
+        L = max(self.plan_of(zp / self.scale).length(), 1e-3)
+        bump = 16.0 * s**2 * (1 - s) ** 2
+        if self.options.speed == "lambda":  # uniform progress: t(s) = s t_guess
+            target = np.full_like(s, 1.0 / t_guess)
+        else:
+            target = np.maximum(V0[0], 0.0) + bump * 1.875 * L / t_guess
+        A = V0[1]
+        zp[self.i_speed] = np.linalg.lstsq(A, target - V0[0], rcond=None)[0]
+        z = zp / self.scale
+        try:  # rescale the free speed part to the intended flight time
+            t = DirectReference(self.plan_of(z), n_table=201).duration
+            if np.isfinite(t) and t > 0 and not (self.start.moving or self.end.moving):
+                z[self.i_speed] *= t / t_guess
+        except (FloatingPointError, ValueError, ZeroDivisionError):
+            pass
+        return z
+
+    def guess_through(self, waypoints, speed: float | None = None) -> np.ndarray:
+        """:meth:`initial_guess` with the free path variables (rest-end jerks, higher
+        coefficients) fitted by least squares to the polyline start → ``waypoints`` → goal,
+        parametrised by arc length (e.g. above a shaft's mouth, mission iii)."""
+        z = self.initial_guess(speed=speed)
+        pts = np.vstack([self.start.flat[0, :3], np.atleast_2d(np.asarray(waypoints, float)), self.end.flat[0, :3]])
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        knots = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-9)
+        s = np.linspace(0.0, 1.0, 61)
+        target = np.stack([np.interp(s, knots, pts[:, j]) for j in range(3)], axis=1)
+        free = [sl for sl in (self.i_j0, self.i_jf, self.i_path) if sl is not None and sl.stop > sl.start]
+        if not free:
+            return z
+        idx = np.concatenate([np.arange(sl.start, sl.stop) for sl in free])
+        C, _, _, _ = self._coefficient_jets(z * self.scale)
+        B = self.S.Fp if len(self.S.s_fine) == len(s) else _eval_matrices(C.shape[1], s, 0)[0]
+        base = B @ C[0, :, :3]  # (61, 3) positions
+        A = np.stack([(B @ C[1 + i, :, :3]).ravel() for i in idx], axis=1)  # d positions / d z_i
+        z = z.copy()
+        z[idx] += np.linalg.lstsq(A, (target - base).ravel(), rcond=None)[0]
+        return z
+
+    def _speed_basis(self, zp, s):
+        """V(s) with zero free coefficients and the matrix of V(s) per free coefficient."""
+        C, Vt, Q, Vc = self._coefficient_jets(zp)
+        base = npoly.polyval(s, Vc[0])
+        A = np.stack([npoly.polyval(s, Vc[1 + self.i_speed.start + c]) / self.scale[self.i_speed.start + c]
+                      for c in range(self.options.speed_free)], axis=1)
+        return base, A
+
+    # -- solving ------------------------------------------------------------------------------
+    def solve(self, initial_guess=None) -> DirectResult:
+        o = self.options
+        if initial_guess is None:
+            waypoints = self.detour_waypoints()
+            z = self.guess_through(waypoints) if waypoints else self.initial_guess()
+        else:
+            z = np.asarray(initial_guess, dtype=float)
+        if z.shape != (self.n_var,):
+            raise PlanningError(f"initial guess must have {self.n_var} variables, got {z.shape}")
+        solver = SnoptSolver() if o.solver == "snopt" else IpoptSolver()
+        t0 = time.perf_counter()
+        self._gauge_scale = 0.0
+        if o.gauge_weight > 0:
+            self._key = None
+            self._gauge_scale = o.gauge_weight * max(abs(float(self._cached(z)[0][0])), 1e-2)
+            self._key = None
+        evaluations = refinements = 0
+        ref, worst, converged, result = None, None, False, None
+        fallbacks = self._fallbacks()
+        while True:
+            self.evaluations = 0
+            prog, var = self._program()
+            result = solver.Solve(prog, z, self._solver_options())
+            evaluations += self.evaluations
+            converged = result.is_success()
+            if not converged and fallbacks:  # a guess stalled: try the next one
+                z = fallbacks.pop(0)()
+                continue
+            z = result.GetSolution(var)
+            try:
+                ref = self.reference_from(z)
+                worst = self.dense_check(ref)
+            except (PlanningError, FlatnessSingularityError) as err:
+                ref, worst, message = None, None, f"solution rejected: {err}"
+                break
+            ok = worst.value <= o.dense_tolerance
+            if converged and ok:
+                message = "feasible on the dense grid"
+                break
+            if not converged or refinements >= o.max_refinements:
+                message = (f"{o.solver} failed ({result.get_solution_result().name})" if not converged else
+                           f"violates {worst.constraint} by {worst.value:.3g} at t = {worst.time:.2f} s "
+                           f"between nodes after {refinements} refinements")
+                break
+            refinements += 1
+            # between-node violation: insert the violating instant and its interval's neighbours'
+            # midpoints as nodes, re-solve warm
+            s_bad = float(ref.virtual(worst.time)[0])
+            i = int(np.clip(np.searchsorted(self.s_nodes, s_bad) - 1, 0, self.nodes - 2))
+            lo, hi = max(i - 1, 0), min(i + 2, self.nodes - 1)
+            mids = 0.5 * (self.s_nodes[lo:hi] + self.s_nodes[lo + 1:hi + 1])
+            self._layout(np.union1d(self.s_nodes, np.append(mids, s_bad)))
+        elapsed = time.perf_counter() - t0
+        success = bool(converged and ref is not None and worst is not None and worst.value <= o.dense_tolerance)
+        cost = float(result.get_optimal_cost()) if ref is not None else float("nan")
+        return DirectResult(
+            success=success, reference=ref, cost=cost, iterations=evaluations, solve_time_s=elapsed,
+            solver=o.solver, status=result.get_solution_result().name, message=message,
+            worst_violation=float(worst.value) if worst is not None else float("nan"),
+            worst_constraint=worst.constraint if worst is not None else "",
+            worst_time_s=float(worst.time) if worst is not None else float("nan"),
+            refinements=refinements, nodes=self.nodes, variables=z, tau_f=self.tau_f(z),
+            t_final_eq513=self._eq513(ref) if ref is not None else float("nan"),
+        )  # fmt: skip
+
+    def detour_waypoints(self) -> list:
+        """Waypoints that take the straight start–goal line round the obstacles it crosses: beside
+        a sphere or a building (horizontally, 0.5 m beyond it), 1 m above a shaft's mouth."""
+        p0, p1 = self.start.flat[0, :3], self.end.flat[0, :3]
+        line = p0 + np.linspace(0.0, 1.0, 101)[:, None] * (p1 - p0)[None, :]
+        d = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
+        side = np.cross(d, (0.0, 0.0, 1.0))
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([0.0, 1.0, 0.0])
+        points = []
+        for c in self.obstacles:
+            if hasattr(c, "bottom_z"):
+                points.append((0.5, np.asarray(c.top, float) - (0.0, 0.0, 1.0)))
+                continue
+            clear = c.clearance(line)
+            if clear.min() >= self.options.obstacle_margin:
+                continue
+            k = int(np.argmin(clear))
+            centre = np.append(c.centre[:2], line[k, 2]) if len(c.centre) == 2 else np.asarray(c.centre, float)
+            away = line[k] - centre
+            away -= (away @ d) * d
+            away[2] = 0.0
+            n = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-3 else side
+            reach = c.radius if isinstance(c, SphereObstacle) else float(np.hypot(*c.half_width))
+            points.append((k / 100.0, centre + n * (reach + 0.5)))
+        return [p for _, p in sorted(points, key=lambda item: item[0])]
+
+    def _fallbacks(self):
+        """Guesses tried after a solver failure: the straight line (when the default went round
+        obstacles), then a slower cruise."""
+        out = [lambda: self.initial_guess(speed=0.5)]
+        if self.detour_waypoints():
+            out.insert(0, self.initial_guess)
+        return out
+
+    def replan(self, start: Boundary, remaining: float | None = None, arrival: float | None = None) -> DirectResult:
+        """Plan again from ``start`` (a state in flight) to the same goal under the same
+        constraints and cost; ``remaining`` (s, e.g. the rest of the current plan) seeds τ_f and
+        the speed, ``arrival`` is the new T of eq. 5.49 (default: the current T less nothing —
+        pass ``T − t`` to keep the original arrival instant)."""
+        options = replace(self.options, w=self.w, arrival=self.arrival if arrival is None else arrival)
+        planner = DirectMethodPlanner(self.problem, options, start=start, end=self.end)
+        return planner.solve(planner.initial_guess(remaining=remaining))
 
     def dense_check(self, reference: DirectReference):
-        n = self.dense_factor * self.nodes
+        n = max(self.options.dense_factor * self.nodes, int(reference.duration / 0.01) + 1)
         t, x, u = reference.sample(n)
         return worst_violation(self.problem.constraints, t, x, u)
 
-    def solve(self, initial_guess=None) -> DirectResult:
-        p = self.problem
-        guess = self.initial_guess() if initial_guess is None else np.asarray(initial_guess, float)
-        nodes = self.nodes
-        margin = self.margin
-        t0 = time.perf_counter()
-        message, result_z, ref, worst, converged = "", guess, None, None, False
-        for attempt in range(self.max_refinements + 1):
-            result, zs = self._solve_once(guess, nodes, margin)
-            converged = result.is_success()
-            result_z = zs
-            try:
-                ref = self.reference_from(zs)
-            except PlanningError as err:
-                ref, message = None, f"solution rejected: {err}"
-                break
-            worst = self.dense_check(ref)
-            if not converged:
-                message = f"solver did not converge: {result.get_solution_result()}"
-                break
-            if worst.value <= self.dense_tolerance and ref.duration <= p.budget + 1e-9:
-                message = f"converged; dense check passed (worst {worst.value:.3g})"
-                break
-            message = (f"dense check failed: {worst.constraint} / {worst.row} = {worst.value:.3g} "
-                       f"at t = {worst.time:.3g} s with {nodes} nodes")
-            # between-node overshoot: tighten the node margin by twice the dense violation and
-            # re-solve warm-started with the same nodes (cheaper than doubling the nodes)
-            margin += 2.0 * worst.value
-            guess = zs
-        elapsed = time.perf_counter() - t0
-        ok = bool(converged and ref is not None and worst is not None
-                  and worst.value <= self.dense_tolerance and ref.duration <= p.budget + 1e-9)
-        tf = ref.duration if ref is not None else float("nan")
-        cost = float("nan")
-        tf513 = float("nan")
-        if ref is not None:
-            L = ref.plan.length()
-            cost = (1.0 - p.w) * L / tf + p.w * (tf - p.arrival) ** 2
-            tau = np.linspace(0.0, ref.plan.tau_f, nodes)
-            pos = np.stack([npoly.polyval(tau, ref.plan.P[:, j]) for j in range(3)], axis=1)
-            s = np.linalg.norm(np.diff(pos, axis=0), axis=1)
-            V = npoly.polyval(tau, ref.plan.V)
-            tf513 = float(np.sum(2.0 * s / (V[1:] + V[:-1])))
-        return DirectResult(ok, tf, cost, elapsed, message, ref, tau_f=float(result_z[0]),
-                            t_final_eq513=tf513, nodes=nodes, worst=worst, variables=result_z)
+    def _eq513(self, ref):
+        s = self.S.s_nodes
+        pos = ref.plan.positions(s)
+        chord = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+        V = np.maximum(ref.plan.speed_at(s), 1e-12)
+        return float(np.sum(2.0 * chord / (V[1:] + V[:-1])))

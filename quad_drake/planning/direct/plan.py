@@ -1,0 +1,176 @@
+"""A direct-method plan: path and speed polynomials of the normalised virtual argument, and the
+reference they define in time (thesis eq. 5.3, 5.9, 5.12–5.18).
+
+The planner works with ``s = τ/τ_f ∈ [0, 1]`` (τ the virtual argument of eq. 5.3): the
+polynomials ``P(s)`` (flat outputs x, y, z, ψ) and ``V(s)`` (speed, m/s) are stored as monomial
+coefficients in ``s``, so the nodes, quadrature points and basis matrices are the same for every
+iterate. ``λ_s = ds/dt = V / |P_s|`` (eq. 5.15 with τ = τ_f s); at an end where the vehicle is at
+rest both ``V`` and ``P_s`` have a double root, which is divided out exactly
+(``Ṽ = V/D``, ``Q = P_s/D``, ``D = s^{2r_0} (1 − s)^{2r_f}``), so ``λ_s = Ṽ/|Q|`` is finite and
+positive on the closed interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.polynomial import polynomial as npoly
+from scipy.interpolate import PchipInterpolator
+
+from quad_drake.flatness import flat_to_state_input
+from quad_drake.planning.direct import jets
+
+GL_X, GL_W = np.polynomial.legendre.leggauss(5)
+
+
+def poly_derivatives(c, s, k):
+    """Derivatives ``0..k`` of the monomial polynomial ``c`` (1-D, low to high) at ``s`` → (k+1, N)."""
+    out = []
+    for _ in range(k + 1):
+        out.append(npoly.polyval(s, c) if len(c) else np.zeros_like(s))
+        c = npoly.polyder(c) if len(c) > 1 else np.zeros(1)
+    return np.array(out)
+
+
+def gauss_between(a, b):
+    """Gauss–Legendre points (I, 5) and half-widths (I,) on the intervals ``[a_i, b_i]``."""
+    half = 0.5 * (b - a)
+    return (0.5 * (a + b))[:, None] + half[:, None] * GL_X[None, :], half
+
+
+def gauss_points(edges):
+    """Gauss–Legendre points (I, 5) and half-widths (I,) on the intervals between ``edges``."""
+    return gauss_between(edges[:-1], edges[1:])
+
+
+@dataclass
+class VirtualPlan:
+    """Monomial coefficients in ``s``: ``P`` (M+1, 4), ``V``, ``Vt = V/D``, ``Q = P_s[:, :3]/D``."""
+
+    P: np.ndarray
+    V: np.ndarray
+    Vt: np.ndarray
+    Q: np.ndarray
+    tau_f: float
+    """τ_f of eq. 5.3 (τ = τ_f s), for reporting."""
+    speed: str = "V"
+    """"V": ``Vt`` is Ṽ and λ = Ṽ/|Q|; "lambda": ``Vt`` is λ_s itself (``V`` is then unused)."""
+
+    def lam(self, s, k: int = 3):
+        """``λ_s = ds/dt`` and its s-derivatives ``0..k`` at ``s`` → (k+1, N)."""
+        if self.speed == "lambda":
+            return poly_derivatives(self.Vt, s, k)
+        vt = jets.to_series(poly_derivatives(self.Vt, s, k)[None], axis=1)
+        q = jets.to_series(np.stack([poly_derivatives(self.Q[:, j], s, k) for j in range(3)], axis=-1)[None],
+                           axis=1)  # (1, k+1, N, 3)
+        norm2 = sum(jets.series_mul(q[..., j], q[..., j], k + 1) for j in range(3))
+        return jets.from_series(jets.series_div(vt, jets.series_sqrt(norm2)), axis=1)[0]
+
+    def flat(self, s):
+        """Flat derivatives in time (5, 4, N) at ``s``."""
+        lam = jets.to_series(self.lam(s, 3)[None], axis=1)[..., None]  # (1, 4, N, 1)
+        p = jets.to_series(np.stack([poly_derivatives(self.P[:, j], s, 4) for j in range(4)], axis=-1)[None],
+                           axis=1)  # (1, 5, N, 4)
+        return jets.time_series(p, lam)[0].transpose(0, 2, 1)
+
+    def inv_lam(self, s):
+        """``dt/ds = |Q| / Ṽ`` (or ``1/λ_s``)."""
+        if self.speed == "lambda":
+            return 1.0 / npoly.polyval(s, self.Vt)
+        qq = sum(npoly.polyval(s, self.Q[:, j]) ** 2 for j in range(3))
+        return np.sqrt(qq) / npoly.polyval(s, self.Vt)
+
+    def cumulative_time(self, s_nodes):
+        """t at the sorted ``s_nodes`` (starting at 0), Gauss–Legendre per interval (eq. 5.12–5.14)."""
+        pts, half = gauss_points(np.asarray(s_nodes, dtype=float))
+        dt = half * (self.inv_lam(pts.ravel()).reshape(pts.shape) @ GL_W)
+        return np.concatenate([[0.0], np.cumsum(dt)])
+
+    def speed_at(self, s):
+        """V (m/s) at ``s``: the speed polynomial, or ``λ_s |P_s|``."""
+        if self.speed == "V":
+            return npoly.polyval(s, self.V)
+        d = npoly.polyder(self.P[:, :3], axis=0)
+        return npoly.polyval(s, self.Vt) * np.sqrt(sum(npoly.polyval(s, d[:, j]) ** 2 for j in range(3)))
+
+    def positions(self, s):
+        return np.stack([npoly.polyval(s, self.P[:, j]) for j in range(3)], axis=1)
+
+    def length(self, n: int = 64) -> float:
+        pts, half = gauss_points(np.linspace(0.0, 1.0, n + 1))
+        d = npoly.polyder(self.P[:, :3], axis=0)
+        speed = np.sqrt(sum(npoly.polyval(pts, d[:, j]) ** 2 for j in range(3)))
+        return float(np.sum(half * (speed @ GL_W)))
+
+    def zero_speed(self):
+        """``(s, what)`` of the first zero of V or of the path tangent inside (0, 1), else None."""
+        grid = np.linspace(0.0, 1.0, 2001)
+        qq_poly = sum(npoly.polymul(self.Q[:, j], self.Q[:, j]) for j in range(3))
+        cand = [grid]
+        for c in (self.Vt, npoly.polyder(qq_poly)):
+            c = np.trim_zeros(np.asarray(c, dtype=float), "b")
+            if len(c) > 1:
+                r = npoly.polyroots(c)
+                cand.append(r.real[(np.abs(r.imag) < 1e-9) & (r.real >= 0) & (r.real <= 1)])
+        s = np.sort(np.concatenate(cand))
+        vt, qq = npoly.polyval(s, self.Vt), npoly.polyval(s, qq_poly)
+        bad_v = vt <= 1e-10 * max(np.abs(vt).max(), 1e-300)
+        bad_q = qq <= 1e-12 * max(qq.max(), 1e-300)
+        bad = bad_v | bad_q
+        if not bad.any():
+            return None
+        i = int(np.argmax(bad))
+        return float(s[i]), ("speed V" if bad_v[i] else "path tangent |P′|")
+
+
+@dataclass
+class DirectReference:
+    """A direct-method plan as a function of time: ``t(s) = ∫ ds/λ_s`` inverted monotonically.
+
+    ``states_inputs(t)`` maps t → s with a PCHIP interpolant of s(t) on a dense table refined by
+    two Newton steps (``ds/dt = λ_s``), then evaluates the flat outputs exactly at s. Before 0 it
+    holds the start, after ``duration`` it hovers at the end (time derivatives zero).
+    """
+
+    plan: VirtualPlan
+    n_table: int = 2001
+    duration: float = field(init=False)
+
+    def __post_init__(self):
+        self._s = np.linspace(0.0, 1.0, self.n_table)
+        self._t = self.plan.cumulative_time(self._s)
+        self.duration = float(self._t[-1])
+        self._inv = PchipInterpolator(self._t, self._s)
+
+    def virtual(self, t):
+        """s ∈ [0, 1] at times ``t``."""
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        s = np.clip(self._inv(t), 0.0, 1.0)
+        for _ in range(2):  # Newton on t(s) − t = 0, t(s) integrated from the nearest table node
+            i = np.clip(np.searchsorted(self._s, s) - 1, 0, len(self._s) - 2)
+            pts, half = gauss_between(self._s[i], s)
+            ti = self._t[i] + half * (self.plan.inv_lam(pts.ravel()).reshape(pts.shape) @ GL_W)
+            s = np.clip(s - (ti - t) / self.plan.inv_lam(s), 0.0, 1.0)
+        return s
+
+    def flat(self, t):
+        """Flat derivatives (5, 4, N) at times ``t``."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        sigma = self.plan.flat(self.virtual(t))
+        sigma[1:, :, t > self.duration] = 0.0
+        return sigma
+
+    def states_inputs(self, t):
+        """States (N, 12) and inputs (N, 4) at times ``t`` (SPEC §1 orders)."""
+        return flat_to_state_input(self.flat(t))
+
+    def speed(self, t):
+        """|v| at times ``t`` (m/s), the speed profile of Fig. 5.10–5.11, 5.18, 5.22."""
+        return np.linalg.norm(self.flat(t)[1, :3], axis=0)
+
+    def sample(self, n: int = 501):
+        """``(t, x, u)`` on a uniform grid of ``n`` points from 0 to ``duration``."""
+        t = np.linspace(0.0, self.duration, n)
+        x, u = self.states_inputs(t)
+        return t, x, u
