@@ -41,7 +41,8 @@ def cmd_fly(args) -> int:
     out = Path(args.out) if args.out else Path("out") / mission.id
     overrides = flight.FlightOverrides(weights=args.weights)
     try:
-        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides)
+        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
+                                method=None if args.method == "mission" else args.method)
     except (FlightDivergedError, flight.PlanFailedError) as err:
         print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
         return 1
@@ -59,15 +60,20 @@ def cmd_plan(args) -> int:
     if args.samples < 2:
         return _fail(f"plan: --samples must be >= 2, got {args.samples}")
     mission = missions.load(args.mission)
-    options = PlannerOptions(basis=args.basis, solver=args.solver, order=args.order, nodes=args.nodes,
+    options = PlannerOptions(basis=args.basis, solver=args.solver, order=args.order or 5, nodes=args.nodes or 12,
                              stability_disk=args.stability_disk)
     problem = PlanningProblem.from_mission(mission, stability_disk=options.stability_disk)
-    if args.method == "direct":  # chapter 5 (rest-to-rest flights so far)
-        from quad_drake.planning.direct.planner import DirectMethodPlanner
+    if args.method == "direct":  # chapter 5
+        from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions, PlanningError
 
-        if mission.obstacles:
-            return _fail(f"plan: the direct method does not handle obstacle missions yet ({mission.id})")
-        result = DirectMethodPlanner(mission, solver=args.solver).solve()
+        try:
+            w = mission.planner.w if args.w is None else args.w
+            arrival = mission.planner.arrival_s if args.arrival is None else args.arrival
+            direct = DirectOptions(order=args.order or 7, nodes=args.nodes or 30, solver=args.solver,
+                                   cost=args.cost, w=w, arrival=arrival, speed=args.speed)
+        except PlanningError as err:
+            return _fail(f"plan: {err}")
+        result = DirectMethodPlanner(problem, direct).solve()
     else:
         result = OutputSpacePlanner(problem, options).solve()
     data = plan_json(mission.id, args.method, result, args.samples)
@@ -76,7 +82,8 @@ def cmd_plan(args) -> int:
     out = Path(args.out) if args.out else Path("out") / f"plan-{mission.id}"
     write_plan_figures(out, mission.id, problem, result, args.samples)
     verdict = "feasible" if result.success else "INFEASIBLE"
-    print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {data['t_final']:.3f} s, "
+    t_final = "none" if data["t_final"] is None else f"{data['t_final']:.3f} s"
+    print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {t_final}, "
           f"{1e3 * result.solve_time_s:.1f} ms; figures in {out}")
     return 0 if result.success else 1
 
@@ -157,16 +164,25 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--seed", type=int, default=0, help="seed of gusts, sensor noise and link jitter")
     fly.add_argument("--weights", choices=["thesis", "identity"], default=None,
                      help="LQR weights (default: the mission's)")
+    fly.add_argument("--method", choices=["mission", "output-space", "direct"], default="mission",
+                     help="planner of a trajectory mission (default: the mission file's)")
     fly.add_argument("--out", help="output directory (default out/<mission>)")
     fly.set_defaults(run=cmd_fly)
 
-    plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3)")
+    plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3, or 5 with --method direct)")
     plan.add_argument("mission", help="mission id or path to a mission file")
     plan.add_argument("--method", choices=["output-space", "direct"], default="output-space")
     plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default="laguerre")
     plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
-    plan.add_argument("--order", type=int, default=5, help="polynomial order M (default 5)")
-    plan.add_argument("--nodes", type=int, default=12, help="optimisation nodes (default 12)")
+    plan.add_argument("--order", type=int, default=None, help="polynomial order M (default 5; direct: 7)")
+    plan.add_argument("--nodes", type=int, default=None, help="optimisation nodes (default 12; direct: 30)")
+    plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default="distance",
+                      help="direct method: eq. 5.49 (default), 5.50 (minimum fuel) or 5.53 (radial speed)")
+    plan.add_argument("--w", type=float, default=None, help="direct method: w of eq. 5.49 (default: the mission's)")
+    plan.add_argument("--arrival", type=float, default=None,
+                      help="direct method: T of eq. 5.49 in s, 0 = minimum time (default: the mission's)")
+    plan.add_argument("--speed", choices=["lambda", "V"], default="lambda",
+                      help="direct method: polynomial in λ = dτ/dt (default) or the speed V of eq. 5.48")
     plan.add_argument("--stability-disk", action="store_true", help="add eq. 4.13's tilt disk")
     plan.add_argument("--samples", type=int, default=501, help="points in the JSON samples (default 501)")
     plan.add_argument("--json", help="write the plan JSON here")

@@ -17,6 +17,7 @@ from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.planning.constraints import clear_goal, obstacle_constraint
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.missions import load as load_mission
 from quad_drake.simulation import FlightLog, simulate
@@ -86,11 +87,28 @@ FLIGHT_GOAL_FRACTION = 0.4
 it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
 
 
-def plan_reference(mission, options: PlannerOptions = FLIGHT_PLAN):
-    """The mission's reference by output-space planning from its nominal start (chapter 3)."""
-    if mission.planner.method != "output-space":
-        raise UnsupportedMissionError(
-            f"mission {mission.id!r} asks for the {mission.planner.method} planner, not available yet")
+FLIGHT_DIRECT_PLAN = DirectOptions(obstacle_margin=0.25)
+"""Direct-method plans made to be flown (chapter 5): eq. 5.49's ``w`` and ``T`` from the mission
+(``w = 1`` and ``T = duration_s`` for an output-space mission file), rest-to-rest to the goal
+itself, 25 cm from obstacles for the same reason as :data:`FLIGHT_PLAN`."""
+PLAN_METHODS = ("output-space", "direct")
+
+
+def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):
+    """The mission's reference, planned from its nominal start.
+
+    ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (Taranenko's direct method,
+    chapter 5); None means the mission file's ``[planner] method``. ``options`` are the chosen
+    planner's (default :data:`FLIGHT_PLAN` / :data:`FLIGHT_DIRECT_PLAN`); options of the other
+    planner are ignored. Raises :class:`PlanFailedError` when no feasible plan is found.
+    """
+    method = mission.planner.method if method is None else method
+    if method not in PLAN_METHODS:
+        raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
+    if method == "direct":
+        return _plan_direct(mission, options if isinstance(options, DirectOptions) else FLIGHT_DIRECT_PLAN)
+    if not isinstance(options, PlannerOptions):
+        options = FLIGHT_PLAN
     problem = PlanningProblem.from_mission(mission)
     problem = replace(problem, tolerance=problem.tolerance * FLIGHT_GOAL_FRACTION,
                       goal=clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2))
@@ -105,6 +123,27 @@ def plan_reference(mission, options: PlannerOptions = FLIGHT_PLAN):
     if not result.success:
         raise PlanFailedError(f"mission {mission.id}: no feasible plan: {result.message}")
     return result
+
+
+def _plan_direct(mission, options: DirectOptions):
+    """Chapter 5's plan: rest at the start to hover at the goal (the direct method's ends are
+    exact, so no goal-box shrinking); eq. 5.49's weights from ``options`` or the mission."""
+    result = DirectMethodPlanner(mission, options).solve()
+    if not result.success:
+        raise PlanFailedError(f"mission {mission.id}: no feasible direct-method plan: {result.message}")
+    return result
+
+
+def plan_summary(plan, method: str) -> dict:
+    """The summary.json ``plan`` entry of either planner's result."""
+    entry = {"method": method, "success": bool(plan.success), "cost": float(plan.cost),
+             "solve_time_s": float(plan.solve_time_s), "solver": plan.solver,
+             "t_final": float(plan.reference.duration)}
+    if method == "direct":
+        entry.update(tau_f=float(plan.tau_f), refinements=int(plan.refinements), nodes=int(plan.nodes))
+    else:
+        entry["basis"] = plan.basis
+    return entry
 
 
 def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
@@ -211,18 +250,32 @@ def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mi
         obstacles = [obstacle_constraint(o) for o in mission.obstacles]
         figures.append(plots.plot_plan_3d(log.t, log["x"], obstacles, np.array(mission.goal.position),
                                           out / "path3d.png", title, reference=log["x_ref"]))
+    if config.reference is not None:  # Fig. 5.18, 5.20(d), 5.22
+        figures.append(plots.plot_speed_profile(log.t, np.linalg.norm(log["x"][:, 3:6], axis=1),
+                                                *reference_speed(config.reference, log), out / "speed.png", title))
     return figures
 
 
+def reference_speed(reference, log: FlightLog):
+    """``(t, |v_ref|)`` of a tracked reference: its own ``speed(t)`` (a direct-method plan) on the
+    log's times, else the logged ``x_ref`` velocity."""
+    if hasattr(reference, "speed"):
+        return log.t, np.asarray(reference.speed(log.t), dtype=float)
+    return log.t, np.linalg.norm(log["x_ref"][:, 3:6], axis=1)
+
+
 def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = None,
-        overrides: FlightOverrides = FlightOverrides(), plan_options: PlannerOptions = FLIGHT_PLAN):
+        overrides: FlightOverrides = FlightOverrides(), plan_options: PlannerOptions | DirectOptions | None = None,
+        method: str | None = None):
     """Fly a mission under LQR (Fig. 1.5): to its set-points, or along a plan made first.
 
+    ``method`` chooses the planner (:func:`plan_reference`; None: the mission file's).
     Returns ``(summary, log)``; raises :class:`PlanFailedError` when no plan is feasible.
     """
     plan = None
+    method = mission.planner.method if method is None else method
     if mission.kind in TRAJECTORY_KINDS:
-        plan = plan_reference(mission, plan_options)
+        plan = plan_reference(mission, plan_options, method=method)
     elif mission.kind not in SETPOINT_KINDS:
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; 'fly' flies "
                                       f"{', '.join(SETPOINT_KINDS + TRAJECTORY_KINDS)} missions")
@@ -233,8 +286,7 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
     log = simulate(built, start, mission.duration_s)
     summary = summarise(mission, config, log, seed)
     if plan is not None:
-        summary["plan"] = {"success": plan.success, "cost": plan.cost, "solve_time_s": plan.solve_time_s,
-                           "basis": plan.basis, "solver": plan.solver}
+        summary["plan"] = plan_summary(plan, method)
     if out is not None:
         write_flight(Path(out), summary, log, config, mission)
     return summary, log

@@ -179,3 +179,16 @@ def plot_plan_states(t, x, u, limits, path: Path, title: str = "") -> Path:
     axes[-1, 1].set_xlabel("time (s)")
     fig.suptitle(title or "Plan: states and inputs against their limits")
     return save_figure(fig, path)
+
+
+def plot_speed_profile(t, speed, t_ref, speed_ref, path: Path, title: str = "") -> Path:
+    """Flown speed |v| against the reference's (Fig. 5.18, 5.20(d), 5.22), reference dashed."""
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(t, speed, label="flown")
+    ax.plot(t_ref, speed_ref, "--", label="reference")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("speed |v| (m/s)")
+    ax.set_title(title or "Speed profile")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(True, alpha=0.3)
+    return save_figure(fig, path)

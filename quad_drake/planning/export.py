@@ -4,18 +4,26 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from quad_drake import plots
 
 
+def _number(value):
+    return None if value is None or not np.isfinite(value) else float(value)
+
+
 def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
     """``{"mission", "method", "basis", "solver", "success", "cost", "iterations", "solve_time_s",
     "t_final", "samples": {"t", "x", "u"}}`` plus the feasibility verdict; states and inputs come
-    from the flat map, so ``x`` is what eq. 2.31 produces from ``u``."""
+    from the flat map, so ``x`` is what eq. 2.31 produces from ``u``. A direct-method solution
+    rejected outright (zero speed in flight, a singular flat map) has no reference: ``t_final``
+    is null and the samples are empty."""
     if samples < 2:
         raise ValueError(f"--samples must be >= 2, got {samples}")
-    t, x, u = result.reference.sample(samples)
+    reference = result.reference
+    t, x, u = reference.sample(samples) if reference is not None else (np.zeros(0),) * 3
     data = {
         "mission": mission_id,
         "method": method,
@@ -23,33 +31,58 @@ def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
         "solver": getattr(result, "solver", "snopt"),
         "success": bool(result.success),
         "message": result.message,
-        "cost": None if not np.isfinite(result.cost) else float(result.cost),
+        "cost": _number(result.cost),
         "iterations": getattr(result, "iterations", None),
         "solve_time_s": result.solve_time_s,
-        "t_final": float(result.reference.duration),
+        "t_final": None if reference is None else float(reference.duration),
         "nodes": result.nodes,
+        "worst_violation": _number(result.worst_violation),
+        "worst_constraint": result.worst_constraint,
+        "worst_time_s": _number(result.worst_time_s),
+        "refinements": result.refinements,
         "samples": {"t": t.tolist(), "x": x.tolist(), "u": u.tolist()},
     }
     if method == "output-space":
-        data.update({
-            "worst_violation": None if not np.isfinite(result.worst_violation) else float(result.worst_violation),
-            "worst_constraint": result.worst_constraint,
-            "worst_time_s": float(result.worst_time_s),
-            "refinements": result.refinements,
-            "coefficients": result.coefficients.tolist(),
-        })  # fmt: skip
+        data["coefficients"] = result.coefficients.tolist()
+    else:
+        data.update({"tau_f": _number(result.tau_f), "t_final_eq513": _number(result.t_final_eq513),
+                     "variables": np.asarray(result.variables).tolist()})
     return data
 
 
 def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int = 501) -> list[Path]:
-    """The 3-D path with obstacles and the states/inputs against their limits (Fig. 3.12–3.14)."""
+    """The 3-D path with obstacles and the states/inputs against their limits (Fig. 3.12–3.14);
+    for the direct method also the speed profile and the virtual argument (Fig. 5.10–5.11)."""
+    if result.reference is None:
+        return []
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t, x, u = result.reference.sample(samples)
     verdict = "feasible" if result.success else "FAILED"
-    how = f"{result.basis} basis, {result.solver}" if hasattr(result, "basis") else "direct method"
+    how = f"{result.basis} basis, {result.solver}" if hasattr(result, "coefficients") else "direct method"
     title = f"{mission_id}: {how}, cost {result.cost:.3f}, t_f {result.reference.duration:.2f} s ({verdict})"
-    return [
+    figures = [
         plots.plot_plan_3d(t, x, problem.obstacles, problem.goal, out / "path3d.png", title),
         plots.plot_plan_states(t, x, u, problem.vehicle.limits, out / "states.png", title),
     ]
+    if hasattr(result.reference, "virtual"):
+        figures.append(plot_speed_profile(result.reference, problem.vehicle.limits, out / "speed.png", title))
+    return figures
+
+
+def plot_speed_profile(reference, limits, path: Path, title: str = "") -> Path:
+    """Speed |v| against time with the speed limit, and the virtual argument s = τ/τ_f with the
+    speed factor λ = dτ/dt (eq. 5.15), of a direct-method plan."""
+    t = np.linspace(0.0, reference.duration, 501)
+    s = reference.virtual(t)
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    top.plot(t, reference.speed(t), label="|v| (plan)")
+    top.axhline(limits.speed_max, color="k", ls=":", lw=1, label="speed limit")
+    top.set_ylabel("speed (m/s)")
+    top.legend(loc="best")
+    top.set_title(title)
+    bottom.plot(t, s, label="s = τ/τ_f")
+    bottom.plot(t, reference.plan.lam(s, 0)[0] * reference.plan.tau_f, label="λ = dτ/dt")
+    bottom.set_xlabel("time (s)")
+    bottom.legend(loc="best")
+    return plots.save_figure(fig, path)

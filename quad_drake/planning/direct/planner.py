@@ -182,6 +182,8 @@ class DirectOptions:
     """Below this speed (m/s) an end is at rest (eq. 5.30–5.31)."""
     max_iterations: int = 300
     speed: str = "lambda"
+    escalation: tuple = (("lambda", 4), ("V", 2))
+    """(speed, speed_free) tried in turn after a solver failure."""
     """"V": the speed polynomial of eq. 5.48, λ = V/|P′| (eq. 5.15); "lambda": λ = dτ/dt itself
     is the polynomial (V = λ|P′| follows) — see the module docstring."""
     gauge_weight: float = 0.0
@@ -730,6 +732,7 @@ class DirectMethodPlanner:
             options.SetOption(sid, "Major optimality tolerance", 1e-4)
             options.SetOption(sid, "Major iterations limit", self.options.max_iterations)
             options.SetOption(sid, "Verify level", -1)  # exact gradients, tested against differences
+            options.SetOption(sid, "Summary file", 0)  # no "XXX singular basis" chatter on stdout
         else:
             sid = IpoptSolver().solver_id()
             options.SetOption(sid, "tol", 1e-7)
@@ -811,6 +814,26 @@ class DirectMethodPlanner:
 
     # -- solving ------------------------------------------------------------------------------
     def solve(self, initial_guess=None) -> DirectResult:
+        """Solve from ``initial_guess`` (scaled variables; default: the straight line, or round the
+        obstacles it crosses). If SNOPT/IPOPT fails, the speed parametrisations of
+        ``options.escalation`` are tried in turn from their default guesses; the result reports
+        the attempts in its message and the total time."""
+        first = self._solve(initial_guess)
+        if first.success or not self.options.escalation:
+            return first
+        spent, tried, result = first.solve_time_s, [f"{self.options.speed}/{self.options.speed_free}"], first
+        for speed, free in self.options.escalation:
+            options = replace(self.options, speed=speed, speed_free=free, escalation=(), w=self.w, arrival=self.arrival)
+            result = DirectMethodPlanner(self.problem, options, start=self.start, end=self.end)._solve(None)
+            spent += result.solve_time_s
+            tried.append(f"{speed}/{free}")
+            if result.success:
+                break
+        result.solve_time_s = spent
+        result.message = f"{result.message} (speed parametrisations tried: {', '.join(tried)})"
+        return result
+
+    def _solve(self, initial_guess=None) -> DirectResult:
         o = self.options
         if initial_guess is None:
             waypoints = self.detour_waypoints()

@@ -1,0 +1,288 @@
+"""Direct method (chapter 5) against the output-space planner (chapter 3): convergence and
+dependence on the initial guess (the thesis's claim for the direct method, section 5.1 / 5.6).
+
+For each mission both planners are solved
+
+* from their **default** guess — the direct method's own (:meth:`DirectMethodPlanner.solve`
+  with ``initial_guess=None``: jerks along the flight, a cruise speed profile, detour waypoints
+  round obstacles) and the output-space planner's thesis guess (all-zero coefficients,
+  :meth:`OutputSpacePlanner.zero_guess`);
+* from ``poor_guesses`` deliberately **poor** guesses, seeded:
+
+  - direct: the default scaled variables with every free jerk component (and free path
+    coefficient, order > 7) multiplied by an independent factor in [−2, 3] plus a lateral
+    perturbation uniform in ±½ of the jerk's norm (so components that are zero in the default —
+    y and z of a flight along x — move too), every free speed coefficient multiplied by a factor
+    in [0.2, 5] and, for a moving end, τ_f by a factor in [0.5, 2];
+  - output space: random coefficients, uniform in ±1.5 × the RMS of the x, y, z coefficients of
+    the planner's own zero-guess solution (yaw zero), i.e. of the solution's magnitude but with
+    no knowledge of its shape.
+
+Both planners, as shipped, retry from built-in fallback guesses when the solver fails (direct:
+the straight line, then a slower cruise; output space: zeros, then a straight line). That hides
+guess dependence, so every row reports both ``success`` (the planner's answer, fallbacks
+allowed) and ``from_guess`` (success *without* any fallback: the solver converged from the
+guess given, node refinements allowed). Fallbacks are detected by wrapping the planner
+instance's fallback methods, nothing else is changed.
+
+Times are wall-clock medians of ``solve()`` whole (fresh planner per run, construction not
+timed) over ``repeats`` runs, interleaved per guess in one process. ``evaluations`` counts the
+distinct function evaluations (direct: ``iterations``; output space: ``evaluations``), all
+solver calls of the solve included.
+
+The costs of the two planners are different objectives (direct: eq. 5.49 with the mission's
+``w, T``; output space: eq. 3.48, mean speed over a fixed duration): compare costs within a
+planner only.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from quad_drake import missions as _missions
+from quad_drake.atomic import write_atomic, write_json_atomic
+from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+
+__all__ = ["compare_planners", "summarise", "markdown_table", "write_comparison", "DEFAULT_MISSIONS"]
+
+DEFAULT_MISSIONS = ("i-min-time", "ii-b", "iii-b")
+JERK_FACTOR = (-2.0, 3.0)
+SPEED_FACTOR = (0.2, 5.0)
+TAU_FACTOR = (0.5, 2.0)
+COEF_SCALE = 1.5
+FIELDS = ("mission", "planner", "guess", "kind", "success", "from_guess", "evaluations", "cost",
+          "t_final", "refinements", "median_solve_s", "message")
+
+
+# -- guesses -------------------------------------------------------------------------------------
+def direct_default_guess(planner: DirectMethodPlanner) -> np.ndarray:
+    """The guess :meth:`DirectMethodPlanner.solve` builds for ``initial_guess=None``."""
+    waypoints = planner.detour_waypoints()
+    return planner.guess_through(waypoints) if waypoints else planner.initial_guess()
+
+
+def direct_poor_guess(planner: DirectMethodPlanner, rng: np.random.Generator) -> np.ndarray:
+    """A seeded poor guess of the direct method's scaled variables (see the module docstring)."""
+    z = direct_default_guess(planner).copy()
+    for sl in (planner.i_j0, planner.i_jf):
+        if sl is not None:
+            j = z[sl]
+            norm = float(np.linalg.norm(j))
+            z[sl] = j * rng.uniform(*JERK_FACTOR, size=j.shape) + rng.uniform(-0.5, 0.5, size=j.shape) * norm
+    if planner.i_path.stop > planner.i_path.start:
+        p = z[planner.i_path]
+        z[planner.i_path] = p * rng.uniform(*JERK_FACTOR, size=p.shape)
+    z[planner.i_speed] *= rng.uniform(*SPEED_FACTOR, size=z[planner.i_speed].shape)
+    if planner.i_tau is not None:
+        z[planner.i_tau] *= rng.uniform(*TAU_FACTOR)
+    return z
+
+
+def output_space_poor_guess(solution: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Random coefficients (M+1, 4) of the magnitude of ``solution``'s x, y, z coefficients."""
+    solution = np.asarray(solution, dtype=float)
+    scale = float(np.sqrt(np.mean(solution[:, :3] ** 2)))
+    guess = np.zeros_like(solution)
+    guess[:, :3] = rng.uniform(-COEF_SCALE, COEF_SCALE, size=solution[:, :3].shape) * scale
+    return guess
+
+
+# -- instrumented planners -----------------------------------------------------------------------
+def _flagged(function, used: list):
+    def call(*args, **kwargs):
+        used.append(getattr(function, "__name__", "fallback"))
+        return function(*args, **kwargs)
+
+    return call
+
+
+def _direct_planner(mission, options, used: list) -> DirectMethodPlanner:
+    planner = DirectMethodPlanner(mission, options)
+    shipped = planner._fallbacks
+    planner._fallbacks = lambda: [_flagged(f, used) for f in shipped()]
+    return planner
+
+
+def _output_space_planner(problem, options, used: list) -> OutputSpacePlanner:
+    planner = OutputSpacePlanner(problem, options)
+    planner.zero_guess = _flagged(planner.zero_guess, used)  # the solve's fallback list binds these
+    planner.line_guess = _flagged(planner.line_guess, used)
+    return planner
+
+
+def _run(make, guess, repeats):
+    """``repeats`` fresh solves of ``make(used)`` from ``guess`` → (last result, times, fallback used)."""
+    times, fell_back, result = [], False, None
+    for _ in range(repeats):
+        used = []
+        planner = make(used)
+        g = guess(planner) if callable(guess) else guess
+        start = time.perf_counter()
+        result = planner.solve(g)
+        times.append(time.perf_counter() - start)
+        fell_back = fell_back or bool(used)
+    return result, times, fell_back
+
+
+def _row(mission, planner, guess, kind, result, times, fell_back, evaluations):
+    ref = result.reference
+    t_final = float(getattr(result, "t_final", ref.duration if ref is not None else math.nan))
+    return {
+        "mission": mission, "planner": planner, "guess": guess, "kind": kind,
+        "success": bool(result.success), "from_guess": bool(result.success and not fell_back),
+        "evaluations": int(evaluations), "cost": float(result.cost), "t_final": t_final,
+        "refinements": int(result.refinements), "median_solve_s": float(statistics.median(times)),
+        "message": str(result.message),
+    }  # fmt: skip
+
+
+# -- the comparison ------------------------------------------------------------------------------
+def compare_planners(missions=DEFAULT_MISSIONS, repeats: int = 3, poor_guesses: int = 3, seed: int = 0,
+                     direct_options: DirectOptions = DirectOptions(),
+                     output_options: PlannerOptions = PlannerOptions(count_iterations=False)) -> list[dict]:
+    """Rows (dicts with :data:`FIELDS`) for both planners on each mission, from the default guess
+    (``guess`` = ``"default"`` / ``"zero"``, ``kind`` = ``"default"``) and ``poor_guesses`` seeded
+    poor guesses (``guess`` = ``"poor-1"`` …, ``kind`` = ``"poor"``)."""
+    if repeats < 1 or poor_guesses < 0:
+        raise ValueError(f"repeats must be >= 1 and poor_guesses >= 0, got {repeats}, {poor_guesses}")
+    rows = []
+    for index, name in enumerate(missions):
+        mission = _missions.load(name)
+        problem = PlanningProblem.from_mission(mission)
+        rng = np.random.default_rng([seed, index])
+
+        # direct method
+        def make_direct(used):
+            return _direct_planner(mission, direct_options, used)
+
+        result, times, fell = _run(make_direct, None, repeats)
+        rows.append(_row(name, "direct", "default", "default", result, times, fell, result.iterations))
+        reference_planner = DirectMethodPlanner(mission, direct_options)
+        for k in range(poor_guesses):
+            z = direct_poor_guess(reference_planner, rng)
+            result, times, fell = _run(make_direct, z, repeats)
+            rows.append(_row(name, "direct", f"poor-{k + 1}", "poor", result, times, fell, result.iterations))
+
+        # output-space planner
+        def make_output(used):
+            return _output_space_planner(problem, output_options, used)
+
+        zero = OutputSpacePlanner(problem, output_options).zero_guess()
+        result, times, fell = _run(make_output, zero, repeats)
+        rows.append(_row(name, "output-space", "zero", "default", result, times, fell, result.evaluations))
+        solution = result.coefficients
+        for k in range(poor_guesses):
+            guess = output_space_poor_guess(solution, rng).ravel()
+            result, times, fell = _run(make_output, guess, repeats)
+            rows.append(_row(name, "output-space", f"poor-{k + 1}", "poor", result, times, fell,
+                             result.evaluations))
+    return rows
+
+
+def summarise(rows) -> dict:
+    """Per mission and planner: poor-guess success rates, evaluations and time relative to the
+    default guess, cost spread; and whether the thesis's claim holds on these rows."""
+    out = {}
+    for (mission, planner) in dict.fromkeys((r["mission"], r["planner"]) for r in rows):
+        mine = [r for r in rows if r["mission"] == mission and r["planner"] == planner]
+        default = next(r for r in mine if r["kind"] == "default")
+        poor = [r for r in mine if r["kind"] == "poor"]
+        ok = [r for r in poor if r["success"]]
+        scale = max(abs(default["cost"]), 1e-6)
+        out[f"{mission}/{planner}"] = {
+            "mission": mission, "planner": planner,
+            "default_success": default["success"], "default_evaluations": default["evaluations"],
+            "default_median_s": default["median_solve_s"],
+            "poor": len(poor),
+            "poor_success_rate": len(ok) / len(poor) if poor else math.nan,
+            "poor_from_guess_rate": sum(r["from_guess"] for r in poor) / len(poor) if poor else math.nan,
+            "poor_median_evaluations": statistics.median(r["evaluations"] for r in poor) if poor else math.nan,
+            "poor_median_s": statistics.median(r["median_solve_s"] for r in poor) if poor else math.nan,
+            "poor_time_ratio": (statistics.median(r["median_solve_s"] for r in poor) / default["median_solve_s"]
+                                if poor else math.nan),
+            "poor_max_cost_gap": (max(abs(r["cost"] - default["cost"]) / scale for r in ok) if ok else math.nan),
+        }  # fmt: skip
+    verdict = {}
+    for mission in dict.fromkeys(r["mission"] for r in rows):
+        d, o = out.get(f"{mission}/direct"), out.get(f"{mission}/output-space")
+        if d is None or o is None or not d["poor"]:
+            continue
+        verdict[mission] = {
+            # better convergence: converges from at least as many poor guesses (without fallbacks)
+            "direct_converges_more_often": d["poor_from_guess_rate"] >= o["poor_from_guess_rate"],
+            # less guess dependence: a poor guess costs it relatively less extra time
+            "direct_less_slowdown": d["poor_time_ratio"] <= o["poor_time_ratio"],
+        }
+    holds = [v["direct_converges_more_often"] and v["direct_less_slowdown"] for v in verdict.values()]
+    return {"per_planner": out, "per_mission": verdict,
+            "claim_holds": bool(holds) and all(holds), "claim_holds_on": sum(holds), "missions": len(holds)}
+
+
+def markdown_table(rows, summary: dict | None = None) -> str:
+    """The rows (and the summary, if given) as markdown."""
+    lines = ["| mission | planner | guess | success | from guess | evaluations | refinements | cost | t_f (s) "
+             "| median solve (ms) |", "|---|---|---|---|---|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['mission']} | {r['planner']} | {r['guess']} | {'yes' if r['success'] else 'NO'} "
+                     f"| {'yes' if r['from_guess'] else 'no'} | {r['evaluations']} | {r['refinements']} "
+                     f"| {r['cost']:.4g} | {r['t_final']:.3f} | {1e3 * r['median_solve_s']:.1f} |")
+    if summary is not None:
+        lines += ["", "| mission | planner | poor: success | poor: from guess | evals default → poor (median) "
+                  "| time poor / default | max cost gap |", "|---|---|---:|---:|---:|---:|---:|"]
+        for s in summary["per_planner"].values():
+            lines.append(f"| {s['mission']} | {s['planner']} | {s['poor_success_rate']:.0%} "
+                         f"| {s['poor_from_guess_rate']:.0%} | {s['default_evaluations']} → "
+                         f"{s['poor_median_evaluations']:g} | {s['poor_time_ratio']:.2f} "
+                         f"| {s['poor_max_cost_gap']:.3g} |")
+        lines += ["", f"Thesis claim (direct method converges better and depends less on the guess) holds on "
+                  f"{summary['claim_holds_on']} of {summary['missions']} missions: "
+                  f"{'yes' if summary['claim_holds'] else 'NO'}."]
+        for mission, v in summary["per_mission"].items():
+            lines.append(f"- {mission}: converges from poor guesses at least as often: "
+                         f"{'yes' if v['direct_converges_more_often'] else 'no'}; smaller slowdown from a poor "
+                         f"guess: {'yes' if v['direct_less_slowdown'] else 'no'}")
+    return "\n".join(lines) + "\n"
+
+
+def _finite(value):
+    """NaN/inf → None, recursively (strict JSON)."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_comparison(out: Path, **kwargs) -> tuple[Path, Path]:
+    """Run :func:`compare_planners` (``kwargs``) and write ``<out>.md`` and ``<out>.json`` (``out``
+    a file name, any suffix dropped) or, for a directory, ``direct_vs_output_space.{md,json}`` in
+    it. Returns the two paths."""
+    out = Path(out)
+    if out.suffix in (".md", ".json"):
+        stem = out.with_suffix("")
+    elif out.is_dir() or not out.suffix:
+        stem = out / "direct_vs_output_space"
+    else:
+        stem = out.with_suffix("")
+    rows = compare_planners(**kwargs)
+    summary = summarise(rows)
+    text = markdown_table(rows, summary)
+    md = stem.with_suffix(".md")
+    settings = {k: (list(v) if isinstance(v, tuple) else v) for k, v in kwargs.items()
+                if isinstance(v, (int, float, str, tuple, list))}
+
+    def write_md(tmp):
+        Path(tmp).write_text("# Direct method vs output-space planner\n\n" + text, encoding="utf-8")
+
+    write_atomic(md, write_md)
+    js = write_json_atomic(stem.with_suffix(".json"),
+                           _finite({"settings": settings, "rows": rows, "summary": summary}), indent=2)
+    return md, js
