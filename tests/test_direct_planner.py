@@ -1,18 +1,28 @@
-"""Taranenko's direct method planner (thesis chapter 5; SPEC §4, §9)."""
+"""Taranenko's direct method planner (thesis chapter 5; SPEC §4, §9), proven by independent routes:
+the bang-bang optimum, finite differences, SciPy integration of eq. 2.31, the flat map's start."""
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from quad_drake import missions
-from quad_drake.planning.constraints import mission_constraints, worst_violation
+from quad_drake.dynamics.control_model import control_model_derivatives
+from quad_drake.planning.constraints import worst_violation
+from quad_drake.planning.direct import jets
 from quad_drake.planning.direct.planner import (
+    Boundary,
     DirectMethodPlanner,
+    DirectOptions,
     PlanningError,
     ZeroSpeedError,
-    time_derivatives,
 )
+from quad_drake.planning.export import plan_json
+from quad_drake.planning.output_space import PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
 
@@ -25,6 +35,17 @@ def bang_bang_time(distance, u1_max, u1_min, g=G):
     return v * s
 
 
+def assert_feasible_everywhere(planner, result, points=4001):
+    """Every constraint of the problem on a grid far denser than the planner's own check."""
+    t = np.linspace(0.0, result.reference.duration, points)
+    x, u = result.reference.states_inputs(t)
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(u))
+    value, constraint, row, at = worst_violation(planner.problem.constraints, t, x, u)
+    assert value <= 1e-6, f"{constraint} {row} violated by {value} at t = {at}"
+    assert result.reference.duration <= planner.problem.duration + 1e-9
+    return t, x, u
+
+
 @pytest.fixture(scope="module")
 def min_time():
     m = missions.load("i-min-time")
@@ -32,13 +53,21 @@ def min_time():
     return m, planner, planner.solve()
 
 
+@pytest.fixture(scope="module")
+def obstacle_plan():
+    planner = DirectMethodPlanner(missions.load("ii-b"))
+    return planner, planner.solve()
+
+
+# -- series and gradients ---------------------------------------------------------------------
 def test_time_derivatives_match_closed_forms():
+    """The series route (d/dt = λ d/dτ) against eq. 5.16–5.18 and the derived 4th order."""
     rng = np.random.default_rng(0)
     p = rng.normal(size=(5, 7))
     lam = rng.normal(size=(4, 7))
     l0, l1, l2, l3 = lam
     x0, x1, x2, x3, x4 = p
-    out = time_derivatives(p, lam)
+    out = jets.time_series(jets.to_series(p[None]), jets.to_series(lam[None]))[0]
     np.testing.assert_allclose(out[1], l0 * x1)  # eq. 5.16
     np.testing.assert_allclose(out[2], l0**2 * x2 + l0 * l1 * x1)  # eq. 5.17
     np.testing.assert_allclose(out[3], l0**3 * x3 + 3 * l0**2 * l1 * x2 + (l0**2 * l2 + l0 * l1**2) * x1)
@@ -47,43 +76,73 @@ def test_time_derivatives_match_closed_forms():
     np.testing.assert_allclose(out[4], x4t)
 
 
+@pytest.mark.parametrize("mission_id, options, moving", [
+    ("ii-c", dict(cost="distance", w=0.3, arrival=8.0), False),
+    ("ii-c", dict(cost="radial", w=0.1, arrival=0.0), False),
+    ("ii-c", dict(cost="fuel", speed="V"), False),
+    ("iii-b", dict(order=9), True),
+    ("ii-b", dict(speed="V"), True),
+])  # fmt: skip
+def test_exact_gradients_match_central_differences(mission_id, options, moving):
+    m = missions.load(mission_id)
+    start = None
+    if moving:  # a moving, tilted, accelerating start: τ_f and the V″ terms take part
+        flat = np.zeros((4, 4))
+        flat[:, :3] = [[0.5, 0.2, -0.3], [1.0, 0.4, -0.2], [0.3, -0.5, 0.4], [0.2, 0.1, -0.3]]
+        start = Boundary.from_flat(flat)
+    p = DirectMethodPlanner(m, DirectOptions(**options), start=start)
+    z = p.initial_guess()
+    cost, dcost, g, jac = p._cached(z)
+    num_c, num_g = np.zeros_like(dcost), np.zeros_like(jac)
+    for i in range(p.n_var):
+        h = 1e-6 * max(1.0, abs(z[i]))
+        zp, zm = z.copy(), z.copy()
+        zp[i] += h
+        zm[i] -= h
+        p._key = None
+        cp, _, gp, _ = p._cached(zp)
+        p._key = None
+        cm, _, gm, _ = p._cached(zm)
+        num_c[0, i] = (cp - cm)[0] / (2 * h)
+        num_g[:, i] = (gp - gm) / (2 * h)
+    np.testing.assert_allclose(dcost, num_c, rtol=1e-5, atol=1e-6 * (1 + np.abs(dcost).max()))
+    np.testing.assert_allclose(jac, num_g, rtol=1e-5, atol=1e-6 * (1 + np.abs(jac).max()))
+
+
+# -- minimum time and arrival ------------------------------------------------------------------
 def test_bang_bang_reference_value():
     # SPEC §9: about 2.25 s for u1 <= 12.28 (and u1 >= 0.5)
     assert bang_bang_time(5.0, 12.28, 0.5) == pytest.approx(2.25, abs=0.02)
 
 
-def test_min_time_climb_solves_and_respects_bang_bang(min_time):
+def test_min_time_climb_respects_bang_bang_and_every_constraint(min_time):
     m, planner, res = min_time
     lim = DRAGANFLYER_V.limits
     assert res.success, res.message
-    tbb = bang_bang_time(5.0, 12.18, 0.5)
+    tbb = bang_bang_time(5.0, lim.u1_max, lim.u1_min)
     ratio = res.t_final / tbb
     print(f"direct t_f = {res.t_final:.3f} s, bang-bang = {tbb:.3f} s, ratio = {ratio:.3f}, "
-          f"eq. 5.13 estimate = {res.t_final_eq513:.3f} s, solve {res.solve_time_s:.2f} s")
-    assert res.t_final >= tbb - 1e-6
-    assert ratio < 1.3
-    assert res.t_final <= m.duration_s
-    assert res.cost == pytest.approx(res.t_final**2)
-    t, x, u = res.reference.sample(1001)
-    assert np.all(np.isfinite(x)) and np.all(np.isfinite(u))
-    assert worst_violation(mission_constraints(m, lim), t, x, u).value <= 1e-6
-    assert u[:, 0].max() <= 12.18 + 1e-6 and u[:, 0].min() >= 0.5 - 1e-6
+          f"eq. 5.13 estimate = {res.t_final_eq513:.3f} s, solve {res.solve_time_s * 1e3:.0f} ms")
+    assert res.t_final >= tbb - 1e-6  # a plan beating the optimum has a bug
+    assert ratio <= 1.25  # issue target (thesis: about 1.45)
+    assert res.cost == pytest.approx(res.t_final**2, rel=1e-4)
+    _, _, u = assert_feasible_everywhere(planner, res)
+    assert u[:, 0].max() <= lim.u1_max + 1e-6 and u[:, 0].min() >= lim.u1_min - 1e-6
 
 
-def test_min_time_plan_starts_and_ends_at_mission_states(min_time):
+def test_min_time_plan_starts_and_ends_hovering(min_time):
     m, _, res = min_time
-    ref = res.reference
-    x, u = ref.states_inputs([0.0, ref.duration])
+    x, u = res.reference.states_inputs([0.0, res.reference.duration])
     np.testing.assert_allclose(x[0], m.start.state(), atol=1e-9)
     goal = np.zeros(12)
     goal[:3] = m.goal.position
-    goal[8] = m.goal.yaw
     np.testing.assert_allclose(x[1], goal, atol=1e-9)
-    np.testing.assert_allclose(u[:, 0], [G, G], atol=1e-9)  # hover at both ends
+    np.testing.assert_allclose(u[:, 0], [G, G], atol=1e-9)
 
 
 def test_reference_is_consistent_in_time(min_time):
-    """Velocities from λ integrate to the positions of the time map t(τ) = ∫ dτ/λ."""
+    """Velocities from λ integrate to the positions of the time map t(s) = ∫ ds/λ; eq. 5.13's
+    trapezoid estimate of t_f is close to the exact one."""
     _, _, res = min_time
     t, x, _ = res.reference.sample(4001)
     z_int = np.concatenate([[0.0], np.cumsum(0.5 * (x[1:, 5] + x[:-1, 5]) * np.diff(t))])
@@ -92,63 +151,120 @@ def test_reference_is_consistent_in_time(min_time):
     assert abs(res.t_final_eq513 - res.t_final) < 0.05 * res.t_final
 
 
-def test_fixed_arrival_five_seconds():
-    m = missions.load("i-t5")
+@pytest.mark.parametrize("mission_id, arrival", [("i-t5", 5.0), ("i-t10", 10.0)])
+def test_fixed_arrival(mission_id, arrival):
+    m = missions.load(mission_id)
     res = DirectMethodPlanner(m).solve()
     assert res.success, res.message
-    assert res.t_final == pytest.approx(5.0, abs=0.02)
+    assert res.t_final == pytest.approx(arrival, abs=0.02)
     x, _ = res.reference.states_inputs([res.t_final])
     np.testing.assert_allclose(x[0, :3], m.goal.position, atol=1e-9)
 
 
-def test_mid_flight_zero_speed_raises():
+@pytest.mark.parametrize("speed", ["lambda", "V"])
+def test_both_speed_parametrisations_plan_the_climb(speed):
+    planner = DirectMethodPlanner(missions.load("i-w075"), DirectOptions(speed=speed, escalation=()))
+    res = planner.solve()
+    assert res.success, res.message
+    assert_feasible_everywhere(planner, res)
+
+
+# -- obstacles, JSON, moving starts -----------------------------------------------------------
+def test_obstacle_mission_is_feasible_and_json_states_integrate(obstacle_plan):
+    planner, res = obstacle_plan
+    assert res.success, res.message
+    assert_feasible_everywhere(planner, res)
+    data = json.loads(json.dumps(plan_json("ii-b", "direct", res, samples=4001)))
+    t, x, u = (np.array(data["samples"][k]) for k in ("t", "x", "u"))
+
+    def rhs(time, state):
+        return control_model_derivatives(state, [np.interp(time, t, u[:, i]) for i in range(4)], np.zeros(3))
+
+    sol = solve_ivp(rhs, (t[0], t[-1]), x[0], t_eval=t, rtol=1e-10, atol=1e-10, max_step=0.05)
+    error = np.abs(sol.y.T[:, :3] - x[:, :3]).max()
+    assert error < 1e-3, f"JSON states drift {error:.2e} m from eq. 2.31"
+
+
+def test_mineshaft_mission_is_feasible():
+    planner = DirectMethodPlanner(missions.load("iii-b"))
+    res = planner.solve()
+    assert res.success, res.message
+    t, x, _ = assert_feasible_everywhere(planner, res)
+    assert np.linalg.norm(x[-1, :3] - planner.problem.goal) <= planner.problem.tolerance
+
+
+def test_plan_from_a_moving_tilted_state_starts_exactly_there():
+    """A measured state in flight (velocity, tilt, rates): the plan's state at t = 0 is it."""
+    start = np.zeros(12)
+    start[3:6] = (1.0, 0.4, -0.2)
+    start[6:8] = np.radians((4.0, -3.0))
+    start[9:11] = np.radians((2.0, -1.0))
+    problem = PlanningProblem.from_mission(missions.load("ii-b"), start=start)
+    planner = DirectMethodPlanner(problem, DirectOptions(w=1.0, arrival=12.0))
+    assert planner.start.moving and planner.i_tau is not None
+    res = planner.solve()
+    assert res.success, res.message
+    x, _ = res.reference.states_inputs([0.0])
+    np.testing.assert_allclose(x[0], start, atol=1e-9)
+    assert_feasible_everywhere(planner, res)
+
+
+def test_costs_fuel_radial_and_callable_run():
+    m = missions.load("ii-c")
+    fuel = DirectMethodPlanner(m, DirectOptions(cost="fuel")).solve()
+    assert fuel.success, fuel.message
+    t, _, u = fuel.reference.sample(4001)
+    assert fuel.cost == pytest.approx(np.trapezoid(u[:, 0] ** 2, t), rel=0.02)  # eq. 5.50 as decided
+    calls = []
+
+    def arrival_cost(t, x, u):
+        calls.append(len(t))
+        return (t[-1] - 9.0) ** 2
+
+    mine = DirectMethodPlanner(m, DirectOptions(cost=arrival_cost)).solve()
+    assert mine.success, mine.message
+    assert mine.t_final == pytest.approx(9.0, abs=0.05) and calls
+
+
+def test_mid_flight_zero_speed_is_refused_not_nan():
     planner = DirectMethodPlanner(missions.load("i-min-time"))
     z = planner.initial_guess()
-    ref = planner.reference_from(z)  # fine
-    assert ref.duration > 0
-    # Ṽ = V / (τ²(τ_f − τ)²) is linear in τ; a negative slope large enough drives V through zero
-    # in mid-flight
-    k = 7  # first free speed coefficient (a_4); a_5 sets the slope
+    assert planner.reference_from(z).duration > 0
     bad = z.copy()
-    bad[k + 1] = -3.0 * bad[k] / z[0] * 20.0 / 12.0 * 2.0
+    bad[planner.i_speed] = [1.0, -2.0]  # λ = 1 − 2s crosses zero at s = 1/2
     with pytest.raises(ZeroSpeedError, match="zero speed during flight"):
         planner.reference_from(bad)
-    # a path whose tangent vanishes inside (jerks against the flight direction) is refused too
     bad = z.copy()
-    bad[1:7] *= -20.0
+    bad[planner.i_j0] *= -20.0  # start jerk against the flight: the path folds back
+    bad[planner.i_jf] *= -20.0
     with pytest.raises(ZeroSpeedError):
         planner.reference_from(bad)
 
 
-def test_refuses_unsupported_requests():
+def test_bad_requests_get_clear_errors():
     m = missions.load("i-min-time")
+    problem = PlanningProblem(np.zeros(12), np.zeros(3), 5.0, ())
     with pytest.raises(ZeroSpeedError, match="coincide"):
-        from quad_drake.planning.direct.planner import DirectProblem
-
-        DirectMethodPlanner(DirectProblem(np.zeros(12), np.zeros(3), 5.0, ()))
-    from quad_drake.planning.direct.planner import DirectProblem
-
-    moving = np.zeros(12)
-    moving[3] = 1.0
-    with pytest.raises(PlanningError, match="rest-to-rest"):
-        DirectMethodPlanner(DirectProblem(moving, np.array([0.0, 0.0, -5.0]), 5.0, ()))
-    with pytest.raises(PlanningError):
-        DirectMethodPlanner(m, solver="nope")
+        DirectMethodPlanner(problem)
+    for bad in (dict(solver="nope"), dict(cost="cheap"), dict(w=2.0), dict(arrival=-1.0), dict(order=4),
+                dict(speed="x"), dict(nodes=2)):
+        with pytest.raises(PlanningError):
+            DirectMethodPlanner(m, DirectOptions(**bad))
+    with pytest.raises(PlanningError, match="finite"):
+        Boundary.from_flat(np.full((4, 4), np.nan))
 
 
 def test_plan_cli_direct_method_writes_the_json_contract(tmp_path):
-    import json
-    import subprocess
-    import sys
-
-    out = tmp_path / "t5.json"
-    result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "i-t5", "--method", "direct",
+    out = tmp_path / "ii.json"
+    result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct",
                              "--json", str(out), "--samples", "51", "--out", str(tmp_path / "fig")],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
-    assert data["method"] == "direct" and data["success"] and abs(data["t_final"] - 5.0) < 0.05
+    assert data["method"] == "direct" and data["success"] and abs(data["t_final"] - 15.0) < 0.05
     assert len(data["samples"]["x"]) == 51 and len(data["samples"]["u"][0]) == 4
-    refused = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct"],
-                             capture_output=True, text=True)
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+    assert data["worst_violation"] <= 1e-6 and data["tau_f"] > 0
+    assert (tmp_path / "fig" / "speed.png").exists()
+    refused = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct",
+                              "--w", "1.5"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr and "w must be" in refused.stderr

@@ -1,5 +1,5 @@
 """Direct method (chapter 5) against the output-space planner (chapter 3): convergence and
-dependence on the initial guess (the thesis's claim for the direct method, section 5.1 / 5.6).
+dependence on the initial guess (the thesis's claim for the direct method, chapter 5).
 
 For each mission both planners are solved
 
@@ -18,17 +18,20 @@ For each mission both planners are solved
     the planner's own zero-guess solution (yaw zero), i.e. of the solution's magnitude but with
     no knowledge of its shape.
 
-Both planners, as shipped, retry from built-in fallback guesses when the solver fails (direct:
-the straight line, then a slower cruise; output space: zeros, then a straight line). That hides
-guess dependence, so every row reports both ``success`` (the planner's answer, fallbacks
-allowed) and ``from_guess`` (success *without* any fallback: the solver converged from the
-guess given, node refinements allowed). Fallbacks are detected by wrapping the planner
-instance's fallback methods, nothing else is changed.
+Both planners, as shipped, recover from a failed solve: the direct method retries from its
+fallback guesses (the straight line, then a slower cruise) and then escalates to other speed
+parametrisations from their default guesses (``DirectOptions.escalation``, where present); the
+output-space planner retries from zeros, then a straight line. That hides guess dependence, so
+every row reports both ``success`` (the planner's answer, all recoveries allowed) and
+``from_guess`` (success *without* any of them: the solver converged from the guess given, node
+refinements allowed). Recoveries are detected by wrapping the planners' fallback methods
+(and, for the direct method, its inner solve, so escalated attempts are seen too) while the
+comparison runs; nothing else is changed.
 
 Times are wall-clock medians of ``solve()`` whole (fresh planner per run, construction not
-timed) over ``repeats`` runs, interleaved per guess in one process. ``evaluations`` counts the
-distinct function evaluations (direct: ``iterations``; output space: ``evaluations``), all
-solver calls of the solve included.
+timed) over ``repeats`` consecutive runs per guess, all in one process. ``evaluations`` counts the
+distinct function evaluations (direct: ``iterations`` summed over every attempt, escalations
+included; output space: ``evaluations``), all solver calls of the solve included.
 
 The costs of the two planners are different objectives (direct: eq. 5.49 with the mission's
 ``w, T``; output space: eq. 3.48, mean speed over a fixed duration): compare costs within a
@@ -102,11 +105,57 @@ def _flagged(function, used: list):
     return call
 
 
-def _direct_planner(mission, options, used: list) -> DirectMethodPlanner:
-    planner = DirectMethodPlanner(mission, options)
-    shipped = planner._fallbacks
-    planner._fallbacks = lambda: [_flagged(f, used) for f in shipped()]
-    return planner
+class _DirectRecorder:
+    """While active, records every attempt of every :class:`DirectMethodPlanner` — the inner
+    solve (``_solve``, or ``solve`` where there is none) of the planner called and of any planner
+    its escalation builds — and flags the use of its fallback guesses, by wrapping the class's
+    methods (restored on exit). ``attempts`` = [(result, fallback used)] in call order."""
+
+    def __enter__(self):
+        self.attempts, self._saved = [], {}
+        inner = "_solve" if hasattr(DirectMethodPlanner, "_solve") else "solve"
+        recorder = self
+
+        original_inner = getattr(DirectMethodPlanner, inner)
+        original_fallbacks = DirectMethodPlanner._fallbacks
+
+        def solve(planner, *args, **kwargs):
+            used = []
+            planner._fallback_flags = used
+            result = original_inner(planner, *args, **kwargs)
+            recorder.attempts.append((result, bool(used)))
+            return result
+
+        def fallbacks(planner):
+            used = getattr(planner, "_fallback_flags", None)
+            shipped = original_fallbacks(planner)
+            return shipped if used is None else [_flagged(f, used) for f in shipped]
+
+        self._saved = {inner: original_inner, "_fallbacks": original_fallbacks}
+        setattr(DirectMethodPlanner, inner, solve)
+        DirectMethodPlanner._fallbacks = fallbacks
+        return self
+
+    def __exit__(self, *exc):
+        for name, method in self._saved.items():
+            setattr(DirectMethodPlanner, name, method)
+        return False
+
+
+def _run_direct(mission, options, guess, repeats):
+    """``repeats`` fresh direct solves from ``guess`` (None: the default) → (result, times,
+    fell back or escalated, evaluations of all attempts)."""
+    times, fell_back, result, evaluations = [], False, None, 0
+    for _ in range(repeats):
+        planner = DirectMethodPlanner(mission, options)
+        with _DirectRecorder() as rec:
+            start = time.perf_counter()
+            result = planner.solve(guess)
+            times.append(time.perf_counter() - start)
+        first_ok = bool(rec.attempts) and rec.attempts[0][0].success and not rec.attempts[0][1]
+        fell_back = fell_back or not first_ok
+        evaluations = sum(int(r.iterations) for r, _ in rec.attempts)
+    return result, times, fell_back, evaluations
 
 
 def _output_space_planner(problem, options, used: list) -> OutputSpacePlanner:
@@ -116,18 +165,17 @@ def _output_space_planner(problem, options, used: list) -> OutputSpacePlanner:
     return planner
 
 
-def _run(make, guess, repeats):
-    """``repeats`` fresh solves of ``make(used)`` from ``guess`` → (last result, times, fallback used)."""
+def _run_output_space(problem, options, guess, repeats):
+    """``repeats`` fresh output-space solves from ``guess`` → (result, times, fell back, evaluations)."""
     times, fell_back, result = [], False, None
     for _ in range(repeats):
         used = []
-        planner = make(used)
-        g = guess(planner) if callable(guess) else guess
+        planner = _output_space_planner(problem, options, used)
         start = time.perf_counter()
-        result = planner.solve(g)
+        result = planner.solve(guess)
         times.append(time.perf_counter() - start)
         fell_back = fell_back or bool(used)
-    return result, times, fell_back
+    return result, times, fell_back, result.evaluations
 
 
 def _row(mission, planner, guess, kind, result, times, fell_back, evaluations):
@@ -158,30 +206,23 @@ def compare_planners(missions=DEFAULT_MISSIONS, repeats: int = 3, poor_guesses: 
         rng = np.random.default_rng([seed, index])
 
         # direct method
-        def make_direct(used):
-            return _direct_planner(mission, direct_options, used)
-
-        result, times, fell = _run(make_direct, None, repeats)
-        rows.append(_row(name, "direct", "default", "default", result, times, fell, result.iterations))
+        result, times, fell, evals = _run_direct(mission, direct_options, None, repeats)
+        rows.append(_row(name, "direct", "default", "default", result, times, fell, evals))
         reference_planner = DirectMethodPlanner(mission, direct_options)
         for k in range(poor_guesses):
             z = direct_poor_guess(reference_planner, rng)
-            result, times, fell = _run(make_direct, z, repeats)
-            rows.append(_row(name, "direct", f"poor-{k + 1}", "poor", result, times, fell, result.iterations))
+            result, times, fell, evals = _run_direct(mission, direct_options, z, repeats)
+            rows.append(_row(name, "direct", f"poor-{k + 1}", "poor", result, times, fell, evals))
 
         # output-space planner
-        def make_output(used):
-            return _output_space_planner(problem, output_options, used)
-
         zero = OutputSpacePlanner(problem, output_options).zero_guess()
-        result, times, fell = _run(make_output, zero, repeats)
-        rows.append(_row(name, "output-space", "zero", "default", result, times, fell, result.evaluations))
+        result, times, fell, evals = _run_output_space(problem, output_options, zero, repeats)
+        rows.append(_row(name, "output-space", "zero", "default", result, times, fell, evals))
         solution = result.coefficients
         for k in range(poor_guesses):
             guess = output_space_poor_guess(solution, rng).ravel()
-            result, times, fell = _run(make_output, guess, repeats)
-            rows.append(_row(name, "output-space", f"poor-{k + 1}", "poor", result, times, fell,
-                             result.evaluations))
+            result, times, fell, evals = _run_output_space(problem, output_options, guess, repeats)
+            rows.append(_row(name, "output-space", f"poor-{k + 1}", "poor", result, times, fell, evals))
     return rows
 
 
