@@ -89,7 +89,10 @@ def cmd_plan(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from quad_drake.planning.report import write_report
+    if getattr(args, "chapter", 3) == 5:
+        from quad_drake.planning.direct.report import write_report
+    else:
+        from quad_drake.planning.report import write_report
 
     path = write_report(Path(args.out), quick=args.quick)
     print(path.read_text())
@@ -214,6 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients")
     report.add_argument("--out", default="out/report", help="directory (default out/report)")
     report.add_argument("--quick", action="store_true", help="fewer bases, repeats and grid points")
+    report.add_argument("--chapter", type=int, choices=[3, 5], default=3,
+                        help="3: output-space planner (default); 5: direct method, Table 5.1, Fig. 5.3-5.22")
     report.set_defaults(run=cmd_report)
 
     diagrams = sub.add_parser("diagrams", help="write every builder's block diagram")

@@ -15,11 +15,11 @@ import numpy as np
 from quad_drake import plots
 from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
-from quad_drake.planning.constraints import clear_goal, obstacle_constraint
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
-from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.missions import load as load_mission
+from quad_drake.planning.constraints import clear_goal, obstacle_constraint
+from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 from quad_drake.simulation import FlightLog, simulate
 from quad_drake.vehicle import get_vehicle
 
@@ -85,7 +85,6 @@ reference by about the 0.1 s delay (the thesis's "factor of safety", section 4.2
 FLIGHT_GOAL_FRACTION = 0.4
 """Plans made to be flown aim at this fraction of the goal box (the flight is judged on all of
 it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
-
 
 FLIGHT_DIRECT_PLAN = DirectOptions(obstacle_margin=0.25)
 """Direct-method plans made to be flown (chapter 5): eq. 5.49's ``w`` and ``T`` from the mission

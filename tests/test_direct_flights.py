@@ -41,7 +41,7 @@ def test_plan_reference_follows_the_mission_files_method():
 
 def test_fly_cli_with_the_direct_method_writes_the_speed_profile(tmp_path):
     result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "fly", "i-d", "--method", "direct",
-                             "--model", "control", "--out", str(tmp_path)], capture_output=True, text=True)
+                             "--model", "control", "--out", str(tmp_path)], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["plan"]["method"] == "direct" and summary["reached_goal"]

@@ -219,11 +219,11 @@ def test_costs_fuel_radial_and_callable_run():
 
     def arrival_cost(t, x, u):
         calls.append(len(t))
-        return (t[-1] - 9.0) ** 2
+        return (t[-1] - 6.0) ** 2
 
-    mine = DirectMethodPlanner(m, DirectOptions(cost=arrival_cost)).solve()
+    mine = DirectMethodPlanner(missions.load("i-d"), DirectOptions(cost=arrival_cost)).solve()
     assert mine.success, mine.message
-    assert mine.t_final == pytest.approx(9.0, abs=0.05) and calls
+    assert mine.t_final == pytest.approx(6.0, abs=0.05) and calls
 
 
 def test_mid_flight_zero_speed_is_refused_not_nan():

@@ -52,7 +52,7 @@ from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 
-__all__ = ["compare_planners", "summarise", "markdown_table", "write_comparison", "DEFAULT_MISSIONS"]
+__all__ = ["DEFAULT_MISSIONS", "compare_planners", "markdown_table", "summarise", "write_comparison"]
 
 DEFAULT_MISSIONS = ("i-min-time", "ii-b", "iii-b")
 JERK_FACTOR = (-2.0, 3.0)
@@ -192,11 +192,15 @@ def _row(mission, planner, guess, kind, result, times, fell_back, evaluations):
 
 # -- the comparison ------------------------------------------------------------------------------
 def compare_planners(missions=DEFAULT_MISSIONS, repeats: int = 3, poor_guesses: int = 3, seed: int = 0,
-                     direct_options: DirectOptions = DirectOptions(),
-                     output_options: PlannerOptions = PlannerOptions(count_iterations=False)) -> list[dict]:
+                     direct_options: DirectOptions | None = None,
+                     output_options: PlannerOptions | None = None, warmup: bool = True) -> list[dict]:
     """Rows (dicts with :data:`FIELDS`) for both planners on each mission, from the default guess
     (``guess`` = ``"default"`` / ``"zero"``, ``kind`` = ``"default"``) and ``poor_guesses`` seeded
-    poor guesses (``guess`` = ``"poor-1"`` …, ``kind`` = ``"poor"``)."""
+    poor guesses (``guess`` = ``"poor-1"`` …, ``kind`` = ``"poor"``). Options default to
+    ``DirectOptions()`` and ``PlannerOptions(count_iterations=False)``; ``warmup`` solves each
+    planner once from its default guess, untimed, before a mission's rows (first-call caches)."""
+    direct_options = DirectOptions() if direct_options is None else direct_options
+    output_options = PlannerOptions(count_iterations=False) if output_options is None else output_options
     if repeats < 1 or poor_guesses < 0:
         raise ValueError(f"repeats must be >= 1 and poor_guesses >= 0, got {repeats}, {poor_guesses}")
     rows = []
@@ -204,6 +208,9 @@ def compare_planners(missions=DEFAULT_MISSIONS, repeats: int = 3, poor_guesses: 
         mission = _missions.load(name)
         problem = PlanningProblem.from_mission(mission)
         rng = np.random.default_rng([seed, index])
+        if warmup:
+            DirectMethodPlanner(mission, direct_options).solve()
+            OutputSpacePlanner(problem, output_options).solve()
 
         # direct method
         result, times, fell, evals = _run_direct(mission, direct_options, None, repeats)
@@ -235,7 +242,7 @@ def summarise(rows) -> dict:
         default = next(r for r in mine if r["kind"] == "default")
         poor = [r for r in mine if r["kind"] == "poor"]
         ok = [r for r in poor if r["success"]]
-        scale = max(abs(default["cost"]), 1e-6)
+        scale = max(abs(default["cost"]), 1e-3)  # relative; absolute for a cost ≈ 0 (a met arrival T)
         out[f"{mission}/{planner}"] = {
             "mission": mission, "planner": planner,
             "default_success": default["success"], "default_evaluations": default["evaluations"],
@@ -267,23 +274,23 @@ def summarise(rows) -> dict:
 
 def markdown_table(rows, summary: dict | None = None) -> str:
     """The rows (and the summary, if given) as markdown."""
-    lines = ["| mission | planner | guess | success | from guess | evaluations | refinements | cost | t_f (s) "
-             "| median solve (ms) |", "|---|---|---|---|---|---:|---:|---:|---:|---:|"]
+    lines = [("| mission | planner | guess | success | from guess | evaluations | refinements | cost | t_f (s) "
+              "| median solve (ms) |"), "|---|---|---|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['mission']} | {r['planner']} | {r['guess']} | {'yes' if r['success'] else 'NO'} "
                      f"| {'yes' if r['from_guess'] else 'no'} | {r['evaluations']} | {r['refinements']} "
                      f"| {r['cost']:.4g} | {r['t_final']:.3f} | {1e3 * r['median_solve_s']:.1f} |")
     if summary is not None:
-        lines += ["", "| mission | planner | poor: success | poor: from guess | evals default → poor (median) "
-                  "| time poor / default | max cost gap |", "|---|---|---:|---:|---:|---:|---:|"]
+        lines += ["", ("| mission | planner | poor: success | poor: from guess | evals default → poor (median) "
+                       "| time poor / default | max cost gap (rel.) |"), "|---|---|---:|---:|---:|---:|---:|"]
         for s in summary["per_planner"].values():
             lines.append(f"| {s['mission']} | {s['planner']} | {s['poor_success_rate']:.0%} "
                          f"| {s['poor_from_guess_rate']:.0%} | {s['default_evaluations']} → "
                          f"{s['poor_median_evaluations']:g} | {s['poor_time_ratio']:.2f} "
                          f"| {s['poor_max_cost_gap']:.3g} |")
-        lines += ["", f"Thesis claim (direct method converges better and depends less on the guess) holds on "
-                  f"{summary['claim_holds_on']} of {summary['missions']} missions: "
-                  f"{'yes' if summary['claim_holds'] else 'NO'}."]
+        lines += ["", (f"Thesis claim (direct method converges better and depends less on the guess) holds on "
+                       f"{summary['claim_holds_on']} of {summary['missions']} missions: "
+                       f"{'yes' if summary['claim_holds'] else 'NO'}.")]
         for mission, v in summary["per_mission"].items():
             lines.append(f"- {mission}: converges from poor guesses at least as often: "
                          f"{'yes' if v['direct_converges_more_often'] else 'no'}; smaller slowdown from a poor "
@@ -302,10 +309,11 @@ def _finite(value):
     return value
 
 
-def write_comparison(out: Path, **kwargs) -> tuple[Path, Path]:
-    """Run :func:`compare_planners` (``kwargs``) and write ``<out>.md`` and ``<out>.json`` (``out``
-    a file name, any suffix dropped) or, for a directory, ``direct_vs_output_space.{md,json}`` in
-    it. Returns the two paths."""
+def write_comparison(out: Path, rows: list[dict] | None = None, **kwargs) -> tuple[Path, Path]:
+    """Write the comparison as ``<out>.md`` (markdown tables and the verdict) and ``<out>.json``
+    (settings, rows, summary) — ``out`` a file name, any suffix dropped, or a directory (then
+    ``direct_vs_output_space.{md,json}`` in it). ``rows``: from an earlier
+    :func:`compare_planners`, else it runs with ``kwargs``. Returns the two paths."""
     out = Path(out)
     if out.suffix in (".md", ".json"):
         stem = out.with_suffix("")
@@ -313,7 +321,8 @@ def write_comparison(out: Path, **kwargs) -> tuple[Path, Path]:
         stem = out / "direct_vs_output_space"
     else:
         stem = out.with_suffix("")
-    rows = compare_planners(**kwargs)
+    if rows is None:
+        rows = compare_planners(**kwargs)
     summary = summarise(rows)
     text = markdown_table(rows, summary)
     md = stem.with_suffix(".md")

@@ -172,7 +172,9 @@ class DirectOptions:
     """P₁, P₂, P₃ of eq. 5.49."""
     radial_weight: float = 1.0
     """P_γ of eq. 5.53."""
-    margin: float = 1e-3
+    margin: float = 2e-3
+    """Node margin: a fraction of each input/tilt bound's range (absolute for other rows) kept
+    free at the nodes, so that the polynomial's bulge between nodes stays inside the limit."""
     obstacle_margin: float = 0.05
     obstacle_factor: int = 4
     dense_factor: int = 20
@@ -320,8 +322,8 @@ class _Structure:
     l_half: np.ndarray
     s_fine: np.ndarray
     Fp: np.ndarray
-    Fq: np.ndarray
-    Fv: np.ndarray
+    Pq: np.ndarray  # positivity checks of |Q| and of Ṽ / λ
+    Pv: np.ndarray
 
     def __post_init__(self):
         self.Bp2 = self.Bp.reshape(-1, self.Bp.shape[-1])  # (5N, M+1), derivative-major
@@ -363,7 +365,8 @@ def _structure(order, speed_free, rest0, restf, s_nodes: tuple, obstacle_factor,
         Bp=_eval_matrices(n_coef, s, 4), Bq=_eval_matrices(nq, s, 3), Bv=_eval_matrices(nv, s, 3),
         Gq=_eval_matrices(nq, pts.ravel(), 0)[0], Gv=_eval_matrices(nv, pts.ravel(), 0)[0], g_half=g_half,
         Lp=_eval_matrices(n_coef, lpts.ravel(), 1)[1], l_half=l_half, s_fine=fine,
-        Fp=_eval_matrices(n_coef, fine, 0)[0], Fq=_eval_matrices(nq, fine, 0)[0], Fv=_eval_matrices(nv, fine, 0)[0],
+        Fp=_eval_matrices(n_coef, fine, 0)[0], Pq=_eval_matrices(nq, fine[::2], 0)[0],
+        Pv=_eval_matrices(nv, np.linspace(0.0, 1.0, max(4 * nv + 1, 9)), 0)[0],
     )  # fmt: skip
 
 
@@ -624,8 +627,8 @@ class DirectMethodPlanner:
                 g, gx, _ = c.jacobian(p12, None)
                 vals.append(g.ravel())
                 jacs.append(np.einsum("fmj,gfj->fmg", gx[:, :, :3], pos[1:]).reshape(-1, self.n_var))
-        vt = ev["Vt"] @ S.Fv.T  # V > 0, |Q| > 0 on the fine grid (polynomials only: cheap)
-        q = S.Fq @ ev["Q"]
+        vt = ev["Vt"] @ S.Pv.T  # V > 0 (low degree: a few points suffice), |Q| > 0 (half the fine grid)
+        q = S.Pq @ ev["Q"]
         qq = sum(jets.square(q[..., j]) for j in range(3))
         # |P′| > 0 inside, relative to the scale of Q (≈ 16 × distance for a rest-to-rest flight):
         # a path that folds back on itself would stop there (section 8.4)
@@ -642,7 +645,8 @@ class DirectMethodPlanner:
         lb, ub = [], []
         free_start = np.inf if self.start.moving else 0.0  # a measured start is what it is
         for _, _, lo, hi in self.bounded:
-            rows_lo, rows_hi = np.full(self.nodes, lo + o.margin), np.full(self.nodes, hi - o.margin)
+            m = o.margin * (hi - lo)
+            rows_lo, rows_hi = np.full(self.nodes, lo + m), np.full(self.nodes, hi - m)
             rows_lo[0], rows_hi[0] = lo - free_start, hi + free_start
             lb.append(rows_lo)
             ub.append(rows_hi)
@@ -663,7 +667,7 @@ class DirectMethodPlanner:
             rows = np.repeat((-o.obstacle_margin * ramp)[:, None], c.size, axis=1)
             rows[[0, -1]] = np.inf  # the ends' positions are boundary conditions, not variables
             ub.append(rows.ravel())
-        ub += [np.full(len(sf), -1e-6), np.full(len(sf), -_TANGENT_MIN**2), [self.problem.duration]]
+        ub += [np.full(len(S.Pv), -1e-6), np.full(len(S.Pq), -_TANGENT_MIN**2), [self.problem.duration]]
         ub = np.concatenate(ub)
         lb = np.concatenate(lb + [np.full(len(ub) - sum(map(len, lb)), -np.inf)])
         return lb, ub
@@ -687,18 +691,19 @@ class DirectMethodPlanner:
         return self._cache
 
     def _user_cost(self, z, ev):
-        def value(zz, e):
+        def value(e):
             return float(self.options.cost(e["t"][0], e["x"], e["u"]))
 
         z = np.asarray(z, dtype=float)
         out = np.zeros(1 + self.n_var)
-        out[0] = value(z, ev)
-        for i in range(self.n_var):
-            h = 1e-6 * max(1.0, abs(z[i]))
-            zh = z.copy()
-            zh[i] += h
-            e = self._evaluate(zh)
-            out[1 + i] = (value(zh, e) - out[0]) / h if e is not None else 0.0
+        out[0] = value(ev)
+        for i in range(self.n_var):  # central differences: a user's cost has no jets
+            h = 1e-5 * max(1.0, abs(z[i]))
+            zp, zm = z.copy(), z.copy()
+            zp[i] += h
+            zm[i] -= h
+            ep, em = self._evaluate(zp), self._evaluate(zm)
+            out[1 + i] = (value(ep) - value(em)) / (2 * h) if ep is not None and em is not None else 0.0
         return out
 
     def _program(self):
@@ -775,7 +780,7 @@ class DirectMethodPlanner:
         zp[self.i_speed] = np.linalg.lstsq(A, target - V0[0], rcond=None)[0]
         z = zp / self.scale
         try:  # rescale the free speed part to the intended flight time
-            t = DirectReference(self.plan_of(z), n_table=201).duration
+            t = self.plan_of(z).cumulative_time(np.linspace(0.0, 1.0, 9))[-1]
             if np.isfinite(t) and t > 0 and not (self.start.moving or self.end.moving):
                 z[self.i_speed] *= t / t_guess
         except (FloatingPointError, ValueError, ZeroDivisionError):
