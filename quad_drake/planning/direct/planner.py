@@ -7,9 +7,22 @@ here in ``s = τ/τ_f ∈ [0, 1]`` (:mod:`~quad_drake.planning.direct.plan`). It
 from the analytic boundary solution eq. 5.32–5.39 (as corrected, SPEC §9;
 :func:`~quad_drake.planning.direct.boundary.boundary_coefficients`, order 7 by default, 5 and
 higher selectable), which meets value and derivatives 1–3 at both ends for any free variables.
-The speed ``V`` (m/s) is a separate polynomial (eq. 5.9, 5.48); ``λ = dτ/dt = V/|P′|`` (eq. 5.15)
-and its derivatives give the time derivatives (eq. 5.16–5.18 and the 4th order), and the flat
-map (:func:`quad_drake.flatness.flat_to_state_input`) the states and inputs.
+The speed profile is a separate polynomial; ``λ = dτ/dt`` and its derivatives give the time
+derivatives (eq. 5.16–5.18 and the 4th order), and the flat map
+(:func:`quad_drake.flatness.flat_to_state_input`) the states and inputs. Two parametrisations
+(``DirectOptions.speed``):
+
+* ``"V"`` — the thesis's: the speed ``V`` (m/s) is the polynomial (eq. 5.9, 5.48) and
+  ``λ = V/|P′|`` (eq. 5.15). Every input then depends on ``λ‴``, i.e. on third derivatives of a
+  square root of a ratio of polynomials: SNOPT often crawls (tiny steps, "singular basis") when
+  the angular-acceleration limits bind over long stretches (obstacle missions).
+* ``"lambda"`` (default) — ``λ`` itself is the polynomial (``V = λ|P′|`` follows). The time
+  derivatives become polynomials in the free variables; the same missions converge in a few to
+  a few dozen iterations. At a rest end the thesis needs no λ condition ("the boundary conditions
+  for λ are not required"), at a moving end ``λ = 1, λ′ = λ″ = 0`` (below).
+
+After a solver failure the other parametrisations of ``DirectOptions.escalation`` are tried
+(``λ`` with 4 free coefficients, then ``V``); the message names them.
 
 Boundary states (eq. 5.24–5.31)
 -------------------------------
@@ -19,8 +32,8 @@ An end is either **at rest** (speed below ``rest_speed``) or **moving**.
   turn time derivatives into τ-derivatives once ``λ`` and its derivatives are chosen at the end.
   Here ``λ = 1, λ′ = λ″ = 0`` at that end (τ runs like time there), so ``P′, P″, P‴`` *equal*
   the measured velocity, acceleration and jerk and position to jerk are continuous across a
-  re-plan. ``V`` then has to agree with ``λ|P′|`` to second order: ``V = |v|``,
-  ``V′ = v·a/|v|``, ``V″ = (|a|² + v·j)/|v| − (v·a)²/|v|³``. (The thesis's eq. 5.26–5.29
+  re-plan. With the ``"V"`` parametrisation ``V`` has to agree with ``λ|P′|`` to second order:
+  ``V = |v|``, ``V′ = v·a/|v|``, ``V″ = (|a|² + v·j)/|v| − (v·a)²/|v|³``. (The thesis's eq. 5.26–5.29
   choose ``λ_0 = V_0``, i.e. ``|P′| = 1``; any choice works because τ_f is free, and ours keeps
   the formulas free of ``1/λ``.) ``τ_f`` is a free variable.
 * *At rest* (eq. 5.30–5.31): ``P′ = P″ = 0`` in both domains and ``V = V′ = 0``; the jerk ``P‴``
@@ -35,8 +48,14 @@ A measured state has no jerk component along the thrust (``u̇1``): :meth:`Bound
 takes ``u1_dot`` (default 0) and ``u1`` (default: level flight, ``g/(cos φ cos θ)``).
 
 Free variables (SPEC §4): ``τ_f`` (when an end moves), the jerks of the rest ends, the free speed
-coefficients (``speed_free``, 2 = the thesis's 5th-order V for rest-to-rest) and, for order > 7,
-the free path coefficients ``a_8..a_M`` of x, y, z.
+coefficients (``speed_free``; 2 = the thesis's 5th-order V for rest-to-rest, or a linear λ) and,
+for order > 7, the free path coefficients ``a_8..a_M`` of x, y, z.
+
+Initial guess: the straight line (jerks along it, τ_f and the speed from a cruise estimate or
+the arrival time T), or — when that line crosses an obstacle — the free path variables fitted
+by least squares to a polyline round it (:meth:`DirectMethodPlanner.detour_waypoints`: beside a
+sphere or building, above a shaft's mouth). The goal is moved off an obstacle's surface (a
+shaft's floor) by twice ``obstacle_margin``, inside the goal box.
 
 Costs (eq. 5.49, 5.50, 5.53, or yours)
 --------------------------------------
