@@ -298,12 +298,28 @@ def study_w_sweep(out: Path, quick: bool) -> dict:
     return {"arrival_s": T, "rows": rows, "figures": figures}
 
 
-def _sphere_circle(ax, mission):
+def _sphere_disc(ax, mission, plane: str):
+    """The sphere's projection on the x-y or x-altitude plane (a disc of its radius)."""
     for obstacle in mission.obstacles:
         if hasattr(obstacle, "radius") and len(getattr(obstacle, "centre", ())) == 3:  # a sphere
             a = np.linspace(0.0, 2 * np.pi, 200)
             c, r = obstacle.centre, obstacle.radius
-            ax.fill(c[0] + r * np.cos(a), c[1] + r * np.sin(a), color="grey", alpha=0.35, lw=0)
+            v = c[1] if plane == "xy" else -c[2]
+            ax.fill(c[0] + r * np.cos(a), v + r * np.sin(a), color="grey", alpha=0.35, lw=0)
+
+
+def _plot_paths(ax_xy, ax_xz, runs, labels, mission, title: str):
+    """Paths of ``runs`` projected on x-y and x-altitude, over the sphere's projection."""
+    for ax, plane in ((ax_xy, "xy"), (ax_xz, "xz")):
+        _sphere_disc(ax, mission, plane)
+        for run, text in zip(runs, labels):
+            if run.sampled:
+                v = run.x[:, 1] if plane == "xy" else -run.x[:, 2]
+                ax.plot(run.x[:, 0], v, label=_label(run, text), **_style(run))
+        ax.set_aspect("equal")
+        ax.set_xlabel("north x (m)")
+        ax.set_ylabel("east y (m)" if plane == "xy" else "altitude −z (m)")
+        ax.set_title(f"{title}: {'top view' if plane == 'xy' else 'side view'}", fontsize=9)
 
 
 def study_table_5_1(out: Path, quick: bool) -> dict:
@@ -315,24 +331,27 @@ def study_table_5_1(out: Path, quick: bool) -> dict:
     for key, run in runs.items():
         row = summary(run)
         row["thesis"] = THESIS["table_5_1"][key]
+        if run.sampled:  # rest to rest: ∫u1² dt = g² t_f + ∫|a|² dt exactly (u1 = |a − g e_z|, ∫a_z dt = 0)
+            acc = run.result.reference.flat(run.t)[2, :3]
+            row["accel_squared_integral"] = float(np.trapezoid(np.sum(acc**2, axis=0), run.t))
+            row["hover_part"] = G**2 * run.result.t_final
+            row["max_depth_below_start_m"] = float(run.x[:, 2].max() - run.x[0, 2])
+            row["max_lateral_m"] = float(np.abs(run.x[:, 1]).max())
         rows[key] = row
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    _sphere_circle(axes[0], runs["min_fuel"].mission)
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
+    keys = list(runs)
+    _plot_paths(axes[0], axes[1], [runs[k] for k in keys],
+                [f"{runs[k].label}: t_f = {runs[k].result.t_final:.2f} s, L = {_n(rows[k].get('path_length_m'))} m" for k in keys],
+                runs["min_fuel"].mission, "(a) reference flight path (Fig. 5.3)")
     for key, run in runs.items():
         if run.sampled:
-            text = _label(run, f"{run.label}: t_f = {run.result.t_final:.2f} s, L = {rows[key]['path_length_m']:.3f} m")
-            axes[0].plot(run.x[:, 0], run.x[:, 1], label=text, **_style(run))
-            axes[1].plot(run.t, run.u[:, 0], label=run.label, **_style(run))
-    axes[0].set_aspect("equal")
-    axes[0].set_xlabel("north x (m)")
-    axes[0].set_ylabel("east y (m)")
-    axes[0].set_title("(a) reference flight path (Fig. 5.3)")
-    axes[1].set_xlabel("time (s)")
-    axes[1].set_ylabel("u1 (m/s²)")
-    axes[1].set_title("(b) control profile")
+            axes[2].plot(run.t, run.u[:, 0], label=run.label, **_style(run))
+    axes[2].set_xlabel("time (s)")
+    axes[2].set_ylabel("u1 (m/s²)")
+    axes[2].set_title("(b) control profile", fontsize=9)
     for ax in axes:
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        ax.legend(loc="best", fontsize=7)
     both = all(r["success"] for r in rows.values())
     checks = {}
     if both:
@@ -368,22 +387,18 @@ def study_radial(out: Path, quick: bool) -> dict:
             near = d < 0.5 + clear  # within half a metre of the closest approach's clearance
             row["mean_speed_near_sphere_m_s"] = float(np.mean(np.linalg.norm(run.x[near, 3:6], axis=1)))
         rows.append(row)
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8))
+    fig, axes = plt.subplots(3, 2, figsize=(12, 11))
     for col, T in enumerate((0.0, 15.0)):
-        _sphere_circle(axes[0, col], runs[0].mission)
-        for run, row in zip(runs, rows):
-            if row["arrival_s"] != T or not run.sampled:
-                continue
-            text = _label(run, f"{run.label}: clearance {row['min_clearance_m']:.3f} m, t_f = {row['t_final_s']:.2f} s")
-            axes[0, col].plot(run.x[:, 0], run.x[:, 1], label=text, **_style(run))
-            axes[1, col].plot(run.t, np.linalg.norm(run.x[:, 3:6], axis=1), label=run.label, **_style(run))
-        axes[0, col].set_aspect("equal")
-        axes[0, col].set_xlabel("north x (m)")
-        axes[0, col].set_ylabel("east y (m)")
-        axes[0, col].set_title(f"path, w = 0.1, T = {T:g} s (Fig. 5.21)")
-        axes[1, col].set_xlabel("time (s)")
-        axes[1, col].set_ylabel("speed (m/s)")
-        axes[1, col].set_title(f"speed profile, T = {T:g} s (Fig. 5.22)")
+        pair = [(run, row) for run, row in zip(runs, rows) if row["arrival_s"] == T]
+        _plot_paths(axes[0, col], axes[1, col], [run for run, _ in pair],
+                    [f"{run.label}: clearance {_n(row.get('min_clearance_m'))} m, t_f = {row['t_final_s']:.2f} s"
+                     for run, row in pair], runs[0].mission, f"w = 0.1, T = {T:g} s (Fig. 5.21)")
+        for run, row in pair:
+            if run.sampled:
+                axes[2, col].plot(run.t, np.linalg.norm(run.x[:, 3:6], axis=1), label=_label(run, run.label), **_style(run))
+        axes[2, col].set_xlabel("time (s)")
+        axes[2, col].set_ylabel("speed (m/s)")
+        axes[2, col].set_title(f"speed profile, T = {T:g} s (Fig. 5.22)", fontsize=9)
     for ax in axes.ravel():
         ax.grid(True, alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -612,6 +627,15 @@ def _markdown(data: dict, links: bool = True) -> str:
           "is a *fast* flight (the thesis's own min-fuel plan also has the higher mean speed, Φ = 2.88 against 0.28 m/s). "
           f"The thesis's min-distance Φ = 0.2797 m/s would need t_f ≈ L/Φ = {_n(t['thesis_min_distance_needs_t_final_s'], '.1f')} s "
           f"for our plan's L, beyond the {t['budget_s']:g} s budget.", ""]
+    mf, mdist = t["rows"]["min_fuel"], t["rows"]["min_distance"]
+    if "accel_squared_integral" in mf and "accel_squared_integral" in mdist:
+        L += ["For a rest-to-rest flight u1 = |a − g e_z| and ∫ a_z dt = 0, so Φu = g² t_f + ∫|a|² dt exactly: "
+              f"min fuel {mf['hover_part']:.2f} + {mf['accel_squared_integral']:.2f}, min distance "
+              f"{mdist['hover_part']:.2f} + {mdist['accel_squared_integral']:.2f} (m/s²)² s. The hover term dominates, and "
+              "the cost is unchanged by rolling the detour about the start–goal line: the min-fuel optimum is not unique, "
+              f"and ours passes the sphere diagonally, {mf['max_depth_below_start_m']:.2f} m below the start altitude and "
+              f"{mf['max_lateral_m']:.2f} m sideways (mission ii has no ground), while the min-distance plan stays level "
+              f"({mdist['max_depth_below_start_m']:.2f} m, {mdist['max_lateral_m']:.2f} m sideways).", ""]
     L += [_figure(f, "x-y paths round the sphere and u1 profiles of both plans (Fig. 5.3)", links) for f in t["figures"]] + [""]
     # 5. radial
     r5 = data["radial"]
