@@ -26,3 +26,11 @@ def test_readme_planning_example_plans_mission_ii(capsys):
     exec(compile(block("OutputSpacePlanner"), str(README), "exec"), namespace)
     assert namespace["result"].success and namespace["x"].shape == (501, 12)
     assert "True" in capsys.readouterr().out
+
+
+def test_readme_direct_method_example_plans_and_replans(capsys):
+    namespace = {}
+    exec(compile(block("DirectMethodPlanner"), str(README), "exec"), namespace)
+    assert namespace["plan"].success and namespace["again"].success
+    assert abs(namespace["again"].t_final - 7.0) < 0.1
+    assert capsys.readouterr().out.startswith("True")

@@ -541,6 +541,9 @@ def _markdown(data: dict, links: bool = True) -> str:
          f"{data['runtime_s']:.0f} s in all. Every number below comes from this run; plans that did not converge are "
          "kept and flagged in the *converged* column (their curves are dotted in the figures). Costs of Table 5.1, "
          f"path lengths and clearances are evaluated on a {SAMPLES}-point time grid of each reference.", ""]
+    if not links:
+        L += ["The figures named below are written next to `report.md` by `quad-drake report --chapter 5 --out DIR` "
+              "(they are not committed).", ""]
     # 1. minimum time
     m = data["min_time"]
     r, bb, th = m["run"], m["bang_bang"], m["thesis"]
@@ -636,7 +639,7 @@ def _markdown(data: dict, links: bool = True) -> str:
               f"and ours passes the sphere diagonally, {mf['max_depth_below_start_m']:.2f} m below the start altitude and "
               f"{mf['max_lateral_m']:.2f} m sideways (mission ii has no ground), while the min-distance plan stays level "
               f"({mdist['max_depth_below_start_m']:.2f} m, {mdist['max_lateral_m']:.2f} m sideways).", ""]
-    L += [_figure(f, "x-y paths round the sphere and u1 profiles of both plans (Fig. 5.3)", links) for f in t["figures"]] + [""]
+    L += [_figure(f, "top and side views of both paths and their u1 profiles (Fig. 5.3); grey: the sphere's projection, which a path may cross in one view while passing beside the sphere in 3-D", links) for f in t["figures"]] + [""]
     # 5. radial
     r5 = data["radial"]
     L += ["## 5. Radial-speed cost eq. 5.53 against eq. 5.49 on mission ii-c (Fig. 5.21–5.22)", "",
@@ -664,7 +667,7 @@ def _markdown(data: dict, links: bool = True) -> str:
         else:
             L.append(f"Ours, T = {T:g} s: no comparison, not both plans converged.")
     L += [""]
-    L += [_figure(f, "x-y paths with the sphere (top) and speed profiles (bottom), T = 0 and T = 15 s (Fig. 5.21–5.22)", links)
+    L += [_figure(f, "top and side views of the paths over the sphere's projection, and speed profiles, T = 0 (left) and T = 15 s (right) (Fig. 5.21–5.22)", links)
           for f in r5["figures"]] + [""]
     # 6. topology
     tp = data["topology"]
