@@ -13,8 +13,9 @@
   picked because its cost is a genuine trade-off (fuel against arrival): on the fixed-arrival
   missions (i-t5, i-b, ii-b, iii-b at t = 3 s, w = 1, T > 0) the warm guess already arrives at
   T − t, the cost ``(t_f − T)²`` is zero at the first evaluation and the re-plan measures only
-  the guess, SNOPT's set-up and the dense check (≈ 6 ms); i-min-time (T = 0) converges but
-  refines its nodes six times (≈ 160 ms), not representative of a warm re-plan.
+  the guess, SNOPT's set-up and the dense check (1 evaluation, ≈ 5–7 ms unloaded; iii-b ≈ 17 ms,
+  its dense check of the shaft dominating); i-min-time (T = 0, flight over by t = 3 s) re-planned
+  at t = 1 s converges too (15 evaluations, a node refinement, ≈ 40 ms).
 * ``compare_direct_vs_output_space``: :func:`quad_drake.planning.direct.compare.compare_planners`
   in quick form (one repeat per guess, 3 poor guesses, missions i-min-time, ii-b, iii-b):
   convergence and guess dependence of both planners; prints the table.
