@@ -143,6 +143,15 @@ class DirectReference:
         self.duration = float(self._t[-1])
         self._inv = PchipInterpolator(self._t, self._s)
 
+    @property
+    def table_s(self):
+        """The s grid of the time table."""
+        return self._s
+
+    def time_of(self, s):
+        """t at virtual arguments ``s`` (interpolated in the dense time table)."""
+        return np.interp(s, self._s, self._t)
+
     def virtual(self, t):
         """s ∈ [0, 1] at times ``t``."""
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)

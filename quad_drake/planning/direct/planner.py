@@ -101,7 +101,12 @@ from numpy.polynomial import polynomial as npoly
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 
-from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian, state_input_to_flat
+from quad_drake.flatness import (
+    FlatnessSingularityError,
+    flat_to_state_input,
+    flat_to_state_input_jacobian,
+    state_input_to_flat,
+)
 from quad_drake.planning.constraints import SphereObstacle, clear_goal, worst_violation
 from quad_drake.planning.direct import jets
 from quad_drake.planning.direct.boundary import basis_weight, boundary_coefficients, n_conditions
@@ -201,7 +206,7 @@ class DirectOptions:
     max_refinements: int = 6
     rest_speed: float = 0.05
     """Below this speed (m/s) an end is at rest (eq. 5.30–5.31)."""
-    max_iterations: int = 300
+    max_iterations: int = 150
     speed: str = "lambda"
     escalation: tuple = (("lambda", 4), ("V", 2))
     """(speed, speed_free) tried in turn after a solver failure."""
@@ -249,6 +254,9 @@ class DirectResult:
     t_final_eq513: float = float("nan")
     """t_f by the thesis's eq. 5.12–5.14 (trapezoid on chords between nodes), for comparison."""
     basis: str = "tau^k/max(1,k(k-1))"
+    speed: str = "lambda"
+    """The speed parametrisation of this solution (``variables`` belong to it)."""
+    speed_free: int = 2
 
     @property
     def t_final(self) -> float:
@@ -535,15 +543,16 @@ class DirectMethodPlanner:
 
     # -- evaluation ---------------------------------------------------------------------------
     def objective(self, z) -> float:
-        """The cost of scaled variables ``z`` as the optimiser sees it (topology plots, Fig. 5.4)."""
-        ev = self._evaluate(z)
+        """The cost of scaled variables ``z`` as the optimiser sees it (topology plots, Fig. 5.4);
+        NaN where the flight would stop midway (λ or |P′| reaches 0) or the flat map is singular."""
+        ev = None if self.plan_of(z).zero_speed() is not None else self._evaluate(z)
         if ev is None:
             return float("nan")
         return float(self._user_cost(z, ev)[0] if callable(self.options.cost) else self._cost_jet(ev)[0])
 
     def nodes_of(self, z):
-        """``(t, x, u)`` at the nodes for scaled variables ``z`` (None at a flat-map singularity)."""
-        ev = self._evaluate(z)
+        """``(t, x, u)`` at the nodes for scaled variables ``z`` (None where :meth:`objective` is NaN)."""
+        ev = None if self.plan_of(z).zero_speed() is not None else self._evaluate(z)
         return None if ev is None else (ev["t"][0], ev["x"], ev["u"])
 
     def _evaluate(self, z):
@@ -845,23 +854,26 @@ class DirectMethodPlanner:
         first = self._solve(initial_guess)
         if first.success or not self.options.escalation:
             return first
-        spent, tried, result = first.solve_time_s, [f"{self.options.speed}/{self.options.speed_free}"], first
+        attempts = [first]
         for speed, free in self.options.escalation:
             options = replace(self.options, speed=speed, speed_free=free, escalation=(), w=self.w, arrival=self.arrival)
-            result = DirectMethodPlanner(self.problem, options, start=self.start, end=self.end)._solve(None)
-            spent += result.solve_time_s
-            tried.append(f"{speed}/{free}")
-            if result.success:
+            attempts.append(DirectMethodPlanner(self.problem, options, start=self.start, end=self.end)._solve(None))
+            if attempts[-1].success:
                 break
-        result.solve_time_s = spent
-        result.message = f"{result.message} (speed parametrisations tried: {', '.join(tried)})"
+        # the successful attempt, else the least infeasible one (never a blind last fallback)
+        result = min(attempts, key=lambda r: (not r.success, r.reference is None,
+                                              r.worst_violation if np.isfinite(r.worst_violation) else np.inf))
+        result.solve_time_s = sum(r.solve_time_s for r in attempts)
+        result.iterations = sum(r.iterations for r in attempts)
+        tried = ", ".join(f"{r.speed}/{r.speed_free}" for r in attempts)
+        result.message = f"{result.message} (speed parametrisations tried: {tried}; this one {result.speed}/{result.speed_free})"
         return result
 
     def _solve(self, initial_guess=None) -> DirectResult:
         o = self.options
+        self._user_guess = initial_guess is not None
         if initial_guess is None:
-            waypoints = self.detour_waypoints()
-            z = self.guess_through(waypoints) if waypoints else self.initial_guess()
+            z = self.default_guess()
         else:
             z = np.asarray(initial_guess, dtype=float)
         if z.shape != (self.n_var,):
@@ -919,6 +931,7 @@ class DirectMethodPlanner:
             worst_constraint=worst.constraint if worst is not None else "",
             worst_time_s=float(worst.time) if worst is not None else float("nan"),
             refinements=refinements, nodes=self.nodes, variables=z, tau_f=self.tau_f(z),
+            speed=o.speed, speed_free=o.speed_free,
             t_final_eq513=self._eq513(ref) if ref is not None else float("nan"),
         )  # fmt: skip
 
@@ -948,12 +961,19 @@ class DirectMethodPlanner:
             points.append((k / 100.0, centre + n * (reach + 0.5)))
         return [p for _, p in sorted(points, key=lambda item: item[0])]
 
+    def default_guess(self) -> np.ndarray:
+        """The straight line, or round the obstacles it crosses (:meth:`detour_waypoints`)."""
+        waypoints = self.detour_waypoints()
+        return self.guess_through(waypoints) if waypoints else self.initial_guess()
+
     def _fallbacks(self):
-        """Guesses tried after a solver failure: the straight line (when the default went round
-        obstacles), then a slower cruise."""
+        """Guesses tried after a solver failure: the default guess (after a caller's guess), the
+        straight line (when the default went round obstacles), then a slower cruise."""
         out = [lambda: self.initial_guess(speed=0.5)]
         if self.detour_waypoints():
             out.insert(0, self.initial_guess)
+        if getattr(self, "_user_guess", False):
+            out.insert(0, self.default_guess)
         return out
 
     def replan(self, start: Boundary, remaining: float | None = None, arrival: float | None = None) -> DirectResult:
@@ -966,9 +986,14 @@ class DirectMethodPlanner:
         return planner.solve(planner.initial_guess(remaining=remaining))
 
     def dense_check(self, reference: DirectReference):
-        n = max(self.options.dense_factor * self.nodes, int(reference.duration / 0.01) + 1)
-        t, x, u = reference.sample(n)
-        return worst_violation(self.problem.constraints, t, x, u)
+        """Worst constraint on a grid uniform in s (no time inversion), ≥ ``dense_factor`` × nodes
+        points and dense enough for ≥ 1 point per 10 ms of flight."""
+        plan = reference.plan
+        slowest = float(np.max(plan.inv_lam(reference.table_s)))  # dt/ds
+        n = int(min(max(self.options.dense_factor * self.nodes, slowest / 0.01 + 1), 20001))
+        s = np.linspace(0.0, 1.0, n)
+        x, u = flat_to_state_input(plan.flat(s))
+        return worst_violation(self.problem.constraints, reference.time_of(s), x, u)
 
     def _eq513(self, ref):
         s = self.S.s_nodes
