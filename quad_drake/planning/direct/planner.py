@@ -824,14 +824,39 @@ class DirectMethodPlanner:
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         knots = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-9)
         s = np.linspace(0.0, 1.0, 61)
-        target = np.stack([np.interp(s, knots, pts[:, j]) for j in range(3)], axis=1)
+        return self._fit_path(z, s, np.stack([np.interp(s, knots, pts[:, j]) for j in range(3)], axis=1))
+
+    def guess_from(self, reference: DirectReference, t: float) -> np.ndarray:
+        """Warm start for a re-plan at time ``t`` on an earlier plan ``reference``: τ_f, the path
+        and the speed profile fitted by least squares to that plan's remainder, re-parametrised
+        to ``s_new = (s − s_t)/(1 − s_t)`` (τ_f = (1 − s_t)/λ_s(s_t) makes λ = 1 at the start)."""
+        s_t = float(reference.virtual(t)[0])
+        width = max(1.0 - s_t, 1e-6)
+        old = reference.plan
+        z = self.initial_guess(remaining=reference.duration - t)
+        if self.i_tau is not None:
+            z[self.i_tau] = width / old.lam(np.array([s_t]), 0)[0, 0] / self.scale[self.i_tau]
+        s = np.linspace(0.0, 1.0, 61)
+        z = self._fit_path(z, s, old.positions(s_t + width * s))
+        zp = z * self.scale
+        base, A = self._speed_basis(zp, s)
+        if self.options.speed == "lambda":
+            target = old.lam(s_t + width * s, 0)[0] / width
+        else:
+            target = old.speed_at(s_t + width * s)
+        zp[self.i_speed] = np.linalg.lstsq(A, target - base, rcond=None)[0]
+        return zp / self.scale
+
+    def _fit_path(self, z, s, target):
+        """``z`` with the free path variables (rest-end jerks, higher coefficients) fitted by least
+        squares to the positions ``target`` (len(s), 3) at ``s``."""
         free = [sl for sl in (self.i_j0, self.i_jf, self.i_path) if sl is not None and sl.stop > sl.start]
         if not free:
             return z
         idx = np.concatenate([np.arange(sl.start, sl.stop) for sl in free])
         C, _, _, _ = self._coefficient_jets(z * self.scale)
-        B = self.S.Fp if len(self.S.s_fine) == len(s) else _eval_matrices(C.shape[1], s, 0)[0]
-        base = B @ C[0, :, :3]  # (61, 3) positions
+        B = _eval_matrices(C.shape[1], s, 0)[0]
+        base = B @ C[0, :, :3]
         A = np.stack([(B @ C[1 + i, :, :3]).ravel() for i in idx], axis=1)  # d positions / d z_i
         z = z.copy()
         z[idx] += np.linalg.lstsq(A, (target - base).ravel(), rcond=None)[0]
@@ -976,14 +1001,20 @@ class DirectMethodPlanner:
             out.insert(0, self.default_guess)
         return out
 
-    def replan(self, start: Boundary, remaining: float | None = None, arrival: float | None = None) -> DirectResult:
+    def replan(self, start: Boundary, remaining: float | None = None, arrival: float | None = None,
+               previous: DirectReference | None = None, at: float | None = None) -> DirectResult:
         """Plan again from ``start`` (a state in flight) to the same goal under the same
-        constraints and cost; ``remaining`` (s, e.g. the rest of the current plan) seeds τ_f and
-        the speed, ``arrival`` is the new T of eq. 5.49 (default: the current T less nothing —
-        pass ``T − t`` to keep the original arrival instant)."""
+        constraints and cost. Warm start: ``previous`` (the plan being flown) and ``at`` (the
+        time on it) fit the new variables to its remainder (:meth:`guess_from`); otherwise
+        ``remaining`` (s) seeds τ_f and the speed. ``arrival`` is the new T of eq. 5.49 (default
+        the current T — pass ``T − t`` to keep the original arrival instant)."""
         options = replace(self.options, w=self.w, arrival=self.arrival if arrival is None else arrival)
         planner = DirectMethodPlanner(self.problem, options, start=start, end=self.end)
-        return planner.solve(planner.initial_guess(remaining=remaining))
+        if previous is not None and at is not None:
+            guess = planner.guess_from(previous, at)
+        else:
+            guess = planner.initial_guess(remaining=remaining)
+        return planner.solve(guess)
 
     def dense_check(self, reference: DirectReference):
         """Worst constraint on a grid uniform in s (no time inversion), ≥ ``dense_factor`` × nodes
