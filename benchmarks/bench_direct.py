@@ -165,7 +165,8 @@ def replan_setup():
            check=lambda results: replan_check(results))
 def _replan(state):
     planner, start, remaining, arrival = state
-    _last["replan"] = planner.replan(start, remaining=remaining, arrival=arrival)
+    _last["replan"] = planner.replan(start, arrival=arrival, previous=_replan_state["first"].reference,
+                                     at=REPLAN_AT_S)
 
 
 def output_space_replan_workload():
@@ -188,7 +189,7 @@ def replan_check(results):
         scale = np.maximum(np.abs(s["flat"][:4]), 1.0)
         junction = float(np.max(np.abs(new - s["flat"][:4]) / scale))
     d_median, os_median, os_result = _interleaved((replan_setup, lambda st: st[0].replan(
-        st[1], remaining=st[2], arrival=st[3])), output_space_replan_workload())
+        st[1], arrival=st[3], previous=first.reference, at=REPLAN_AT_S)), output_space_replan_workload())
     extra = {
         "mission": f"{REPLAN_MISSION}, moving state at t = {REPLAN_AT_S} s",
         "start_speed_m_per_s": float(np.linalg.norm(s["flat"][1, :3])),

@@ -60,21 +60,19 @@ def cmd_plan(args) -> int:
     if args.samples < 2:
         return _fail(f"plan: --samples must be >= 2, got {args.samples}")
     mission = missions.load(args.mission)
-    options = PlannerOptions(basis=args.basis, solver=args.solver, order=args.order or 5, nodes=args.nodes or 12,
-                             stability_disk=args.stability_disk)
-    problem = PlanningProblem.from_mission(mission, stability_disk=options.stability_disk)
+    problem = PlanningProblem.from_mission(mission, stability_disk=args.stability_disk)
     if args.method == "direct":  # chapter 5
-        from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions, PlanningError
+        from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 
-        try:
-            w = mission.planner.w if args.w is None else args.w
-            arrival = mission.planner.arrival_s if args.arrival is None else args.arrival
-            direct = DirectOptions(order=args.order or 7, nodes=args.nodes or 30, solver=args.solver,
-                                   cost=args.cost, w=w, arrival=arrival, speed=args.speed)
-        except PlanningError as err:
-            return _fail(f"plan: {err}")
+        direct = DirectOptions(order=7 if args.order is None else args.order,
+                               nodes=30 if args.nodes is None else args.nodes, solver=args.solver,
+                               cost=args.cost, w=mission.planner.w if args.w is None else args.w,
+                               arrival=mission.planner.arrival_s if args.arrival is None else args.arrival,
+                               speed=args.speed)
         result = DirectMethodPlanner(problem, direct).solve()
     else:
+        options = PlannerOptions(basis=args.basis, solver=args.solver, order=5 if args.order is None else args.order,
+                                 nodes=12 if args.nodes is None else args.nodes, stability_disk=args.stability_disk)
         result = OutputSpacePlanner(problem, options).solve()
     data = plan_json(mission.id, args.method, result, args.samples)
     if args.json:

@@ -937,6 +937,9 @@ class DirectMethodPlanner:
                 message = (f"{o.solver} failed ({result.get_solution_result().name})" if not converged else
                            f"violates {worst.constraint} by {worst.value:.3g} at t = {worst.time:.2f} s "
                            f"between nodes after {refinements} refinements")
+                if self.i_j0 is None and self.i_jf is None and not self.S.n_pf and self.detour_waypoints():
+                    message += (f"; order {o.order} between rest ends leaves no free path variable: the "
+                                "path is the straight line, which crosses an obstacle (use order >= 7)")
                 break
             refinements += 1
             # between-node violation: insert the violating instant and its interval's neighbours'
