@@ -1,6 +1,6 @@
 """Chapter 5 reproduction report: Taranenko's direct method beside the thesis (section 5.4–5.5).
 
-``quad-drake report --chapter 5 [--out DIR] [--quick]`` runs six studies and writes
+``quad-drake report --chapter 5 [--out DIR] [--quick]`` runs seven studies and writes
 ``report.md`` (ours beside the thesis's), ``report.json`` (every number) and the PNG figures:
 
 1. minimum-time 5 m climb against the analytic bang-bang optimum (Fig. 5.7–5.8, SPEC §9);
@@ -496,6 +496,26 @@ def _argmin_offset(cost, da, db):
     return [float(da[r]), float(db[c])]
 
 
+FLIGHTS = (("i-d", "no wind"), ("i-c", "constant wind 0.1 m/s on x, y, z"),
+           ("i-e", "wind 0.1 m/s on x, y, z and gusts of variance 0.01"))
+
+
+def study_flights(out: Path, quick: bool) -> dict:
+    """Missions i-d, i-c, i-e planned by the direct method and flown with LQR on the full model in
+    their wind (Fig. 5.17–5.20); each flight's figures, speed profile included, in its folder."""
+    from quad_drake.flight import fly  # the flight layer sits above the planners
+
+    rows = []
+    for mission_id, wind in FLIGHTS:
+        summary, _ = fly(missions.load(mission_id), model="full", seed=0, out=out / f"flight-{mission_id}",
+                         method="direct")
+        rows.append({"mission": mission_id, "wind": wind, "reached_goal": summary["reached_goal"],
+                     "max_tracking_error_m": summary["max_tracking_error_m"],
+                     "final_position_error_m": summary["final_position_error_m"],
+                     "plan_t_final_s": summary["plan"]["t_final"], "plan_solve_ms": 1e3 * summary["plan"]["solve_time_s"]})
+    return {"rows": rows, "figures": [f"flight-{m}/speed.png" for m, _ in FLIGHTS]}
+
+
 STUDIES = (
     ("min_time", study_min_time),
     ("arrival", study_arrival),
@@ -503,6 +523,7 @@ STUDIES = (
     ("table_5_1", study_table_5_1),
     ("radial", study_radial),
     ("topology", study_topology),
+    ("flights", study_flights),
 )
 
 
@@ -692,6 +713,23 @@ def _markdown(data: dict, links: bool = True) -> str:
           "(red zero contour in the clearance plot) and the time budget."), ""]
     L += [_figure(f, c, links) for f, c in zip(tp["figures"], (
         "cost over the three pairs (Fig. 5.4)", "maximum node speed (Fig. 5.5)", "minimum node clearance (Fig. 5.6)"))] + [""]
+    # flights
+    fl = data["flights"]
+    L += ["## 7. Direct-method references flown with LQR (Fig. 5.17–5.20)", "",
+          ("Missions i-d, i-c, i-e (5 m climb in 7 s: w = 1, T = 7 s) planned by the direct method and flown by "
+           "`quad-drake fly MISSION --method direct` on the full model (powerplant, mixer, 0.1 s measurement "
+           "delay, identity LQR weights), seed 0."), "",
+          "| mission | wind | reached goal | max tracking error | final error | plan t_f | plan solve |",
+          "|---|---|---|---|---|---|---|"]
+    for r in fl["rows"]:
+        L.append(f"| {r['mission']} | {r['wind']} | {'yes' if r['reached_goal'] else '**no**'} | "
+                 f"{_n(r['max_tracking_error_m'])} m | {_n(r['final_position_error_m'])} m | "
+                 f"{_n(r['plan_t_final_s'])} s | {_n(r['plan_solve_ms'], '.1f')} ms |")
+    L += ["", ("The thesis reports close tracking with a small constant x/y offset in wind; here the wind is a "
+               "kinematic drift that the velocity feedback removes (docs/decisions.md), so no offset remains, and "
+               "the largest error is in altitude, the vehicle running ahead of a reference it sees 0.1 s late."), ""]
+    L += [_figure(f, f"speed profile, flown against reference, {f.split('/')[0][7:]} (Fig. 5.18, 5.20)", links)
+          for f in fl["figures"]] + [""]
     # failures and timing
     failed = _failed_runs(data)
     L += ["## Runs that did not converge", ""]
