@@ -45,7 +45,8 @@ def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
     if method == "output-space":
         data["coefficients"] = result.coefficients.tolist()
     else:
-        data.update({"tau_f": _number(result.tau_f), "t_final_eq513": _number(result.t_final_eq513),
+        data.update({"feasible": bool(result.feasible), "speed_parametrisation": result.speed,
+                     "tau_f": _number(result.tau_f), "t_final_eq513": _number(result.t_final_eq513),
                      "variables": np.asarray(result.variables).tolist()})
     return data
 

@@ -237,6 +237,10 @@ class DirectResult:
     """The outcome of a direct-method solve (fields shared with the output-space ``PlanResult``)."""
 
     success: bool
+    """Converged and feasible on the dense grid."""
+    feasible: bool
+    """Feasible on the dense grid (a usable plan even when the solver stopped before proving
+    optimality, e.g. at its iteration limit)."""
     reference: DirectReference | None
     cost: float
     iterations: int
@@ -886,7 +890,8 @@ class DirectMethodPlanner:
             if attempts[-1].success:
                 break
         # the successful attempt, else the least infeasible one (never a blind last fallback)
-        result = min(attempts, key=lambda r: (not r.success, r.reference is None,
+        result = min(attempts, key=lambda r: (not r.success, not r.feasible, r.reference is None,
+                                              r.cost if r.feasible else np.inf,
                                               r.worst_violation if np.isfinite(r.worst_violation) else np.inf))
         result.solve_time_s = sum(r.solve_time_s for r in attempts)
         result.iterations = sum(r.iterations for r in attempts)
@@ -950,10 +955,13 @@ class DirectMethodPlanner:
             mids = 0.5 * (self.s_nodes[lo:hi] + self.s_nodes[lo + 1:hi + 1])
             self._layout(np.union1d(self.s_nodes, np.append(mids, s_bad)))
         elapsed = time.perf_counter() - t0
-        success = bool(converged and ref is not None and worst is not None and worst.value <= o.dense_tolerance)
+        feasible = bool(ref is not None and worst is not None and worst.value <= o.dense_tolerance)
+        success = converged and feasible
+        if feasible and not converged:
+            message = f"{message}; its last iterate is feasible on the dense grid (optimality not proven)"
         cost = float(result.get_optimal_cost()) if ref is not None else float("nan")
         return DirectResult(
-            success=success, reference=ref, cost=cost, iterations=evaluations, solve_time_s=elapsed,
+            success=success, feasible=feasible, reference=ref, cost=cost, iterations=evaluations, solve_time_s=elapsed,
             solver=o.solver, status=result.get_solution_result().name, message=message,
             worst_violation=float(worst.value) if worst is not None else float("nan"),
             worst_constraint=worst.constraint if worst is not None else "",
