@@ -105,7 +105,7 @@ class VirtualPlan:
 
     def zero_speed(self):
         """``(s, what)`` of the first zero of V or of the path tangent inside (0, 1), else None."""
-        grid = np.linspace(0.0, 1.0, 2001)
+        grid = np.linspace(0.0, 1.0, 801)
         qq_poly = sum(npoly.polymul(self.Q[:, j], self.Q[:, j]) for j in range(3))
         cand = [grid]
         for c in (self.Vt, npoly.polyder(qq_poly)):
@@ -134,14 +134,20 @@ class DirectReference:
     """
 
     plan: VirtualPlan
-    n_table: int = 2001
+    n_table: int = 801
     duration: float = field(init=False)
 
     def __post_init__(self):
         self._s = np.linspace(0.0, 1.0, self.n_table)
         self._t = self.plan.cumulative_time(self._s)
         self.duration = float(self._t[-1])
-        self._inv = PchipInterpolator(self._t, self._s)
+        self._inverse = None  # built on first use: the planner's dense check needs only t(s)
+
+    @property
+    def _inv(self):
+        if self._inverse is None:
+            self._inverse = PchipInterpolator(self._t, self._s)
+        return self._inverse
 
     @property
     def table_s(self):
