@@ -126,9 +126,11 @@ def plan_reference(mission, options: PlannerOptions | DirectOptions | None = Non
 
 def _plan_direct(mission, options: DirectOptions):
     """Chapter 5's plan: rest at the start to hover at the goal (the direct method's ends are
-    exact, so no goal-box shrinking); eq. 5.49's weights from ``options`` or the mission."""
+    exact, so no goal-box shrinking); eq. 5.49's weights from ``options`` or the mission. A plan
+    feasible on the dense grid is flown even if the solver stopped before proving it optimal
+    (the summary's ``plan.success`` then says false)."""
     result = DirectMethodPlanner(mission, options).solve()
-    if not result.success:
+    if not result.feasible:
         raise PlanFailedError(f"mission {mission.id}: no feasible direct-method plan: {result.message}")
     return result
 
@@ -139,7 +141,8 @@ def plan_summary(plan, method: str) -> dict:
              "solve_time_s": float(plan.solve_time_s), "solver": plan.solver,
              "t_final": float(plan.reference.duration)}
     if method == "direct":
-        entry.update(tau_f=float(plan.tau_f), refinements=int(plan.refinements), nodes=int(plan.nodes))
+        entry.update(tau_f=float(plan.tau_f), refinements=int(plan.refinements), nodes=int(plan.nodes),
+                     feasible=bool(plan.feasible), message=plan.message)
     else:
         entry["basis"] = plan.basis
     return entry
