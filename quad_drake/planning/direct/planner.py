@@ -396,7 +396,7 @@ def _structure(order, speed_free, rest0, restf, s_nodes: tuple, obstacle_factor,
         Bp=_eval_matrices(n_coef, s, 4), Bq=_eval_matrices(nq, s, 3), Bv=_eval_matrices(nv, s, 3),
         Gq=_eval_matrices(nq, pts.ravel(), 0)[0], Gv=_eval_matrices(nv, pts.ravel(), 0)[0], g_half=g_half,
         Lp=_eval_matrices(n_coef, lpts.ravel(), 1)[1], l_half=l_half, s_fine=fine,
-        Fp=_eval_matrices(n_coef, fine, 0)[0], Pq=_eval_matrices(nq, fine[::2], 0)[0],
+        Fp=_eval_matrices(n_coef, fine, 0)[0], Pq=_eval_matrices(nq, s, 0)[0],
         Pv=_eval_matrices(nv, np.linspace(0.0, 1.0, max(4 * nv + 1, 9)), 0)[0],
     )  # fmt: skip
 
@@ -437,6 +437,14 @@ class DirectMethodPlanner:
         # input and tilt limits become two-sided bounds on u and (φ, θ); the goal is met exactly
         self.bounded, self.general, self.obstacles = _split_constraints(
             [c for c in problem.constraints if not c.terminal])
+        # Rows the optimiser never needs (the dense check still holds the plan to them): a tilt
+        # limit of 80° or more (the flat map is singular at 90° before it binds) and the yaw
+        # acceleration of a flight whose heading never changes (ψ constant: u4 ≡ 0).
+        steady_yaw = (not self.start.moving and not self.end.moving
+                      and self.start.flat[0, 3] == self.end.flat[0, 3])
+        self.bounded = [(which, i, lo, hi) for which, i, lo, hi in self.bounded
+                        if not (which == "x" and min(-lo, hi) >= math.radians(80.0))
+                        and not (which == "u" and i == 3 and steady_yaw and lo < 0.0 < hi)]
         self.spheres = tuple(c for c in self.obstacles if isinstance(c, SphereObstacle))
         self._layout(np.linspace(0.0, 1.0, options.nodes))
 
@@ -659,7 +667,7 @@ class DirectMethodPlanner:
                 g, gx, _ = c.jacobian(p12, None)
                 vals.append(g.ravel())
                 jacs.append(np.einsum("fmj,gfj->fmg", gx[:, :, :3], pos[1:]).reshape(-1, self.n_var))
-        vt = ev["Vt"] @ S.Pv.T  # V > 0 (low degree: a few points suffice), |Q| > 0 (half the fine grid)
+        vt = ev["Vt"] @ S.Pv.T  # V > 0 (low degree: a few points suffice), |Q| > 0 at the nodes
         q = S.Pq @ ev["Q"]
         qq = sum(jets.square(q[..., j]) for j in range(3))
         # |P′| > 0 inside, relative to the scale of Q (≈ 16 × distance for a rest-to-rest flight):
