@@ -76,6 +76,23 @@ def test_time_derivatives_match_closed_forms():
     np.testing.assert_allclose(out[4], x4t)
 
 
+@pytest.mark.parametrize("speed", ["lambda", "V"])
+def test_optimiser_nodes_agree_with_the_reference(speed):
+    """The optimiser's jets route (series, λ from Ṽ/|Q| or the λ polynomial) and the reference's
+    closed forms (eq. 5.16–5.18) give the same node states, inputs and times."""
+    flat = np.zeros((4, 4))
+    flat[:, :3] = [[0.5, 0.2, -0.3], [1.0, 0.4, -0.2], [0.3, -0.5, 0.4], [0.2, 0.1, -0.3]]
+    p = DirectMethodPlanner(missions.load("ii-b"), DirectOptions(speed=speed, w=1.0, arrival=10.0, escalation=()),
+                            start=Boundary.from_flat(flat))
+    z = p.solve().variables
+    t, x, u = p.nodes_of(z)
+    ref = p.reference_from(z)
+    xr, ur = ref.states_inputs(t)
+    np.testing.assert_allclose(x, xr, atol=1e-7)
+    np.testing.assert_allclose(u, ur, atol=1e-6)
+    np.testing.assert_allclose(t, ref.plan.cumulative_time(p.s_nodes), rtol=1e-9, atol=1e-12)
+
+
 @pytest.mark.parametrize("mission_id, options, moving", [
     ("ii-c", dict(cost="distance", w=0.3, arrival=8.0), False),
     ("ii-c", dict(cost="radial", w=0.1, arrival=0.0), False),

@@ -12,6 +12,7 @@ positive on the closed interval.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,12 +26,32 @@ GL_X, GL_W = np.polynomial.legendre.leggauss(5)
 
 
 def poly_derivatives(c, s, k):
-    """Derivatives ``0..k`` of the monomial polynomial ``c`` (1-D, low to high) at ``s`` → (k+1, N)."""
-    out = []
-    for _ in range(k + 1):
-        out.append(npoly.polyval(s, c) if len(c) else np.zeros_like(s))
-        c = npoly.polyder(c) if len(c) > 1 else np.zeros(1)
-    return np.array(out)
+    """Derivatives ``0..k`` of the monomial polynomial(s) ``c`` ((m,) or (m, J), low to high) at
+    ``s`` → (k+1, N) or (k+1, N, J), by one power table and a matrix product per order."""
+    c = np.asarray(c, dtype=float)
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    m = c.shape[0]
+    powers = s[:, None] ** np.arange(m)
+    out = np.zeros((k + 1, len(s)) + c.shape[1:])
+    for d in range(min(k, m - 1) + 1):
+        falling = np.array([math.perm(j, d) for j in range(d, m)], dtype=float)
+        out[d] = powers[:, : m - d] @ (c[d:] * falling.reshape((-1,) + (1,) * (c.ndim - 1)))
+    return out
+
+
+def time_derivatives(p, lam):
+    """Time derivatives 0..4 (5, ...) from τ-derivatives ``p`` (5, ...) and ``λ, λ′, λ″, λ‴``
+    (4, ...) by eq. 5.16–5.18 and the 4th order (closed forms of ``d/dt = λ d/dτ``)."""
+    l0, l1, l2, l3 = lam
+    x0, x1, x2, x3, x4 = p
+    return np.stack([
+        x0,
+        l0 * x1,  # eq. 5.16
+        l0**2 * x2 + l0 * l1 * x1,  # eq. 5.17
+        l0**3 * x3 + 3 * l0**2 * l1 * x2 + (l0**2 * l2 + l0 * l1**2) * x1,  # eq. 5.18
+        (l0**4 * x4 + 6 * l0**3 * l1 * x3 + (7 * l0**2 * l1**2 + 4 * l0**3 * l2) * x2
+         + l0 * (l1**3 + 4 * l0 * l1 * l2 + l0**2 * l3) * x1),
+    ])
 
 
 def gauss_between(a, b):
@@ -62,17 +83,13 @@ class VirtualPlan:
         if self.speed == "lambda":
             return poly_derivatives(self.Vt, s, k)
         vt = jets.to_series(poly_derivatives(self.Vt, s, k)[None], axis=1)
-        q = jets.to_series(np.stack([poly_derivatives(self.Q[:, j], s, k) for j in range(3)], axis=-1)[None],
-                           axis=1)  # (1, k+1, N, 3)
+        q = jets.to_series(poly_derivatives(self.Q, s, k)[None], axis=1)  # (1, k+1, N, 3)
         norm2 = sum(jets.series_mul(q[..., j], q[..., j], k + 1) for j in range(3))
         return jets.from_series(jets.series_div(vt, jets.series_sqrt(norm2)), axis=1)[0]
 
     def flat(self, s):
         """Flat derivatives in time (5, 4, N) at ``s``."""
-        lam = jets.to_series(self.lam(s, 3)[None], axis=1)[..., None]  # (1, 4, N, 1)
-        p = jets.to_series(np.stack([poly_derivatives(self.P[:, j], s, 4) for j in range(4)], axis=-1)[None],
-                           axis=1)  # (1, 5, N, 4)
-        return jets.time_series(p, lam)[0].transpose(0, 2, 1)
+        return time_derivatives(poly_derivatives(self.P, s, 4), self.lam(s, 3)[..., None]).transpose(0, 2, 1)
 
     def inv_lam(self, s):
         """``dt/ds = |Q| / Ṽ`` (or ``1/λ_s``)."""

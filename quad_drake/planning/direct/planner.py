@@ -790,9 +790,6 @@ class DirectMethodPlanner:
     def initial_guess(self, remaining: float | None = None, speed: float | None = None) -> np.ndarray:
         """Scaled variables: jerks along the flight direction, τ_f and the speed from a cruise
         estimate, or from the ``remaining`` flight time of an earlier plan (:meth:`replan`)."""
-        S, o = self.S, self.options
-        zp = np.zeros(self.n_var)
-        delta = self.end.flat[0, :3] - self.start.flat[0, :3]
         budget = self.problem.duration
         if remaining is not None:
             t_guess = max(remaining, 0.5)
@@ -801,13 +798,8 @@ class DirectMethodPlanner:
         else:
             cruise = speed if speed is not None else min(2.0, 0.5 * max(self.distance, 0.5))
             t_guess = min(budget, max(self.distance, 0.5) * 1.875 / cruise)
-        if self.i_tau is not None:
-            zp[self.i_tau] = t_guess
-        for sl in (self.i_j0, self.i_jf):
-            if sl is not None:
-                zp[sl] = 30.0 * delta if self.distance > 1e-6 else 0.0
+        zp = self._straight(t_guess)
         # speed: least squares on the free coefficients towards a target profile with the right t_f
-        zp[self.i_speed] = 0.0
         s = np.linspace(0.0, 1.0, 41)
         V0 = self._speed_basis(zp, s)
         L = max(self.plan_of(zp / self.scale).length(), 1e-3)
@@ -827,6 +819,18 @@ class DirectMethodPlanner:
             pass
         return z
 
+    def _straight(self, t_guess):
+        """Physical variables of the straight line: τ_f = ``t_guess``, rest-end jerks along the
+        line, zero speed and path coefficients."""
+        zp = np.zeros(self.n_var)
+        delta = self.end.flat[0, :3] - self.start.flat[0, :3]
+        if self.i_tau is not None:
+            zp[self.i_tau] = t_guess
+        for sl in (self.i_j0, self.i_jf):
+            if sl is not None:
+                zp[sl] = 30.0 * delta if self.distance > 1e-6 else 0.0
+        return zp
+
     def guess_through(self, waypoints, speed: float | None = None) -> np.ndarray:
         """:meth:`initial_guess` with the free path variables (rest-end jerks, higher
         coefficients) fitted by least squares to the polyline start → ``waypoints`` → goal,
@@ -845,9 +849,10 @@ class DirectMethodPlanner:
         s_t = float(reference.virtual(t)[0])
         width = max(1.0 - s_t, 1e-6)
         old = reference.plan
-        z = self.initial_guess(remaining=reference.duration - t)
+        zp = self._straight(max(reference.duration - t, 0.5))
         if self.i_tau is not None:
-            z[self.i_tau] = width / old.lam(np.array([s_t]), 0)[0, 0] / self.scale[self.i_tau]
+            zp[self.i_tau] = width / old.lam(np.array([s_t]), 0)[0, 0]
+        z = zp / self.scale
         s = np.linspace(0.0, 1.0, 61)
         z = self._fit_path(z, s, old.positions(s_t + width * s))
         zp = z * self.scale
