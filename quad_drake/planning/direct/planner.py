@@ -212,8 +212,6 @@ class DirectOptions:
     """(speed, speed_free) tried in turn after a solver failure."""
     """"V": the speed polynomial of eq. 5.48, λ = V/|P′| (eq. 5.15); "lambda": λ = dτ/dt itself
     is the polynomial (V = λ|P′| follows) — see the module docstring."""
-    gauge_weight: float = 0.0
-    """Weight of the arc-length regulariser (relative to the cost of the initial guess)."""
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -478,7 +476,6 @@ class DirectMethodPlanner:
         # free speed coefficients: V in tens of m/s; λ_s = ds/dt about 1/flight time
         self.scale[self.i_speed] = 10.0 if o.speed == "V" else 1.0
         self._key = None
-        self._gauge_scale = 0.0
         self.evaluations = 0
 
     def tau_f(self, z) -> float:
@@ -574,10 +571,10 @@ class DirectMethodPlanner:
         C, Vt, Q, _ = self._coefficient_jets(zp)
         N = self.nodes
         pd = jets.to_series((S.Bp2 @ C).reshape(1 + n, 5, N, 4))
-        qd = jets.to_series((S.Bq2 @ Q).reshape(1 + n, 4, N, 3))
         vd = jets.to_series((Vt @ S.Bv2.T).reshape(1 + n, 4, N))
         vd[:, 0] = jets.floor(vd[:, 0], _V_FLOOR)
         if self.options.speed == "V":  # λ = Ṽ / |Q| (eq. 5.15)
+            qd = jets.to_series((S.Bq2 @ Q).reshape(1 + n, 4, N, 3))
             norm2 = sum(jets.series_mul(qd[..., j], qd[..., j], 4) for j in range(3))
             norm2[:, 0] = jets.floor(norm2[:, 0], _V_FLOOR**2)
             lam = jets.series_div(vd, jets.series_sqrt(norm2))
@@ -609,19 +606,6 @@ class DirectMethodPlanner:
         P = np.asarray(self.options.speed_weights, dtype=float)
         speed = jets.sqrt(jets.floor(sum(P[j] * jets.square(ps[..., j]) for j in range(3)), 1e-18))
         return (S.l_half * (speed.reshape(speed.shape[0], -1, len(GL_W)) @ GL_W)).sum(axis=1)
-
-    def _gauge(self, C):
-        """``∫|P_s|² ds / L² − 1`` (≥ 0, zero for a constant-speed parametrisation): a small cost
-        that makes s proportional to arc length, as the thesis's τ. Without it the path and speed
-        polynomials can trade a reparametrisation of the same flight, a nearly flat direction in
-        which SNOPT crawls."""
-        S = self.S
-        ps = S.Lp @ C[:, :, :3]
-        sq = sum(jets.square(ps[..., j]) for j in range(3))
-        speed = jets.sqrt(jets.floor(sq, 1e-18))
-        quad = lambda f: (S.l_half * (f.reshape(f.shape[0], -1, len(GL_W)) @ GL_W)).sum(axis=1)  # noqa: E731
-        L = quad(speed)
-        return jets.div(quad(sq), jets.square(L)) - np.eye(sq.shape[0])[0]
 
     @staticmethod
     def _trapezoid(f, dt):
@@ -724,8 +708,6 @@ class DirectMethodPlanner:
                                np.zeros((rows, self.n_var)))
             else:
                 cost = self._user_cost(z, ev) if callable(self.options.cost) else self._cost_jet(ev)
-                if self.options.gauge_weight > 0:
-                    cost = cost + self._gauge_scale * self._gauge(ev["C"])
                 g, jac = self._rows(ev)
                 self._cache = (cost[:1], cost[1:][None, :], g, jac)
         return self._cache
@@ -923,11 +905,6 @@ class DirectMethodPlanner:
             raise PlanningError(f"initial guess must have {self.n_var} variables, got {z.shape}")
         solver = SnoptSolver() if o.solver == "snopt" else IpoptSolver()
         t0 = time.perf_counter()
-        self._gauge_scale = 0.0
-        if o.gauge_weight > 0:
-            self._key = None
-            self._gauge_scale = o.gauge_weight * max(abs(float(self._cached(z)[0][0])), 1e-2)
-            self._key = None
         evaluations = refinements = 0
         ref, worst, converged, result = None, None, False, None
         fallbacks = self._fallbacks()
