@@ -60,14 +60,37 @@ def obstacle_plan():
 
 
 # -- series and gradients ---------------------------------------------------------------------
+def series_time_derivatives(p, lam):
+    """Independent route: apply d/dt = λ d/dτ four times to truncated Taylor series."""
+    f, lam = jets.to_series(p[None]), jets.to_series(lam[None])
+    out = [f[:, 0]]
+    for _ in range(4):
+        k = np.arange(1, f.shape[1], dtype=float).reshape((1, -1) + (1,) * (f.ndim - 2))
+        f = jets.series_mul(lam, f[:, 1:] * k, f.shape[1] - 1)
+        out.append(f[:, 0])
+    return np.stack(out, axis=1)[0]
+
+
 def test_time_derivatives_match_closed_forms():
-    """The series route (d/dt = λ d/dτ) against eq. 5.16–5.18 and the derived 4th order."""
+    """The series route (d/dt = λ d/dτ) against eq. 5.16–5.18 and the derived 4th order, and the
+    planner's closed forms (jets with gradients, and the reference's plain arrays) against it."""
+    from quad_drake.planning.direct.plan import time_derivatives
+
     rng = np.random.default_rng(0)
     p = rng.normal(size=(5, 7))
     lam = rng.normal(size=(4, 7))
     l0, l1, l2, l3 = lam
     x0, x1, x2, x3, x4 = p
-    out = jets.time_series(jets.to_series(p[None]), jets.to_series(lam[None]))[0]
+    out = series_time_derivatives(p, lam)
+    np.testing.assert_allclose(time_derivatives(p, lam), out, rtol=1e-12, atol=1e-12)
+    grad_p, grad_l = rng.normal(size=(3, 5, 7)), rng.normal(size=(3, 4, 7))
+    jet = jets.time_derivatives(np.concatenate([p[None], grad_p]), np.concatenate([lam[None], grad_l]))
+    np.testing.assert_allclose(jet[0], out, rtol=1e-12, atol=1e-12)
+    h = 1e-6  # the jets' gradient is the directional derivative along (grad_p, grad_l)
+    for g in range(3):
+        plus = series_time_derivatives(p + h * grad_p[g], lam + h * grad_l[g])
+        minus = series_time_derivatives(p - h * grad_p[g], lam - h * grad_l[g])
+        np.testing.assert_allclose(jet[1 + g], (plus - minus) / (2 * h), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(out[1], l0 * x1)  # eq. 5.16
     np.testing.assert_allclose(out[2], l0**2 * x2 + l0 * l1 * x1)  # eq. 5.17
     np.testing.assert_allclose(out[3], l0**3 * x3 + 3 * l0**2 * l1 * x2 + (l0**2 * l2 + l0 * l1**2) * x1)
@@ -76,21 +99,29 @@ def test_time_derivatives_match_closed_forms():
     np.testing.assert_allclose(out[4], x4t)
 
 
-@pytest.mark.parametrize("speed", ["lambda", "V"])
-def test_optimiser_nodes_agree_with_the_reference(speed):
-    """The optimiser's jets route (series, λ from Ṽ/|Q| or the λ polynomial) and the reference's
-    closed forms (eq. 5.16–5.18) give the same node states, inputs and times."""
-    flat = np.zeros((4, 4))
-    flat[:, :3] = [[0.5, 0.2, -0.3], [1.0, 0.4, -0.2], [0.3, -0.5, 0.4], [0.2, 0.1, -0.3]]
-    p = DirectMethodPlanner(missions.load("ii-b"), DirectOptions(speed=speed, w=1.0, arrival=10.0, escalation=()),
-                            start=Boundary.from_flat(flat))
-    z = p.solve().variables
-    t, x, u = p.nodes_of(z)
-    ref = p.reference_from(z)
-    xr, ur = ref.states_inputs(t)
-    np.testing.assert_allclose(x, xr, atol=1e-7)
-    np.testing.assert_allclose(u, ur, atol=1e-6)
+@pytest.mark.parametrize("mission_id, speed, moving", [("ii-b", "lambda", True), ("i-w075", "V", False)])
+def test_optimiser_nodes_agree_with_the_reference(mission_id, speed, moving):
+    """The optimiser's jets route (λ from Ṽ/|Q| as series, or the λ polynomial) and the
+    reference's plain closed forms (eq. 5.16–5.18) give the same node states, inputs and times."""
+    from quad_drake.flatness import flat_to_state_input
+
+    start = None
+    if moving:
+        flat = np.zeros((4, 4))
+        flat[:, :3] = [[0.5, 0.2, -0.3], [1.0, 0.4, -0.2], [0.3, -0.5, 0.4], [0.2, 0.1, -0.3]]
+        start = Boundary.from_flat(flat)
+    p = DirectMethodPlanner(missions.load(mission_id), DirectOptions(speed=speed, w=1.0, arrival=10.0, escalation=()),
+                            start=start)
+    res = p.solve()
+    assert res.success, res.message
+    t, x, u = p.nodes_of(res.variables)
+    ref = res.reference
+    xs, us = flat_to_state_input(ref.plan.flat(p.s_nodes))
+    np.testing.assert_allclose(x, xs, atol=1e-9)
+    np.testing.assert_allclose(u, us, atol=1e-9)
     np.testing.assert_allclose(t, ref.plan.cumulative_time(p.s_nodes), rtol=1e-9, atol=1e-12)
+    xr, _ = ref.states_inputs(t)  # and through the reference's own time inversion
+    np.testing.assert_allclose(x, xr, atol=1e-6)
 
 
 @pytest.mark.parametrize("mission_id, options, moving", [

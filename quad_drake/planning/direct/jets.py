@@ -129,21 +129,21 @@ def series_div(a, b):
     return q
 
 
-def series_derivative(f):
-    k = np.arange(1, f.shape[1], dtype=float).reshape((1, -1) + (1,) * (f.ndim - 2))
-    return f[:, 1:] * k
-
-
-def time_series(p_series, lam_series, order: int = 4):
-    """Time derivatives ``0..order`` from τ-series by ``d/dt = λ d/dτ`` (eq. 5.16–5.18).
-
-    ``p_series`` (1+n, order+1, ...) and ``lam_series`` (1+n, order, ...) are jet series at the
-    same points; returns the jets (1+n, order+1, ...) of ``P, Ṗ, P̈, …`` (plain derivatives,
-    not normalised).
-    """
-    f = p_series
-    out = [f[:, 0]]
-    for _ in range(order):
-        f = series_mul(lam_series, series_derivative(f), f.shape[1] - 1)
-        out.append(f[:, 0])
-    return np.stack(out, axis=1)
+def time_derivatives(p, lam):
+    """Jets of the time derivatives 0..4 (1+n, 5, ...) from plain τ-derivative jets ``p``
+    (1+n, 5, ...) and ``λ, λ′, λ″, λ‴`` (1+n, 4, ...) by the closed forms of eq. 5.16–5.18 and
+    the 4th order (the tests derive them independently by applying ``d/dt = λ d/dτ`` to
+    truncated Taylor series)."""
+    l0, l1, l2, l3 = (lam[:, k] for k in range(4))
+    x1, x2, x3, x4 = (p[:, k] for k in range(1, 5))
+    a, b = mul(l0, l0), mul(l0, l1)  # λ², λλ′
+    c, d, e, f = mul(a, l0), mul(a, l1), mul(a, l2), mul(b, l1)  # λ³, λ²λ′, λ²λ″, λλ′²
+    g, h, i, j = mul(a, a), mul(c, l1), mul(b, b), mul(c, l2)  # λ⁴, λ³λ′, λ²λ′², λ³λ″
+    k, m, q = mul(f, l1), mul(d, l2), mul(c, l3)  # λλ′³, λ²λ′λ″, λ³λ‴
+    return np.stack([
+        p[:, 0],
+        mul(l0, x1),
+        mul(a, x2) + mul(b, x1),
+        mul(c, x3) + 3.0 * mul(d, x2) + mul(e + f, x1),
+        mul(g, x4) + 6.0 * mul(h, x3) + mul(7.0 * i + 4.0 * j, x2) + mul(k + 4.0 * m + q, x1),
+    ], axis=1)

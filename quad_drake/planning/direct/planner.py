@@ -570,17 +570,17 @@ class DirectMethodPlanner:
         zp = np.asarray(z, dtype=float) * self.scale
         C, Vt, Q, _ = self._coefficient_jets(zp)
         N = self.nodes
-        pd = jets.to_series((S.Bp2 @ C).reshape(1 + n, 5, N, 4))
-        vd = jets.to_series((Vt @ S.Bv2.T).reshape(1 + n, 4, N))
+        pd = (S.Bp2 @ C).reshape(1 + n, 5, N, 4)  # τ-derivatives 0..4 of the flat outputs
+        vd = (Vt @ S.Bv2.T).reshape(1 + n, 4, N)
         vd[:, 0] = jets.floor(vd[:, 0], _V_FLOOR)
-        if self.options.speed == "V":  # λ = Ṽ / |Q| (eq. 5.15)
+        if self.options.speed == "V":  # λ = Ṽ / |Q| (eq. 5.15) as truncated series
             qd = jets.to_series((S.Bq2 @ Q).reshape(1 + n, 4, N, 3))
             norm2 = sum(jets.series_mul(qd[..., j], qd[..., j], 4) for j in range(3))
             norm2[:, 0] = jets.floor(norm2[:, 0], _V_FLOOR**2)
-            lam = jets.series_div(vd, jets.series_sqrt(norm2))
+            lam = jets.from_series(jets.series_div(jets.to_series(vd), jets.series_sqrt(norm2)))
         else:  # λ is the polynomial
             lam = vd
-        sigma = jets.time_series(pd, lam[..., None])  # (1+n, 5, N, 4)
+        sigma = jets.time_derivatives(pd, lam[..., None])  # (1+n, 5, N, 4), eq. 5.16–5.18
         try:
             x, u, dx, du = flat_to_state_input_jacobian(sigma[0].transpose(0, 2, 1), pitch_beyond_90=True)
         except FlatnessSingularityError:
