@@ -29,8 +29,8 @@ def constant(value, n: int) -> np.ndarray:
 
 def mul(a, b):
     """Product of two jets (broadcasting over the trailing axes)."""
-    out = a[:1] * b + a * b[:1]
-    out[0] = a[0] * b[0]
+    out = a[:1] * b  # value a·b and gradient a ∇b ...
+    out[1:] += a[1:] * b[:1]  # ... + b ∇a
     return out
 
 
