@@ -268,7 +268,7 @@ class OutputSpacePlanner:
         prog.AddCost(_autodiff(self._cost, scalar=True), self.a)
         A0, b0 = self._initial_linear_rows()
         self._initial_linear = prog.AddLinearEqualityConstraint(A0, b0, self.a)
-        self._bounded, self._general, self._obstacles = _split_constraints(problem.constraints)
+        self._bounded, self._general, self._obstacles = split_constraints(problem.constraints)
         # Obstacles need only positions, linear in the coefficients (no flat map): check them on
         # a grid `obstacle_factor` times finer than the nodes, so paths cannot cut corners.
         factor = self.options.obstacle_factor
@@ -611,7 +611,7 @@ class OutputSpacePlanner:
         )  # fmt: skip
 
 
-def _split_constraints(constraints):
+def split_constraints(constraints):
     """Input and tilt limits become two-sided bounds on u and (phi, theta) rows; obstacles
     (positions only) go to the fine obstacle grid; the rest stay ``g <= 0`` node rows.
     Returns ``([(which, index, lower, upper)], [general constraints], [obstacles])``."""

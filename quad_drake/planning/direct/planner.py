@@ -111,7 +111,7 @@ from quad_drake.planning.constraints import SphereObstacle, clear_goal, worst_vi
 from quad_drake.planning.direct import jets
 from quad_drake.planning.direct.boundary import basis_weight, boundary_coefficients, n_conditions
 from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan, gauss_points
-from quad_drake.planning.output_space import PlanningError, PlanningProblem, _split_constraints
+from quad_drake.planning.output_space import PlanningError, PlanningProblem, split_constraints
 from quad_drake.vehicle import G
 
 __all__ = [
@@ -433,7 +433,7 @@ class DirectMethodPlanner:
             raise ZeroSpeedError("start and goal coincide: a rest-to-rest flight of zero length has no "
                                  "speed profile (V = 0 throughout)")
         # input and tilt limits become two-sided bounds on u and (φ, θ); the goal is met exactly
-        self.bounded, self.general, self.obstacles = _split_constraints(
+        self.bounded, self.general, self.obstacles = split_constraints(
             [c for c in problem.constraints if not c.terminal])
         # Rows the optimiser never needs (the dense check still holds the plan to them): a tilt
         # limit of 80° or more (the flat map is singular at 90° before it binds) and the yaw
