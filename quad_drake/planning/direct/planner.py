@@ -801,6 +801,44 @@ class DirectMethodPlanner:
             pass
         return z
 
+    def time_scaled(self, z, steps: int = 8) -> np.ndarray:
+        """``z`` with λ scaled by the largest factor k (bisection, ``steps`` halvings of log k)
+        that keeps every node row inside its bounds: the same path flown as fast as the limits
+        allow (velocities scale by k, accelerations by k², snaps by k⁴). Only for rest-to-rest
+        flights with the λ parametrisation (λ is linear in its coefficients there); returns ``z``
+        unchanged when no factor is feasible (e.g. the path itself crosses an obstacle)."""
+        if self.options.speed != "lambda" or self.start.moving or self.end.moving:
+            return z
+        lb, ub = self._bounds()
+
+        def scaled(k):
+            out = z.copy()
+            out[self.i_speed] *= k
+            return out
+
+        def feasible(k):
+            ev = self._evaluate(scaled(k))
+            if ev is None:
+                return False
+            g = self._rows(ev)[0]
+            return bool(np.all(g <= ub) and np.all(g >= lb))
+
+        lo, hi = None, 1.0
+        for _ in range(6):  # a feasible factor, slowing down if need be
+            if feasible(hi):
+                lo = hi
+                break
+            hi *= 0.5
+        if lo is None:
+            return z
+        hi = 2.0 * lo
+        while feasible(hi) and hi < 64.0 * lo:
+            lo, hi = hi, 2.0 * hi
+        for _ in range(steps):
+            mid = math.sqrt(lo * hi)
+            lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
+        return scaled(0.97 * lo)  # just inside the limits
+
     def _straight(self, t_guess):
         """Physical variables of the straight line: τ_f = ``t_guess``, rest-end jerks along the
         line, zero speed and path coefficients."""
@@ -899,6 +937,8 @@ class DirectMethodPlanner:
         self._user_guess = initial_guess is not None
         if initial_guess is None:
             z = self.default_guess()
+            if self.arrival == 0.0 and self.w > 0.0:  # time is costed: start at the limits
+                z = self.time_scaled(z)
         else:
             z = np.asarray(initial_guess, dtype=float)
         if z.shape != (self.n_var,):
