@@ -316,3 +316,27 @@ def test_plan_cli_direct_method_writes_the_json_contract(tmp_path):
     refused = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct",
                               "--w", "1.5"], capture_output=True, text=True)
     assert refused.returncode == 2 and "Traceback" not in refused.stderr and "w must be" in refused.stderr
+
+
+def test_time_scaled_guess_flies_the_path_at_the_limits():
+    """λ × k scales the m-th time derivative by k^m: the scaled guess keeps every node limit,
+    3 % faster breaks one, and the path is unchanged."""
+    p = DirectMethodPlanner(missions.load("i-min-time"))
+    z = p.initial_guess()
+    fast = p.time_scaled(z)
+    k = fast[p.i_speed][0] / z[p.i_speed][0]
+    assert k > 1.0  # the cruise guess was slower than the limits allow
+    lb, ub = p._bounds()
+
+    def inside(zz):
+        g = p._rows(p._evaluate(zz))[0]
+        return bool(np.all(g <= ub) and np.all(g >= lb))
+
+    assert inside(fast)
+    too_fast = z.copy()
+    too_fast[p.i_speed] *= k / 0.97 * 1.03
+    assert not inside(too_fast)
+    s = np.linspace(0, 1, 11)
+    np.testing.assert_allclose(p.plan_of(fast).positions(s), p.plan_of(z).positions(s), atol=1e-12)
+    t_slow, t_fast = p.reference_from(z).duration, p.reference_from(fast).duration
+    assert t_fast == pytest.approx(t_slow / k, rel=1e-9)

@@ -801,30 +801,36 @@ class DirectMethodPlanner:
             pass
         return z
 
-    def time_scaled(self, z, steps: int = 8) -> np.ndarray:
-        """``z`` with λ scaled by the largest factor k (bisection, ``steps`` halvings of log k)
-        that keeps every node row inside its bounds: the same path flown as fast as the limits
-        allow (velocities scale by k, accelerations by k², snaps by k⁴). Only for rest-to-rest
-        flights with the λ parametrisation (λ is linear in its coefficients there); returns ``z``
-        unchanged when no factor is feasible (e.g. the path itself crosses an obstacle)."""
+    def time_scaled(self, z, steps: int = 10) -> np.ndarray:
+        """``z`` with λ scaled by the largest factor k (bisection on log k) that keeps the node
+        limits, 3 % inside: the same path flown as fast as the limits allow. Scaling λ by k scales
+        the m-th time derivative by k^m (eq. 5.16–5.18), so each trial is one flat map at the
+        nodes. Only for rest-to-rest flights with the λ parametrisation (λ is linear in its
+        coefficients there); ``z`` unchanged when no factor is feasible."""
         if self.options.speed != "lambda" or self.start.moving or self.end.moving:
             return z
-        lb, ub = self._bounds()
-
-        def scaled(k):
-            out = z.copy()
-            out[self.i_speed] *= k
-            return out
+        plan = self.plan_of(z)
+        sigma = plan.flat(self.s_nodes)
+        t_final = plan.cumulative_time(self.s_nodes)[-1]
+        margin = np.full(self.nodes, self.options.margin)
+        margin[0] = 0.0
+        powers = np.arange(5.0)[:, None, None]
 
         def feasible(k):
-            ev = self._evaluate(scaled(k))
-            if ev is None:
+            if t_final / k > self.problem.duration:
                 return False
-            g = self._rows(ev)[0]
-            return bool(np.all(g <= ub) and np.all(g >= lb))
+            try:
+                x, u = flat_to_state_input(sigma * k**powers, pitch_beyond_90=True)
+            except FlatnessSingularityError:
+                return False
+            for which, i, lo, hi in self.bounded:
+                v, m = (x if which == "x" else u)[:, i], margin * (hi - lo)
+                if np.any(v < lo + m) or np.any(v > hi - m):
+                    return False
+            return all(np.all(c.evaluate(x, u) <= -margin[:, None]) for c in self.general)
 
         lo, hi = None, 1.0
-        for _ in range(6):  # a feasible factor, slowing down if need be
+        for _ in range(8):  # a feasible factor, slowing down if need be
             if feasible(hi):
                 lo = hi
                 break
@@ -832,12 +838,14 @@ class DirectMethodPlanner:
         if lo is None:
             return z
         hi = 2.0 * lo
-        while feasible(hi) and hi < 64.0 * lo:
+        while feasible(hi) and hi < 256.0 * lo:
             lo, hi = hi, 2.0 * hi
         for _ in range(steps):
             mid = math.sqrt(lo * hi)
             lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
-        return scaled(0.97 * lo)  # just inside the limits
+        out = z.copy()
+        out[self.i_speed] *= 0.97 * lo  # just inside the limits
+        return out
 
     def _straight(self, t_guess):
         """Physical variables of the straight line: τ_f = ``t_guess``, rest-end jerks along the
