@@ -65,7 +65,7 @@ def cmd_plan(args) -> int:
         from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 
         direct = DirectOptions(order=7 if args.order is None else args.order,
-                               nodes=30 if args.nodes is None else args.nodes, solver=args.solver,
+                               nodes=20 if args.nodes is None else args.nodes, solver=args.solver,
                                cost=args.cost, w=mission.planner.w if args.w is None else args.w,
                                arrival=mission.planner.arrival_s if args.arrival is None else args.arrival,
                                speed=args.speed)
@@ -176,7 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default="laguerre")
     plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
     plan.add_argument("--order", type=int, default=None, help="polynomial order M (default 5; direct: 7)")
-    plan.add_argument("--nodes", type=int, default=None, help="optimisation nodes (default 12; direct: 30)")
+    plan.add_argument("--nodes", type=int, default=None, help="optimisation nodes (default 12; direct: 20)")
     plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default="distance",
                       help="direct method: eq. 5.49 (default), 5.50 (minimum fuel) or 5.53 (radial speed)")
     plan.add_argument("--w", type=float, default=None, help="direct method: w of eq. 5.49 (default: the mission's)")

@@ -182,7 +182,7 @@ class DirectOptions:
 
     order: int = 7
     """Path polynomial order (5, 6, 7 or higher; eq. 5.23 / 5.32–5.39)."""
-    nodes: int = 30
+    nodes: int = 20
     speed_free: int = 2
     """Free coefficients of the speed polynomial (2: 5th-order V of eq. 5.48 for rest-to-rest)."""
     solver: str = "snopt"
@@ -801,7 +801,7 @@ class DirectMethodPlanner:
             pass
         return z
 
-    def time_scaled(self, z, steps: int = 10) -> np.ndarray:
+    def time_scaled(self, z, steps: int = 6) -> np.ndarray:
         """``z`` with λ scaled by the largest factor k (bisection on log k) that keeps the node
         limits, 3 % inside: the same path flown as fast as the limits allow. Scaling λ by k scales
         the m-th time derivative by k^m (eq. 5.16–5.18), so each trial is one flat map at the
