@@ -122,7 +122,7 @@ class VirtualPlan:
 
     def zero_speed(self):
         """``(s, what)`` of the first zero of V or of the path tangent inside (0, 1), else None."""
-        grid = np.linspace(0.0, 1.0, 801)
+        grid = np.linspace(0.0, 1.0, 201)  # the exact roots and critical points are added below
         qq_poly = sum(npoly.polymul(self.Q[:, j], self.Q[:, j]) for j in range(3))
         cand = [grid]
         for c in (self.Vt, npoly.polyder(qq_poly)):
@@ -151,7 +151,7 @@ class DirectReference:
     """
 
     plan: VirtualPlan
-    n_table: int = 801
+    n_table: int = 401
     duration: float = field(init=False)
 
     def __post_init__(self):

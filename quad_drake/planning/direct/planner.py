@@ -253,8 +253,7 @@ class DirectResult:
     nodes: int
     variables: np.ndarray
     tau_f: float = float("nan")
-    t_final_eq513: float = float("nan")
-    """t_f by the thesis's eq. 5.12–5.14 (trapezoid on chords between nodes), for comparison."""
+    s_nodes: np.ndarray | None = None
     basis: str = "tau^k/max(1,k(k-1))"
     speed: str = "lambda"
     """The speed parametrisation of this solution (``variables`` belong to it)."""
@@ -263,6 +262,17 @@ class DirectResult:
     @property
     def t_final(self) -> float:
         return self.reference.duration if self.reference is not None else float("nan")
+
+    @property
+    def t_final_eq513(self) -> float:
+        """t_f by the thesis's eq. 5.12–5.14 (Δt = 2 s_j / (V_j + V_{j−1}) on the chords between
+        the nodes), for comparison with the exact ``t_final``."""
+        if self.reference is None or self.s_nodes is None:
+            return float("nan")
+        plan = self.reference.plan
+        chord = np.linalg.norm(np.diff(plan.positions(self.s_nodes), axis=0), axis=1)
+        speed = np.maximum(plan.speed_at(self.s_nodes), 1e-12)
+        return float(np.sum(2.0 * chord / (speed[1:] + speed[:-1])))
 
     @property
     def evaluations(self) -> int:
@@ -619,6 +629,8 @@ class DirectMethodPlanner:
         if o.cost == "fuel":
             u1 = np.concatenate([ev["u"][None, :, 0], ev["Ju"][:, 0, :].T], axis=0)
             return self._trapezoid(jets.square(u1), ev["dt"])
+        if self.w == 1.0:  # the path term has no weight: minimum time or arrival at T
+            return time_term
         path = self._length(ev["C"])
         if o.cost == "radial" and self.spheres:
             sig = ev["sigma"]
@@ -784,12 +796,11 @@ class DirectMethodPlanner:
         # speed: least squares on the free coefficients towards a target profile with the right t_f
         s = np.linspace(0.0, 1.0, 41)
         V0 = self._speed_basis(zp, s)
-        L = max(self.plan_of(zp / self.scale).length(), 1e-3)
-        bump = 16.0 * s**2 * (1 - s) ** 2
         if self.options.speed == "lambda":  # uniform progress: t(s) = s t_guess
             target = np.full_like(s, 1.0 / t_guess)
-        else:
-            target = np.maximum(V0[0], 0.0) + bump * 1.875 * L / t_guess
+        else:  # a bump of the right mean speed on top of the boundary speeds
+            length = max(self.plan_of(zp / self.scale).length(), 1e-3)
+            target = np.maximum(V0[0], 0.0) + 16.0 * s**2 * (1 - s) ** 2 * 1.875 * length / t_guess
         A = V0[1]
         zp[self.i_speed] = np.linalg.lstsq(A, target - V0[0], rcond=None)[0]
         z = zp / self.scale
@@ -815,6 +826,10 @@ class DirectMethodPlanner:
         margin = np.full(self.nodes, self.options.margin)
         margin[0] = 0.0
         powers = np.arange(5.0)[:, None, None]
+        rows = np.array([(12 if which == "u" else 0) + i for which, i, _, _ in self.bounded], dtype=int)
+        lo_b = np.array([lo for _, _, lo, _ in self.bounded])
+        hi_b = np.array([hi for _, _, _, hi in self.bounded])
+        width = margin[:, None] * (hi_b - lo_b)[None, :]
 
         def feasible(k):
             if t_final / k > self.problem.duration:
@@ -823,10 +838,9 @@ class DirectMethodPlanner:
                 x, u = flat_to_state_input(sigma * k**powers, pitch_beyond_90=True)
             except FlatnessSingularityError:
                 return False
-            for which, i, lo, hi in self.bounded:
-                v, m = (x if which == "x" else u)[:, i], margin * (hi - lo)
-                if np.any(v < lo + m) or np.any(v > hi - m):
-                    return False
+            v = np.hstack([x, u])[:, rows]
+            if np.any(v < lo_b + width) or np.any(v > hi_b - width):
+                return False
             return all(np.all(c.evaluate(x, u) <= -margin[:, None]) for c in self.general)
 
         lo, hi = None, 1.0
@@ -1006,7 +1020,7 @@ class DirectMethodPlanner:
             worst_time_s=float(worst.time) if worst is not None else float("nan"),
             refinements=refinements, nodes=self.nodes, variables=z, tau_f=self.tau_f(z),
             speed=o.speed, speed_free=o.speed_free,
-            t_final_eq513=self._eq513(ref) if ref is not None else float("nan"),
+            s_nodes=self.s_nodes,
         )  # fmt: skip
 
     def detour_waypoints(self) -> list:
@@ -1074,10 +1088,3 @@ class DirectMethodPlanner:
         s = np.linspace(0.0, 1.0, n)
         x, u = flat_to_state_input(plan.flat(s))
         return worst_violation(self.problem.constraints, reference.time_of(s), x, u)
-
-    def _eq513(self, ref):
-        s = self.S.s_nodes
-        pos = ref.plan.positions(s)
-        chord = np.linalg.norm(np.diff(pos, axis=0), axis=1)
-        V = np.maximum(ref.plan.speed_at(s), 1e-12)
-        return float(np.sum(2.0 * chord / (V[1:] + V[:-1])))
