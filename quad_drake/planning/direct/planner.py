@@ -405,7 +405,7 @@ def _structure(order, speed_free, rest0, restf, s_nodes: tuple, obstacle_factor,
         Gq=_eval_matrices(nq, pts.ravel(), 0)[0], Gv=_eval_matrices(nv, pts.ravel(), 0)[0], g_half=g_half,
         Lp=_eval_matrices(n_coef, lpts.ravel(), 1)[1], l_half=l_half, s_fine=fine,
         Fp=_eval_matrices(n_coef, fine, 0)[0], Pq=_eval_matrices(nq, s, 0)[0],
-        Pv=_eval_matrices(nv, np.linspace(0.0, 1.0, max(4 * nv + 1, 9)), 0)[0],
+        Pv=_eval_matrices(nv, np.linspace(0.0, 1.0, max(2 * nv + 1, 9)), 0)[0],
     )  # fmt: skip
 
 
@@ -448,8 +448,8 @@ class DirectMethodPlanner:
         # Rows the optimiser never needs (the dense check still holds the plan to them): a tilt
         # limit of 80° or more (the flat map is singular at 90° before it binds) and the yaw
         # acceleration of a flight whose heading never changes (ψ constant: u4 ≡ 0).
-        steady_yaw = (not self.start.moving and not self.end.moving
-                      and self.start.flat[0, 3] == self.end.flat[0, 3])
+        steady_yaw = (self.start.flat[0, 3] == self.end.flat[0, 3]
+                      and not np.any(self.start.flat[1:, 3]) and not np.any(self.end.flat[1:, 3]))
         self.bounded = [(which, i, lo, hi) for which, i, lo, hi in self.bounded
                         if not (which == "x" and min(-lo, hi) >= math.radians(80.0))
                         and not (which == "u" and i == 3 and steady_yaw and lo < 0.0 < hi)]
@@ -679,16 +679,19 @@ class DirectMethodPlanner:
     def _bounds(self):
         o, S = self.options, self.S
         lb, ub = [], []
-        free_start = np.inf if self.start.moving else 0.0  # a measured start is what it is
-        for _, _, lo, hi in self.bounded:
+        # at node 0 a measured (moving) state is what it is; its inputs still depend on the snap,
+        # which is free, so they keep their limits (without the margin)
+        free_state = np.inf if self.start.moving else 0.0
+        for which, _, lo, hi in self.bounded:
             m = o.margin * (hi - lo)
             rows_lo, rows_hi = np.full(self.nodes, lo + m), np.full(self.nodes, hi - m)
-            rows_lo[0], rows_hi[0] = lo - free_start, hi + free_start
+            free = free_state if which == "x" else 0.0
+            rows_lo[0], rows_hi[0] = lo - free, hi + free
             lb.append(rows_lo)
             ub.append(rows_hi)
         for c in self.general:
             rows = np.full((self.nodes, c.size), -o.margin)
-            rows[0] = free_start
+            rows[0] = 0.0 if c.uses_input else free_state
             ub.append(rows.ravel())
         sf = S.s_fine
         for c in self.obstacles:
