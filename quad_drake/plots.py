@@ -192,3 +192,21 @@ def plot_speed_profile(t, speed, t_ref, speed_ref, path: Path, title: str = "") 
     ax.legend(loc="best", fontsize=8)
     ax.grid(True, alpha=0.3)
     return save_figure(fig, path)
+
+
+def plot_plan_speed(reference, limits, path: Path, title: str = "") -> Path:
+    """Speed |v| against time with the speed limit, and the virtual argument s = τ/τ_f with the
+    speed factor λ = dτ/dt (eq. 5.15), of a direct-method plan."""
+    t = np.linspace(0.0, reference.duration, 501)
+    s = reference.virtual(t)
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    top.plot(t, reference.speed(t), label="|v| (plan)")
+    top.axhline(limits.speed_max, color="k", ls=":", lw=1, label="speed limit")
+    top.set_ylabel("speed (m/s)")
+    top.legend(loc="best")
+    top.set_title(title)
+    bottom.plot(t, s, label="s = τ/τ_f")
+    bottom.plot(t, reference.plan.lam(s, 0)[0] * reference.plan.tau_f, label="λ = dτ/dt")
+    bottom.set_xlabel("time (s)")
+    bottom.legend(loc="best")
+    return save_figure(fig, path)

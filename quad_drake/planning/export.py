@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib.pyplot as plt
 import numpy as np
 
 from quad_drake import plots
@@ -67,23 +66,5 @@ def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int
         plots.plot_plan_states(t, x, u, problem.vehicle.limits, out / "states.png", title),
     ]
     if hasattr(result.reference, "virtual"):
-        figures.append(plot_speed_profile(result.reference, problem.vehicle.limits, out / "speed.png", title))
+        figures.append(plots.plot_plan_speed(result.reference, problem.vehicle.limits, out / "speed.png", title))
     return figures
-
-
-def plot_speed_profile(reference, limits, path: Path, title: str = "") -> Path:
-    """Speed |v| against time with the speed limit, and the virtual argument s = τ/τ_f with the
-    speed factor λ = dτ/dt (eq. 5.15), of a direct-method plan."""
-    t = np.linspace(0.0, reference.duration, 501)
-    s = reference.virtual(t)
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-    top.plot(t, reference.speed(t), label="|v| (plan)")
-    top.axhline(limits.speed_max, color="k", ls=":", lw=1, label="speed limit")
-    top.set_ylabel("speed (m/s)")
-    top.legend(loc="best")
-    top.set_title(title)
-    bottom.plot(t, s, label="s = τ/τ_f")
-    bottom.plot(t, reference.plan.lam(s, 0)[0] * reference.plan.tau_f, label="λ = dτ/dt")
-    bottom.set_xlabel("time (s)")
-    bottom.legend(loc="best")
-    return plots.save_figure(fig, path)

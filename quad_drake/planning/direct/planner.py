@@ -208,10 +208,10 @@ class DirectOptions:
     """Below this speed (m/s) an end is at rest (eq. 5.30–5.31)."""
     max_iterations: int = 150
     speed: str = "lambda"
-    escalation: tuple = (("lambda", 4), ("V", 2))
-    """(speed, speed_free) tried in turn after a solver failure."""
     """"V": the speed polynomial of eq. 5.48, λ = V/|P′| (eq. 5.15); "lambda": λ = dτ/dt itself
     is the polynomial (V = λ|P′| follows) — see the module docstring."""
+    escalation: tuple = (("lambda", 4), ("V", 2))
+    """(speed, speed_free) tried in turn after a solver failure."""
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -454,6 +454,7 @@ class DirectMethodPlanner:
                         if not (which == "x" and min(-lo, hi) >= math.radians(80.0))
                         and not (which == "u" and i == 3 and steady_yaw and lo < 0.0 < hi)]
         self.spheres = tuple(c for c in self.obstacles if isinstance(c, SphereObstacle))
+        self._detours = self._find_detours()
         self._layout(np.linspace(0.0, 1.0, options.nodes))
 
     # -- variables ----------------------------------------------------------------------------
@@ -564,15 +565,21 @@ class DirectMethodPlanner:
     def objective(self, z) -> float:
         """The cost of scaled variables ``z`` as the optimiser sees it (topology plots, Fig. 5.4);
         NaN where the flight would stop midway (λ or |P′| reaches 0) or the flat map is singular."""
-        ev = None if self.plan_of(z).zero_speed() is not None else self._evaluate(z)
-        if ev is None:
-            return float("nan")
-        return float(self._user_cost(z, ev)[0] if callable(self.options.cost) else self._cost_jet(ev)[0])
+        ev = self._evaluate_flying(z)
+        return float("nan") if ev is None else float(self._cost(z, ev)[0])
 
     def nodes_of(self, z):
         """``(t, x, u)`` at the nodes for scaled variables ``z`` (None where :meth:`objective` is NaN)."""
-        ev = None if self.plan_of(z).zero_speed() is not None else self._evaluate(z)
+        ev = self._evaluate_flying(z)
         return None if ev is None else (ev["t"][0], ev["x"], ev["u"])
+
+    def _evaluate_flying(self, z):
+        """:meth:`_evaluate`, or None where the flight would stop midway (no time defined)."""
+        return None if self.plan_of(z).zero_speed() is not None else self._evaluate(z)
+
+    def _cost(self, z, ev):
+        """Cost jet (value, gradient) of the configured cost."""
+        return self._user_cost(z, ev) if callable(self.options.cost) else self._cost_jet(ev)
 
     def _evaluate(self, z):
         """Node states/inputs with Jacobians, times, cost and constraint rows for scaled ``z``."""
@@ -722,7 +729,7 @@ class DirectMethodPlanner:
                 self._cache = (np.array([1e6]), np.zeros((1, self.n_var)), np.full(rows, 1e3),
                                np.zeros((rows, self.n_var)))
             else:
-                cost = self._user_cost(z, ev) if callable(self.options.cost) else self._cost_jet(ev)
+                cost = self._cost(z, ev)
                 g, jac = self._rows(ev)
                 self._cache = (cost[:1], cost[1:][None, :], g, jac)
         return self._cache
@@ -826,13 +833,14 @@ class DirectMethodPlanner:
         plan = self.plan_of(z)
         sigma = plan.flat(self.s_nodes)
         t_final = plan.cumulative_time(self.s_nodes)[-1]
-        margin = np.full(self.nodes, self.options.margin)
-        margin[0] = 0.0
         powers = np.arange(5.0)[:, None, None]
+        # the optimiser's own node bounds (:meth:`_bounds`): the bounded rows, then the general ones
+        lb, ub = self._bounds()
+        n_bounded = len(self.bounded) * self.nodes
+        lo_b = lb[:n_bounded].reshape(len(self.bounded), self.nodes).T
+        hi_b = ub[:n_bounded].reshape(len(self.bounded), self.nodes).T
+        general_ub = ub[n_bounded:n_bounded + sum(c.size for c in self.general) * self.nodes]
         rows = np.array([(12 if which == "u" else 0) + i for which, i, _, _ in self.bounded], dtype=int)
-        lo_b = np.array([lo for _, _, lo, _ in self.bounded])
-        hi_b = np.array([hi for _, _, _, hi in self.bounded])
-        width = margin[:, None] * (hi_b - lo_b)[None, :]
 
         def feasible(k):
             if t_final / k > self.problem.duration:
@@ -842,9 +850,10 @@ class DirectMethodPlanner:
             except FlatnessSingularityError:
                 return False
             v = np.hstack([x, u])[:, rows]
-            if np.any(v < lo_b + width) or np.any(v > hi_b - width):
+            if np.any(v < lo_b) or np.any(v > hi_b):
                 return False
-            return all(np.all(c.evaluate(x, u) <= -margin[:, None]) for c in self.general)
+            g = [c.evaluate(x, u).ravel() for c in self.general]
+            return not g or bool(np.all(np.concatenate(g) <= general_ub))
 
         lo, hi = None, 1.0
         for _ in range(8):  # a feasible factor, slowing down if need be
@@ -1029,6 +1038,9 @@ class DirectMethodPlanner:
     def detour_waypoints(self) -> list:
         """Waypoints that take the straight start–goal line round the obstacles it crosses: beside
         a sphere or a building (horizontally, 0.5 m beyond it), 1 m above a shaft's mouth."""
+        return list(self._detours)
+
+    def _find_detours(self) -> list:
         p0, p1 = self.start.flat[0, :3], self.end.flat[0, :3]
         line = p0 + np.linspace(0.0, 1.0, 101)[:, None] * (p1 - p0)[None, :]
         d = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
