@@ -1,11 +1,13 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# pytest workers: one per core (pytest-xdist); `make test WORKERS=0` runs in one process
+WORKERS ?= auto
 
-.PHONY: demo test bench diagrams clean
+.PHONY: demo test test-slow bench diagrams clean
 
 $(STAMP): pyproject.toml
-	test -x $(PY) || python3 -m venv $(VENV)
+	@test -x $(PY) || { python=$$(./scripts/find-python) && $$python -m venv $(VENV); }
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
@@ -14,7 +16,11 @@ demo: $(STAMP)
 	$(VENV)/bin/quad-drake fly hover-xpro --model full --out out/hover-xpro
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(VENV)/bin/lint-imports
+	$(PY) -m pytest -q -n $(WORKERS) --durations=15
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -n $(WORKERS) -m slow --durations=15
 
 bench: $(STAMP)
 	$(VENV)/bin/quad-drake bench
