@@ -16,7 +16,7 @@
   the guess, SNOPT's set-up and the dense check (1 evaluation, ≈ 5–7 ms unloaded; iii-b ≈ 17 ms,
   its dense check of the shaft dominating); i-min-time (T = 0, flight over by t = 3 s) re-planned
   at t = 1 s converges too (15 evaluations, a node refinement, ≈ 40 ms).
-* ``compare_direct_vs_output_space``: :func:`quad_drake.planning.direct.compare.compare_planners`
+* ``compare_direct_vs_output_space``: :func:`quad_drake.reports.planner_comparison.compare_planners`
   in quick form (one repeat per guess, 3 poor guesses, missions i-min-time, ii-b, iii-b):
   convergence and guess dependence of both planners; prints the table.
 
@@ -38,7 +38,7 @@ import numpy as np
 from quad_drake import missions
 from quad_drake.benchmarks import benchmark
 from quad_drake.planning.constraints import mission_constraints, worst_violation
-from quad_drake.planning.direct.compare import compare_planners, markdown_table, summarise
+from quad_drake.reports.planner_comparison import compare_planners, markdown_table, summarise
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G

@@ -10,7 +10,7 @@ import numpy as np
 
 from quad_drake import missions
 from quad_drake.benchmarks import benchmark
-from quad_drake.planning.dircol import build_program, solve_program
+from quad_drake.baselines.dircol import build_program, solve_program
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 
 THESIS_S = {"i": 1.8, "ii": 2.0, "iii": 7.2}

@@ -54,7 +54,7 @@ def cmd_fly(args) -> int:
 def cmd_plan(args) -> int:
     from quad_drake import missions
     from quad_drake.atomic import write_json_atomic
-    from quad_drake.planning.export import plan_json, write_plan_figures
+    from quad_drake.reports.plan_files import plan_json, write_plan_figures
     from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 
     if args.samples < 2:
@@ -88,9 +88,9 @@ def cmd_plan(args) -> int:
 
 def cmd_report(args) -> int:
     if getattr(args, "chapter", 3) == 5:
-        from quad_drake.planning.direct.report import write_report
+        from quad_drake.reports.chapter5 import write_report
     else:
-        from quad_drake.planning.report import write_report
+        from quad_drake.reports.chapter3 import write_report
 
     path = write_report(Path(args.out), quick=args.quick)
     print(path.read_text())

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import cached_property
 
 G = 9.81
 """Gravitational acceleration (m/s^2), SPEC §1."""
@@ -94,15 +93,6 @@ class Vehicle:
     def hover_voltage(self) -> float:
         """Voltage of each rotor in hover (V)."""
         return math.sqrt(self.mass * G / 4.0 / self.thrust_per_volt_sq)
-
-    @cached_property
-    def torque_per_thrust(self) -> float:
-        """C_T of eq. 2.32–2.35: rotor torque/thrust at hover from eq. 2.47 (m)."""
-        from quad_drake.dynamics.powerplant import rotor_torque
-
-        v = self.hover_voltage
-        thrust = self.thrust_per_volt_sq * v * v
-        return float(rotor_torque(self, thrust, self.speed_per_volt * v, 0.0)) / thrust
 
 
 DRAGANFLYER_V = Vehicle(

@@ -27,10 +27,10 @@ from quad_drake.planning.bases import (
     Basis,
     conditioning,
     make_basis,
-    plot_conditioning,
     refit,
     to_monomial,
 )
+from quad_drake.reports.chapter3 import plot_conditioning
 
 CASES = [(name, scaled) for name in BASES for scaled in (True, False)]
 

@@ -1,4 +1,4 @@
-"""The DirectCollocation baseline (quad_drake.planning.dircol) on mission ii."""
+"""The DirectCollocation baseline (quad_drake.baselines.dircol) on mission ii."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 
 from quad_drake import missions
 from quad_drake.dynamics.control_model import control_model_derivatives
-from quad_drake.planning.dircol import (
+from quad_drake.baselines.dircol import (
     DENSE_PER_KNOT,
     DirColResult,
     build_program,
@@ -104,6 +104,6 @@ def test_unsupported_inputs_are_rejected(mission_ii):
     with pytest.raises(ValueError, match="initial_guess"):
         build_program(mission_ii, initial_guess="straight")
     with pytest.raises(ValueError, match="solver"):
-        from quad_drake.planning.dircol import solve_program
+        from quad_drake.baselines.dircol import solve_program
 
         solve_program(build_program(mission_ii, knots=5), solver="gurobi")

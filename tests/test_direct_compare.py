@@ -1,4 +1,4 @@
-"""The direct-method / output-space comparison (quad_drake.planning.direct.compare) in its quick
+"""The direct-method / output-space comparison (quad_drake.reports.planner_comparison) in its quick
 setting, and the direct method's re-plan from a moving state: position, velocity, acceleration
 and jerk continuous at the junction (thesis eq. 5.24–5.29, as the planner's docstring states)."""
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from quad_drake import missions
-from quad_drake.planning.direct.compare import (
+from quad_drake.reports.planner_comparison import (
     FIELDS,
     compare_planners,
     direct_poor_guess,

@@ -21,7 +21,7 @@ from quad_drake.planning.direct.planner import (
     PlanningError,
     ZeroSpeedError,
 )
-from quad_drake.planning.export import plan_json
+from quad_drake.reports.plan_files import plan_json
 from quad_drake.planning.output_space import PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G
 

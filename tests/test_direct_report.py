@@ -1,4 +1,4 @@
-"""The chapter 5 reproduction report (quad_drake.planning.direct.report), in quick mode."""
+"""The chapter 5 reproduction report (quad_drake.reports.chapter5), in quick mode."""
 
 import json
 import math
@@ -6,7 +6,7 @@ import math
 import pytest
 
 from quad_drake.cli import main
-from quad_drake.planning.direct.report import bang_bang, eq549_optimum, equivalent_w
+from quad_drake.reports.chapter5 import bang_bang, eq549_optimum, equivalent_w
 from quad_drake.vehicle import DRAGANFLYER_V
 
 

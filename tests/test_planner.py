@@ -12,7 +12,7 @@ from quad_drake import missions
 from quad_drake.dynamics.control_model import control_model_derivatives
 from quad_drake.planning.bases import BASES
 from quad_drake.planning.constraints import worst_violation
-from quad_drake.planning.export import plan_json
+from quad_drake.reports.plan_files import plan_json
 from quad_drake.planning.output_space import (
     OutputSpacePlanner, PlannerOptions, PlanningError, PlanningProblem,
 )  # fmt: skip

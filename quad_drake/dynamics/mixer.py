@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
+from quad_drake.dynamics.powerplant import torque_per_thrust
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
 
@@ -36,7 +37,7 @@ def actuator_outputs(vehicle, u, x):
 
 def rotor_thrust_demands(vehicle, total, roll, pitch, yaw):
     """Rotor thrusts for a total thrust and body moments (eq. 2.32–2.35 corrected, SPEC §9)."""
-    arm, ct = vehicle.arm_length, vehicle.torque_per_thrust
+    arm, ct = vehicle.arm_length, torque_per_thrust(vehicle)
     return (
         (total + 2.0 * pitch / arm - yaw / ct) / 4.0,
         (total - 2.0 * pitch / arm - yaw / ct) / 4.0,

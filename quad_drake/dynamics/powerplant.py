@@ -8,6 +8,8 @@ Functions accept floats or Drake scalars.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -41,3 +43,11 @@ def rotor_torque(vehicle, thrust, speed, climb_speed):
         * vehicle.blade_drag_coefficient * speed * speed
     )  # fmt: skip
     return thrust_per_speed * (climb_speed + induced) + profile
+
+
+@lru_cache(maxsize=None)
+def torque_per_thrust(vehicle) -> float:
+    """C_T of eq. 2.32–2.35: one rotor's torque/thrust at hover from eq. 2.47 (m)."""
+    v = vehicle.hover_voltage
+    thrust = vehicle.thrust_per_volt_sq * v * v
+    return float(rotor_torque(vehicle, thrust, vehicle.speed_per_volt * v, 0.0)) / thrust

@@ -17,7 +17,7 @@ poor conditioning that section 3.6 and Fig. 3.5–3.9 discuss. Here the argument
 normalised time ``τ = t / T`` on ``[0, 1]`` (``T`` = the trajectory's duration), so the conditioning
 no longer depends on ``T``; ``Basis(..., scaled=False)`` keeps the thesis's raw ``τ = t`` (and
 ``s = t`` for Chebyshev, eq. 3.51 as printed) for the comparison study (:func:`conditioning`,
-:func:`plot_conditioning`). Either way the span of the basis — polynomials of degree ``M`` in ``t``
+:func:`quad_drake.reports.chapter3.plot_conditioning`). Either way the span of the basis — polynomials of degree ``M`` in ``t``
 — is the same; only the coordinates ``a`` (and how well the optimiser sees them) change.
 
 Measured (M = 5, 201-point grid on [0, T], :func:`condition_table`): scaling makes every basis
@@ -51,7 +51,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 from numpy.polynomial import chebyshev as _cheb
@@ -285,51 +284,3 @@ def condition_table(order: int = 5, durations=(7.0, 15.0, 25.0), n_points: int =
     """``{(basis_name, duration, scaled): condition number}`` for all :data:`BASES`."""
     return {(name, float(T), sc): conditioning(name, order, (), sc, T, n_points).condition_number
             for name in BASES for T in durations for sc in (False, True)}
-
-
-def plot_conditioning(path, order: int = 5, t_values=(1, 2, 3, 4, 5), durations=(7.0, 15.0, 25.0),
-                      n_points: int = 201) -> Path:
-    """PNG: monomial vs Taylor sensitivities ``|Γ_k(t)|`` at each ``t`` (as Fig. 3.5–3.9, raw time)
-    and a bar chart of the basis-matrix condition numbers, raw vs scaled, per basis and duration."""
-    from quad_drake.plots import plt, save_figure
-
-    path = Path(path)
-    t_values = tuple(float(t) for t in t_values)
-    mono = conditioning("monomial", order, t_values, False, max(durations), n_points)
-    tayl = conditioning("taylor", order, t_values, False, max(durations), n_points)
-    table = condition_table(order, durations, n_points)
-
-    n_t = len(t_values)
-    fig = plt.figure(figsize=(max(10.0, 2.4 * n_t), 7.5))
-    grid = fig.add_gridspec(2, n_t, height_ratios=(1.0, 1.3))
-    k = np.arange(order + 1)
-    for i, t in enumerate(t_values):
-        ax = fig.add_subplot(grid[0, i])
-        ax.semilogy(k, np.maximum(mono.sensitivities[i], 1e-300), "o-", label="monomial $t^k$")
-        ax.semilogy(k, np.maximum(tayl.sensitivities[i], 1e-300), "s--", label="Taylor $t^k/k!$")
-        ax.set_title(f"t = {t:g} s")
-        ax.set_xlabel("k")
-        ax.grid(True, which="both", alpha=0.3)
-        if i == 0:
-            ax.set_ylabel(r"$|\partial f/\partial a_k|$")
-            ax.legend(loc="lower left", fontsize=8)
-
-    ax = fig.add_subplot(grid[1, :])
-    n_dur = len(durations)
-    width = 0.8 / (2 * n_dur)
-    x0 = np.arange(len(BASES))
-    for j, T in enumerate(durations):
-        for m, sc in enumerate((False, True)):
-            values = [table[(name, float(T), sc)] for name in BASES]
-            offset = (2 * j + m - (2 * n_dur - 1) / 2) * width
-            ax.bar(x0 + offset, values, width, label=f"T = {T:g} s, {'scaled τ=t/T' if sc else 'raw t'}",
-                   color=plt.cm.tab20(2 * j + (1 - m)), edgecolor="k", linewidth=0.4)
-    ax.set_yscale("log")
-    ax.set_xticks(x0, BASES)
-    ax.set_ylabel("cond(basis matrix)")
-    ax.set_title(f"Condition number of the {n_points}×{order + 1} basis matrix on [0, T]")
-    ax.grid(True, axis="y", which="both", alpha=0.3)
-    ax.legend(fontsize=8, ncol=n_dur)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return save_figure(fig, path)

@@ -1,0 +1,1 @@
+"""Baselines the project measures itself against (Drake's own DirectCollocation)."""

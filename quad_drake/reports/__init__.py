@@ -1,0 +1,1 @@
+"""Written studies and files for people: chapter reports, planner comparisons, plan outputs."""
