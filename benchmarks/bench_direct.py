@@ -40,7 +40,8 @@ from quad_drake.benchmarks import benchmark
 from quad_drake.planning.constraints import mission_constraints, worst_violation
 from quad_drake.reports.planner_comparison import compare_planners, markdown_table, summarise
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
 TARGET_S = {"ii": 0.010, "vertical_min_time": 0.010, "iii": 0.025, "replan": 0.005}
@@ -106,7 +107,7 @@ def direct_check(key):
             "mission": MISSION[key],
             "success_dense_check": bool(result.success),
             "message": result.message,
-            "evaluations": int(result.iterations),
+            "evaluations": int(result.evaluations),
             "refinements": result.refinements,
             "nodes": result.nodes,
             "t_final_s": result.t_final,
@@ -158,15 +159,14 @@ def replan_setup():
         flat = first.reference.flat([REPLAN_AT_S])[:, :, 0]
         _replan_state.update(planner=planner, first=first, flat=flat, start=Boundary.from_flat(flat))
     s = _replan_state
-    return s["planner"], s["start"], s["first"].reference.duration - REPLAN_AT_S, max(s["planner"].arrival - REPLAN_AT_S, 0.0)
+    return s["planner"], s["start"]
 
 
 @benchmark("replan_direct_moving", setup=replan_setup, repeats=9, target="≤ 5 ms, C³ junction",
            check=lambda results: replan_check(results))
 def _replan(state):
-    planner, start, remaining, arrival = state
-    _last["replan"] = planner.replan(start, arrival=arrival, previous=_replan_state["first"].reference,
-                                     at=REPLAN_AT_S)
+    planner, start = state
+    _last["replan"] = planner.replan(start, REPLAN_AT_S, previous=_replan_state["first"])
 
 
 def output_space_replan_workload():
@@ -174,9 +174,8 @@ def output_space_replan_workload():
     options = PlannerOptions(count_iterations=False)
     first = OutputSpacePlanner(problem, options).solve()
     x, _ = first.reference.states_inputs([REPLAN_AT_S])
-    left = first.reference.duration - REPLAN_AT_S
     return (lambda: OutputSpacePlanner(problem, options),
-            lambda planner: planner.replan(x[0], left, previous=first, shift=REPLAN_AT_S))
+            lambda planner: planner.replan(x[0], REPLAN_AT_S, previous=first))
 
 
 def replan_check(results):
@@ -189,13 +188,13 @@ def replan_check(results):
         scale = np.maximum(np.abs(s["flat"][:4]), 1.0)
         junction = float(np.max(np.abs(new - s["flat"][:4]) / scale))
     d_median, os_median, os_result = _interleaved((replan_setup, lambda st: st[0].replan(
-        st[1], arrival=st[3], previous=first.reference, at=REPLAN_AT_S)), output_space_replan_workload())
+        st[1], REPLAN_AT_S, previous=first)), output_space_replan_workload())
     extra = {
         "mission": f"{REPLAN_MISSION}, moving state at t = {REPLAN_AT_S} s",
         "start_speed_m_per_s": float(np.linalg.norm(s["flat"][1, :3])),
         "success_dense_check": bool(result.success),
         "message": result.message,
-        "evaluations": int(result.iterations),
+        "evaluations": int(result.evaluations),
         "first_plan_t_final_s": first.t_final,
         "t_final_s": result.t_final,
         "arrival_total_s": REPLAN_AT_S + result.t_final,

@@ -11,7 +11,8 @@ import numpy as np
 from quad_drake import missions
 from quad_drake.benchmarks import benchmark
 from quad_drake.baselines.dircol import build_program, solve_program
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningProblem
 
 THESIS_S = {"i": 1.8, "ii": 2.0, "iii": 7.2}
 TARGET_S = {"i": 0.020, "ii": 0.020, "iii": 0.050}
@@ -107,7 +108,7 @@ def warm_setup():
                                   bool(_last["warm"].success) and results["replan_warm_ii"]["median_s"] <= 0.005))
 def _warm(state):
     planner, first, start = state
-    _last["warm"] = planner.replan(start, first.reference.duration - 0.1, previous=first, shift=0.1)
+    _last["warm"] = planner.replan(start, 0.1, previous=first)
 
 
 del np

@@ -1,8 +1,48 @@
 """quad_drake: Cowling's quadrotor-autonomy thesis as Drake systems.
 
-Start with :mod:`quad_drake.vehicle` (parameter sets), :mod:`quad_drake.dynamics` (plants, mixer,
-linear analysis), :mod:`quad_drake.systems` (LQR, wind, latency, sensors) and
-:mod:`quad_drake.diagrams` (ready-made block diagrams).
+The names people compose with are here: ``from quad_drake import FullModel, Mixer, LqrTracker``.
+Each is imported on first use (``import quad_drake`` stays cheap); the table gives its home.
+The layers are described in docs/architecture.md.
 """
 
+from importlib import import_module
+
 __version__ = "0.1.0"
+
+_HOMES = {
+    "quad_drake.vehicle": ("Vehicle", "ControlLimits", "DRAGANFLYER_V", "XPRO", "G", "get_vehicle"),
+    "quad_drake.dynamics": ("ControlModel", "FullModel", "Mixer", "Linearization", "linearize",
+                            "hover_linearization"),
+    "quad_drake.flatness": ("flat_to_state_input", "state_input_to_flat"),
+    "quad_drake.systems.lqr": ("LqrTracker", "lqr_gain"),
+    "quad_drake.systems.wind": ("WindConfig", "WindSource"),
+    "quad_drake.systems.latency": ("measurement_delay", "BluetoothLink"),
+    "quad_drake.systems.sensors": ("SensorConfig", "SensorModel"),
+    "quad_drake.systems.reference_source": ("ReferenceSource",),
+    "quad_drake.missions": ("load_mission", "mission_ids"),
+    "quad_drake.planning.problem": ("PlanningProblem", "PlanningError"),
+    "quad_drake.planning.result": ("PlanResult",),
+    "quad_drake.planning.solve": ("Planner",),
+    "quad_drake.planning.feasibility": ("dense_check",),
+    "quad_drake.planning.output_space": ("OutputSpacePlanner", "PlannerOptions"),
+    "quad_drake.planning.direct.planner": ("DirectMethodPlanner", "DirectOptions", "Boundary"),
+    "quad_drake.diagrams.lqr_tracking": ("LqrConfig", "build_lqr_diagram"),
+    "quad_drake.simulation": ("simulate", "FlightLog", "FlightDivergedError"),
+    "quad_drake.flight": ("fly",),
+}
+_HOME_OF = {name: module for module, names in _HOMES.items() for name in names}
+
+__all__ = sorted(_HOME_OF)
+
+
+def __getattr__(name):
+    module = _HOME_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'quad_drake' has no attribute {name!r}")
+    value = getattr(import_module(module), name if name != "load_mission" else "load")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

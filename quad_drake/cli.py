@@ -55,7 +55,8 @@ def cmd_plan(args) -> int:
     from quad_drake import missions
     from quad_drake.atomic import write_json_atomic
     from quad_drake.reports.plan_files import plan_json, write_plan_figures
-    from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+    from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+    from quad_drake.planning.problem import PlanningProblem
 
     if args.samples < 2:
         return _fail(f"plan: --samples must be >= 2, got {args.samples}")
@@ -233,7 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     from quad_drake.flight import UnsupportedMissionError
     from quad_drake.missions import MissionError
-    from quad_drake.planning.output_space import PlanningError
+    from quad_drake.planning.problem import PlanningError
 
     args = build_parser().parse_args(argv)
     try:

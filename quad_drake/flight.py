@@ -19,7 +19,8 @@ from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.missions import load as load_mission
 from quad_drake.planning.constraints import clear_goal, obstacle_constraint
 from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningProblem
 from quad_drake.simulation import FlightLog, simulate
 from quad_drake.vehicle import get_vehicle
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from quad_drake.missions import Building, Mineshaft, Sphere, load
+from quad_drake.planning.feasibility import violations
 from quad_drake.planning.constraints import (
     DEFAULT_SHAFT_SMOOTHING_M,
     BuildingObstacle,
@@ -241,11 +242,8 @@ def test_mineshaft_signs_and_clearance():
     assert np.all(g[[0, 3, 4, 5, 10, 11]] < 0)  # free
     assert np.all(g[[2, 6, 7, 8, 9]] > 0)  # rock
     assert g[10] == pytest.approx(-0.5 - eps / 2, abs=1e-4)  # a = b = -0.5: smin's eps/2
-    # the exact penetration for the dense check
-    dv = c.dense_violation(x)
-    assert dv.shape == (len(p), 1)
-    np.testing.assert_allclose(dv[:, 0], -np.asarray(expected), atol=1e-12)
-    assert c.dense_violation(x[0]).shape == (1, 1)
+    # the exact penetration the dense check judges by
+    np.testing.assert_allclose(violations(c, x, None)[:, 0], -np.asarray(expected), atol=1e-12)
     # the mission dataclass agrees on which points are below ground and outside
     m = Mineshaft("shaft", (10.0, 0.0, 0.0), 2.0, 5.0)
     assert obstacle_constraint(m).clearance(p[7:8]) < 0 and m.constraint(p[7:8]) > 0
@@ -323,7 +321,7 @@ def test_mineshaft_smooth_constraint_brackets_the_exact_geometry():
     x[:, :3] = p
     g = c.evaluate(x)[:, 0]
     clear = c.clearance(p)
-    np.testing.assert_array_equal(c.dense_violation(x)[:, 0], -clear)
+    np.testing.assert_array_equal(violations(c, x, None)[:, 0], -clear)
     feasible = g <= -eps / 2
     assert feasible.sum() > n // 4 and (g > 0).sum() > n // 4
     # with the eps/2 margin the smooth row never lets a point into the rock

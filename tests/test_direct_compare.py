@@ -82,7 +82,7 @@ def test_replan_from_moving_state_is_continuous_to_jerk(name):
     flat = first.reference.flat([t])[:, :, 0]
     start = Boundary.from_flat(flat)
     assert start.moving
-    again = planner.replan(start, remaining=first.reference.duration - t, arrival=max(planner.arrival - t, 0.0))
+    again = planner.replan(start, t)
     assert again.success, again.message
     new = again.reference.flat([0.0])[:4, :, 0]
     old = flat[:4]

@@ -10,7 +10,7 @@ import pytest
 from quad_drake import missions
 from quad_drake.flight import UnsupportedMissionError, fly, plan_reference
 from quad_drake.planning.direct.planner import DirectResult
-from quad_drake.planning.output_space import PlanResult
+from quad_drake.planning.result import PlanResult
 
 
 def test_vertical_climb_planned_by_the_direct_method_is_tracked_to_the_goal():

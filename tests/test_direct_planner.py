@@ -22,7 +22,7 @@ from quad_drake.planning.direct.planner import (
     ZeroSpeedError,
 )
 from quad_drake.reports.plan_files import plan_json
-from quad_drake.planning.output_space import PlanningProblem
+from quad_drake.planning.problem import PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
 
@@ -277,16 +277,16 @@ def test_costs_fuel_radial_and_callable_run():
 def test_mid_flight_zero_speed_is_refused_not_nan():
     planner = DirectMethodPlanner(missions.load("i-min-time"))
     z = planner.initial_guess()
-    assert planner.reference_from(z).duration > 0
+    assert planner.reference_of(z).duration > 0
     bad = z.copy()
     bad[planner.i_speed] = [1.0, -2.0]  # λ = 1 − 2s crosses zero at s = 1/2
     with pytest.raises(ZeroSpeedError, match="zero speed during flight"):
-        planner.reference_from(bad)
+        planner.reference_of(bad)
     bad = z.copy()
     bad[planner.i_j0] *= -20.0  # start jerk against the flight: the path folds back
     bad[planner.i_jf] *= -20.0
     with pytest.raises(ZeroSpeedError):
-        planner.reference_from(bad)
+        planner.reference_of(bad)
 
 
 def test_bad_requests_get_clear_errors():
@@ -338,5 +338,5 @@ def test_time_scaled_guess_flies_the_path_at_the_limits():
     assert not inside(too_fast)
     s = np.linspace(0, 1, 11)
     np.testing.assert_allclose(p.plan_of(fast).positions(s), p.plan_of(z).positions(s), atol=1e-12)
-    t_slow, t_fast = p.reference_from(z).duration, p.reference_from(fast).duration
+    t_slow, t_fast = p.reference_of(z).duration, p.reference_of(fast).duration
     assert t_fast == pytest.approx(t_slow / k, rel=1e-9)

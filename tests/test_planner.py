@@ -13,9 +13,8 @@ from quad_drake.dynamics.control_model import control_model_derivatives
 from quad_drake.planning.bases import BASES
 from quad_drake.planning.constraints import worst_violation
 from quad_drake.reports.plan_files import plan_json
-from quad_drake.planning.output_space import (
-    OutputSpacePlanner, PlannerOptions, PlanningError, PlanningProblem,
-)  # fmt: skip
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningError, PlanningProblem
 
 MISSIONS = ("i-b", "ii-b", "iii-b")
 
@@ -86,7 +85,7 @@ def test_warm_replan_after_a_shift_continues_the_plan(laguerre_plans):
     problem, first = laguerre_plans["ii-b"]
     planner = OutputSpacePlanner(problem)
     x_shift, _ = first.reference.states_inputs([0.1])
-    again = planner.replan(x_shift[0], first.reference.duration - 0.1, previous=first, shift=0.1)
+    again = planner.replan(x_shift[0], 0.1, previous=first)
     assert again.success, again.message
     np.testing.assert_allclose(again.reference.states_inputs([0.0])[0][0], x_shift[0], atol=1e-6)
     assert again.cost == pytest.approx(first.cost, rel=0.05)

@@ -5,7 +5,8 @@ import pytest
 
 from quad_drake import missions
 from quad_drake.planning import gradients
-from quad_drake.planning.output_space import OutputSpacePlanner, PlanningProblem
+from quad_drake.planning.output_space import OutputSpacePlanner
+from quad_drake.planning.problem import PlanningProblem
 from quad_drake.reports.chapter3 import plot_topology, topology, write_report
 
 

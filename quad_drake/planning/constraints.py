@@ -29,9 +29,7 @@ Protocol (:class:`Constraint`)
 Obstacle constraints (:class:`ObstacleConstraint`) also give the **exact** signed distance
 ``clearance(p)`` in metres (positive in free space, negative inside the obstacle); the smooth
 ``g`` is what the optimiser sees, ``clearance`` is what the flight summary (``min_clearance_m``)
-and the dense feasibility check report. :class:`MineshaftObstacle` additionally has
-``dense_violation(x)`` (``-clearance``, ``(N, 1)``), which the planner's dense check prefers when
-a constraint has it.
+and the dense feasibility check (:mod:`quad_drake.planning.feasibility`) judge by.
 
 Decisions (the thesis leaves these open)
 ----------------------------------------
@@ -64,8 +62,7 @@ Decisions (the thesis leaves these open)
   the axis: a point exactly on the floor there, like mission iii's goal, reads ``g ≈ +3e-5 m``;
   the terminal box lets the final point sit above the floor). The planner tightens obstacle rows
   by a 5 cm margin at every node after the start, which more than covers ``eps/2``, and its
-  dense feasibility check uses the exact geometry through
-  :meth:`MineshaftObstacle.dense_violation` (``-clearance``). Guarantees: wherever
+  dense feasibility check uses the exact geometry (``-clearance``). Guarantees: wherever
   ``g <= -eps/2`` the exact clearance is ``>= 0``, and wherever the clearance is ``< -eps`` (a
   real penetration) ``g > 0``. One row also covers the floor everywhere, so no second, redundant
   row is needed (it would be degenerate at the goal, which lies on the floor).
@@ -98,6 +95,7 @@ __all__ = [
     "obstacle_constraint",
     "worst_violation",
     "min_clearance",
+    "split_constraints",
     "DEFAULT_SHAFT_SMOOTHING_M",
 ]
 
@@ -486,7 +484,7 @@ class MineshaftObstacle(ObstacleConstraint):
     (delta = 1e-9: zero lateral gradient on the axis, never NaN). ``smin`` is slightly optimistic
     (by at most ``eps/2``, at the rim corner ``a = b``), ``smax`` slightly pessimistic; the
     planner's 5 cm node margin covers ``eps/2`` and its dense check uses the exact geometry
-    (:meth:`dense_violation`). On the ground away from the shaft (``a = 0``, ``b > 0``)
+    (``-clearance``). On the ground away from the shaft (``a = 0``, ``b > 0``)
     ``g ≈ -eps^2 / (4 b) < 0``: the start of mission iii is feasible without a margin. Wherever
     ``g <= -eps/2`` the exact :meth:`clearance` is ``>= 0``; wherever the clearance is ``< -eps``,
     ``g > 0``. See the module docstring for why smin is the outer operation.
@@ -541,15 +539,6 @@ class MineshaftObstacle(ObstacleConstraint):
 
     def _g(self, p):
         return self._g_grad(p)[0]  # works on AutoDiffXd arrays too (the gradient study)
-
-    def dense_violation(self, x, u=None) -> np.ndarray:
-        """Exact penetration into the rock (m), ``-clearance``, as ``(N, 1)``: > 0 inside.
-
-        For the planner's dense feasibility check (the smooth row is only for the optimiser).
-        ``x`` is ``(N, 12)`` or ``(12,)``; ``u`` is ignored.
-        """
-        x = _as_points(x, NX, "x")
-        return -self.clearance(x[:, _P])[:, None]
 
     def clearance(self, p) -> np.ndarray:
         """Exact signed distance (m) from ``p`` (..., 3) to the ground-with-hole solid.
@@ -689,18 +678,38 @@ def min_clearance(obstacles, positions) -> float:
 
 
 def clear_goal(goal, obstacles, margin):
-    """The goal moved away from any obstacle closer than ``margin`` along the clearance gradient
-    (mission iii's goal lies on the shaft's floor: a flight hovers half a goal box above it)."""
+    """The goal moved away from any obstacle closer than ``margin`` (exact clearance) along the
+    obstacle row's analytic gradient (mission iii's goal lies on the shaft's floor: a flight
+    hovers half a goal box above it)."""
     goal = np.array(goal, dtype=float)
     for obstacle in obstacles:
         for _ in range(20):
             clearance = float(obstacle.clearance(goal[None, :])[0])
             if clearance >= margin:
                 break
-            h = 1e-4
-            gradient = np.array([(obstacle.clearance((goal + h * e)[None, :])[0]
-                                  - obstacle.clearance((goal - h * e)[None, :])[0]) / (2 * h) for e in np.eye(3)])
-            if not np.linalg.norm(gradient) > 0:
+            point = np.zeros((1, NX))
+            point[0, _P] = goal
+            away = -obstacle.jacobian(point)[1][0, 0, _P]  # the row g falls as clearance grows
+            if not np.linalg.norm(away) > 0:
                 break
-            goal += (margin - clearance + 1e-6) * gradient / np.linalg.norm(gradient) ** 2
+            goal += (margin - clearance + 1e-6) * away / np.linalg.norm(away) ** 2
     return goal
+
+
+def split_constraints(constraints):
+    """Input and tilt limits become two-sided bounds on u and (phi, theta) rows; obstacles
+    (positions only) go to the fine obstacle grid; the rest stay ``g <= 0`` node rows.
+    Returns ``([(which, index, lower, upper)], [general constraints], [obstacles])``."""
+    bounded, general, obstacles = [], [], []
+    for c in constraints:
+        if isinstance(c, InputLimits):
+            a = c.limits.angular_accel_max
+            bounded.append(("u", 0, c.limits.u1_min, c.limits.u1_max))
+            bounded += [("u", k, -a, a) for k in (1, 2, 3)]
+        elif isinstance(c, TiltLimits):
+            bounded += [("x", 6, -c.tilt_max, c.tilt_max), ("x", 7, -c.tilt_max, c.tilt_max)]
+        elif isinstance(c, ObstacleConstraint):
+            obstacles.append(c)
+        else:
+            general.append(c)
+    return bounded, general, obstacles

@@ -15,40 +15,28 @@ Program (eq. 3.28 with section 3.4–3.5):
 * at every node: input limits, tilt limits, speed limit, optional stability disk, obstacles
   (``quad_drake.planning.constraints``), each tightened by ``margin``.
 
-A solution counts as a success only when the solver converged *and* every constraint holds on a
-dense grid (``dense_factor`` × nodes); otherwise the planner adds the violating instants as nodes
-and re-solves from the last solution (``max_refinements`` times) before reporting the failure,
-naming the violated constraint and where.
+The program goes to SNOPT/IPOPT through :class:`~quad_drake.planning.program.NonlinearProgram`
+and the solve loop of :mod:`quad_drake.planning.solve` (guess, fallbacks, the one dense check of
+:mod:`quad_drake.planning.feasibility`, node refinement at its violations). This module holds the
+transcription (coefficients → flat outputs → states, inputs and rows) and the guesses.
 """
 
 from __future__ import annotations
 
-import os
-import re
-import tempfile
-import time
 from dataclasses import dataclass, replace
 
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian
 from quad_drake.planning.bases import make_basis, refit
-from quad_drake.planning.constraints import (
-    InputLimits,
-    ObstacleConstraint,
-    TiltLimits,
-    mission_constraints,
-)
+from quad_drake.planning.constraints import Violation, split_constraints
+from quad_drake.planning.feasibility import MAX_POINTS, MAX_SPACING_S, MIN_POINTS, TOLERANCE, violations
+from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
+from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.reference import Reference
-from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle, get_vehicle
-
-SOLVERS = ("snopt", "ipopt")
-
-
-class PlanningError(ValueError):
-    """A planning problem or option that cannot be posed (bad input, not infeasibility)."""
+from quad_drake.planning.result import PlanResult
+from quad_drake.planning.solve import solve_loop
+from quad_drake.vehicle import G
 
 
 @dataclass(frozen=True)
@@ -63,12 +51,10 @@ class PlannerOptions:
     """``snopt`` (default) or ``ipopt``."""
     nodes: int = 12
     """Optimisation nodes, uniform in time including both ends."""
-    dense_factor: int = 20
-    """The feasibility check uses ``dense_factor × nodes`` uniform points."""
     weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     """P1, P2, P3 of eq. 3.48."""
     stability_disk: bool = False
-    """Add theta² + phi² ≤ r_s² (eq. 4.13) at the nodes."""
+    """Add theta² + phi² ≤ r_s² (eq. 4.13) to the problem's constraints (nodes and dense check)."""
     margin: float = 1e-3
     """Node constraints are tightened to ``g ≤ -margin`` (natural units: m, m/s, rad, m/s²)."""
     obstacle_margin: float = 0.05
@@ -77,8 +63,6 @@ class PlannerOptions:
     a path cuts between nodes (sagitta (v Δt)²/8R ≈ 2 cm for mission ii at 15 nodes)."""
     obstacle_factor: int = 4
     """Obstacle rows use a grid this many times finer than the nodes (cheap: positions only)."""
-    dense_tolerance: float = 1e-6
-    """Largest constraint value accepted on the dense grid."""
     terminal_rest: bool = False
     """Also require zero velocity and acceleration at T (arrive hovering). The thesis's terminal
     constraint (eq. 3.42) is on position only, which lets plans arrive at speed (1.6 m/s for
@@ -88,89 +72,30 @@ class PlannerOptions:
     speed_smoothing: float = 1e-2
     """ε of the cost's sqrt(v² + ε²) (m/s)."""
     count_iterations: bool = True
-    """Report iterations: IPOPT's own count (read from its output file, ~1 ms); for SNOPT, whose
-    major-iteration count Drake does not expose, the number of distinct function evaluations."""
+    """Report IPOPT's own iteration count (read from its output file, ~1 ms)."""
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise PlanningError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
         if self.nodes < 4:
             raise PlanningError(f"nodes must be >= 4, got {self.nodes}")
-        if self.dense_factor < 1 or self.max_refinements < 0:
-            raise PlanningError("dense_factor must be >= 1 and max_refinements >= 0")
+        if self.max_refinements < 0:
+            raise PlanningError("max_refinements must be >= 0")
         try:
             make_basis(self.basis, self.order)
         except ValueError as err:
             raise PlanningError(str(err)) from None
 
-
-@dataclass(frozen=True)
-class PlanningProblem:
-    """What to plan: from ``start`` (any SPEC §1 state) into the goal box in ``duration`` s."""
-
-    start: np.ndarray
-    goal: np.ndarray
-    duration: float
-    constraints: tuple
-    tolerance: float = 0.25
-    goal_yaw: float = 0.0
-    vehicle: Vehicle = DRAGANFLYER_V
-    name: str = "plan"
-    obstacles: tuple = ()
-
-    def __post_init__(self):
-        start = np.asarray(self.start, dtype=float)
-        goal = np.asarray(self.goal, dtype=float)
-        if start.shape != (12,) or not np.all(np.isfinite(start)):
-            raise PlanningError(f"start must be 12 finite numbers, got {self.start!r}")
-        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
-            raise PlanningError(f"goal must be 3 finite numbers, got {self.goal!r}")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise PlanningError(f"duration must be > 0 s, got {self.duration!r}")
-        if not self.tolerance >= 0:
-            raise PlanningError(f"goal tolerance must be >= 0, got {self.tolerance!r}")
-        object.__setattr__(self, "start", start)
-        object.__setattr__(self, "goal", goal)
-
-    @classmethod
-    def from_mission(cls, mission, stability_disk=False, start=None, duration=None) -> "PlanningProblem":
-        """The planning problem of a mission (obstacles known at t = 0)."""
-        if mission.goal is None:
-            raise PlanningError(f"mission {mission.id!r} has no goal to plan to")
-        vehicle = get_vehicle(mission.vehicle)
-        constraints = tuple(mission_constraints(mission, vehicle.limits, stability_disk=stability_disk))
-        return cls(
-            start=mission.start.state() if start is None else start,
-            goal=np.array(mission.goal.position),
-            duration=mission.duration_s if duration is None else duration,
-            constraints=constraints,
-            tolerance=mission.goal.tolerance_m,
-            goal_yaw=mission.goal.yaw,
-            vehicle=vehicle,
-            name=mission.id,
-            obstacles=tuple(c for c in constraints if hasattr(c, "clearance")),
-        )
+    @property
+    def settings(self) -> SolverSettings:
+        return SolverSettings(self.solver, major_iterations=500, count_iterations=self.count_iterations)
 
 
 @dataclass
-class PlanResult:
-    """The outcome of a solve: a :class:`Reference` and the solve statistics."""
+class OutputSpaceResult(PlanResult):
+    """A :class:`~quad_drake.planning.result.PlanResult` whose reference is a basis polynomial."""
 
-    success: bool
-    reference: Reference
-    cost: float
-    iterations: int | None
-    solve_time_s: float
-    solver: str
-    basis: str
-    status: str
-    message: str
-    worst_violation: float
-    worst_constraint: str
-    worst_time_s: float
-    refinements: int = 0
-    nodes: int = 0
-    evaluations: int = 0
+    basis: str = "laguerre"
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -221,40 +146,35 @@ class _Evaluator:
         return self._cache
 
 
-def _autodiff(function, scalar=False):
-    """Wrap ``function(a) -> (value, jacobian)`` as a Drake evaluator for floats and AutoDiffXd
-    (``scalar``: a cost, which Drake wants as a scalar)."""
-
-    def evaluate(z):
-        if z.dtype != object:
-            value = function(z)[0]
-        else:
-            value, jac = function(ExtractValue(z).ravel())
-            value = InitializeAutoDiff(value, jac @ ExtractGradient(z))[:, 0]
-        return value[0] if scalar else value
-
-    return evaluate
-
-
 class OutputSpacePlanner:
     """The chapter 3 planner: build once, solve and re-solve (warm start, new start state).
 
-    ``plan = OutputSpacePlanner(problem, options).solve()``; ``replan(start, duration, previous)``
-    re-solves from a new measured state reusing the program (MBPC, section 4.1).
+    ``plan = OutputSpacePlanner(problem, options).solve()``; ``replan(state, t_now, previous)``
+    re-solves from a measured state reusing the program (MBPC, section 4.1). Implements
+    :class:`~quad_drake.planning.solve.Planner`.
     """
 
     def __init__(self, problem: PlanningProblem, options: PlannerOptions = PlannerOptions()):
-        self.problem = problem
+        self.problem = problem.with_stability_disk() if options.stability_disk else problem
+        self.original = self.problem
+        """The problem as built: re-plans keep its goal and its arrival instant (eq. 4.2)."""
         self.options = options
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
-        self.start = problem.start.copy()
-        self._tau = np.linspace(0.0, 1.0, options.nodes)
-        self._build(self._tau)
+        self.start = self.problem.start.copy()
+        self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
+        self._base_tau = np.linspace(0.0, 1.0, options.nodes)
+        self._build(self._base_tau)
+
+    @property
+    def nodes(self) -> int:
+        return len(self._tau)
 
     # -- program ---------------------------------------------------------------------------------
     def _build(self, tau):
+        """The program on the nodes ``tau`` (fractions of the duration)."""
         opts, problem = self.options, self.problem
+        self._tau = np.asarray(tau, dtype=float)
         self.evaluator = _Evaluator(self.basis, self.n_coef, tau)
         self.evaluator.set_duration(problem.duration)
         self._start_basis = self.basis.matrices(np.zeros(1), 1.0, 4)[:, 0, :]  # (5, M+1) at τ = 0
@@ -263,38 +183,57 @@ class OutputSpacePlanner:
         self._quad_weights = weights / 2
         self._end_basis = self.basis.matrices(np.ones(1), 1.0, 0)[0, 0, :]
         n = self.n_coef * 4
-        prog = MathematicalProgram()
-        self.a = prog.NewContinuousVariables(n, "a")
-        prog.AddCost(_autodiff(self._cost, scalar=True), self.a)
-        A0, b0 = self._initial_linear_rows()
-        self._initial_linear = prog.AddLinearEqualityConstraint(A0, b0, self.a)
-        self._bounded, self._general, self._obstacles = split_constraints(problem.constraints)
         # Obstacles need only positions, linear in the coefficients (no flat map): check them on
         # a grid `obstacle_factor` times finer than the nodes, so paths cannot cut corners.
-        factor = self.options.obstacle_factor
+        factor = opts.obstacle_factor
         self._obstacle_tau = np.union1d(tau, np.linspace(0.0, 1.0, factor * (len(tau) - 1) + 1))
         self._obstacle_B0 = self.basis.matrices(self._obstacle_tau, 1.0, 0)[0]  # (No, M+1)
         lower, upper = self._node_bounds(len(tau))
         self._node_rows = len(lower)
-        # One binding for everything evaluated through the flat map at the nodes (fewer
-        # Python round trips): the initial roll and pitch rates (equalities), then the limits.
-        prog.AddConstraint(_autodiff(self._node_constraints), lower, upper, self.a)
+        A0, b0 = self._initial_linear_rows()
+        linear = [(A0, b0, b0)]
         # Terminal box (eq. 3.42) and final yaw: linear in the coefficients.
         A = np.zeros((4, n))
         for j in range(4):
             A[j, j::4] = self._end_basis
         tol = problem.tolerance
-        lower = np.r_[problem.goal - tol, problem.goal_yaw]
-        upper = np.r_[problem.goal + tol, problem.goal_yaw]
-        prog.AddLinearConstraint(A, lower, upper, self.a)
+        linear.append((A, np.r_[problem.goal - tol, problem.goal_yaw], np.r_[problem.goal + tol, problem.goal_yaw]))
         if opts.terminal_rest:
             end = self.basis.matrices(np.ones(1), 1.0, 2)[1:, 0, :]  # d/dτ, d²/dτ² at τ = 1
             rest = np.zeros((6, n))
             for order in range(2):
                 for j in range(3):
                     rest[3 * order + j, j::4] = end[order]
-            prog.AddLinearEqualityConstraint(rest, np.zeros(6), self.a)
-        self.prog = prog
+            linear.append((rest, np.zeros(6), np.zeros(6)))
+        # One vectorised constraint for everything evaluated through the flat map at the nodes:
+        # the initial roll and pitch rates (equalities), then the limits, then the obstacles.
+        self._program = NonlinearProgram(n, self._evaluate, lower, upper, opts.settings, linear=linear,
+                                         sparsity=self._sparsity(n), name="a")
+
+    def _sparsity(self, n):
+        """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
+        n_obstacle_rows = len(self._obstacle_tau) * sum(c.size for c in self._obstacles)
+        dense_rows = self._node_rows - n_obstacle_rows
+        position_columns = [k for k in range(n) if k % 4 != 3]
+        pairs = [(r, k) for r in range(dense_rows) for k in range(n)]
+        pairs += [(r, k) for r in range(dense_rows, self._node_rows) for k in position_columns]
+        return pairs
+
+    def program(self) -> NonlinearProgram:
+        """The program of the current nodes (for :func:`~quad_drake.planning.solve.solve_loop`)."""
+        return self._program
+
+    def reference_of(self, a) -> Reference:
+        return Reference(self.basis, np.asarray(a, dtype=float).reshape(self.n_coef, 4), self.problem.duration)
+
+    def refine(self, reference, violation: Violation) -> None:
+        """Corner cut between nodes: add the violating instants as nodes (the planner keeps them)."""
+        self._build(np.union1d(self._tau, self._violating_tau(reference)))
+
+    def _evaluate(self, a):
+        cost, grad = self._cost(a)
+        g, jac = self._node_constraints(a)
+        return float(cost[0]), grad.ravel(), g, jac
 
     def _cost(self, a):
         """Eq. 3.48 by Gauss–Legendre quadrature (its own points, so the optimiser cannot hide
@@ -389,94 +328,29 @@ class OutputSpacePlanner:
         return np.concatenate(values), np.vstack(jacobians)
 
     # -- solving ---------------------------------------------------------------------------------
-    def _solver_options(self, print_path):
-        options = SolverOptions()
-        if self.options.solver == "snopt":
-            sid = SnoptSolver().solver_id()
-            options.SetOption(sid, "Major feasibility tolerance", 1e-7)
-            options.SetOption(sid, "Major optimality tolerance", 1e-4)
-            options.SetOption(sid, "Major iterations limit", 500)
-            options.SetOption(sid, "Verify level", -1)  # our gradients are tested, not re-checked
-        else:
-            sid = IpoptSolver().solver_id()
-            options.SetOption(sid, "tol", 1e-7)
-            options.SetOption(sid, "constr_viol_tol", 1e-7)
-            options.SetOption(sid, "print_level", 0)
-            options.SetOption(sid, "max_iter", 1000)
-            if print_path:
-                options.SetOption(sid, "output_file", print_path)
-                options.SetOption(sid, "file_print_level", 3)
-        return options
+    def solve(self, initial_guess=None) -> OutputSpaceResult:
+        """Solve from ``initial_guess`` (coefficients (M+1, 4); default all zeros, as the thesis).
 
-    def _solve_once(self, guess):
-        solver = SnoptSolver() if self.options.solver == "snopt" else IpoptSolver()
-        print_path = None
-        if self.options.count_iterations and self.options.solver == "ipopt":
-            fd, print_path = tempfile.mkstemp(suffix=f".{self.options.solver}.txt")
-            os.close(fd)
-        try:
-            start = time.perf_counter()
-            result = solver.Solve(self.prog, guess, self._solver_options(print_path))
-            elapsed = time.perf_counter() - start
-            iterations = _read_iterations(print_path) if print_path else self.evaluator.calls
-        finally:
-            if print_path and os.path.exists(print_path):
-                os.unlink(print_path)
-        return result, elapsed, iterations
+        Idempotent: every call starts from the option's node set (a re-plan keeps the nodes that
+        refinement added)."""
+        if len(self._tau) != len(self._base_tau):
+            self._build(self._base_tau)
+        return self._solve(initial_guess)
 
-    def solve(self, initial_guess=None) -> PlanResult:
-        """Solve from ``initial_guess`` (coefficients (M+1, 4); default all zeros, as the thesis)."""
+    def _solve(self, initial_guess) -> OutputSpaceResult:
         blocked = self._goal_blocked()
         if blocked:
-            return self._failure(blocked, np.zeros((self.n_coef, 4)))
+            return self._failure(blocked)
         guess = self.zero_guess() if initial_guess is None else np.asarray(initial_guess, float).ravel()
         if guess.size != self.n_coef * 4:
             raise PlanningError(f"initial guess must have {self.n_coef * 4} coefficients, got {guess.size}")
-        total_time, total_iterations, evaluations = 0.0, 0, 0
-        refinements = 0
-        fallbacks = [self.zero_guess, self.line_guess]  # tried, per node set, after a failure
-        tau = self._tau
-        while True:
-            self.evaluator.calls = 0
-            result, elapsed, iterations = self._solve_once(guess)
-            total_time += elapsed
-            evaluations += self.evaluator.calls
-            if iterations is not None:
-                total_iterations += iterations
-            coefficients = result.GetSolution(self.a).reshape(self.n_coef, 4)
-            reference = Reference(self.basis, coefficients, self.problem.duration)
-            worst, name, at = self._dense_check(reference)
-            converged = result.is_success()
-            if converged and worst <= self.options.dense_tolerance:
-                break
-            if not converged and fallbacks:
-                # A guess (the thesis's zeros, a warm start, the previous node set's solution)
-                # can stall in a local infeasibility: retry from the zeros, then from a line.
-                guess = fallbacks.pop(0)()
-                continue
-            if not converged or refinements >= self.options.max_refinements:
-                break
-            # Corner cut between nodes: add the violating instants as nodes and re-solve warm.
-            tau = np.union1d(tau, self._violating_tau(reference, tau))
-            self._build(tau)
-            guess = coefficients.ravel()
-            fallbacks = [self.zero_guess, self.line_guess]
-            refinements += 1
-        status = _status(result, self.options.solver)
-        success = converged and worst <= self.options.dense_tolerance
-        if success:
-            message = "feasible on the dense grid"
-        elif not converged:
-            message = f"{self.options.solver} failed ({status}); worst constraint {name} = {worst:.3g} at t = {at:.2f} s"
-        else:
-            message = f"violates {name} by {worst:.3g} at t = {at:.2f} s between nodes after {refinements} refinements"
-        return PlanResult(
-            success=success, reference=reference, cost=float(result.get_optimal_cost()),
-            iterations=total_iterations if self.options.count_iterations else None,
-            solve_time_s=total_time, solver=self.options.solver, basis=self.options.basis,
-            status=status, message=message, worst_violation=worst, worst_constraint=name,
-            worst_time_s=at, refinements=refinements, nodes=len(tau), evaluations=evaluations,
-        )  # fmt: skip
+
+        def fallbacks():  # a guess can stall in a local infeasibility: the zeros, then a line
+            return [("zeros", self.zero_guess), ("line", self.line_guess)]
+
+        base, _ = solve_loop(self, self.problem.constraints, guess, fallbacks, self.options.max_refinements,
+                             "default" if initial_guess is None else "caller")
+        return OutputSpaceResult.extending(base, basis=self.options.basis)
 
     def zero_guess(self) -> np.ndarray:
         """The thesis's all-zero initial guess (section 3.7.1), with a 1 mm bias on z.
@@ -509,88 +383,46 @@ class OutputSpacePlanner:
         B = self.basis.matrices(tau, 1.0, 0)[0]
         return np.linalg.lstsq(B, path, rcond=None)[0].ravel()
 
-    def replan(self, start, duration, previous: PlanResult | None = None, shift: float = 0.0) -> PlanResult:
-        """Re-solve from a new measured ``start`` with ``duration`` s left (same program).
+    def replan(self, state, t_now: float, previous: PlanResult | None = None) -> OutputSpaceResult:
+        """Re-solve from the measured ``state`` at ``t_now`` s on the mission clock, arriving at
+        the original arrival instant (the horizon shrinks, eq. 4.2), reusing the program.
 
-        With ``previous``, the initial guess is its trajectory restarted ``shift`` s later
-        (re-expressed exactly in the new time window), i.e. a warm start.
-        """
-        start = np.asarray(start, dtype=float)
-        if start.shape != (12,) or not np.all(np.isfinite(start)):
-            raise PlanningError(f"start must be 12 finite numbers, got {start!r}")
+        With ``previous`` (the plan being flown), the initial guess is its trajectory restarted
+        at ``t_now`` (re-expressed exactly in the new time window), i.e. a warm start."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (12,) or not np.all(np.isfinite(state)):
+            raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
+        duration = self.original.duration - float(t_now)
         if not duration > 0:
-            raise PlanningError(f"duration must be > 0 s, got {duration!r}")
-        self.start = start
-        self.problem = replace(self.problem, start=start, duration=float(duration))
+            raise PlanningError(f"nothing left to plan at t = {t_now!r} s (duration {self.original.duration} s)")
+        self.start = state
+        self.problem = replace(self.problem, start=state, duration=duration)
         self.evaluator.set_duration(duration)
-        self._initial_linear.evaluator().UpdateCoefficients(*self._initial_linear_rows())
+        A0, b0 = self._initial_linear_rows()
+        self._program.linear[0].evaluator().UpdateCoefficients(A0, b0, b0)
         guess = None
         if previous is not None:
             old = previous.reference
-            guess = refit(self.basis, old.coefficients, old.duration, shift, duration)
-        return self.solve(guess)
+            guess = refit(self.basis, old.coefficients, old.duration, float(t_now) - previous.start_time, duration)
+        result = self._solve(guess)
+        result.start_time = float(t_now)
+        return result
 
     # -- feasibility -----------------------------------------------------------------------------
-    def dense_times(self) -> np.ndarray:
-        """The feasibility grid: ``dense_factor`` × nodes points, and at least one per 10 ms."""
-        count = max(self.options.dense_factor * self.options.nodes, int(np.ceil(self.problem.duration / 0.01)) + 1)
-        return np.linspace(0.0, self.problem.duration, count)
-
-    def _pointwise_worst(self, reference, t):
-        """Largest violation over every constraint at each time (and which constraint gives it).
-
-        A constraint whose optimiser row only approximates its geometry (the mineshaft) is
-        judged by its exact ``dense_violation`` instead."""
-        x, u = reference.states_inputs(t)
-        per = np.array([getattr(c, "dense_violation", c.evaluate)(x, u).max(axis=1)
-                        for c in self.problem.constraints])
-        return per.max(axis=0), per.argmax(axis=0)
-
-    def _dense_check(self, reference):
-        """Worst constraint value over the whole plan: on the dense grid, then maximised between
-        grid points around its highest local maxima (so a narrow violation cannot hide)."""
-        t = self.dense_times()
-        if not self.problem.constraints:
-            return -np.inf, "", 0.0
-        try:
-            worst, which = self._pointwise_worst(reference, t)
-        except FlatnessSingularityError as err:
-            return np.inf, f"flat map ({err.condition})", float(t[err.index])
-        # Zoom twice into the five highest local maxima (vectorised sub-grids of 33 points).
-        interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
-        peaks = np.r_[0, np.flatnonzero(interior) + 1, len(t) - 1]
-        centres = t[peaks[np.argsort(worst[peaks])[::-1][:5]]]
-        half = t[1] - t[0]
-        for _ in range(2):
-            offsets = np.linspace(-half, half, 33)
-            sub = np.clip(centres[:, None] + offsets[None, :], 0.0, self.problem.duration)
-            values, _ = self._pointwise_worst(reference, sub.ravel())
-            values = values.reshape(sub.shape)
-            centres = sub[np.arange(len(sub)), values.argmax(axis=1)]
-            half = offsets[1] - offsets[0]
-        best = int(np.argmax(values.max(axis=1)))
-        best_value, best_time = float(values[best].max()), float(centres[best])
-        if worst.max() > best_value:
-            best_value, best_time = float(worst.max()), float(t[int(worst.argmax())])
-        _, index = self._pointwise_worst(reference, [best_time])
-        constraint = self.problem.constraints[int(index[0])]
-        x, u = reference.states_inputs([best_time])
-        values = getattr(constraint, "dense_violation", constraint.evaluate)(x, u)[0]
-        row = constraint.row_names[int(np.argmax(values))]
-        return float(best_value), f"{constraint.name}: {row}", float(best_time)
-
-    def _violating_tau(self, reference, tau):
+    def _violating_tau(self, reference):
         """New nodes (in τ) for a plan that cuts corners: the midpoint of every node interval
         that holds a violation (mesh bisection) and the worst instant inside it."""
-        t = self.dense_times()
-        worst, _ = self._pointwise_worst(reference, t)
-        bad = t[worst > self.options.dense_tolerance] / self.problem.duration
+        tau = self._tau
+        t, x, u = reference.dense_samples(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
+        worst = np.stack([violations(c, x, u).max(axis=1) for c in self.problem.constraints if not c.terminal]).max(axis=0)
+        violating = worst > TOLERANCE
+        bad = t[violating] / self.problem.duration
         interval = np.searchsorted(tau, bad, side="right") - 1
         new = []
         for i in np.unique(np.clip(interval, 0, len(tau) - 2)):
             inside = (interval == i)
             new.append(0.5 * (tau[i] + tau[i + 1]))
-            new.append(bad[inside][np.argmax(worst[worst > self.options.dense_tolerance][inside])])
+            new.append(bad[inside][np.argmax(worst[violating][inside])])
         return np.array(new)
 
     def _goal_blocked(self) -> str | None:
@@ -602,48 +434,10 @@ class OutputSpacePlanner:
                 return f"goal {tuple(self.problem.goal)} ± {self.problem.tolerance} m lies inside {obstacle.name}"
         return None
 
-    def _failure(self, message, coefficients) -> PlanResult:
-        return PlanResult(
-            success=False, reference=Reference(self.basis, coefficients, self.problem.duration),
-            cost=float("nan"), iterations=0, solve_time_s=0.0, solver=self.options.solver,
-            basis=self.options.basis, status="not solved", message=message,
-            worst_violation=float("inf"), worst_constraint="goal", worst_time_s=self.problem.duration,
+    def _failure(self, message) -> OutputSpaceResult:
+        return OutputSpaceResult(
+            success=False, feasible=False, reference=self.reference_of(np.zeros(self.n_coef * 4)),
+            cost=float("nan"), solve_time_s=0.0, evaluations=0, message=message,
+            worst=Violation(float("inf"), "goal", None, self.problem.duration), solver=self.options.solver,
+            status="not solved", nodes=self.nodes, basis=self.options.basis,
         )  # fmt: skip
-
-
-def split_constraints(constraints):
-    """Input and tilt limits become two-sided bounds on u and (phi, theta) rows; obstacles
-    (positions only) go to the fine obstacle grid; the rest stay ``g <= 0`` node rows.
-    Returns ``([(which, index, lower, upper)], [general constraints], [obstacles])``."""
-    bounded, general, obstacles = [], [], []
-    for c in constraints:
-        if isinstance(c, InputLimits):
-            a = c.limits.angular_accel_max
-            bounded.append(("u", 0, c.limits.u1_min, c.limits.u1_max))
-            bounded += [("u", k, -a, a) for k in (1, 2, 3)]
-        elif isinstance(c, TiltLimits):
-            bounded += [("x", 6, -c.tilt_max, c.tilt_max), ("x", 7, -c.tilt_max, c.tilt_max)]
-        elif isinstance(c, ObstacleConstraint):
-            obstacles.append(c)
-        else:
-            general.append(c)
-    return bounded, general, obstacles
-
-
-def _status(result, solver) -> str:
-    details = result.get_solver_details()
-    if solver == "snopt":
-        return f"{result.get_solution_result().name}, SNOPT info {details.info}"
-    return f"{result.get_solution_result().name}, IPOPT {details.ConvertStatusToString()}"
-
-
-_IPOPT_ITERATIONS = re.compile(r"Number of Iterations\.+:\s+(\d+)")
-
-
-def _read_iterations(path) -> int | None:
-    try:
-        with open(path, errors="replace") as f:
-            found = _IPOPT_ITERATIONS.findall(f.read())
-    except OSError:
-        return None
-    return int(found[-1]) if found else None

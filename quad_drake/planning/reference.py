@@ -38,6 +38,12 @@ class Reference:
         """States (N, 12) and inputs (N, 4) at times ``t`` (SPEC §1 orders)."""
         return flat_to_state_input(self.flat(t))
 
+    def dense_samples(self, min_points: int, max_spacing_s: float, max_points: int):
+        """``(t, x, u)`` uniform in time: at least ``min_points``, at most ``max_spacing_s`` apart
+        (up to ``max_points``), for :func:`quad_drake.planning.feasibility.dense_check`."""
+        count = min(max(min_points, int(np.ceil(self.duration / max_spacing_s)) + 1), max_points)
+        return self.sample(count)
+
     def sample(self, n: int = 501) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t, x, u)`` on a uniform grid of ``n`` points from 0 to ``duration``."""
         t = np.linspace(0.0, self.duration, n)

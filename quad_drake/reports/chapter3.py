@@ -17,7 +17,8 @@ from quad_drake import missions
 from quad_drake.planning import gradients
 from quad_drake.planning.bases import BASES, condition_table, conditioning
 from quad_drake.atomic import write_json_atomic
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningProblem
 from quad_drake.plots import save_figure, plt
 
 MISSIONS = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}

@@ -146,7 +146,7 @@ def summary(run: Run) -> dict:
     out = {"label": run.label, "mission": run.mission.id, "cost_function": cost, "w": p.w, "arrival_s": p.arrival,
            "solver": r.solver, "success": bool(r.success), "status": r.status, "message": r.message,
            "t_final_s": r.t_final, "t_final_eq513_s": r.t_final_eq513, "cost": r.cost,
-           "evaluations": r.iterations, "solve_time_s": r.solve_time_s, "wall_s": run.wall_s,
+           "evaluations": r.evaluations, "solve_time_s": r.solve_time_s, "wall_s": run.wall_s,
            "worst_constraint": r.worst_constraint, "worst_violation": r.worst_violation}
     if run.sampled:
         speed = np.linalg.norm(run.x[:, 3:6], axis=1)

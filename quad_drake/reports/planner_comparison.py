@@ -50,7 +50,8 @@ import numpy as np
 from quad_drake import missions as _missions
 from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningProblem
 
 __all__ = ["DEFAULT_MISSIONS", "compare_planners", "markdown_table", "summarise", "write_comparison"]
 
@@ -96,86 +97,33 @@ def output_space_poor_guess(solution: np.ndarray, rng: np.random.Generator) -> n
     return guess
 
 
-# -- instrumented planners -----------------------------------------------------------------------
-def _flagged(function, used: list):
-    def call(*args, **kwargs):
-        used.append(getattr(function, "__name__", "fallback"))
-        return function(*args, **kwargs)
-
-    return call
-
-
-class _DirectRecorder:
-    """While active, records every attempt of every :class:`DirectMethodPlanner` — the inner
-    solve (``_solve``, or ``solve`` where there is none) of the planner called and of any planner
-    its escalation builds — and flags the use of its fallback guesses, by wrapping the class's
-    methods (restored on exit). ``attempts`` = [(result, fallback used)] in call order."""
-
-    def __enter__(self):
-        self.attempts, self._saved = [], {}
-        inner = "_solve" if hasattr(DirectMethodPlanner, "_solve") else "solve"
-        recorder = self
-
-        original_inner = getattr(DirectMethodPlanner, inner)
-        original_fallbacks = DirectMethodPlanner._fallbacks
-
-        def solve(planner, *args, **kwargs):
-            used = []
-            planner._fallback_flags = used
-            result = original_inner(planner, *args, **kwargs)
-            recorder.attempts.append((result, bool(used)))
-            return result
-
-        def fallbacks(planner):
-            used = getattr(planner, "_fallback_flags", None)
-            shipped = original_fallbacks(planner)
-            return shipped if used is None else [_flagged(f, used) for f in shipped]
-
-        self._saved = {inner: original_inner, "_fallbacks": original_fallbacks}
-        setattr(DirectMethodPlanner, inner, solve)
-        DirectMethodPlanner._fallbacks = fallbacks
-        return self
-
-    def __exit__(self, *exc):
-        for name, method in self._saved.items():
-            setattr(DirectMethodPlanner, name, method)
-        return False
+# -- runs ----------------------------------------------------------------------------------------
+def _fell_back(result) -> bool:
+    """Whether the plan needed more than its first guess: the first solver run did not converge,
+    or a fallback guess or another speed parametrisation was tried (the solve loop's attempts)."""
+    first = result.attempts[0] if result.attempts else None
+    return first is None or not first.converged or any(a.guess not in (first.guess, "refined") for a in result.attempts)
 
 
-def _run_direct(mission, options, guess, repeats):
-    """``repeats`` fresh direct solves from ``guess`` (None: the default) → (result, times,
-    fell back or escalated, evaluations of all attempts)."""
-    times, fell_back, result, evaluations = [], False, None, 0
-    for _ in range(repeats):
-        planner = DirectMethodPlanner(mission, options)
-        with _DirectRecorder() as rec:
-            start = time.perf_counter()
-            result = planner.solve(guess)
-            times.append(time.perf_counter() - start)
-        first_ok = bool(rec.attempts) and rec.attempts[0][0].success and not rec.attempts[0][1]
-        fell_back = fell_back or not first_ok
-        evaluations = sum(int(r.iterations) for r, _ in rec.attempts)
-    return result, times, fell_back, evaluations
-
-
-def _output_space_planner(problem, options, used: list) -> OutputSpacePlanner:
-    planner = OutputSpacePlanner(problem, options)
-    planner.zero_guess = _flagged(planner.zero_guess, used)  # the solve's fallback list binds these
-    planner.line_guess = _flagged(planner.line_guess, used)
-    return planner
-
-
-def _run_output_space(problem, options, guess, repeats):
-    """``repeats`` fresh output-space solves from ``guess`` → (result, times, fell back, evaluations)."""
+def _run(make_planner, guess, repeats):
+    """``repeats`` fresh solves from ``guess`` (None: the default) → (result, times, fell back,
+    evaluations of every attempt)."""
     times, fell_back, result = [], False, None
     for _ in range(repeats):
-        used = []
-        planner = _output_space_planner(problem, options, used)
+        planner = make_planner()
         start = time.perf_counter()
         result = planner.solve(guess)
         times.append(time.perf_counter() - start)
-        fell_back = fell_back or bool(used)
+        fell_back = fell_back or _fell_back(result)
     return result, times, fell_back, result.evaluations
+
+
+def _run_direct(mission, options, guess, repeats):
+    return _run(lambda: DirectMethodPlanner(mission, options), guess, repeats)
+
+
+def _run_output_space(problem, options, guess, repeats):
+    return _run(lambda: OutputSpacePlanner(problem, options), guess, repeats)
 
 
 def _row(mission, planner, guess, kind, result, times, fell_back, evaluations):

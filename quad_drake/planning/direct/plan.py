@@ -201,6 +201,16 @@ class DirectReference:
         """|v| at times ``t`` (m/s), the speed profile of Fig. 5.10–5.11, 5.18, 5.22."""
         return np.linalg.norm(self.flat(t)[1, :3], axis=0)
 
+    def dense_samples(self, min_points: int, max_spacing_s: float, max_points: int):
+        """``(t, x, u)`` uniform in s (no time inversion): at least ``min_points`` and dense
+        enough that no two are more than ``max_spacing_s`` apart (up to ``max_points``), for
+        :func:`quad_drake.planning.feasibility.dense_check`."""
+        slowest = float(np.max(self.plan.inv_lam(self._s)))  # dt/ds
+        count = int(min(max(min_points, np.ceil(slowest / max_spacing_s) + 1), max_points))
+        s = np.linspace(0.0, 1.0, count)
+        x, u = flat_to_state_input(self.plan.flat(s))
+        return self.time_of(s), x, u
+
     def sample(self, n: int = 501):
         """``(t, x, u)`` on a uniform grid of ``n`` points from 0 to ``duration``."""
         t = np.linspace(0.0, self.duration, n)

@@ -83,7 +83,7 @@ violation and the plan re-solved warm (``max_refinements``).
 Zero speed in mid-flight (section 8.4)
 --------------------------------------
 ``V = 0`` or ``P′ = 0`` strictly inside the flight makes time undefined. The optimiser keeps both
-positive, and :meth:`DirectMethodPlanner.reference_from` refuses such a polynomial with
+positive, and :meth:`DirectMethodPlanner.reference_of` refuses such a polynomial with
 :class:`ZeroSpeedError`; a mission that needs to stop mid-way must be flown as two plans (stop at
 the waypoint, re-plan from rest) — never a NaN.
 """
@@ -91,15 +91,12 @@ the waypoint, re-plan from rest) — never a NaN.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Callable
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
-from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
 
 from quad_drake.flatness import (
     FlatnessSingularityError,
@@ -107,11 +104,14 @@ from quad_drake.flatness import (
     flat_to_state_input_jacobian,
     state_input_to_flat,
 )
-from quad_drake.planning.constraints import SphereObstacle, clear_goal, worst_violation
+from quad_drake.planning.constraints import SphereObstacle, Violation, clear_goal, split_constraints
 from quad_drake.planning.direct import jets
 from quad_drake.planning.direct.boundary import basis_weight, boundary_coefficients, n_conditions
 from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan, gauss_points
-from quad_drake.planning.output_space import PlanningError, PlanningProblem, split_constraints
+from quad_drake.planning.problem import PlanningError, PlanningProblem
+from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
+from quad_drake.planning.result import PlanResult
+from quad_drake.planning.solve import solve_loop
 from quad_drake.vehicle import G
 
 __all__ = [
@@ -125,7 +125,6 @@ __all__ = [
     "COSTS",
 ]
 
-SOLVERS = ("snopt", "ipopt")
 COSTS = ("distance", "fuel", "radial")
 _V_FLOOR = 1e-9
 _RADIAL_EPS = 1e-2
@@ -189,9 +188,10 @@ class DirectOptions:
     cost: str | Callable = "distance"
     """"distance" (eq. 5.49), "fuel" (5.50), "radial" (5.53) or ``callable(t, x, u) -> float``."""
     w: float | None = None
-    """Weight of eq. 5.49; None: the mission's ``planner.w`` (1 if none)."""
+    """Weight of eq. 5.49; None: the problem's ``w`` (a mission's ``[planner] w``)."""
     arrival: float | None = None
-    """T of eq. 5.49 (s), 0 = minimum time; None: the mission's ``planner.arrival_s``."""
+    """T of eq. 5.49 (s), 0 = minimum time; None: the problem's ``arrival`` (a mission's
+    ``[planner] arrival_s``)."""
     speed_weights: tuple = (1.0, 1.0, 1.0)
     """P₁, P₂, P₃ of eq. 5.49."""
     radial_weight: float = 1.0
@@ -201,12 +201,11 @@ class DirectOptions:
     free at the nodes, so that the polynomial's bulge between nodes stays inside the limit."""
     obstacle_margin: float = 0.05
     obstacle_factor: int = 4
-    dense_factor: int = 20
-    dense_tolerance: float = 1e-6
     max_refinements: int = 6
     rest_speed: float = 0.05
     """Below this speed (m/s) an end is at rest (eq. 5.30–5.31)."""
     max_iterations: int = 150
+    """SNOPT's major-iteration limit (IPOPT: three times as many)."""
     speed: str = "lambda"
     """"V": the speed polynomial of eq. 5.48, λ = V/|P′| (eq. 5.15); "lambda": λ = dτ/dt itself
     is the polynomial (V = λ|P′| follows) — see the module docstring."""
@@ -231,37 +230,17 @@ class DirectOptions:
 
 
 @dataclass
-class DirectResult:
-    """The outcome of a direct-method solve (fields shared with the output-space ``PlanResult``)."""
+class DirectResult(PlanResult):
+    """A :class:`~quad_drake.planning.result.PlanResult` of the direct method, with its variables."""
 
-    success: bool
-    """Converged and feasible on the dense grid."""
-    feasible: bool
-    """Feasible on the dense grid (a usable plan even when the solver stopped before proving
-    optimality, e.g. at its iteration limit)."""
-    reference: DirectReference | None
-    cost: float
-    iterations: int
-    solve_time_s: float
-    solver: str
-    status: str
-    message: str
-    worst_violation: float
-    worst_constraint: str
-    worst_time_s: float
-    refinements: int
-    nodes: int
-    variables: np.ndarray
+    variables: np.ndarray | None = None
+    """The scaled decision variables of the solution (a warm start for this parametrisation)."""
     tau_f: float = float("nan")
     s_nodes: np.ndarray | None = None
     basis: str = "tau^k/max(1,k(k-1))"
     speed: str = "lambda"
     """The speed parametrisation of this solution (``variables`` belong to it)."""
     speed_free: int = 2
-
-    @property
-    def t_final(self) -> float:
-        return self.reference.duration if self.reference is not None else float("nan")
 
     @property
     def t_final_eq513(self) -> float:
@@ -273,10 +252,6 @@ class DirectResult:
         chord = np.linalg.norm(np.diff(plan.positions(self.s_nodes), axis=0), axis=1)
         speed = np.maximum(plan.speed_at(self.s_nodes), 1e-12)
         return float(np.sum(2.0 * chord / (speed[1:] + speed[:-1])))
-
-    @property
-    def evaluations(self) -> int:
-        return self.iterations
 
 
 # ---------------------------------------------------------------------------------------------
@@ -409,11 +384,6 @@ def _structure(order, speed_free, rest0, restf, s_nodes: tuple, obstacle_factor,
     )  # fmt: skip
 
 
-def _mission_weights(mission):
-    planner = getattr(mission, "planner", None)
-    return float(getattr(planner, "w", 1.0)), float(getattr(planner, "arrival_s", 0.0))
-
-
 # ---------------------------------------------------------------------------------------------
 class DirectMethodPlanner:
     """The chapter 5 planner: ``DirectMethodPlanner(mission_or_problem, options).solve()``.
@@ -425,18 +395,17 @@ class DirectMethodPlanner:
     def __init__(self, mission_or_problem, options: DirectOptions = DirectOptions(),
                  start: Boundary | None = None, end: Boundary | None = None):
         if isinstance(mission_or_problem, PlanningProblem):
-            problem, w, arrival = mission_or_problem, 1.0, 0.0
+            problem = mission_or_problem
         else:
             problem = PlanningProblem.from_mission(mission_or_problem)
-            w, arrival = _mission_weights(mission_or_problem)
         self.problem = problem
         self.options = options
-        self.w = w if options.w is None else float(options.w)
-        self.arrival = arrival if options.arrival is None else float(options.arrival)
+        self.w = problem.w if options.w is None else float(options.w)
+        self.arrival = problem.arrival if options.arrival is None else float(options.arrival)
         self.start = start if start is not None else Boundary.from_state(problem.start, rest_speed=options.rest_speed)
         if end is None:  # hover at the goal, moved off an obstacle's surface (a shaft's floor)
-            obstacles = [c for c in problem.constraints if hasattr(c, "clearance")]
-            end = Boundary.rest(clear_goal(problem.goal, obstacles, 2 * options.obstacle_margin), problem.goal_yaw)
+            end = Boundary.rest(clear_goal(problem.goal, problem.obstacles, 2 * options.obstacle_margin),
+                                problem.goal_yaw)
         self.end = end
         self.distance = float(np.linalg.norm(self.end.flat[0, :3] - self.start.flat[0, :3]))
         if not (self.start.moving or self.end.moving) and self.distance < 1e-6:
@@ -486,8 +455,7 @@ class DirectMethodPlanner:
                 self.scale[sl] = 30.0 * d  # s-jerks of a smooth rest-to-rest flight: ~30 × distance
         # free speed coefficients: V in tens of m/s; λ_s = ds/dt about 1/flight time
         self.scale[self.i_speed] = 10.0 if o.speed == "V" else 1.0
-        self._key = None
-        self.evaluations = 0
+        self._program = None
 
     def tau_f(self, z) -> float:
         return float(z[self.i_tau] * self.scale[self.i_tau]) if self.i_tau is not None else self.distance
@@ -548,7 +516,7 @@ class DirectMethodPlanner:
         C, Vt, Q, Vc = self._coefficient_jets(zp)
         return VirtualPlan(C[0], Vc[0], Vt[0], Q[0], self.tau_f(z), self.options.speed)
 
-    def reference_from(self, z) -> DirectReference:
+    def reference_of(self, z) -> DirectReference:
         """The reference of scaled variables ``z``; :class:`ZeroSpeedError` if V or |P′| vanishes
         (or V turns negative) anywhere in the flight."""
         plan = self.plan_of(z)
@@ -718,21 +686,15 @@ class DirectMethodPlanner:
         lb = np.concatenate(lb + [np.full(len(ub) - sum(map(len, lb)), -np.inf)])
         return lb, ub
 
-    def _cached(self, z):
-        key = np.asarray(z, dtype=float).tobytes()
-        if key != self._key:
-            self._key = key
-            self.evaluations += 1
-            ev = self._evaluate(z)
-            if ev is None:
-                rows = len(self._bounds()[1])
-                self._cache = (np.array([1e6]), np.zeros((1, self.n_var)), np.full(rows, 1e3),
-                               np.zeros((rows, self.n_var)))
-            else:
-                cost = self._cost(z, ev)
-                g, jac = self._rows(ev)
-                self._cache = (cost[:1], cost[1:][None, :], g, jac)
-        return self._cache
+    def _evaluate_all(self, z):
+        """``(cost, gradient, rows, Jacobian)`` for :class:`~quad_drake.planning.program.NonlinearProgram`."""
+        ev = self._evaluate(z)
+        if ev is None:  # a degenerate iterate (zero thrust, 90° roll): push back hard
+            rows = len(self._bounds()[1])
+            return 1e6, np.zeros(self.n_var), np.full(rows, 1e3), np.zeros((rows, self.n_var))
+        cost = self._cost(z, ev)
+        g, jac = self._rows(ev)
+        return float(cost[0]), cost[1:], g, jac
 
     def _user_cost(self, z, ev):
         def value(e):
@@ -750,45 +712,28 @@ class DirectMethodPlanner:
             out[1 + i] = (value(ep) - value(em)) / (2 * h) if ep is not None and em is not None else 0.0
         return out
 
-    def _program(self):
-        prog = MathematicalProgram()
-        z = prog.NewContinuousVariables(self.n_var, "z")
-        if self.i_tau is not None:
-            prog.AddBoundingBoxConstraint(1e-2, 1e3, z[self.i_tau])
+    def program(self) -> NonlinearProgram:
+        """The program of the current nodes, built once per node set."""
+        if self._program is None:
+            o = self.options
+            lb, ub = self._bounds()
+            box = None
+            if self.i_tau is not None:
+                lo, hi = np.full(self.n_var, -np.inf), np.full(self.n_var, np.inf)
+                lo[self.i_tau], hi[self.i_tau] = 1e-2, 1e3
+                box = (lo, hi)
+            settings = SolverSettings(o.solver, major_iterations=o.max_iterations, ipopt_iteration_factor=3)
+            self._program = NonlinearProgram(self.n_var, self._evaluate_all, lb, ub, settings, box=box)
+        return self._program
 
-        def cost(v):
-            if v.dtype != object:
-                return self._cached(v)[0][0]
-            c, dc, _, _ = self._cached(ExtractValue(v).ravel())
-            return InitializeAutoDiff(c, dc @ ExtractGradient(v))[0, 0]
-
-        def constraints(v):
-            if v.dtype != object:
-                return self._cached(v)[2]
-            _, _, g, jac = self._cached(ExtractValue(v).ravel())
-            return InitializeAutoDiff(g, jac @ ExtractGradient(v))[:, 0]
-
-        prog.AddCost(cost, z)
-        lb, ub = self._bounds()
-        prog.AddConstraint(constraints, lb, ub, z)
-        return prog, z
-
-    def _solver_options(self):
-        options = SolverOptions()
-        if self.options.solver == "snopt":
-            sid = SnoptSolver().solver_id()
-            options.SetOption(sid, "Major feasibility tolerance", 1e-7)
-            options.SetOption(sid, "Major optimality tolerance", 1e-4)
-            options.SetOption(sid, "Major iterations limit", self.options.max_iterations)
-            options.SetOption(sid, "Verify level", -1)  # exact gradients, tested against differences
-            options.SetOption(sid, "Summary file", 0)  # no "XXX singular basis" chatter on stdout
-        else:
-            sid = IpoptSolver().solver_id()
-            options.SetOption(sid, "tol", 1e-7)
-            options.SetOption(sid, "constr_viol_tol", 1e-7)
-            options.SetOption(sid, "print_level", 0)
-            options.SetOption(sid, "max_iter", 3 * self.options.max_iterations)
-        return options
+    def refine(self, reference, violation: Violation) -> None:
+        """A violation between nodes: insert its instant and its interval's neighbours' midpoints
+        as nodes."""
+        s_bad = float(reference.virtual(violation.time)[0])
+        i = int(np.clip(np.searchsorted(self.s_nodes, s_bad) - 1, 0, self.nodes - 2))
+        lo, hi = max(i - 1, 0), min(i + 2, self.nodes - 1)
+        mids = 0.5 * (self.s_nodes[lo:hi] + self.s_nodes[lo + 1:hi + 1])
+        self._layout(np.union1d(self.s_nodes, np.append(mids, s_bad)))
 
     # -- guesses ------------------------------------------------------------------------------
     def initial_guess(self, remaining: float | None = None, speed: float | None = None) -> np.ndarray:
@@ -953,22 +898,24 @@ class DirectMethodPlanner:
         attempts = [first]
         for speed, free in self.options.escalation:
             options = replace(self.options, speed=speed, speed_free=free, escalation=(), w=self.w, arrival=self.arrival)
-            attempts.append(DirectMethodPlanner(self.problem, options, start=self.start, end=self.end)._solve(None))
-            if attempts[-1].success:
+            escalated = DirectMethodPlanner(self.problem, options, start=self.start, end=self.end)._solve(None)
+            escalated.attempts = [replace(a, guess=f"{speed}/{free} {a.guess}") for a in escalated.attempts]
+            attempts.append(escalated)
+            if escalated.success:
                 break
         # the successful attempt, else the least infeasible one (never a blind last fallback)
         result = min(attempts, key=lambda r: (not r.success, not r.feasible, r.reference is None,
                                               r.cost if r.feasible else np.inf,
                                               r.worst_violation if np.isfinite(r.worst_violation) else np.inf))
         result.solve_time_s = sum(r.solve_time_s for r in attempts)
-        result.iterations = sum(r.iterations for r in attempts)
+        result.evaluations = sum(r.evaluations for r in attempts)
+        result.attempts = [a for r in attempts for a in r.attempts]
         tried = ", ".join(f"{r.speed}/{r.speed_free}" for r in attempts)
         result.message = f"{result.message} (speed parametrisations tried: {tried}; this one {result.speed}/{result.speed_free})"
         return result
 
     def _solve(self, initial_guess=None) -> DirectResult:
         o = self.options
-        self._user_guess = initial_guess is not None
         if initial_guess is None:
             z = self.default_guess()
             if self.arrival == 0.0 and self.w > 0.0:  # time is costed: start at the limits
@@ -977,63 +924,14 @@ class DirectMethodPlanner:
             z = np.asarray(initial_guess, dtype=float)
         if z.shape != (self.n_var,):
             raise PlanningError(f"initial guess must have {self.n_var} variables, got {z.shape}")
-        solver = SnoptSolver() if o.solver == "snopt" else IpoptSolver()
-        t0 = time.perf_counter()
-        evaluations = refinements = 0
-        ref, worst, converged, result = None, None, False, None
-        fallbacks = self._fallbacks()
-        while True:
-            self.evaluations = 0
-            prog, var = self._program()
-            result = solver.Solve(prog, z, self._solver_options())
-            evaluations += self.evaluations
-            converged = result.is_success()
-            if not converged and fallbacks:  # a guess stalled: try the next one
-                z = fallbacks.pop(0)()
-                continue
-            z = result.GetSolution(var)
-            try:
-                ref = self.reference_from(z)
-                worst = self.dense_check(ref)
-            except (PlanningError, FlatnessSingularityError) as err:
-                ref, worst, message = None, None, f"solution rejected: {err}"
-                break
-            ok = worst.value <= o.dense_tolerance
-            if converged and ok:
-                message = "feasible on the dense grid"
-                break
-            if not converged or refinements >= o.max_refinements:
-                message = (f"{o.solver} failed ({result.get_solution_result().name})" if not converged else
-                           f"violates {worst.constraint} by {worst.value:.3g} at t = {worst.time:.2f} s "
-                           f"between nodes after {refinements} refinements")
-                if self.i_j0 is None and self.i_jf is None and not self.S.n_pf and self.detour_waypoints():
-                    message += (f"; order {o.order} between rest ends leaves no free path variable: the "
-                                "path is the straight line, which crosses an obstacle (use order >= 7)")
-                break
-            refinements += 1
-            # between-node violation: insert the violating instant and its interval's neighbours'
-            # midpoints as nodes, re-solve warm
-            s_bad = float(ref.virtual(worst.time)[0])
-            i = int(np.clip(np.searchsorted(self.s_nodes, s_bad) - 1, 0, self.nodes - 2))
-            lo, hi = max(i - 1, 0), min(i + 2, self.nodes - 1)
-            mids = 0.5 * (self.s_nodes[lo:hi] + self.s_nodes[lo + 1:hi + 1])
-            self._layout(np.union1d(self.s_nodes, np.append(mids, s_bad)))
-        elapsed = time.perf_counter() - t0
-        feasible = bool(ref is not None and worst is not None and worst.value <= o.dense_tolerance)
-        success = converged and feasible
-        if feasible and not converged:
-            message = f"{message}; its last iterate is feasible on the dense grid (optimality not proven)"
-        cost = float(result.get_optimal_cost()) if ref is not None else float("nan")
-        return DirectResult(
-            success=success, feasible=feasible, reference=ref, cost=cost, iterations=evaluations, solve_time_s=elapsed,
-            solver=o.solver, status=result.get_solution_result().name, message=message,
-            worst_violation=float(worst.value) if worst is not None else float("nan"),
-            worst_constraint=worst.constraint if worst is not None else "",
-            worst_time_s=float(worst.time) if worst is not None else float("nan"),
-            refinements=refinements, nodes=self.nodes, variables=z, tau_f=self.tau_f(z),
-            speed=o.speed, speed_free=o.speed_free,
-            s_nodes=self.s_nodes,
-        )  # fmt: skip
+        fallbacks = self._fallbacks(caller_guess=initial_guess is not None)
+        base, z = solve_loop(self, self.problem.constraints, z, fallbacks, o.max_refinements,
+                             "default" if initial_guess is None else "caller")
+        if not base.success and self.i_j0 is None and self.i_jf is None and not self.S.n_pf and self.detour_waypoints():
+            base.message += (f"; order {o.order} between rest ends leaves no free path variable: the path is "
+                             "the straight line, which crosses an obstacle (use order >= 7)")
+        return DirectResult.extending(base, variables=z, tau_f=self.tau_f(z), s_nodes=self.s_nodes,
+                                      speed=o.speed, speed_free=o.speed_free)
 
     def detour_waypoints(self) -> list:
         """Waypoints that take the straight start–goal line round the obstacles it crosses: beside
@@ -1069,37 +967,39 @@ class DirectMethodPlanner:
         waypoints = self.detour_waypoints()
         return self.guess_through(waypoints) if waypoints else self.initial_guess()
 
-    def _fallbacks(self):
+    def _fallbacks(self, caller_guess: bool):
         """Guesses tried after a solver failure: the default guess (after a caller's guess), the
         straight line (when the default went round obstacles), then a slower cruise."""
-        out = [lambda: self.initial_guess(speed=0.5)]
+        out = [("slow cruise", lambda: self.initial_guess(speed=0.5))]
         if self.detour_waypoints():
-            out.insert(0, self.initial_guess)
-        if getattr(self, "_user_guess", False):
-            out.insert(0, self.default_guess)
-        return out
+            out.insert(0, ("straight line", self.initial_guess))
+        if caller_guess:
+            out.insert(0, ("default", self.default_guess))
+        return lambda: list(out)
 
-    def replan(self, start: Boundary, remaining: float | None = None, arrival: float | None = None,
-               previous: DirectReference | None = None, at: float | None = None) -> DirectResult:
-        """Plan again from ``start`` (a state in flight) to the same goal under the same
-        constraints and cost. Warm start: ``previous`` (the plan being flown) and ``at`` (the
-        time on it) fit the new variables to its remainder (:meth:`guess_from`); otherwise
-        ``remaining`` (s) seeds τ_f and the speed. ``arrival`` is the new T of eq. 5.49 (default
-        the current T — pass ``T − t`` to keep the original arrival instant)."""
-        options = replace(self.options, w=self.w, arrival=self.arrival if arrival is None else arrival)
-        planner = DirectMethodPlanner(self.problem, options, start=start, end=self.end)
-        if previous is not None and at is not None:
-            guess = planner.guess_from(previous, at)
+    def replan(self, state, t_now: float, previous: PlanResult | None = None) -> DirectResult:
+        """Plan again from ``state`` at ``t_now`` s on the mission clock to the same goal under the
+        same constraints and cost, keeping the original arrival instant (T − t_now of eq. 5.49;
+        minimum time stays minimum time) and the time budget left.
+
+        ``state``: a measured 12-element state (:meth:`Boundary.from_state`: level-flight thrust)
+        or a :class:`Boundary` (e.g. the flat derivatives of the plan being flown, continuous to
+        the jerk). Warm start: ``previous`` (the plan being flown, started at its
+        ``start_time``) is fitted over its remainder (:meth:`guess_from`)."""
+        t_now = float(t_now)
+        start = state if isinstance(state, Boundary) else Boundary.from_state(state, rest_speed=self.options.rest_speed)
+        budget = self.problem.duration - t_now
+        if not budget > 0:
+            raise PlanningError(f"nothing left to plan at t = {t_now:g} s (time budget {self.problem.duration:g} s)")
+        arrival = max(self.arrival - t_now, 0.0) if self.arrival > 0 else 0.0
+        options = replace(self.options, w=self.w, arrival=arrival)
+        problem = replace(self.problem, start=self.problem.start if isinstance(state, Boundary) else state,
+                          duration=budget)
+        planner = DirectMethodPlanner(problem, options, start=start, end=self.end)
+        if previous is not None and previous.reference is not None:
+            guess = planner.guess_from(previous.reference, t_now - previous.start_time)
         else:
-            guess = planner.initial_guess(remaining=remaining)
-        return planner.solve(guess)
-
-    def dense_check(self, reference: DirectReference):
-        """Worst constraint on a grid uniform in s (no time inversion), ≥ ``dense_factor`` × nodes
-        points and dense enough for ≥ 1 point per 10 ms of flight."""
-        plan = reference.plan
-        slowest = float(np.max(plan.inv_lam(reference.table_s)))  # dt/ds
-        n = int(min(max(self.options.dense_factor * self.nodes, slowest / 0.01 + 1), 20001))
-        s = np.linspace(0.0, 1.0, n)
-        x, u = flat_to_state_input(plan.flat(s))
-        return worst_violation(self.problem.constraints, reference.time_of(s), x, u)
+            guess = planner.initial_guess(remaining=arrival if arrival > 0 else None)
+        result = planner.solve(guess)
+        result.start_time = t_now
+        return result

@@ -1,0 +1,111 @@
+"""The one feasibility rule of every plan: a dense check on the exact geometry.
+
+A plan is feasible when every constraint holds between the optimiser's nodes, not only at them
+(thesis section 3.4: the nodes alone let a path cut corners). The check depends on the reference
+and the constraints only, so the same reference gets the same verdict whichever planner made it:
+
+* the reference is sampled by its own ``dense_samples`` (uniform in time for a chapter 3 plan,
+  uniform in the virtual argument for a chapter 5 plan), at least :data:`MIN_POINTS` points and
+  at most :data:`MAX_SPACING_S` apart (capped at :data:`MAX_POINTS`);
+* obstacles are judged by their exact signed distance ``-clearance(p)`` (m), never by the
+  optimiser's smooth rows (the superellipse building, the smoothed mineshaft);
+* terminal constraints at the last point only, every other constraint by its ``evaluate``;
+* the five highest local maxima are then zoomed into twice (33-point sub-grids in time), so a
+  narrow violation between samples cannot hide.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quad_drake.flatness import FlatnessSingularityError
+from quad_drake.planning.constraints import ObstacleConstraint, Violation
+
+MIN_POINTS = 400
+"""Fewest samples of a plan."""
+MAX_SPACING_S = 0.01
+"""Largest time between samples (s)."""
+MAX_POINTS = 20001
+"""Most samples of a plan (a very long plan is checked at coarser spacing)."""
+TOLERANCE = 1e-6
+"""Largest constraint value accepted (natural units: m, m/s, rad, m/s²)."""
+EXACT_ROW = "clearance >= 0 (exact signed distance)"
+
+
+def violations(constraint, x, u) -> np.ndarray:
+    """``(N, rows)`` values of one constraint as the dense check judges them (> 0 violated):
+    an obstacle's exact penetration ``-clearance``, any other constraint's ``evaluate``."""
+    if isinstance(constraint, ObstacleConstraint):
+        return -constraint.clearance(x[:, :3])[:, None]
+    return constraint.evaluate(x, u)
+
+
+def _pointwise(constraints, x, u):
+    """Worst value over every constraint per point (N,) and which constraint gives it (N,)."""
+    per = np.full((len(constraints), x.shape[0]), -np.inf)
+    for i, c in enumerate(constraints):
+        if c.terminal:
+            per[i, -1] = violations(c, x[-1:], u[-1:]).max()
+        else:
+            per[i] = violations(c, x, u).max(axis=1)
+    return per.max(axis=0), per.argmax(axis=0)
+
+
+def dense_check(reference, constraints) -> Violation:
+    """The worst constraint value over the whole of ``reference`` (see the module docstring).
+
+    ``reference`` has ``duration``, ``states_inputs(t)`` and ``dense_samples(min_points,
+    max_spacing_s, max_points) -> (t, x, u)``. Returns a :class:`Violation` (value > 0 is
+    infeasible); a flat-map singularity (zero thrust, 90° roll) is an infinite violation.
+    """
+    constraints = tuple(constraints)
+    if not constraints:
+        return Violation(-np.inf, None, None, None)
+    try:
+        t, x, u = reference.dense_samples(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
+    except FlatnessSingularityError as err:
+        return Violation(np.inf, "flat map", err.condition, None)
+    worst, _ = _pointwise(constraints, x, u)
+    interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
+    peaks = np.r_[0, np.flatnonzero(interior) + 1, len(t) - 1]
+    peaks = peaks[np.argsort(worst[peaks])[::-1][:5]]
+    best_value, best_time = float(worst[peaks[0]]), float(t[peaks[0]])
+    centres = t[peaks]
+    half = float(np.max(np.diff(t))) if len(t) > 1 else 0.0
+    terminal_only = all(c.terminal for c in constraints)
+    for _ in range(2 if half > 0 and not terminal_only else 0):
+        offsets = np.linspace(-half, half, 33)
+        sub = np.clip(centres[:, None] + offsets[None, :], 0.0, reference.duration)
+        try:
+            xs, us = reference.states_inputs(sub.ravel())
+        except FlatnessSingularityError as err:
+            return Violation(np.inf, "flat map", err.condition, float(sub.ravel()[err.index]))
+        values = np.stack([violations(c, xs, us).max(axis=1) for c in constraints if not c.terminal]).max(axis=0)
+        values = values.reshape(sub.shape)
+        centres = sub[np.arange(len(sub)), values.argmax(axis=1)]
+        half = offsets[1] - offsets[0]
+        k = int(np.argmax(values.max(axis=1)))
+        if values[k].max() > best_value:
+            best_value, best_time = float(values[k].max()), float(centres[k])
+    return _explain(reference, constraints, best_value, best_time)
+
+
+def _explain(reference, constraints, value, time) -> Violation:
+    """Name the constraint and row that reach ``value`` at ``time``."""
+    x, u = reference.states_inputs([time])
+    at_end = time >= reference.duration
+    best = (-np.inf, None, None)
+    for c in constraints:
+        if c.terminal and not at_end:
+            continue
+        g = violations(c, x, u)[0]
+        j = int(np.argmax(g))
+        if g[j] > best[0]:
+            row = EXACT_ROW if isinstance(c, ObstacleConstraint) else c.row_names[j]
+            best = (g[j], c.name, row)
+    return Violation(float(value), best[1], best[2], float(time))
+
+
+def is_feasible(violation: Violation) -> bool:
+    """Whether a :func:`dense_check` verdict passes (:data:`TOLERANCE`)."""
+    return bool(violation.value <= TOLERANCE)

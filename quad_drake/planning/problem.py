@@ -1,0 +1,91 @@
+"""What to plan, the same for every planner: :class:`PlanningProblem` (thesis eq. 3.28, 5.49)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from quad_drake.planning.constraints import ObstacleConstraint, StabilityDisk, mission_constraints
+from quad_drake.vehicle import DRAGANFLYER_V, Vehicle, get_vehicle
+
+
+class PlanningError(ValueError):
+    """A planning problem or option that cannot be posed (bad input, not infeasibility)."""
+
+
+@dataclass(frozen=True)
+class PlanningProblem:
+    """From ``start`` (any 12-element state, docs/conventions.md) into the goal box in at most
+    ``duration`` s, under ``constraints``.
+
+    ``w`` and ``arrival`` are eq. 5.49's weight and arrival time T (the direct method's
+    distance cost; ``w = 1, arrival = 0`` is minimum time). ``arrival`` None means ``duration``,
+    exactly as a mission file without ``[planner] arrival_s``: a problem built by hand and one
+    built from a mission mean the same. The output-space planner (chapter 3) flies in exactly
+    ``duration`` and ignores ``w`` and ``arrival``.
+    """
+
+    start: np.ndarray
+    goal: np.ndarray
+    duration: float
+    constraints: tuple
+    tolerance: float = 0.25
+    goal_yaw: float = 0.0
+    vehicle: Vehicle = DRAGANFLYER_V
+    name: str = "plan"
+    w: float = 1.0
+    arrival: float | None = None
+    obstacles: tuple = field(init=False, repr=False)
+    """The constraints that are obstacles (exact ``clearance``), derived from ``constraints``."""
+
+    def __post_init__(self):
+        start = np.asarray(self.start, dtype=float)
+        goal = np.asarray(self.goal, dtype=float)
+        if start.shape != (12,) or not np.all(np.isfinite(start)):
+            raise PlanningError(f"start must be 12 finite numbers, got {self.start!r}")
+        if goal.shape != (3,) or not np.all(np.isfinite(goal)):
+            raise PlanningError(f"goal must be 3 finite numbers, got {self.goal!r}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise PlanningError(f"duration must be > 0 s, got {self.duration!r}")
+        if not self.tolerance >= 0:
+            raise PlanningError(f"goal tolerance must be >= 0, got {self.tolerance!r}")
+        if not 0.0 <= self.w <= 1.0:
+            raise PlanningError(f"w must be in [0, 1], got {self.w!r}")
+        arrival = self.duration if self.arrival is None else float(self.arrival)
+        if not (np.isfinite(arrival) and arrival >= 0):
+            raise PlanningError(f"arrival T must be >= 0 s, got {self.arrival!r}")
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "goal", goal)
+        object.__setattr__(self, "duration", float(self.duration))
+        object.__setattr__(self, "w", float(self.w))
+        object.__setattr__(self, "arrival", arrival)
+        object.__setattr__(self, "constraints", tuple(self.constraints))
+        object.__setattr__(self, "obstacles",
+                           tuple(c for c in self.constraints if isinstance(c, ObstacleConstraint)))
+
+    @classmethod
+    def from_mission(cls, mission, stability_disk: bool = False, start=None, duration=None) -> PlanningProblem:
+        """The planning problem of a mission (obstacles known at t = 0, its ``[planner]`` w and
+        arrival time); ``start``/``duration`` replace the mission's."""
+        if mission.goal is None:
+            raise PlanningError(f"mission {mission.id!r} has no goal to plan to")
+        vehicle = get_vehicle(mission.vehicle)
+        return cls(
+            start=mission.start.state() if start is None else start,
+            goal=np.array(mission.goal.position),
+            duration=mission.duration_s if duration is None else duration,
+            constraints=tuple(mission_constraints(mission, vehicle.limits, stability_disk=stability_disk)),
+            tolerance=mission.goal.tolerance_m,
+            goal_yaw=mission.goal.yaw,
+            vehicle=vehicle,
+            name=mission.id,
+            w=mission.planner.w,
+            arrival=mission.planner.arrival_s,
+        )
+
+    def with_stability_disk(self) -> PlanningProblem:
+        """This problem with eq. 4.13's disk ``θ² + φ² ≤ r_s²`` added (once)."""
+        if any(isinstance(c, StabilityDisk) for c in self.constraints):
+            return self
+        return replace(self, constraints=self.constraints + (StabilityDisk(self.vehicle.limits),))
