@@ -164,3 +164,20 @@ def test_mixer_realises_commanded_accelerations_on_the_full_model():
         expected = [-u[0] * np.sin(x[7]) * np.cos(x[6]), u[0] * np.sin(x[6]), G - u[0] * np.cos(x[7]) * np.cos(x[6])]
         np.testing.assert_allclose(accel, expected, atol=1e-4)
         np.testing.assert_allclose(rates[9:12], u[1:4], atol=1e-5)
+
+
+def scalar_instances(system):
+    """``system`` and its AutoDiff (and, where supported, symbolic) conversions."""
+    out = [system, system.ToAutoDiffXd()]
+    if system.ToSymbolicMaybe() is not None:
+        out.append(system.ToSymbolic())
+    return out
+
+
+@pytest.mark.parametrize("plant", [ControlModel(), FullModel()], ids=["control", "full"])
+def test_plant_state_is_a_plain_12_vector_not_positions_and_velocities(plant):
+    """As Drake's QuadrotorPlant: d(position)/dt is the ground velocity, not a state (wind)."""
+    for system in scalar_instances(plant):
+        state = system.CreateDefaultContext().get_continuous_state()
+        assert (state.size(), state.num_q(), state.num_v(), state.num_z()) == (12, 0, 0, 12)
+

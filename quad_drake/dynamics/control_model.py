@@ -41,16 +41,21 @@ def ControlModel_(T):
         """Control model of eq. 2.31: 12 states, 4 inputs (SPEC §1 orders).
 
         Ports: input ``u`` (4), input ``wind`` (3, earth axes, m/s); outputs ``x`` (12, the state in
-        SPEC §1 order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
+        eq. 2.12 order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
         feedthrough: safe to feed a position-dependent wind source) and ``specific_force`` (3, body
         axes, m/s^2: what an ideal accelerometer reads, ``[0, 0, -u1]``).
         Supports double, AutoDiffXd and symbolic scalars.
+
+        The continuous state is a plain 12-vector ``[position, air-relative velocity, angles,
+        angle rates]``, as in Drake's own ``QuadrotorPlant``, not 6 generalized positions q and 6
+        velocities v: the position moves with the *ground* velocity (air velocity + wind), and
+        the Euler-angle rates are not a generalized velocity with ``q̇ = N(q) v``.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            self.DeclareContinuousState(6, 6, 0)
+            self.DeclareContinuousState(12)
             self.DeclareVectorInputPort("u", 4)
             wind = self.DeclareVectorInputPort("wind", 3)
             declare_state_outputs(self, wind, self._calc_x, self._calc_position)

@@ -89,15 +89,19 @@ def FullModel_(T):
         """Full dynamic model (section 2.4, Appendix A).
 
         Inputs ``voltages`` (4, V) and ``wind`` (3, earth axes, m/s, kinematic drift).
-        Outputs ``x`` (12, SPEC §1 order), ``position`` (3, no feedthrough), ``rotor_thrusts``
+        Outputs ``x`` (12, eq. 2.12 order), ``position`` (3, no feedthrough), ``rotor_thrusts``
         (4, N), ``rotor_speeds`` (4, rad/s) and ``specific_force`` (3, body axes, m/s^2).
-        Use :func:`full_state_from_control` to set the state from a SPEC §1 state.
+
+        The continuous state is a plain 12-vector (see the module doc), as in Drake's own
+        ``QuadrotorPlant``, not 6 generalized positions q and 6 velocities v: the position moves
+        with the ground velocity ``R_xyz^T (u, v, w) + wind`` (eq. 2.59), not with ``(u, v, w)``.
+        Use :func:`full_state_from_control` to set the state from an eq. 2.12 state.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            self.DeclareContinuousState(6, 6, 0)
+            self.DeclareContinuousState(12)
             self.DeclareVectorInputPort("voltages", 4)
             wind = self.DeclareVectorInputPort("wind", 3)
             declare_state_outputs(self, wind, self._calc_x, self._calc_position)
