@@ -56,9 +56,9 @@ def ControlModel_(T):
             super().__init__(converter)
             self.vehicle = vehicle
             self.DeclareContinuousState(12)
-            self.DeclareVectorInputPort("u", 4)
-            wind = self.DeclareVectorInputPort("wind", 3)
-            declare_state_outputs(self, wind, self._calc_x, self._calc_position)
+            self._u = self.DeclareVectorInputPort("u", 4)
+            self._wind = self.DeclareVectorInputPort("wind", 3)
+            declare_state_outputs(self, self._wind, self._calc_x, self._calc_position)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
 
         def _construct_copy(self, other, converter=None):
@@ -66,21 +66,21 @@ def ControlModel_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            u = self.get_input_port(0).Eval(context)
-            wind = self.get_input_port(1).Eval(context)
+            u = self._u.Eval(context)
+            wind = self._wind.Eval(context)
             with np.errstate(invalid="ignore"):  # Drake's symbolic sparsity probe, not a NaN
                 derivatives.get_mutable_vector().SetFromVector(control_model_derivatives(x, u, wind))
 
         def _calc_x(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            wind = self.get_input_port(1).Eval(context)
+            wind = self._wind.Eval(context)
             output.SetFromVector([*x[:3], x[3] + wind[0], x[4] + wind[1], x[5] + wind[2], *x[6:]])
 
         def _calc_position(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:3])
 
         def _calc_specific_force(self, context, output):
-            u1 = self.get_input_port(0).Eval(context)[0]
+            u1 = self._u.Eval(context)[0]
             output.SetFromVector([0.0 * u1, 0.0 * u1, -u1])
 
     return Impl

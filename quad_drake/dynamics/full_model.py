@@ -102,9 +102,9 @@ def FullModel_(T):
             super().__init__(converter)
             self.vehicle = vehicle
             self.DeclareContinuousState(12)
-            self.DeclareVectorInputPort("voltages", 4)
-            wind = self.DeclareVectorInputPort("wind", 3)
-            declare_state_outputs(self, wind, self._calc_x, self._calc_position)
+            self._voltages = self.DeclareVectorInputPort("voltages", 4)
+            self._wind = self.DeclareVectorInputPort("wind", 3)
+            declare_state_outputs(self, self._wind, self._calc_x, self._calc_position)
             self.DeclareVectorOutputPort("rotor_thrusts", 4, self._calc_thrusts)
             self.DeclareVectorOutputPort("rotor_speeds", 4, self._calc_speeds)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
@@ -117,29 +117,29 @@ def FullModel_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             s = self._state(context)
-            volts = self.get_input_port(0).Eval(context)
-            wind = self.get_input_port(1).Eval(context)
+            volts = self._voltages.Eval(context)
+            wind = self._wind.Eval(context)
             derivatives.get_mutable_vector().SetFromVector(
                 full_model_derivatives(self.vehicle, s, volts, wind)
             )
 
         def _calc_x(self, context, output):
-            wind = self.get_input_port(1).Eval(context)
+            wind = self._wind.Eval(context)
             output.SetFromVector(control_state_from_full(self._state(context), wind))
 
         def _calc_position(self, context, output):
             output.SetFromVector(self._state(context)[:3])
 
         def _calc_thrusts(self, context, output):
-            volts = self.get_input_port(0).Eval(context)
+            volts = self._voltages.Eval(context)
             output.SetFromVector([rotor_thrust(self.vehicle, v) for v in volts])
 
         def _calc_speeds(self, context, output):
-            volts = self.get_input_port(0).Eval(context)
+            volts = self._voltages.Eval(context)
             output.SetFromVector([rotor_speed(self.vehicle, v) for v in volts])
 
         def _calc_specific_force(self, context, output):
-            volts = self.get_input_port(0).Eval(context)
+            volts = self._voltages.Eval(context)
             total = sum(rotor_thrust(self.vehicle, v) for v in volts)
             output.SetFromVector([0.0 * total, 0.0 * total, -total / self.vehicle.mass])
 

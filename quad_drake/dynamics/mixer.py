@@ -60,8 +60,8 @@ def Mixer_(T):
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            self.DeclareVectorInputPort("u", 4)
-            self.DeclareVectorInputPort("x", 12)
+            self._u = self.DeclareVectorInputPort("u", 4)
+            self._x = self.DeclareVectorInputPort("x", 12)
             self.DeclareVectorOutputPort("voltages", 4, self._calc_voltages)
             self.DeclareVectorOutputPort("saturated", 4, self._calc_saturated)
 
@@ -69,8 +69,8 @@ def Mixer_(T):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
 
         def _demands(self, context):
-            u = self.get_input_port(0).Eval(context)
-            x = self.get_input_port(1).Eval(context)
+            u = self._u.Eval(context)
+            x = self._x.Eval(context)
             return rotor_thrust_demands(self.vehicle, *actuator_outputs(self.vehicle, u, x))
 
         def _calc_voltages(self, context, output):

@@ -110,7 +110,7 @@ class BluetoothLink(LeafSystem):
 
         self._values = self.DeclareDiscreteState(self.slots * self.size)  # newest first
         self._deliveries = self.DeclareDiscreteState(self.slots)
-        self.DeclareVectorInputPort("measured_in", self.size)
+        self._measured_in = self.DeclareVectorInputPort("measured_in", self.size)
         self.DeclareVectorOutputPort(
             "delivered", self.size, self._calc_delivered,
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
@@ -126,7 +126,7 @@ class BluetoothLink(LeafSystem):
 
     def _initial_sample(self, context, discrete_state):
         """Fill the buffer with the input at start: the output until the first delivery."""
-        u = self.get_input_port(0).Eval(context)
+        u = self._measured_in.Eval(context)
         discrete_state.set_value(self._values, np.tile(u, self.slots))
         deliveries = np.full(self.slots, -np.inf)
         if self.sample_offset_s == 0:
@@ -137,7 +137,7 @@ class BluetoothLink(LeafSystem):
         """Take sample k: shift the buffer and insert it, newest first."""
         values = context.get_discrete_state(self._values).value()
         deliveries = context.get_discrete_state(self._deliveries).value()
-        u = self.get_input_port(0).Eval(context)
+        u = self._measured_in.Eval(context)
         discrete_state.set_value(self._values, np.concatenate([u, values[: -self.size]]))
         discrete_state.set_value(
             self._deliveries, np.concatenate([[self.delivery_time(self._index(context))], deliveries[:-1]])

@@ -53,18 +53,18 @@ def LqrTracker_(T):
             self.K = np.array(K, dtype=float)
             if self.K.shape != (4, 12):
                 raise ValueError(f"K must be 4×12, got {self.K.shape}")
-            self.DeclareVectorInputPort("x", 12)
-            self.DeclareVectorInputPort("x_ref", 12)
-            self.DeclareVectorInputPort("u_ref", 4)
+            self._x = self.DeclareVectorInputPort("x", 12)
+            self._x_ref = self.DeclareVectorInputPort("x_ref", 12)
+            self._u_ref = self.DeclareVectorInputPort("u_ref", 4)
             self.DeclareVectorOutputPort("u", 4, self._calc_u)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, K=other.K)
 
         def _calc_u(self, context, output):
-            x = self.get_input_port(0).Eval(context)
-            x_ref = self.get_input_port(1).Eval(context)
-            u_ref = self.get_input_port(2).Eval(context)
+            x = self._x.Eval(context)
+            x_ref = self._x_ref.Eval(context)
+            u_ref = self._u_ref.Eval(context)
             with np.errstate(invalid="ignore"):  # Drake's symbolic sparsity probe, not a NaN
                 output.SetFromVector(u_ref - self.K @ (x - x_ref))
 

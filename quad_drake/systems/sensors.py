@@ -182,9 +182,9 @@ class SensorModel(LeafSystem):
         self._em_amplitude = np.repeat([c.em_gyro_amplitude, c.em_accel_amplitude], 3)
         self._high = np.repeat([c.gyro_range, c.accel_range_g * G], 3)
 
-        self.DeclareVectorInputPort("x", 12)
-        self.DeclareVectorInputPort("specific_force", 3)
-        self.DeclareVectorInputPort("rotor_speeds", 4)
+        self._x = self.DeclareVectorInputPort("x", 12)
+        self._specific_force = self.DeclareVectorInputPort("specific_force", 3)
+        self._rotor_speeds = self.DeclareVectorInputPort("rotor_speeds", 4)
         self._readings = self.DeclareDiscreteState(6)
         self._altitude = self.DeclareDiscreteState(2)  # [reading held, valid flag]
         # Filter memory: previous ideal input (6), filtered signal (6), filtered noise (6), EM phase.
@@ -211,9 +211,9 @@ class SensorModel(LeafSystem):
     # -- the sampler -----------------------------------------------------------------------------
     def _ideal(self, context):
         """Ideal analogue inputs of the six channels: true body rates and scaled specific force."""
-        x = self.get_input_port(0).Eval(context)
+        x = self._x.Eval(context)
         rates = body_rates_zxy(float(x[6]), float(x[8]), float(x[9]), float(x[10]), float(x[11]))
-        force = self.accel_scale * self.get_input_port(1).Eval(context)
+        force = self.accel_scale * self._specific_force.Eval(context)
         return np.concatenate([rates, force]), x
 
     def _em(self, omega, phase):
@@ -240,7 +240,7 @@ class SensorModel(LeafSystem):
         self._write(context, discrete_state, u, y, n, phase, x, uniform, held)
 
     def _omega(self, context):
-        return float(np.mean(np.abs(self.get_input_port(2).Eval(context))))
+        return float(np.mean(np.abs(self._rotor_speeds.Eval(context))))
 
     def _draws(self, context):
         """Sample k's standard normals (6) and uniform altitude error in [-1, 1]."""

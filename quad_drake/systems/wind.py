@@ -78,7 +78,7 @@ class WindSource(LeafSystem):
         self._std = np.sqrt(np.asarray(config.gust_variance, dtype=float))
         self._mean = np.asarray(config.gust_mean, dtype=float)
         self._gust = self.DeclareDiscreteState(3)
-        self.DeclareVectorInputPort("position", 3)
+        self._position = self.DeclareVectorInputPort("position", 3)
         # Without a calm region the wind ignores position; saying so lets Drake cache it per step.
         needs = {self.all_sources_ticket()} if config.calm else {self.xd_ticket()}
         self.DeclareVectorOutputPort("wind", 3, self._calc_wind, prerequisites_of_calc=needs)
@@ -96,7 +96,7 @@ class WindSource(LeafSystem):
 
     def _calc_wind(self, context, output):
         calm = self.config.calm
-        if calm is not None and calm.contains(self.get_input_port(0).Eval(context)):
+        if calm is not None and calm.contains(self._position.Eval(context)):
             output.SetFromVector(np.zeros(3))
             return
         output.SetFromVector(self._constant + context.get_discrete_state(self._gust).value())
