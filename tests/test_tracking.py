@@ -36,6 +36,42 @@ def test_reference_source_outputs_the_plan():
         np.testing.assert_array_equal(source.GetOutputPort("u_ref").Eval(context), u[0])
 
 
+class CountingReference:
+    """A rest-to-rest 1 m reference that counts its flat-map evaluations."""
+
+    def __init__(self):
+        from quad_drake.planning.bases import make_basis
+        from quad_drake.planning.reference import Reference
+
+        coefficients = np.zeros((6, 4))
+        coefficients[3:, 0] = [10.0, -15.0, 6.0]
+        self.reference = Reference(make_basis("monomial"), coefficients, 5.0)
+        self.calls = 0
+
+    def states_inputs(self, t):
+        self.calls += 1
+        return self.reference.states_inputs(t)
+
+
+def test_reference_source_evaluates_the_flat_map_once_per_context_and_time():
+    """Two contexts of one source, read alternately (two simulations of one diagram): each gets
+    its own values from one flat-map evaluation per time, kept in its own context's cache."""
+    reference = CountingReference()
+    source = ReferenceSource(reference, start_time_s=1.0)
+    contexts = [source.CreateDefaultContext(), source.CreateDefaultContext()]
+    ports = [source.GetOutputPort("x_ref"), source.GetOutputPort("u_ref")]
+    for times in [(1.5, 3.0), (3.0, 4.5)]:
+        for context, t in zip(contexts, times):
+            context.SetTime(t)
+        calls = reference.calls
+        for port in ports:
+            for context, t in zip(contexts, times):
+                x, u = reference.reference.states_inputs([t - 1.0])
+                np.testing.assert_array_equal(port.Eval(context), (x if port.size() == 12 else u)[0])
+        assert reference.calls - calls == 2  # one per context and time, shared by both ports
+    assert ports[0].Eval(contexts[0])[0] != ports[0].Eval(contexts[1])[0]  # different times
+
+
 @pytest.mark.parametrize("mass, sign", [(0.40, -1.0), (0.50, +1.0)])
 def test_wrong_mass_climbs_when_light_and_drops_when_heavy(mass, sign):
     """Fig. 4.16: the feed-forward thrust is the nominal model's, so a lighter vehicle rises above

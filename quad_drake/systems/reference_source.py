@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from pydrake.systems.framework import LeafSystem
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 
 class ReferenceSource(LeafSystem):
@@ -10,29 +12,31 @@ class ReferenceSource(LeafSystem):
     at the context time (Fig. 1.5's "trajectory generation" block).
 
     The plan starts at ``start_time_s``; after its end the reference hovers at its final position.
-    States and inputs are mutually consistent (flat map), so the LQR feed-forward ``u_ref`` flies
-    the control model along ``x_ref`` exactly. Both outputs depend on time only.
+    States and inputs are mutually consistent (flat map, section 3.3), so the LQR feed-forward
+    ``u_ref`` flies the control model along ``x_ref`` exactly. Both outputs depend on time only and
+    share one flat-map evaluation per context and time: a Drake cache entry ``[x_ref, u_ref]``
+    (16) whose only prerequisite is the time, so one source can serve several contexts.
     """
 
     def __init__(self, reference, start_time_s: float = 0.0):
         super().__init__()
         self.reference = reference
         self.start_time_s = float(start_time_s)
-        self._cache_time = None
-        self.DeclareVectorOutputPort("x_ref", 12, self._calc_x_ref, prerequisites_of_calc={self.time_ticket()})
-        self.DeclareVectorOutputPort("u_ref", 4, self._calc_u_ref, prerequisites_of_calc={self.time_ticket()})
+        self._flat = self.DeclareCacheEntry(
+            "x_ref and u_ref (flat map)",
+            ValueProducer(allocate=AbstractValue.Make(BasicVector(16)).Clone, calc=self._calc_flat),
+            prerequisites_of_calc={self.time_ticket()},
+        )
+        needs = {self._flat.ticket()}
+        self.DeclareVectorOutputPort("x_ref", 12, self._calc_x_ref, prerequisites_of_calc=needs)
+        self.DeclareVectorOutputPort("u_ref", 4, self._calc_u_ref, prerequisites_of_calc=needs)
 
-    def _evaluate(self, context):
-        t = context.get_time()
-        if t != self._cache_time:  # both ports at the same instant: one flat-map evaluation
-            x, u = self.reference.states_inputs([t - self.start_time_s])
-            self._cache = (x[0], u[0])
-            self._cache_time = t
-        return self._cache
+    def _calc_flat(self, context, value):
+        x, u = self.reference.states_inputs([context.get_time() - self.start_time_s])
+        value.get_mutable_value().SetFromVector(np.concatenate([x[0], u[0]]))
 
     def _calc_x_ref(self, context, output):
-        output.SetFromVector(self._evaluate(context)[0])
+        output.SetFromVector(self._flat.Eval(context).value()[:12])
 
     def _calc_u_ref(self, context, output):
-        output.SetFromVector(self._evaluate(context)[1])
-
+        output.SetFromVector(self._flat.Eval(context).value()[12:])
