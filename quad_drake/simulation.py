@@ -8,8 +8,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from quad_drake.dynamics.full_model import FullModel, full_state_from_control
-from quad_drake.systems.latency import BluetoothLink, fill_delay
 
 DIVERGENCE_LIMIT = 1e4
 """A state component beyond this (m, m/s, rad) means the flight diverged."""
@@ -42,10 +40,11 @@ class FlightLog:
 
 
 def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
-    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the SPEC §1 state ``x0``.
+    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the eq. 2.12 state ``x0``.
 
-    The wind starts blowing at t = 0 on a vehicle at rest in still air; the delay line starts
-    filled with ``x0`` (the vehicle has been sitting there). Integration: Drake's error-controlled RK3 at ``accuracy``.
+    ``built.set_initial_state(context, x0)`` starts it (for an LQR diagram: the wind starts
+    blowing at t = 0 on a vehicle at rest in still air; the delay line starts filled with ``x0``).
+    Integration: Drake's error-controlled RK3 at ``accuracy``.
     Raises :class:`FlightDivergedError` if the state becomes non-finite or huge.
     """
     x0 = np.asarray(x0, dtype=float)
@@ -58,18 +57,7 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
     context = simulator.get_mutable_context()
-    plant_context = built.plant.GetMyMutableContextFromRoot(context)
-    # The wind starts at t = 0: the vehicle was at rest in still air (section 3.1.1's "initial
-    # disturbance"), so x0's velocity is its air-relative velocity.
-    if isinstance(built.plant, FullModel):
-        plant_context.SetContinuousState(full_state_from_control(x0))
-    else:
-        plant_context.SetContinuousState(x0)
-    if not isinstance(built.delay, BluetoothLink):  # the link samples its input at t = 0 itself
-        fill_delay(built.delay, built.delay.GetMyMutableContextFromRoot(context), x0)
-    for hold, source in getattr(built, "holds", ()):
-        value = source.Eval(source.get_system().GetMyContextFromRoot(context))
-        hold.GetMyMutableContextFromRoot(context).SetDiscreteState(value)
+    built.set_initial_state(context, x0)
     start = time.perf_counter()
     try:
         simulator.Initialize()

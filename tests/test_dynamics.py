@@ -181,3 +181,18 @@ def test_plant_state_is_a_plain_12_vector_not_positions_and_velocities(plant):
         state = system.CreateDefaultContext().get_continuous_state()
         assert (state.size(), state.num_q(), state.num_v(), state.num_z()) == (12, 0, 0, 12)
 
+
+@pytest.mark.parametrize("plant", [ControlModel(), FullModel()], ids=["control", "full"])
+def test_plant_sets_its_state_from_a_state_in_wind(plant):
+    rng = np.random.default_rng(11)
+    context = plant.CreateDefaultContext()
+    for _ in range(5):
+        x, wind = random_state(rng), rng.normal(size=3)
+        plant.set_state(context, x, wind)
+        plant.GetInputPort("wind").FixValue(context, wind)
+        np.testing.assert_allclose(plant.GetOutputPort("x").Eval(context), x, atol=1e-10)
+        plant.set_state(context, x)  # still air by default: x's velocity is air-relative
+        plant.GetInputPort("wind").FixValue(context, np.zeros(3))
+        np.testing.assert_allclose(plant.GetOutputPort("x").Eval(context), x, atol=1e-10)
+    with pytest.raises(ValueError, match="12"):
+        plant.set_state(context, np.zeros(6))

@@ -89,3 +89,51 @@ def test_bluetooth_downlink_flight_is_stable_and_seeded():
             for s in (1, 1)]
     assert abs(logs[0]["x"][-1, 0]) < 0.05  # the 0.5 m offset is corrected through the jittery link
     np.testing.assert_array_equal(logs[0]["x"], logs[1]["x"])
+
+
+def fly_as_simulate_did(built, x0, duration_s):
+    """The start ``simulate`` used to assemble from the builder's parts (before
+    ``set_initial_state``): x loggers' data by name."""
+    from quad_drake.systems.latency import fill_delay
+
+    simulator = Simulator(built.diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-4)
+    simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
+    context = simulator.get_mutable_context()
+    state = full_state_from_control(x0) if built.config.model == "full" else x0
+    built.plant.GetMyMutableContextFromRoot(context).SetContinuousState(state)
+    if built.config.link == "fixed":
+        fill_delay(built.delay, built.delay.GetMyMutableContextFromRoot(context), x0)
+    for hold, source in built.holds:
+        value = source.Eval(source.get_system().GetMyContextFromRoot(context))
+        hold.GetMyMutableContextFromRoot(context).SetDiscreteState(value)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration_s)
+    return {name: logger.FindLog(context).data().T for name, logger in built.loggers.items()}
+
+
+@pytest.mark.parametrize("model", ["control", "full"])
+@pytest.mark.parametrize("link", ["fixed", "bluetooth"])
+def test_built_diagram_sets_its_own_initial_state_and_flies_as_before(model, link):
+    from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
+    from quad_drake.simulation import simulate
+    from quad_drake.systems.wind import WindConfig
+
+    x0 = np.array([0.3, -0.2, -1.0, 0.1, 0.0, -0.05, 0.05, -0.04, 0.3, 0.0, 0.02, 0.0])
+    config = LqrConfig(model=model, link=link, weights="identity", wind=WindConfig(constant=(0.2, 0.0, 0.0)),
+                       setpoints=((0.0, (0.0, 0.0, -1.5) + (0.0,) * 9), (1.0, (0.5,) + (0.0,) * 11)))
+    built = build_lqr_diagram(config)
+    context = built.diagram.CreateDefaultContext()
+    built.set_initial_state(context, x0)  # one call: plant, delay line, reference holds
+    flown = built.plant.GetOutputPort("x").Eval(built.plant.GetMyContextFromRoot(context))
+    np.testing.assert_allclose(flown, x0 + np.r_[0, 0, 0, 0.2, 0, 0, np.zeros(6)], atol=1e-12)  # + wind
+    if link == "fixed":
+        np.testing.assert_array_equal(built.delay.get_output_port().Eval(built.delay.GetMyContextFromRoot(context)), x0)
+    x_ref_hold = built.holds[0][0]
+    assert x_ref_hold.get_output_port().Eval(x_ref_hold.GetMyContextFromRoot(context))[2] == -1.5
+
+    log = simulate(build_lqr_diagram(config), x0, 2.0)
+    before = fly_as_simulate_did(build_lqr_diagram(config), x0, 2.0)
+    assert set(before) == set(log.signals)
+    for name, data in before.items():
+        np.testing.assert_array_equal(log[name], data, err_msg=name)

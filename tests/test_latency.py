@@ -55,6 +55,15 @@ def test_fill_delay_sets_the_initial_output():
     np.testing.assert_array_equal(data[:, early], np.array([[7.0], [-1.0]]) * np.ones(early.sum()))
 
 
+@pytest.mark.parametrize("delay_s", [0.05, 0.0], ids=["delay", "hold"])
+def test_delay_sets_its_own_state_like_fill_delay(delay_s):
+    delay = measurement_delay(2, delay_s=delay_s, sample_period_s=0.01)
+    times, data = simulate(delay, 0.2, 0.001, before_run=lambda c: delay.set_state(c, [7.0, -1.0]))
+    early = times <= max(delay_s - 1e-6, 0.0)  # before the first real sample comes through
+    np.testing.assert_array_equal(data[:, early], np.array([[7.0], [-1.0]]) * np.ones(early.sum()))
+    assert data[0, -1] != 7.0
+
+
 def test_zero_delay_is_a_zero_order_hold():
     hold = measurement_delay(3, delay_s=0.0, sample_period_s=0.02)
     assert isinstance(hold, ZeroOrderHold)

@@ -95,8 +95,26 @@ class LqrDiagram:
     loggers: dict
     config: LqrConfig
     holds: list = field(default_factory=list)
-    """``(ZeroOrderHold, source output port)`` pairs; a simulation starts each hold at its source's
-    t = 0 value."""
+    """``(ZeroOrderHold, source output port)`` pairs; :meth:`set_initial_state` starts each hold at
+    its source's value."""
+
+    def set_initial_state(self, context, x0) -> None:
+        """Start a flight from the eq. 2.12 state ``x0`` (12) in the diagram's root ``context``.
+
+        The vehicle was at rest in still air before t = 0, when the wind starts (section 3.1.1's
+        "initial disturbance"), so ``x0``'s velocity is air-relative. A fixed delay line starts
+        filled with ``x0`` (the vehicle has been sitting there); the Bluetooth link samples its
+        input at t = 0 itself. The reference holds start at their sources' current values.
+        """
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
+        self.plant.set_state(self.plant.GetMyMutableContextFromRoot(context), x0)
+        if self.config.link == "fixed":
+            self.delay.set_state(self.delay.GetMyMutableContextFromRoot(context), x0)
+        for hold, source in self.holds:
+            value = source.Eval(source.get_system().GetMyContextFromRoot(context))
+            hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), value)
 
 
 def _reference_source(setpoints):

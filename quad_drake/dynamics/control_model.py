@@ -50,6 +50,7 @@ def ControlModel_(T):
         angle rates]``, as in Drake's own ``QuadrotorPlant``, not 6 generalized positions q and 6
         velocities v: the position moves with the *ground* velocity (air velocity + wind), and
         the Euler-angle rates are not a generalized velocity with ``q̇ = N(q) v``.
+        Set it from an eq. 2.12 state with :meth:`set_state`.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
@@ -63,6 +64,14 @@ def ControlModel_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
+
+        def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
+            """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``."""
+            x = np.array(x, dtype=float)
+            if x.shape != (12,):
+                raise ValueError(f"a state has 12 components, got shape {x.shape}")
+            x[3:6] = x[3:6] - np.asarray(wind)
+            context.SetContinuousState(x)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()

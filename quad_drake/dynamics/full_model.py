@@ -95,7 +95,7 @@ def FullModel_(T):
         The continuous state is a plain 12-vector (see the module doc), as in Drake's own
         ``QuadrotorPlant``, not 6 generalized positions q and 6 velocities v: the position moves
         with the ground velocity ``R_xyz^T (u, v, w) + wind`` (eq. 2.59), not with ``(u, v, w)``.
-        Use :func:`full_state_from_control` to set the state from an eq. 2.12 state.
+        Set it from an eq. 2.12 state with :meth:`set_state`.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
@@ -111,6 +111,13 @@ def FullModel_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
+
+        def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
+            """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``
+            (:func:`full_state_from_control`)."""
+            if np.shape(x) != (12,):
+                raise ValueError(f"a state has 12 components, got shape {np.shape(x)}")
+            context.SetContinuousState(full_state_from_control(x, wind))
 
         def _state(self, context):
             return context.get_continuous_state_vector().CopyToVector()

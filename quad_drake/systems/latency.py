@@ -18,11 +18,12 @@ from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
 def measurement_delay(size: int, delay_s: float = 0.1, sample_period_s: float = 0.01):
     """A sampled pure delay of ``delay_s`` on a ``size``-vector (section 4.2.3).
 
-    Returns Drake's ``DiscreteTimeDelay(sample_period_s, n, size)`` with ``n = delay_s /
-    sample_period_s`` (ports ``u`` and ``delayed_u``): between samples ``t_k <= t < t_{k+1}`` the
-    output is the input sampled at ``t_k - delay_s``. ``delay_s = 0`` gives a ``ZeroOrderHold`` at
-    the period (ports ``u`` and ``y``). Both output zeros until their first samples arrive
-    (Drake's default); use :func:`fill_delay` to start them from a known value instead.
+    Returns a :class:`MeasurementDelay`, Drake's ``DiscreteTimeDelay(sample_period_s, n, size)``
+    with ``n = delay_s / sample_period_s`` (ports ``u`` and ``delayed_u``): between samples
+    ``t_k <= t < t_{k+1}`` the output is the input sampled at ``t_k - delay_s``. ``delay_s = 0``
+    gives a :class:`MeasurementHold`, Drake's ``ZeroOrderHold`` at the period (ports ``u`` and
+    ``y``). Both output zeros until their first samples arrive (Drake's default); their
+    ``set_state(context, value)`` starts them from a known value instead.
 
     Raises ValueError unless ``sample_period_s > 0``, ``delay_s >= 0`` and ``delay_s`` is a whole
     number of periods.
@@ -39,21 +40,37 @@ def measurement_delay(size: int, delay_s: float = 0.1, sample_period_s: float = 
             f"delay_s = {delay_s} s is not a whole number of sample periods ({sample_period_s} s)"
         )
     if steps == 0:
-        return ZeroOrderHold(sample_period_s, int(size))
-    return DiscreteTimeDelay(sample_period_s, int(steps), int(size))
+        return MeasurementHold(sample_period_s, int(size))
+    return MeasurementDelay(sample_period_s, int(steps), int(size))
 
 
 def fill_delay(delay, context, value) -> None:
-    """Set every stored sample of a :func:`measurement_delay` system to ``value``.
+    """Set every stored sample of a Drake ``DiscreteTimeDelay`` or ``ZeroOrderHold`` to ``value``.
 
     ``context`` is the delay's own context (e.g. ``delay.GetMyMutableContextFromRoot(root)``);
     afterwards the output reads ``value`` until the first real sample has passed through.
+    A :func:`measurement_delay` system does the same with its ``set_state(context, value)``.
     """
     value = np.asarray(value, dtype=float).ravel()
     state = context.get_mutable_discrete_state_vector()
     if state.size() % value.size:
         raise ValueError(f"value of size {value.size} does not fit a delay state of size {state.size()}")
     state.SetFromVector(np.tile(value, state.size() // value.size))
+
+
+class _Fillable:
+    def set_state(self, context, value) -> None:
+        """Set every stored sample in this system's ``context`` to ``value`` (:func:`fill_delay`):
+        the output reads ``value`` until the first real sample has passed through."""
+        fill_delay(self, context, value)
+
+
+class MeasurementDelay(_Fillable, DiscreteTimeDelay):
+    """Drake's ``DiscreteTimeDelay`` plus :meth:`set_state`; made by :func:`measurement_delay`."""
+
+
+class MeasurementHold(_Fillable, ZeroOrderHold):
+    """Drake's ``ZeroOrderHold`` plus :meth:`set_state`; :func:`measurement_delay` with no delay."""
 
 
 class BluetoothLink(LeafSystem):
