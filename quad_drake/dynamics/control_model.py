@@ -41,41 +41,55 @@ def ControlModel_(T):
         """Control model of eq. 2.31: 12 states, 4 inputs (SPEC §1 orders).
 
         Ports: input ``u`` (4), input ``wind`` (3, earth axes, m/s); outputs ``x`` (12, the state in
-        SPEC §1 order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
+        eq. 2.12 order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
         feedthrough: safe to feed a position-dependent wind source) and ``specific_force`` (3, body
         axes, m/s^2: what an ideal accelerometer reads, ``[0, 0, -u1]``).
         Supports double, AutoDiffXd and symbolic scalars.
+
+        The continuous state is a plain 12-vector ``[position, air-relative velocity, angles,
+        angle rates]``, as in Drake's own ``QuadrotorPlant``, not 6 generalized positions q and 6
+        velocities v: the position moves with the *ground* velocity (air velocity + wind), and
+        the Euler-angle rates are not a generalized velocity with ``q̇ = N(q) v``.
+        Set it from an eq. 2.12 state with :meth:`set_state`.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            self.DeclareContinuousState(6, 6, 0)
-            self.DeclareVectorInputPort("u", 4)
-            wind = self.DeclareVectorInputPort("wind", 3)
-            declare_state_outputs(self, wind, self._calc_x, self._calc_position)
+            self.DeclareContinuousState(12)
+            self._u = self.DeclareVectorInputPort("u", 4)
+            self._wind = self.DeclareVectorInputPort("wind", 3)
+            declare_state_outputs(self, self._wind, self._calc_x, self._calc_position)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
 
+        def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
+            """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``."""
+            x = np.array(x, dtype=float)
+            if x.shape != (12,):
+                raise ValueError(f"a state has 12 components, got shape {x.shape}")
+            x[3:6] = x[3:6] - np.asarray(wind)
+            context.SetContinuousState(x)
+
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            u = self.get_input_port(0).Eval(context)
-            wind = self.get_input_port(1).Eval(context)
+            u = self._u.Eval(context)
+            wind = self._wind.Eval(context)
             with np.errstate(invalid="ignore"):  # Drake's symbolic sparsity probe, not a NaN
                 derivatives.get_mutable_vector().SetFromVector(control_model_derivatives(x, u, wind))
 
         def _calc_x(self, context, output):
             x = context.get_continuous_state_vector().CopyToVector()
-            wind = self.get_input_port(1).Eval(context)
+            wind = self._wind.Eval(context)
             output.SetFromVector([*x[:3], x[3] + wind[0], x[4] + wind[1], x[5] + wind[2], *x[6:]])
 
         def _calc_position(self, context, output):
             output.SetFromVector(context.get_continuous_state_vector().CopyToVector()[:3])
 
         def _calc_specific_force(self, context, output):
-            u1 = self.get_input_port(0).Eval(context)[0]
+            u1 = self._u.Eval(context)[0]
             output.SetFromVector([0.0 * u1, 0.0 * u1, -u1])
 
     return Impl

@@ -89,18 +89,22 @@ def FullModel_(T):
         """Full dynamic model (section 2.4, Appendix A).
 
         Inputs ``voltages`` (4, V) and ``wind`` (3, earth axes, m/s, kinematic drift).
-        Outputs ``x`` (12, SPEC §1 order), ``position`` (3, no feedthrough), ``rotor_thrusts``
+        Outputs ``x`` (12, eq. 2.12 order), ``position`` (3, no feedthrough), ``rotor_thrusts``
         (4, N), ``rotor_speeds`` (4, rad/s) and ``specific_force`` (3, body axes, m/s^2).
-        Use :func:`full_state_from_control` to set the state from a SPEC §1 state.
+
+        The continuous state is a plain 12-vector (see the module doc), as in Drake's own
+        ``QuadrotorPlant``, not 6 generalized positions q and 6 velocities v: the position moves
+        with the ground velocity ``R_xyz^T (u, v, w) + wind`` (eq. 2.59), not with ``(u, v, w)``.
+        Set it from an eq. 2.12 state with :meth:`set_state`.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
             super().__init__(converter)
             self.vehicle = vehicle
-            self.DeclareContinuousState(6, 6, 0)
-            self.DeclareVectorInputPort("voltages", 4)
-            wind = self.DeclareVectorInputPort("wind", 3)
-            declare_state_outputs(self, wind, self._calc_x, self._calc_position)
+            self.DeclareContinuousState(12)
+            self._voltages = self.DeclareVectorInputPort("voltages", 4)
+            self._wind = self.DeclareVectorInputPort("wind", 3)
+            declare_state_outputs(self, self._wind, self._calc_x, self._calc_position)
             self.DeclareVectorOutputPort("rotor_thrusts", 4, self._calc_thrusts)
             self.DeclareVectorOutputPort("rotor_speeds", 4, self._calc_speeds)
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
@@ -108,34 +112,41 @@ def FullModel_(T):
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
 
+        def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
+            """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``
+            (:func:`full_state_from_control`)."""
+            if np.shape(x) != (12,):
+                raise ValueError(f"a state has 12 components, got shape {np.shape(x)}")
+            context.SetContinuousState(full_state_from_control(x, wind))
+
         def _state(self, context):
             return context.get_continuous_state_vector().CopyToVector()
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             s = self._state(context)
-            volts = self.get_input_port(0).Eval(context)
-            wind = self.get_input_port(1).Eval(context)
+            volts = self._voltages.Eval(context)
+            wind = self._wind.Eval(context)
             derivatives.get_mutable_vector().SetFromVector(
                 full_model_derivatives(self.vehicle, s, volts, wind)
             )
 
         def _calc_x(self, context, output):
-            wind = self.get_input_port(1).Eval(context)
+            wind = self._wind.Eval(context)
             output.SetFromVector(control_state_from_full(self._state(context), wind))
 
         def _calc_position(self, context, output):
             output.SetFromVector(self._state(context)[:3])
 
         def _calc_thrusts(self, context, output):
-            volts = self.get_input_port(0).Eval(context)
+            volts = self._voltages.Eval(context)
             output.SetFromVector([rotor_thrust(self.vehicle, v) for v in volts])
 
         def _calc_speeds(self, context, output):
-            volts = self.get_input_port(0).Eval(context)
+            volts = self._voltages.Eval(context)
             output.SetFromVector([rotor_speed(self.vehicle, v) for v in volts])
 
         def _calc_specific_force(self, context, output):
-            volts = self.get_input_port(0).Eval(context)
+            volts = self._voltages.Eval(context)
             total = sum(rotor_thrust(self.vehicle, v) for v in volts)
             output.SetFromVector([0.0 * total, 0.0 * total, -total / self.vehicle.mass])
 

@@ -18,11 +18,12 @@ from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
 def measurement_delay(size: int, delay_s: float = 0.1, sample_period_s: float = 0.01):
     """A sampled pure delay of ``delay_s`` on a ``size``-vector (section 4.2.3).
 
-    Returns Drake's ``DiscreteTimeDelay(sample_period_s, n, size)`` with ``n = delay_s /
-    sample_period_s`` (ports ``u`` and ``delayed_u``): between samples ``t_k <= t < t_{k+1}`` the
-    output is the input sampled at ``t_k - delay_s``. ``delay_s = 0`` gives a ``ZeroOrderHold`` at
-    the period (ports ``u`` and ``y``). Both output zeros until their first samples arrive
-    (Drake's default); use :func:`fill_delay` to start them from a known value instead.
+    Returns a :class:`MeasurementDelay`, Drake's ``DiscreteTimeDelay(sample_period_s, n, size)``
+    with ``n = delay_s / sample_period_s`` (ports ``u`` and ``delayed_u``): between samples
+    ``t_k <= t < t_{k+1}`` the output is the input sampled at ``t_k - delay_s``. ``delay_s = 0``
+    gives a :class:`MeasurementHold`, Drake's ``ZeroOrderHold`` at the period (ports ``u`` and
+    ``y``). Both output zeros until their first samples arrive (Drake's default); their
+    ``set_state(context, value)`` starts them from a known value instead.
 
     Raises ValueError unless ``sample_period_s > 0``, ``delay_s >= 0`` and ``delay_s`` is a whole
     number of periods.
@@ -39,21 +40,37 @@ def measurement_delay(size: int, delay_s: float = 0.1, sample_period_s: float = 
             f"delay_s = {delay_s} s is not a whole number of sample periods ({sample_period_s} s)"
         )
     if steps == 0:
-        return ZeroOrderHold(sample_period_s, int(size))
-    return DiscreteTimeDelay(sample_period_s, int(steps), int(size))
+        return MeasurementHold(sample_period_s, int(size))
+    return MeasurementDelay(sample_period_s, int(steps), int(size))
 
 
 def fill_delay(delay, context, value) -> None:
-    """Set every stored sample of a :func:`measurement_delay` system to ``value``.
+    """Set every stored sample of a Drake ``DiscreteTimeDelay`` or ``ZeroOrderHold`` to ``value``.
 
     ``context`` is the delay's own context (e.g. ``delay.GetMyMutableContextFromRoot(root)``);
     afterwards the output reads ``value`` until the first real sample has passed through.
+    A :func:`measurement_delay` system does the same with its ``set_state(context, value)``.
     """
     value = np.asarray(value, dtype=float).ravel()
     state = context.get_mutable_discrete_state_vector()
     if state.size() % value.size:
         raise ValueError(f"value of size {value.size} does not fit a delay state of size {state.size()}")
     state.SetFromVector(np.tile(value, state.size() // value.size))
+
+
+class _Fillable:
+    def set_state(self, context, value) -> None:
+        """Set every stored sample in this system's ``context`` to ``value`` (:func:`fill_delay`):
+        the output reads ``value`` until the first real sample has passed through."""
+        fill_delay(self, context, value)
+
+
+class MeasurementDelay(_Fillable, DiscreteTimeDelay):
+    """Drake's ``DiscreteTimeDelay`` plus :meth:`set_state`; made by :func:`measurement_delay`."""
+
+
+class MeasurementHold(_Fillable, ZeroOrderHold):
+    """Drake's ``ZeroOrderHold`` plus :meth:`set_state`; :func:`measurement_delay` with no delay."""
 
 
 class BluetoothLink(LeafSystem):
@@ -110,7 +127,7 @@ class BluetoothLink(LeafSystem):
 
         self._values = self.DeclareDiscreteState(self.slots * self.size)  # newest first
         self._deliveries = self.DeclareDiscreteState(self.slots)
-        self.DeclareVectorInputPort("measured_in", self.size)
+        self._measured_in = self.DeclareVectorInputPort("measured_in", self.size)
         self.DeclareVectorOutputPort(
             "delivered", self.size, self._calc_delivered,
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
@@ -126,7 +143,7 @@ class BluetoothLink(LeafSystem):
 
     def _initial_sample(self, context, discrete_state):
         """Fill the buffer with the input at start: the output until the first delivery."""
-        u = self.get_input_port(0).Eval(context)
+        u = self._measured_in.Eval(context)
         discrete_state.set_value(self._values, np.tile(u, self.slots))
         deliveries = np.full(self.slots, -np.inf)
         if self.sample_offset_s == 0:
@@ -137,7 +154,7 @@ class BluetoothLink(LeafSystem):
         """Take sample k: shift the buffer and insert it, newest first."""
         values = context.get_discrete_state(self._values).value()
         deliveries = context.get_discrete_state(self._deliveries).value()
-        u = self.get_input_port(0).Eval(context)
+        u = self._measured_in.Eval(context)
         discrete_state.set_value(self._values, np.concatenate([u, values[: -self.size]]))
         discrete_state.set_value(
             self._deliveries, np.concatenate([[self.delivery_time(self._index(context))], deliveries[:-1]])
