@@ -1,4 +1,4 @@
-"""Benchmark runner behind ``quad-drake bench`` (ARCHITECTURE.md's benchmark contract).
+"""Benchmark runner behind ``quad-drake bench`` (docs/architecture.md, Contracts).
 
 Benchmarks live in the repository's ``benchmarks/`` folder, one module per topic; each registers
 functions with :func:`benchmark`. Every benchmark is timed as the median of repeated runs, in the

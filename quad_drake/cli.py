@@ -1,4 +1,4 @@
-"""The ``quad-drake`` command (ARCHITECTURE.md's CLI contract).
+"""The ``quad-drake`` command (docs/architecture.md, Contracts).
 
 Exit codes: 0 success; 1 a run that completed but failed its goal; 2 bad input (one line, no
 traceback).

@@ -1,6 +1,6 @@
 """Flying a mission: mission file → diagram → simulation → summary, log and figures.
 
-The flight output contract is ARCHITECTURE.md's: ``summary.json``, ``log.npz`` and PNG figures
+The flight output contract is docs/architecture.md's (Contracts): ``summary.json``, ``log.npz`` and PNG figures
 in one directory, each written atomically (a temporary file renamed into place).
 """
 
@@ -57,7 +57,7 @@ class FlightOverrides:
 
 
 def hover_state(mission) -> np.ndarray:
-    """The SPEC §1 state of hovering at the mission's goal (or start, if it has no goal)."""
+    """The state (docs/conventions.md) of hovering at the mission's goal (or start, if it has no goal)."""
     x = np.zeros(12)
     if mission.goal is not None:
         x[:3] = mission.goal.position
@@ -193,7 +193,7 @@ def obstacle_clearances(mission, positions) -> dict:
 
 
 def summarise(mission, config: LqrConfig, log: FlightLog, seed: int) -> dict:
-    """The summary.json of a flight (ARCHITECTURE.md's flight output contract)."""
+    """The summary.json of a flight (docs/architecture.md, Contracts)."""
     position = log["x"][:, :3]
     clearances = obstacle_clearances(mission, position)
     tracking = np.linalg.norm(position - log["x_ref"][:, :3], axis=1)

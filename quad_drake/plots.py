@@ -34,7 +34,7 @@ def _plot_state_rows(log, path: Path, rows, title: str) -> Path:
 
 
 def plot_position(log, path: Path, title: str = "") -> Path:
-    """North, east and altitude (−z, SPEC §1) against time, with the reference dashed."""
+    """North, east and altitude (−z, docs/conventions.md) against time, with the reference dashed."""
     rows = ((0, "north x (m)", 1.0), (1, "east y (m)", 1.0), (2, "altitude −z (m)", -1.0))
     return _plot_state_rows(log, path, rows, title or "Position")
 

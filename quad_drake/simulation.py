@@ -42,7 +42,7 @@ class FlightLog:
 
 
 def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
-    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the SPEC §1 state ``x0``.
+    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0`` (docs/conventions.md).
 
     The wind starts blowing at t = 0 on a vehicle at rest in still air; the delay line starts
     filled with ``x0`` (the vehicle has been sitting there). Integration: Drake's error-controlled RK3 at ``accuracy``.

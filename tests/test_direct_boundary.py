@@ -1,5 +1,5 @@
 """Tests of the direct method's analytic boundary conditions (quad_drake.planning.direct.boundary,
-thesis section 5.3, eq. 5.23, 5.32–5.39 with the SPEC §9 corrections, eq. 5.48), by independent routes:
+thesis section 5.3, eq. 5.23, 5.32–5.39 as corrected in docs/conventions.md, eq. 5.48), by independent routes:
 
 - order 7: the closed-form coefficients meet all 8 conditions (via ``evaluate``) and equal
   ``numpy.linalg.solve`` of the numerically built ``boundary_system``;
@@ -132,7 +132,7 @@ def test_basis_is_thesis_basis():
 
 
 def _thesis_order7(x0, xf, h):
-    """Eq. 5.32–5.39 as printed, with the SPEC §9 corrections to eq. 5.39.
+    """Eq. 5.32–5.39 as printed, with the corrections to eq. 5.39 (docs/conventions.md, Corrected equations).
 
     The thesis prints ``−84 (x_f″ + x_0″)/τ_f⁵`` and ``−840 (x_f + x_0)/τ_f⁷`` in eq. 5.39: a
     polynomial whose top coefficient depended on ``x_f + x_0`` would change when both ends are

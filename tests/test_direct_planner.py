@@ -1,4 +1,4 @@
-"""Taranenko's direct method planner (thesis chapter 5; SPEC §4, §9), proven by independent routes:
+"""Taranenko's direct method planner (thesis chapter 5; docs/conventions.md), proven by independent routes:
 the bang-bang optimum, finite differences, SciPy integration of eq. 2.31, the flat map's start."""
 
 import json
@@ -159,7 +159,7 @@ def test_exact_gradients_match_central_differences(mission_id, options, moving):
 
 # -- minimum time and arrival ------------------------------------------------------------------
 def test_bang_bang_reference_value():
-    # SPEC §9: about 2.25 s for u1 <= 12.28 (and u1 >= 0.5)
+    # eq. 5.51–5.52 corrected (docs/conventions.md): about 2.25 s for u1 <= 12.28 (and u1 >= 0.5)
     assert bang_bang_time(5.0, 12.28, 0.5) == pytest.approx(2.25, abs=0.02)
 
 

@@ -1,4 +1,4 @@
-"""Wind as kinematic drift (SPEC §3): steady state, the linear prediction, gusts and reproducibility."""
+"""Wind as kinematic drift (docs/conventions.md): steady state, the linear prediction, gusts and reproducibility."""
 
 import numpy as np
 import pytest

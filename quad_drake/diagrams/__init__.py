@@ -1,1 +1,1 @@
-"""Diagram builders, one per control architecture (ARCHITECTURE.md)."""
+"""Diagram builders, one per control architecture (Fig. 1.5; docs/architecture.md)."""

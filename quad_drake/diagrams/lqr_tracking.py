@@ -58,7 +58,7 @@ class LqrConfig:
     weights: str = "thesis"
     """LQR weight set (``"thesis"``: eq. 4.8–4.10, ``"identity"``: Q = I, R = I)."""
     setpoints: tuple[tuple[float, tuple[float, ...]], ...] = ((0.0, (0.0,) * 12),)
-    """Piecewise-constant reference: ``(t_s, x_ref)`` pairs, times increasing (s, SPEC §1 state)."""
+    """Piecewise-constant reference: ``(t_s, x_ref)`` pairs, times increasing (s, state of docs/conventions.md)."""
     wind: WindConfig = WindConfig()
     seed: int = 0
     """Seed of every random source (gusts, sensor noise, link jitter)."""

@@ -12,13 +12,13 @@ from quad_drake.dynamics.ports import declare_state_outputs
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
-"""State order of eq. 2.12 (SPEC §1)."""
+"""State order of eq. 2.12 (docs/conventions.md)."""
 INPUT_NAMES = ("u1", "u2", "u3", "u4")
 """Control-input order of eq. 2.26: thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd (rad/s^2)."""
 
 
 def control_model_derivatives(x, u, wind, g=G):
-    """Right-hand side of eq. 2.31 with wind as kinematic drift (SPEC §3).
+    """Right-hand side of eq. 2.31 with wind as kinematic drift (docs/conventions.md, Wind).
 
     ``x`` is the internal state ``[position, air-relative velocity, angles, angle rates]``;
     the position moves with the air mass: ``d(position)/dt = v_air + wind``.
@@ -38,10 +38,10 @@ def control_model_derivatives(x, u, wind, g=G):
 @TemplateSystem.define("ControlModel_")
 def ControlModel_(T):
     class Impl(LeafSystem_[T]):
-        """Control model of eq. 2.31: 12 states, 4 inputs (SPEC §1 orders).
+        """Control model of eq. 2.31: 12 states, 4 inputs (orders of docs/conventions.md).
 
         Ports: input ``u`` (4), input ``wind`` (3, earth axes, m/s); outputs ``x`` (12, the state in
-        SPEC §1 order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
+        docs/conventions.md order with *ground* velocity = air-relative velocity + wind), ``position`` (3, no
         feedthrough: safe to feed a position-dependent wind source) and ``specific_force`` (3, body
         axes, m/s^2: what an ideal accelerometer reads, ``[0, 0, -u1]``).
         Supports double, AutoDiffXd and symbolic scalars.

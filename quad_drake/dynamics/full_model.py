@@ -3,7 +3,7 @@
 Body-axis 6-DOF rigid body (eq. 2.54–2.61) driven by the powerplant (eq. 2.45–2.51) and gravity
 through the DCM (eq. 2.52). Internal state: earth position, body-axis air-relative velocity
 ``(u, v, w)``, conventional Euler angles ``(phi^, theta^, psi^)`` of ``R_xyz`` (eq. 2.14) and body
-rates ``(p, q, r)``. The ``x`` output converts this to the control model's state (SPEC §1 order,
+rates ``(p, q, r)``. The ``x`` output converts this to the control model's state (docs/conventions.md order,
 ``R_zxy`` Euler set, ground velocity) so that a controller never cares which plant it flies.
 """
 
@@ -65,7 +65,7 @@ def full_model_derivatives(vehicle, s, voltages, wind, g=G):
 
 
 def control_state_from_full(s, wind):
-    """SPEC §1 state (control-model Euler set, ground velocity) from the full model's state."""
+    """The state (docs/conventions.md: control-model Euler set, ground velocity) from the full model's state."""
     dcm = kin.dcm_xyz(s[6], s[7], s[8])
     vel = dcm.T @ np.array([s[3], s[4], s[5]]) + np.asarray(wind)
     phi, theta, psi = kin.angles_zxy_from_dcm(dcm)
@@ -74,7 +74,7 @@ def control_state_from_full(s, wind):
 
 
 def full_state_from_control(x, wind=(0.0, 0.0, 0.0)):
-    """The full model's internal state for a SPEC §1 state ``x`` flown in ``wind``."""
+    """The full model's internal state for a state ``x`` (docs/conventions.md) flown in ``wind``."""
     x = np.asarray(x, dtype=float)
     dcm = kin.dcm_zxy(x[6], x[7], x[8])
     uvw = dcm @ (x[3:6] - np.asarray(wind, dtype=float))
@@ -89,9 +89,9 @@ def FullModel_(T):
         """Full dynamic model (section 2.4, Appendix A).
 
         Inputs ``voltages`` (4, V) and ``wind`` (3, earth axes, m/s, kinematic drift).
-        Outputs ``x`` (12, SPEC §1 order), ``position`` (3, no feedthrough), ``rotor_thrusts``
+        Outputs ``x`` (12, docs/conventions.md order), ``position`` (3, no feedthrough), ``rotor_thrusts``
         (4, N), ``rotor_speeds`` (4, rad/s) and ``specific_force`` (3, body axes, m/s^2).
-        Use :func:`full_state_from_control` to set the state from a SPEC §1 state.
+        Use :func:`full_state_from_control` to set the state from a state in docs/conventions.md order.
         """
 
         def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):

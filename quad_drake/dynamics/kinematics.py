@@ -1,7 +1,7 @@
-"""Rotation kinematics for both Euler sets of the thesis (section 2.1.4, Appendix A; SPEC §1, §9).
+"""Rotation kinematics for both Euler sets of the thesis (section 2.1.4, Appendix A; docs/conventions.md).
 
 * Control-model set ``(phi, theta, psi)``: DCM ``R_zxy = R_z(psi) R_x(phi) R_y(theta)`` (eq. 2.21–2.22,
-  with the (2,2) entry ``c_psi c_phi`` as corrected in SPEC §9).
+  with the (2,2) entry ``c_psi c_phi`` as corrected in docs/conventions.md).
 * Full-model set ``(phi^, theta^, psi^)``: the conventional DCM ``R_xyz = R_x R_y R_z`` (eq. 2.14–2.15).
 
 Both DCMs map earth-axis vectors to body axes: ``v_body = DCM @ v_earth`` (eq. 2.16).

@@ -1,4 +1,4 @@
-"""The mixer: control inputs and state → rotor voltages (eq. 2.30, 2.32–2.36 as corrected, SPEC §9).
+"""The mixer: control inputs and state → rotor voltages (eq. 2.30, 2.32–2.36 corrected: docs/conventions.md).
 
 This is what connects a controller designed on the control model (eq. 2.31) to the full model.
 """
@@ -36,7 +36,7 @@ def actuator_outputs(vehicle, u, x):
 
 
 def rotor_thrust_demands(vehicle, total, roll, pitch, yaw):
-    """Rotor thrusts for a total thrust and body moments (eq. 2.32–2.35 corrected, SPEC §9)."""
+    """Rotor thrusts for a total thrust and body moments (eq. 2.32–2.35 corrected: docs/conventions.md)."""
     arm, ct = vehicle.arm_length, torque_per_thrust(vehicle)
     return (
         (total + 2.0 * pitch / arm - yaw / ct) / 4.0,

@@ -2,7 +2,7 @@
 
 
 def declare_state_outputs(system, wind_port, calc_x, calc_position) -> None:
-    """Declare ``x`` (12, SPEC §1 state with ground velocity) and ``position`` (3).
+    """Declare ``x`` (12, the state of docs/conventions.md with ground velocity) and ``position`` (3).
 
     ``x`` depends on the continuous state and the wind only, and ``position`` on the state only,
     so a position-dependent wind source or a controller closes no algebraic loop.

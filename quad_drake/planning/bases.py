@@ -1,4 +1,4 @@
-"""Polynomial bases for the flat outputs (thesis section 3.6, eq. 3.49–3.55; SPEC §4).
+"""Polynomial bases for the flat outputs (thesis section 3.6, eq. 3.49–3.55).
 
 Each flat output is ``f(t) = sum_{k=0}^{M} a_k Γ_k(τ)`` (eq. 3.49), ``M`` = the order, ``M + 1``
 coefficients, with the bases

@@ -10,7 +10,7 @@ Protocol (:class:`Constraint`)
 ``size``
     Rows per time point; ``row_names`` names each row, e.g. ``"u1 <= u1_max"``.
 ``evaluate(x, u) -> g``
-    ``x`` is ``(N, 12)`` = ``[x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]`` (SPEC §1,
+    ``x`` is ``(N, 12)`` = ``[x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]`` (docs/conventions.md,
     z down: ground at z = 0, below ground is z > 0), ``u`` is ``(N, 4)`` =
     ``[u1, phi_dd, theta_dd, psi_dd]``; a single point ``(12,)`` / ``(4,)`` counts as ``N = 1``.
     Returns ``g`` with shape ``(N, size)``; the point is feasible iff every ``g <= 0``. Values are
@@ -42,7 +42,7 @@ Decisions (the thesis leaves these open)
   limit.
 - **Tilt** uses the limit as given (90° by default) with ``g <= 0``; the flat map itself raises at
   exactly 90°.
-- **Building** ``g`` is eq. 3.41 exactly as :meth:`quad_drake.missions.Building.constraint`
+- **Building** ``g`` is eq. 3.41 exactly, with the weights of :class:`quad_drake.missions.Building`
   (metres only along an axis whose half-width equals ``R``); it is evaluated in a scaled form
   (``R·||(dx/a_x, dy/a_y)||_N``) that cannot overflow for distant points.
 - **Mineshaft** ("ground plus the shaft cylinder") — one smooth, well-conditioned row whose value
@@ -102,9 +102,9 @@ __all__ = [
 ]
 
 NX = 12
-"""State dimension (SPEC §1)."""
+"""State dimension (docs/conventions.md)."""
 NU = 4
-"""Input dimension (SPEC §1)."""
+"""Input dimension (docs/conventions.md)."""
 DEFAULT_SHAFT_SMOOTHING_M = 0.02
 """Smoothing eps of the mineshaft row's smooth min / max (m): the row is optimistic by at most
 eps/2 at the rim corner."""
@@ -408,7 +408,7 @@ class BuildingObstacle(ObstacleConstraint):
     """Infinitely tall cuboid building as a superellipse (eq. 3.40–3.41, 5.56).
 
     ``g = R - ((x - X)^N / w_x + (y - Y)^N / w_y)^(1/N)`` with ``w = (a / R)^N`` for half-widths
-    ``(a_x, a_y)``, exactly :meth:`quad_drake.missions.Building.constraint` (z is ignored).
+    ``(a_x, a_y)``, the weights of :class:`quad_drake.missions.Building` (z is ignored).
     ``R`` defaults to ``max(a_x, a_y)``; ``N = 12`` as in the thesis. ``g`` is in metres along an
     axis whose half-width equals ``R`` (``R (1 - d / a)`` along an axis of half-width a).
     At the centre the gradient is undefined; a zero row is returned there.

@@ -4,7 +4,7 @@ Decision variables: the basis coefficients of the flat outputs ``(x, y, z, psi)`
 ``(M+1) × 4`` array (24 numbers for the default 5th-order basis; the thesis's ``λ ∈ R^{4(M+1)}``).
 Everything else — states, inputs, constraint values and their gradients — follows analytically
 from the flat map (section 3.3) and the basis derivatives, chained by hand (section 4.4.1's
-"analytical solution", the fastest exact gradient; see ``quad-drake gradients``).
+"analytical solution", the fastest exact gradient; see ``planning/gradients.py`` and ``quad-drake report --chapter 3``).
 
 Program (eq. 3.28 with section 3.4–3.5):
 
@@ -106,7 +106,7 @@ class PlannerOptions:
 
 @dataclass(frozen=True)
 class PlanningProblem:
-    """What to plan: from ``start`` (any SPEC §1 state) into the goal box in ``duration`` s."""
+    """What to plan: from ``start`` (any state, docs/conventions.md order) into the goal box in ``duration`` s."""
 
     start: np.ndarray
     goal: np.ndarray

@@ -35,7 +35,7 @@ class Reference:
         return sigma
 
     def states_inputs(self, t) -> tuple[np.ndarray, np.ndarray]:
-        """States (N, 12) and inputs (N, 4) at times ``t`` (SPEC §1 orders)."""
+        """States (N, 12) and inputs (N, 4) at times ``t`` (orders of docs/conventions.md)."""
         return flat_to_state_input(self.flat(t))
 
     def sample(self, n: int = 501) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""The plan JSON contract (ARCHITECTURE.md) and a plan's figures."""
+"""The plan JSON contract (docs/architecture.md, Contracts) and a plan's figures."""
 
 from __future__ import annotations
 

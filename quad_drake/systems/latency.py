@@ -1,4 +1,4 @@
-"""Measurement latency (section 4.2.3) and the Bluetooth downlink of section 7.2.3 (SPEC §3).
+"""Measurement latency (section 4.2.3) and the Bluetooth downlink of section 7.2.3.
 
 * :func:`measurement_delay` is the fixed 0.1 s delay "between measurement and control" of
   section 4.2.3, built from Drake's own C++ primitives.

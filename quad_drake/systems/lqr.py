@@ -19,7 +19,7 @@ WEIGHTS = {
     "thesis": (THESIS_Q, THESIS_R),
     "identity": (np.eye(12), np.eye(4)),
 }
-"""Named LQR weight sets ``(Q, R)`` on the control model's own states and inputs (SPEC §5)."""
+"""Named LQR weight sets ``(Q, R)`` on the control model's own states and inputs (docs/decisions.md, LQR)."""
 
 
 def weight_matrices(weights: str) -> tuple[np.ndarray, np.ndarray]:

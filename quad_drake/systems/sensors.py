@@ -1,4 +1,4 @@
-"""Onboard instrumentation of chapter 7 (section 7.2.1, SPEC §3) as one sampled Drake system.
+"""Onboard instrumentation of chapter 7 (section 7.2.1; docs/decisions.md) as one sampled Drake system.
 
 The X-Pro's rate gyros (behind an RC low-pass), an ADXL330 accelerometer (behind an adjustable
 anti-alias filter) and an ultrasonic ranger, all read by 12-bit PICs at the 20 Hz set by the
@@ -149,7 +149,7 @@ def quantise(value, low, high, bits):
 class SensorModel(LeafSystem):
     """Gyros, accelerometer and ultrasonic ranger of section 7.2.1, sampled at 20 Hz.
 
-    Inputs: ``x`` (12, SPEC §1 state), ``specific_force`` (3, body axes, m/s^2: an ideal
+    Inputs: ``x`` (12, the state of docs/conventions.md), ``specific_force`` (3, body axes, m/s^2: an ideal
     accelerometer's reading), ``rotor_speeds`` (4, rad/s; their mean sets the EM frequency).
     Outputs (piecewise constant, changing only at the sample instants ``k T``):
     ``gyro`` (3, body rates p, q, r, rad/s), ``accel`` (3, body axes, m/s^2), ``altitude``

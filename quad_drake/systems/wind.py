@@ -1,4 +1,4 @@
-"""Wind as kinematic drift (section 3.1.1, SPEC §3): a constant vector plus seeded Gaussian gusts."""
+"""Wind as kinematic drift (section 3.1.1; docs/conventions.md): a constant vector plus seeded Gaussian gusts."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ class WindConfig:
 
 
 class WindSource(LeafSystem):
-    """Wind velocity at the vehicle (SPEC §3).
+    """Wind velocity at the vehicle (docs/conventions.md, Wind).
 
     Input ``position`` (3, m); output ``wind`` (3, m/s). The gust is discrete state, redrawn every
     ``gust_period_s`` by a periodic event; sample k is drawn from ``default_rng([seed, k])`` so the

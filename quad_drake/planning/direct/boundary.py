@@ -1,4 +1,4 @@
-"""Analytic boundary conditions of Taranenko's direct method (thesis sections 5.2–5.3; SPEC §4, §9).
+"""Analytic boundary conditions of Taranenko's direct method (thesis sections 5.2–5.3; docs/conventions.md).
 
 Virtual argument and basis
 --------------------------
@@ -11,7 +11,7 @@ i.e. ``φ = 1, τ, τ²/2, τ³/6, τ⁴/12, τ⁵/20, τ⁶/30, τ⁷/42, …``
 ``φ_k^{(d)}(τ) = k!/(k−d)! / max(1, k(k−1)) · τ^{k−d}`` (zero for ``d > k``). For ``k ≤ 3`` the basis
 coincides with the Taylor basis ``τ^k/k!``, so ``φ_k^{(d)}(0) = δ_{kd}`` for ``d ≤ 3``, which is what
 makes ``a_0..a_3`` equal the start value and its first three derivatives (eq. 5.32–5.35). The
-closed forms of eq. 5.23 and 5.36–5.39 hold for this basis only (SPEC §9). Derivatives here
+closed forms of eq. 5.23 and 5.36–5.39 hold for this basis only (docs/conventions.md). Derivatives here
 (``′``) are with respect to ``τ``; the time derivatives follow from the speed factor
 ``λ = dτ/dt`` (eq. 5.16–5.18), which a later step (the planner) handles.
 
@@ -29,8 +29,8 @@ coefficients leave at the end, the remaining coefficients are, with ``h = τ_f``
       a_6 =   2100 D_0/h⁶ − 1020 D_1/h⁵ + 195 D_2/h⁴ − 15 D_3/h³
       a_7 =  −840 D_0/h⁷ +  420 D_1/h⁶ −  84 D_2/h⁵ +  7 D_3/h⁴
 
-  Expanding the ``D_d`` gives exactly the thesis's printed structure, e.g. eq. 5.39 with the SPEC
-  §9 corrections: ``a_7 = 7(P_f‴ + P_0‴)/h⁴ − 84(P_f″ − P_0″)/h⁵ + 420(P_f′ + P_0′)/h⁶
+  Expanding the ``D_d`` gives exactly the thesis's printed structure, e.g. eq. 5.39 as corrected in
+  docs/conventions.md: ``a_7 = 7(P_f‴ + P_0‴)/h⁴ − 84(P_f″ − P_0″)/h⁵ + 420(P_f′ + P_0′)/h⁶
   − 840(P_f − P_0)/h⁷``.
 * order 5 (eq. 5.23, the thesis's 5th-order case, 6 conditions: value, 1st, 2nd at both ends; the
   jerks are then *not* free — ``start[3]``/``end[3]``, if given, are ignored)::
@@ -47,7 +47,7 @@ coefficients leave at the end, the remaining coefficients are, with ``h = τ_f``
   ``τ_f`` is subtracted from ``end``) and all boundary conditions still hold.
 
 The free variables of the method are then ``τ_f``, the unconstrained jerks ``P_0‴, P_f‴`` and any
-free boundary values / higher coefficients (SPEC §4).
+free boundary values / higher coefficients (section 5.3).
 
 :func:`boundary_system` builds the same conditions as a linear system ``M a = b`` numerically from
 :func:`basis_matrices` — the independent route the tests compare against.

@@ -194,7 +194,7 @@ class DirectReference:
         return sigma
 
     def states_inputs(self, t):
-        """States (N, 12) and inputs (N, 4) at times ``t`` (SPEC §1 orders)."""
+        """States (N, 12) and inputs (N, 4) at times ``t`` (orders of docs/conventions.md)."""
         return flat_to_state_input(self.flat(t))
 
     def speed(self, t):

@@ -1,10 +1,10 @@
-"""Taranenko's direct method (thesis chapter 5, sections 5.2–5.4; SPEC §4, §9).
+"""Taranenko's direct method (thesis chapter 5, sections 5.2–5.4; corrections: docs/conventions.md).
 
 Path and speed
 --------------
 Each flat output ``(x, y, z, ψ)`` is a polynomial of the virtual argument (eq. 5.3), written
 here in ``s = τ/τ_f ∈ [0, 1]`` (:mod:`~quad_drake.planning.direct.plan`). Its coefficients come
-from the analytic boundary solution eq. 5.32–5.39 (as corrected, SPEC §9;
+from the analytic boundary solution eq. 5.32–5.39 (as corrected in docs/conventions.md;
 :func:`~quad_drake.planning.direct.boundary.boundary_coefficients`, order 7 by default, 5 and
 higher selectable), which meets value and derivatives 1–3 at both ends for any free variables.
 The speed profile is a separate polynomial; ``λ = dτ/dt`` and its derivatives give the time
@@ -47,7 +47,7 @@ An end is either **at rest** (speed below ``rest_speed``) or **moving**.
 A measured state has no jerk component along the thrust (``u̇1``): :meth:`Boundary.from_state`
 takes ``u1_dot`` (default 0) and ``u1`` (default: level flight, ``g/(cos φ cos θ)``).
 
-Free variables (SPEC §4): ``τ_f`` (when an end moves), the jerks of the rest ends, the free speed
+Free variables (section 5.3): ``τ_f`` (when an end moves), the jerks of the rest ends, the free speed
 coefficients (``speed_free``; 2 = the thesis's 5th-order V for rest-to-rest, or a linear λ) and,
 for order > 7, the free path coefficients ``a_8..a_M`` of x, y, z.
 
@@ -166,7 +166,7 @@ class Boundary:
 
     @classmethod
     def from_state(cls, x, u1: float | None = None, u1_dot: float = 0.0, rest_speed: float = 0.05) -> "Boundary":
-        """From a measured SPEC §1 state; ``u1`` defaults to level flight (``z̈ = 0``)."""
+        """From a measured state (docs/conventions.md order); ``u1`` defaults to level flight (``z̈ = 0``)."""
         x = np.asarray(x, dtype=float)
         if x.shape != (12,) or not np.all(np.isfinite(x)):
             raise PlanningError(f"a start state must be 12 finite numbers, got {x!r}")
