@@ -1,4 +1,4 @@
-"""Differential flatness of the control model (thesis section 3.3, eq. 3.2–3.27; SPEC §9 fixes).
+"""Differential flatness of the control model (section 3.3, eq. 3.2–3.27; corrections: docs/conventions.md).
 
 Flat outputs ``sigma = (x, y, z, psi)``. Every state and control input of eq. 2.31 is an algebraic
 function of ``sigma`` and its time derivatives up to 4th order.
@@ -8,9 +8,9 @@ Array convention (used by every function here)
 Flat derivatives are an array ``sigma`` of shape ``(K, 4, N)``: ``sigma[k, j, n]`` is the k-th time
 derivative of flat output ``j`` (0 = x, 1 = y, 2 = z, 3 = psi) at time point ``n``. The forward map
 needs ``K = 5`` (orders 0..4); a single point may be given as ``(5, 4)``, and then the results drop
-the leading ``N`` axis. States and inputs follow SPEC §1 (z down):
+the leading ``N`` axis. States and inputs follow docs/conventions.md (z down):
 ``x = [x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]``, ``u = [u1, u2, u3, u4]`` =
-``[thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd]``. :class:`FlatDerivatives` wraps such an array.
+``[thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd]``.
 
 The map (corrected eq. 3.2–3.4, 3.13–3.27)
 -------------------------------------------
@@ -40,15 +40,12 @@ no function here returns NaN.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from quad_drake.vehicle import G
 
 __all__ = [
     "SINGULARITY_TOL",
-    "FlatDerivatives",
     "FlatnessSingularityError",
     "flat_to_state_input",
     "flat_to_state_input_jacobian",
@@ -75,59 +72,13 @@ class FlatnessSingularityError(ValueError):
         self.condition = condition
 
 
-@dataclass(frozen=True)
-class FlatDerivatives:
-    """Flat outputs ``(x, y, z, psi)`` and their time derivatives, ``data`` of shape ``(K, 4, N)``.
-
-    ``data[k, j, n]`` = k-th derivative of output j at time point n (module docstring). Every
-    function of this module accepts either a ``FlatDerivatives`` or the raw array.
-    """
-
-    data: np.ndarray
-
-    def __post_init__(self):
-        data = np.asarray(self.data, dtype=float)
-        if data.ndim == 2:
-            data = data[:, :, None]
-        if data.ndim != 3 or data.shape[1] != 4:
-            raise ValueError(
-                f"flat derivatives must have shape (K, 4, N) or (K, 4), got {data.shape}"
-            )
-        object.__setattr__(self, "data", data)
-
-    @property
-    def num_orders(self) -> int:
-        """Number of derivative orders K (0..K-1)."""
-        return self.data.shape[0]
-
-    @property
-    def num_points(self) -> int:
-        """Number of time points N."""
-        return self.data.shape[2]
-
-    def position(self, order: int = 0) -> np.ndarray:
-        """The ``order``-th derivative of ``(x, y, z)``, shape ``(3, N)``."""
-        return self.data[order, :3]
-
-    def yaw(self, order: int = 0) -> np.ndarray:
-        """The ``order``-th derivative of ``psi``, shape ``(N,)``."""
-        return self.data[order, 3]
-
-    def __array__(self, dtype=None, copy=None):
-        return self.data if dtype is None else self.data.astype(dtype)
-
-
 def _as_sigma(sigma) -> tuple[np.ndarray, bool]:
     """Return ``(array (5, 4, N), single_point)``; validate the shape."""
-    if isinstance(sigma, FlatDerivatives):
-        s = sigma.data
-        single = False
-    else:
-        s = np.asarray(sigma)
-        s = s if s.dtype == object else s.astype(float)  # object: Drake AutoDiffXd scalars
-        single = s.ndim == 2
-        if single:
-            s = s[:, :, None]
+    s = np.asarray(sigma)
+    s = s if s.dtype == object else s.astype(float)  # object: Drake AutoDiffXd scalars
+    single = s.ndim == 2
+    if single:
+        s = s[:, :, None]
     if s.ndim != 3 or s.shape[:2] != (5, 4):
         raise ValueError(
             "flat derivatives must have shape (5, 4, N) or (5, 4) [order, output, time], "
@@ -279,10 +230,10 @@ def _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1):
 
 
 def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL, pitch_beyond_90: bool = False):
-    """States and inputs from flat derivatives (corrected eq. 3.7–3.27, SPEC §9).
+    """States and inputs from flat derivatives (eq. 3.7–3.27 as corrected in docs/conventions.md).
 
-    ``sigma``: ``(5, 4, N)`` array (or ``(5, 4)``, or :class:`FlatDerivatives`), orders 0..4 of
-    ``(x, y, z, psi)``. Returns ``x`` ``(N, 12)`` and ``u`` ``(N, 4)`` in SPEC §1 order (``(12,)``
+    ``sigma``: ``(5, 4, N)`` array (or ``(5, 4)`` for one point), orders 0..4 of
+    ``(x, y, z, psi)``. Returns ``x`` ``(N, 12)`` and ``u`` ``(N, 4)`` in docs/conventions.md order (``(12,)``
     and ``(4,)`` for a single ``(5, 4)`` point). Vectorised over N.
     Raises :class:`FlatnessSingularityError` on free fall, |phi| or |theta| at 90° or non-finite
     input.

@@ -1,4 +1,4 @@
-"""Mission files: load and validate ``missions/<id>.toml`` (SPEC §6–7).
+"""Mission files: load and validate ``missions/<id>.toml`` (docs/decisions.md, Missions).
 
 A mission says where the vehicle starts, where it must go and by when, the wind, the obstacles
 (some detected only during the flight), the scenario changes (events) and how it is controlled.
@@ -6,7 +6,7 @@ The missions are those of the thesis: section 3.1 (i–iii and their wind varian
 hover, step changes), 4.3.2 (iv–vi), 5.5 (vii, retargeting, direct-method vertical flights) and
 chapter 6 (rendezvous test cases).
 
-Conventions (SPEC §1): earth axes x north, y east, **z down** (altitude is ``-z``), metres and
+Conventions (docs/conventions.md): earth axes x north, y east, **z down** (altitude is ``-z``), metres and
 seconds. Angles are written in **degrees** in the files (keys ending ``_deg``, ``_deg_s``, and the
 ``value`` of a step in an angle or rate) and stored in radians. Field paths in error messages use
 0-based indices: ``obstacles[1].radius`` is the radius of the second ``[[obstacles]]`` table.
@@ -104,7 +104,7 @@ MODELS = ("control", "full")
 METHODS = ("output-space", "direct")
 EVENT_KINDS = ("obstacle-appears", "target-moves", "shaft-moves")
 STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
-"""State names in the order of SPEC §1 (eq. 2.12)."""
+"""State names in the order of eq. 2.12 (docs/conventions.md)."""
 _ANGULAR_STATES = frozenset(STATE_NAMES[6:])
 
 Vec3 = tuple[float, float, float]
@@ -139,7 +139,7 @@ class MissionError(ValueError):
 
 @dataclass(frozen=True)
 class StartState:
-    """Initial state of the vehicle (SPEC §1 order and units); default: hover at the origin."""
+    """Initial state of the vehicle (order and units of docs/conventions.md); default: hover at the origin."""
 
     position: Vec3 = (0.0, 0.0, 0.0)
     """(x, y, z) in m, earth axes, z down."""
@@ -169,7 +169,7 @@ class Goal:
 
 @dataclass(frozen=True)
 class WindSpec:
-    """Wind as kinematic drift (section 3.1.1, SPEC §3): constant vector plus Gaussian gusts."""
+    """Wind as kinematic drift (section 3.1.1; docs/conventions.md): constant vector plus Gaussian gusts."""
 
     constant: Vec3 = (0.0, 0.0, 0.0)
     """Steady wind velocity in m/s, earth axes (a positive z component blows downward)."""
@@ -232,11 +232,6 @@ class Sphere:
     """Time it is detected, s (0: known from the start)."""
     kind = "sphere"
 
-    def constraint(self, p) -> np.ndarray:
-        """Eq. 3.39 at points ``p`` (..., 3): <= 0 means outside (feasible), in m."""
-        p = np.asarray(p, dtype=float)
-        return self.radius - np.linalg.norm(p - np.asarray(self.centre), axis=-1)
-
 
 @dataclass(frozen=True)
 class Building:
@@ -271,18 +266,6 @@ class Building:
         object.__setattr__(self, "w_x", (self.half_width[0] / radius) ** self.exponent)
         object.__setattr__(self, "w_y", (self.half_width[1] / radius) ** self.exponent)
 
-    def constraint(self, p) -> np.ndarray:
-        """Eq. 3.41 at points ``p`` (..., 2 or 3; z ignored): <= 0 means outside.
-
-        On an axis through the centre it equals ``R (1 - d / a)`` for a distance d from the
-        centre and half-width a along that axis: metres only where ``a = R``.
-        """
-        p = np.asarray(p, dtype=float)
-        n = self.exponent
-        dx = np.abs(p[..., 0] - self.centre[0])
-        dy = np.abs(p[..., 1] - self.centre[1])
-        return self.radius - (dx**n / self.w_x + dy**n / self.w_y) ** (1.0 / n)
-
 
 @dataclass(frozen=True)
 class Mineshaft:
@@ -304,17 +287,10 @@ class Mineshaft:
         """Centre of the shaft's floor (m)."""
         return (self.top[0], self.top[1], self.top[2] + self.depth)
 
-    def constraint(self, p) -> np.ndarray:
-        """Horizontal distance beyond the wall for points below ground (<= 0 feasible), m.
-
-        Points above ground (``z <= top z``) give ``-inf``: the shaft does not constrain them.
-        """
-        p = np.asarray(p, dtype=float)
-        r = np.hypot(p[..., 0] - self.top[0], p[..., 1] - self.top[1]) - self.radius
-        return np.where(p[..., 2] > self.top[2], r, -np.inf)
-
 
 Obstacle = Union[Sphere, Building, Mineshaft]
+"""A mission obstacle (data only): :func:`quad_drake.planning.constraints.obstacle_constraint` gives
+its constraint and exact clearance."""
 
 
 @dataclass(frozen=True)
@@ -358,7 +334,7 @@ class SetpointStep:
 
 @dataclass(frozen=True)
 class RendezvousSpec:
-    """Multiple-vehicle rendezvous by the circumcentre law (chapter 6, SPEC §7)."""
+    """Multiple-vehicle rendezvous by the circumcentre law (chapter 6, section 6.2)."""
 
     positions: tuple[Vec3, ...]
     """Initial position of each vehicle (m), one row per vehicle (Tables 6.1, 6.3, 6.7)."""

@@ -1,4 +1,4 @@
-"""Vehicle parameter sets (SPEC §2; thesis section 2.5, Appendices A and B).
+"""Vehicle parameter sets (thesis section 2.5, Appendices A and B; docs/conventions.md).
 
 Two vehicles: the small Draganflyer V (Appendix A, the default) and the Draganflyer X-Pro
 (Appendix B, used for the LQR hover demo of section 4.2.3). Values the thesis does not print are
@@ -11,12 +11,12 @@ import math
 from dataclasses import dataclass, field
 
 G = 9.81
-"""Gravitational acceleration (m/s^2), SPEC §1."""
+"""Gravitational acceleration (m/s^2), docs/conventions.md, Units."""
 
 
 @dataclass(frozen=True)
 class ControlLimits:
-    """Control-input limits used by controllers and planners (eq. 2.72–2.75, SPEC §2)."""
+    """Control-input limits used by controllers and planners (eq. 2.72–2.75; docs/conventions.md)."""
 
     u1_min: float = 0.5
     """Lower bound on thrust/mass (m/s^2): a small positive floor, never free fall."""
@@ -39,7 +39,7 @@ class Vehicle:
     Rotor layout (body axes x forward, y right, z down), following eq. 2.2–2.5:
     rotor 1 front (+x), 2 back (-x), 3 right (+y), 4 left (-y), each at distance ``arm_length``.
     Rotors 1 and 2 spin so that their reaction torque is -z; rotors 3 and 4 give +z, so the yaw
-    moment is ``Q3 + Q4 - Q1 - Q2`` (eq. 2.5; eq. 2.49 and 2.51 use the opposite convention, SPEC §9).
+    moment is ``Q3 + Q4 - Q1 - Q2`` (eq. 2.5; eq. 2.49 and 2.51 use the opposite convention: docs/conventions.md).
     """
 
     name: str
@@ -53,7 +53,8 @@ class Vehicle:
     thrust_per_volt_sq: float
     """Powerplant thrust law tau = k v^2, k in N/V^2 (eq. A.1: k = 1/37)."""
     speed_per_volt: float
-    """Powerplant speed law Omega = c v (rad/s per V); a linear fit of Fig. A.2 (not printed)."""
+    """Powerplant speed law Omega = c v (rad/s per V); a linear fit of Fig. A.2 (not printed). For
+    the Draganflyer V, ``max_voltage`` gives the printed 216 rad/s (eq. 2.63)."""
     max_rotor_thrust: float
     """Largest thrust of one rotor (N), eq. 2.62; sets the voltage limit."""
     air_density: float = 1.225
@@ -73,11 +74,6 @@ class Vehicle:
     def max_voltage(self) -> float:
         """Voltage at which one rotor gives ``max_rotor_thrust`` (V)."""
         return math.sqrt(self.max_rotor_thrust / self.thrust_per_volt_sq)
-
-    @property
-    def max_rotor_speed(self) -> float:
-        """Rotor speed at ``max_voltage`` (rad/s), eq. 2.63."""
-        return self.speed_per_volt * self.max_voltage
 
     @property
     def disk_area(self) -> float:

@@ -1,4 +1,4 @@
-"""Planner constraints (thesis section 3.4, eq. 3.33–3.42, 4.13, 5.56; SPEC §2, §4)."""
+"""Planner constraints (thesis section 3.4, eq. 3.33–3.42, 4.13, 5.56; docs/conventions.md)."""
 
 from __future__ import annotations
 
@@ -167,10 +167,12 @@ def test_sphere_signs_clearance_and_centre_gradient():
     np.testing.assert_array_equal(gx[0], 0.0)
     np.testing.assert_allclose(gx[2, 0, :3], [0.0, 0.0, 1.0])
     np.testing.assert_allclose(c.clearance(x[:, :3]), [-1.0, -0.5, 1.0])
-    np.testing.assert_allclose(c.evaluate(x)[:, 0], Sphere("ball", (3, 0, 0), 1.0).constraint(x[:, :3]))
+    from_mission = obstacle_constraint(Sphere("ball", (3, 0, 0), 1.0))
+    np.testing.assert_allclose(from_mission.evaluate(x), c.evaluate(x))
 
 
-def test_building_matches_mission_dataclass():
+def test_building_from_mission_dataclass_is_eq_3_41():
+    """``R - ((x-X)^N/w_x + (y-Y)^N/w_y)^(1/N)`` written out, with the mission file's weights."""
     rng = np.random.default_rng(2)
     p = rng.uniform(-6, 6, (500, 3))
     for b in (Building("sq", (2.5, 0.6), (1.0, 1.0)),
@@ -181,7 +183,10 @@ def test_building_matches_mission_dataclass():
         assert c.w_x == pytest.approx(b.w_x) and c.w_y == pytest.approx(b.w_y)
         x = np.zeros((500, 12))
         x[:, :3] = p
-        np.testing.assert_allclose(c.evaluate(x)[:, 0], b.constraint(p), rtol=1e-12, atol=1e-12)
+        n = b.exponent
+        dx, dy = np.abs(p[:, 0] - b.centre[0]), np.abs(p[:, 1] - b.centre[1])
+        eq_3_41 = b.radius - (dx**n / b.w_x + dy**n / b.w_y) ** (1.0 / n)
+        np.testing.assert_allclose(c.evaluate(x)[:, 0], eq_3_41, rtol=1e-12, atol=1e-12)
 
 
 def test_building_signs_clearance_and_far_points():
@@ -246,9 +251,10 @@ def test_mineshaft_signs_and_clearance():
     assert dv.shape == (len(p), 1)
     np.testing.assert_allclose(dv[:, 0], -np.asarray(expected), atol=1e-12)
     assert c.dense_violation(x[0]).shape == (1, 1)
-    # the mission dataclass agrees on which points are below ground and outside
-    m = Mineshaft("shaft", (10.0, 0.0, 0.0), 2.0, 5.0)
-    assert obstacle_constraint(m).clearance(p[7:8]) < 0 and m.constraint(p[7:8]) > 0
+    # the mission dataclass gives the same shaft
+    m = obstacle_constraint(Mineshaft("shaft", (10.0, 0.0, 0.0), 2.0, 5.0))
+    np.testing.assert_allclose(m.clearance(p), expected, atol=1e-12)
+    np.testing.assert_allclose(m.evaluate(x), c.evaluate(x))
     with pytest.raises(ValueError, match="smoothing"):
         MineshaftObstacle((0.0, 0.0, 0.0), 2.0, 5.0, smoothing=0.0)
 

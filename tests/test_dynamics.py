@@ -13,7 +13,7 @@ from quad_drake.vehicle import DRAGANFLYER_V, G, XPRO
 
 
 def hand_derived_hover_ab(u1=G):
-    """A, B of eq. 2.42–2.43 derived by hand (SPEC §9 corrections: columns, u1 = g)."""
+    """A, B of eq. 2.42–2.43 derived by hand (corrected, docs/conventions.md: columns, u1 = g)."""
     A = np.zeros((12, 12))
     A[0:3, 3:6] = np.eye(3)
     A[6:9, 9:12] = np.eye(3)
@@ -101,6 +101,14 @@ def simulate_full(voltages, duration, x0=np.zeros(12), vehicle=DRAGANFLYER_V):
     plant_context.SetContinuousState(full_state_from_control(x0))
     simulator.AdvanceTo(duration)
     return plant.GetOutputPort("x").Eval(plant_context)
+
+
+def test_small_vehicle_has_the_printed_powerplant_numbers():
+    """Eq. 2.62–2.64 and A.1: 1.364 N per rotor at 7.10 V, 216 rad/s there, 12.28 m/s^2 in all."""
+    v = DRAGANFLYER_V
+    assert v.max_voltage == pytest.approx((37.0 * 1.364) ** 0.5) == pytest.approx(7.104, abs=1e-3)
+    assert v.speed_per_volt * v.max_voltage == pytest.approx(216.0)
+    assert v.u1_max_static == pytest.approx(12.28) and v.mass == pytest.approx(0.4443, abs=1e-4)
 
 
 def test_zero_voltage_falls_at_g():

@@ -20,7 +20,6 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from quad_drake.dynamics.control_model import ControlModel
 from quad_drake.flatness import (
-    FlatDerivatives,
     FlatnessSingularityError,
     flat_to_state_input,
     flat_to_state_input_jacobian,
@@ -226,16 +225,14 @@ def test_roll_tilt_and_yaw(phi0):
     assert (x[8], x[11], u[3]) == pytest.approx((0.7, 0.2, -0.1))
 
 
-def test_flat_derivatives_wrapper_and_shapes():
+def test_array_shapes_and_batching():
     sigma = _flat_at(np.linspace(0, 1, 7))
-    fd = FlatDerivatives(sigma)
-    assert fd.num_orders == 5 and fd.num_points == 7
-    np.testing.assert_array_equal(fd.position(2), sigma[2, :3])
-    np.testing.assert_array_equal(fd.yaw(1), sigma[1, 3])
-    x1, u1 = flat_to_state_input(fd)
+    assert sigma.shape == (5, 4, 7)  # [order, output (x, y, z, psi), time]
     x2, u2 = flat_to_state_input(sigma)
-    np.testing.assert_array_equal(x1, x2)
     assert x2.shape == (7, 12) and u2.shape == (7, 4)
+    np.testing.assert_array_equal(x2[:, 0:3], sigma[0, :3].T)  # positions and velocities pass through
+    np.testing.assert_array_equal(x2[:, 3:6], sigma[1, :3].T)
+    np.testing.assert_array_equal(u2[:, 3], sigma[2, 3])  # u4 = psi_dd
     # batch equals point-by-point
     for n in range(7):
         xn, un = flat_to_state_input(sigma[:, :, n])

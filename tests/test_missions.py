@@ -1,4 +1,4 @@
-"""Mission files (SPEC §6–7): every mission loads, bad files fail with one precise line."""
+"""Mission files (docs/decisions.md, Missions): every mission loads, bad files fail with one precise line."""
 
 from __future__ import annotations
 
@@ -19,8 +19,9 @@ from quad_drake.missions import (
     list_missions,
     load,
 )
+from quad_drake.planning.constraints import obstacle_constraint
 
-SPEC_IDS = """
+MISSION_IDS = """
     i-a i-b i-c i-d i-e ii-a ii-b ii-c iii-a iii-b iii-c iv v vi vii iii-retarget
     i-min-time i-t5 i-t10 i-w075 hover-xpro step-roll step-north
     rendezvous-1 rendezvous-2 rendezvous-3
@@ -28,6 +29,14 @@ SPEC_IDS = """
 
 BAD_DIR = Path(__file__).parent / "bad_missions"
 BAD_FILES = sorted(BAD_DIR.glob("*.toml"))
+
+
+def obstacle_g(obstacle, points):
+    """The planner's constraint value g (<= 0 outside, eq. 3.39 / 3.41) at points (N, 2 or 3)."""
+    p = np.asarray(points, dtype=float)
+    x = np.zeros((len(p), 12))
+    x[:, : p.shape[1]] = p
+    return obstacle_constraint(obstacle).evaluate(x)[:, 0]
 
 
 def _expectations(path: Path) -> tuple[str, int | None]:
@@ -49,7 +58,7 @@ def test_every_mission_file_loads_with_a_one_line_description(path):
 def test_list_missions_covers_exactly_the_spec_ids_sorted():
     ids = [m.id for m in list_missions()]
     assert ids == sorted(ids)
-    assert set(ids) == set(SPEC_IDS)
+    assert set(ids) == set(MISSION_IDS)
 
 
 def test_load_by_id_and_by_path_agree():
@@ -161,8 +170,8 @@ def test_mission_iv_second_sphere_blocks_every_path_round_the_first():
     angle = math.asin(first.radius / d)
     s = np.linspace(0.0, d * math.cos(angle), 200)[:, None]
     tangent = target + s * np.array([-math.cos(angle), math.sin(angle), 0.0])
-    assert np.all(first.constraint(tangent) <= 1e-9)  # the path skirts sphere 1 ...
-    assert np.max(second.constraint(tangent)) > 0  # ... and runs into sphere 2
+    assert np.all(obstacle_g(first, tangent) <= 1e-9)  # the path skirts sphere 1 ...
+    assert np.max(obstacle_g(second, tangent)) > 0  # ... and runs into sphere 2
 
 
 def test_mission_vii_second_building_blocks_the_short_way_round_the_first():
@@ -171,8 +180,8 @@ def test_mission_vii_second_building_blocks_the_short_way_round_the_first():
     assert isinstance(first, Building) and first.exponent == 12 and first.w_x == first.w_y == 1.0
     corners = np.array([[0, 0], [1.5, -0.4], [3.5, -0.4], [7, 0]], dtype=float)
     route = np.concatenate([np.linspace(a, b, 100) for a, b in zip(corners[:-1], corners[1:])])
-    assert np.all(first.constraint(route) <= 1e-9)
-    assert np.max(second.constraint(route)) > 0
+    assert np.all(obstacle_g(first, route) <= 1e-9)
+    assert np.max(obstacle_g(second, route)) > 0
     assert second.appears_at_s == vii.events[0].t_s == 3.0
     assert vii.planner.method == "direct"
 
@@ -181,7 +190,7 @@ def test_building_weights_are_those_of_eq_3_41():
     b = Building("b", centre=(1.0, 2.0), half_width=(2.0, 1.0))
     assert b.radius == 2.0 and b.w_x == 1.0 and b.w_y == pytest.approx(0.5**12)
     # On the footprint's edges the constraint is 0; 3 m east of the centre it is R - R * 3 / a_y.
-    values = b.constraint([[3.0, 2.0], [1.0, 3.0], [1.0, 5.0]])
+    values = obstacle_g(b, [[3.0, 2.0], [1.0, 3.0], [1.0, 5.0]])
     np.testing.assert_allclose(values, [0, 0, -4], atol=1e-12)
 
 

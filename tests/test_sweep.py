@@ -3,6 +3,7 @@
 import os
 import threading
 import time
+from pathlib import Path
 
 import dask
 import numpy as np
@@ -11,15 +12,25 @@ import pytest
 
 from quad_drake.analysis.sweep import (
     SweepSpecError,
-    demo_function,
     design,
     load_spec,
     main_sweep,
     run_sweep,
     write_parquet_atomic,
 )
+from sweep_functions import demo_function
 
-DEMO = "quad_drake.analysis.sweep:demo_function"
+DEMO = "sweep_functions:demo_function"
+TESTS_DIR = str(Path(__file__).resolve().parent)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def workers_import_the_demo():
+    """Sweep workers import ``sweep_functions`` from this directory. Forked and spawned workers
+    inherit pytest's ``sys.path``; the PYTHONPATH also covers any process started afresh."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PYTHONPATH", os.pathsep.join(p for p in (TESTS_DIR, os.environ.get("PYTHONPATH")) if p))
+        yield
 
 
 def demo_spec(xs=range(6), **fixed):

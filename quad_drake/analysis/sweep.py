@@ -61,7 +61,6 @@ and builds its own Drake diagram there). A run that raises becomes an error row,
 row. Seeded functions give identical tables on every backend (except ``elapsed_s`` and the
 function's own timings such as ``wall_time_s``).
 
-:func:`demo_function` is a tiny, cheap, deterministic built-in for tests and examples;
 :func:`main_sweep` is the ``quad-drake sweep`` command; :func:`write_parquet_atomic` writes the
 table without ever leaving a partial file.
 """
@@ -97,7 +96,6 @@ __all__ = [
     "run_sweep",
     "write_parquet_atomic",
     "main_sweep",
-    "demo_function",
     "resolve_function",
 ]
 
@@ -110,38 +108,6 @@ _TOP_KEYS = ("function", "description", "fixed", "grid", "random", "seeds")
 
 class SweepSpecError(ValueError):
     """A sweep spec is malformed; the message is one line naming the offending field."""
-
-
-# --------------------------------------------------------------------------- the built-in demo
-
-
-def demo_function(x: float = 0.0, y: float = 0.0, seed: int = 0, fail_if: float | None = None,
-                  sleep_s: float = 0.0, crash_if: float | None = None,
-                  crash_marker: str | None = None) -> dict:
-    """Cheap deterministic sweep target for tests and examples.
-
-    Returns ``f = x**2 + y**2``, ``noisy = f + 0.1 * N(0, 1)`` drawn from ``default_rng(seed)``
-    and ``positive = x > 0``. After sleeping ``sleep_s`` seconds it raises ``ValueError`` when
-    ``x == fail_if``, and kills its own process (``os._exit(3)``, like a crashing worker) when
-    ``x == crash_if`` — every time, or only the first time if ``crash_marker`` names a file
-    (created atomically on the crash; later calls see it and return normally).
-    """
-    noise = float(np.random.default_rng(int(seed)).normal())
-    if sleep_s:
-        time.sleep(float(sleep_s))
-    if fail_if is not None and x == fail_if:
-        raise ValueError(f"demo failure at x={x}")
-    if crash_if is not None and x == crash_if:
-        crash = True
-        if crash_marker is not None:
-            try:
-                os.close(os.open(crash_marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-            except FileExistsError:
-                crash = False
-        if crash:
-            os._exit(3)
-    f = float(x) ** 2 + float(y) ** 2
-    return {"f": f, "noisy": f + 0.1 * noise, "positive": bool(x > 0)}
 
 
 # --------------------------------------------------------------------------- spec and design

@@ -12,14 +12,14 @@ competent use of ``pydrake.planning.DirectCollocation``:
 - SNOPT (default) or IPOPT with their default tolerances and Drake's default options;
 - a dynamically inconsistent but obstacle-free initial guess (see below).
 
-Formulation (SPEC §2, §4; thesis section 3.4, eq. 3.42, 3.48):
+Formulation (thesis section 3.4, eq. 3.42, 3.48):
 
 - fixed total time ``T = mission.duration_s``: every time step is ``T / (knots - 1)``
   (``minimum_time_step == maximum_time_step``: DirectCollocation keeps the steps as decision
   variables pinned by equal bounds, which SNOPT and IPOPT treat as fixed);
 - initial state equality (``mission.start.state()``); final position inside the terminal box
   ``goal ± tolerance_m`` on each axis (eq. 3.42); final velocity, attitude and yaw free
-  (optionally ``terminal_yaw``) — the constraints SPEC §4 gives the output-space planner;
+  (optionally ``terminal_yaw``) — the constraints of the output-space planner;
 - at every knot: ``u1_min <= u1 <= u1_max``, ``|u2|, |u3|, |u4| <= angular_accel_max``,
   ``|phi|, |theta| <= tilt_bound`` (89.9° by default, just inside the vehicle's 90° so the
   formulation stays off the singularity of the flat map), ``|v|^2 <= speed_max^2`` and, per
@@ -67,7 +67,6 @@ import math
 import os
 import re
 import shutil
-import statistics
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -112,7 +111,7 @@ def symbolic_control_model(g: float = G) -> SymbolicVectorSystem:
     """Eq. 2.31 (no wind) as a C++ ``SymbolicVectorSystem``: input ``u`` (4), output the state.
 
     State ``[x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]``, input
-    ``[u1, u2, u3, u4]`` (SPEC §1). ``xdd = -u1 sin(theta) cos(phi)``, ``ydd = u1 sin(phi)``,
+    ``[u1, u2, u3, u4]`` (docs/conventions.md). ``xdd = -u1 sin(theta) cos(phi)``, ``ydd = u1 sin(phi)``,
     ``zdd = g - u1 cos(theta) cos(phi)``, ``phi_dd = u2``, ``theta_dd = u3``, ``psi_dd = u4``.
     """
     names = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
@@ -427,7 +426,7 @@ def solve_program(
 
     ``options``: solver-specific options (e.g. ``{"Major iterations limit": 500}`` for SNOPT,
     ``{"max_iter": 500}`` for IPOPT); Drake's defaults otherwise. ``record_iterations`` makes the
-    solver write a print file to count iterations; :func:`time_dircol` switches it off.
+    solver write a print file to count iterations (the benchmark switches it off).
     """
     drake_solver = _solver(solver)
     tmpdir = tempfile.mkdtemp(prefix="dircol_") if record_iterations else None
@@ -517,30 +516,3 @@ def solve_dircol(
     """
     program = build_program(mission, knots=knots, initial_guess=initial_guess, **build_kwargs)
     return solve_program(program, solver=solver, options=options)
-
-
-def time_dircol(
-    mission,
-    knots: int = 31,
-    repeats: int = 3,
-    solver: str = "snopt",
-    initial_guess: str = "line",
-    options: dict | None = None,
-    **build_kwargs,
-) -> float:
-    """Median wall time (s) of ``Solve`` over ``repeats`` solves of one built program.
-
-    Building happens once and is not timed; no print file is written. The same initial guess is
-    used each time (Solve does not modify the program), so every repeat does the same work.
-    """
-    if repeats < 1:
-        raise ValueError("repeats must be >= 1")
-    program = build_program(mission, knots=knots, initial_guess=initial_guess, **build_kwargs)
-    drake_solver = _solver(solver)
-    solver_options = _solver_options(solver, None, options)
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        drake_solver.Solve(program.prog, None, solver_options)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
