@@ -40,7 +40,7 @@ class FlightLog:
 
 
 def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
-    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the eq. 2.12 state ``x0``.
+    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0`` (docs/conventions.md).
 
     ``built.set_initial_state(context, x0)`` starts it (for an LQR diagram: the wind starts
     blowing at t = 0 on a vehicle at rest in still air; the delay line starts filled with ``x0``).
