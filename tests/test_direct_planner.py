@@ -140,18 +140,16 @@ def test_exact_gradients_match_central_differences(mission_id, options, moving):
         start = Boundary.from_flat(flat)
     p = DirectMethodPlanner(m, DirectOptions(**options), start=start)
     z = p.initial_guess()
-    cost, dcost, g, jac = p._cached(z)
+    cost, dcost, g, jac = p.evaluate(z)
     num_c, num_g = np.zeros_like(dcost), np.zeros_like(jac)
     for i in range(p.n_var):
         h = 1e-6 * max(1.0, abs(z[i]))
         zp, zm = z.copy(), z.copy()
         zp[i] += h
         zm[i] -= h
-        p._key = None
-        cp, _, gp, _ = p._cached(zp)
-        p._key = None
-        cm, _, gm, _ = p._cached(zm)
-        num_c[0, i] = (cp - cm)[0] / (2 * h)
+        cp, _, gp, _ = p.evaluate(zp)
+        cm, _, gm, _ = p.evaluate(zm)
+        num_c[i] = (cp - cm) / (2 * h)
         num_g[:, i] = (gp - gm) / (2 * h)
     np.testing.assert_allclose(dcost, num_c, rtol=1e-5, atol=1e-6 * (1 + np.abs(dcost).max()))
     np.testing.assert_allclose(jac, num_g, rtol=1e-5, atol=1e-6 * (1 + np.abs(jac).max()))

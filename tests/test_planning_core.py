@@ -46,7 +46,8 @@ def test_both_planners_share_the_protocol_result_and_verdict(solved, mission_id,
     flat = reference.flat([0.0, reference.duration / 2])
     assert flat.shape[:2] == (5, 4)
     x, u = reference.states_inputs([0.0])
-    np.testing.assert_allclose(x[0], problem.start, atol=1e-6)
+    # a rest start leaves the direct method's jerk free (eq. 5.30-5.31): rates may start non-zero
+    np.testing.assert_allclose(x[0, :9], problem.start[:9], atol=1e-6)
     # the verdict is the one dense check's on the reference, whichever planner made it
     assert result.worst == dense_check(reference, problem.constraints)
     assert result.attempts and result.attempts[0].guess == "default"
@@ -97,17 +98,17 @@ def test_output_space_solve_is_idempotent_and_reports_its_nodes():
 
 def test_stability_disk_option_constrains_the_plan():
     """PlannerOptions(stability_disk=True) had no effect; only from_mission(stability_disk=) did."""
-    limits = replace(DRAGANFLYER_V.limits, stability_disk=np.radians(3.0))
+    limits = replace(DRAGANFLYER_V.limits, stability_disk=np.radians(0.8))
     vehicle = replace(DRAGANFLYER_V, limits=limits)
     problem = replace(PlanningProblem.from_mission(missions.load("ii-b")), vehicle=vehicle)
     free = OutputSpacePlanner(problem).solve()
     tilt = lambda result: np.hypot(*result.reference.sample(2001)[1][:, 6:8].T).max()  # noqa: E731
-    assert tilt(free) > np.radians(3.0)
+    assert tilt(free) > np.radians(0.8)
     planner = OutputSpacePlanner(problem, PlannerOptions(stability_disk=True))
     assert any(isinstance(c, StabilityDisk) for c in planner.problem.constraints)
     held = planner.solve()
     assert held.success, held.message
-    assert tilt(held) <= np.radians(3.0) + 1e-6
+    assert tilt(held) <= np.radians(0.8) + 1e-6
 
 
 def test_a_problem_means_the_same_by_hand_and_from_a_mission():

@@ -207,7 +207,7 @@ class OutputSpacePlanner:
             linear.append((rest, np.zeros(6), np.zeros(6)))
         # One vectorised constraint for everything evaluated through the flat map at the nodes:
         # the initial roll and pitch rates (equalities), then the limits, then the obstacles.
-        self._program = NonlinearProgram(n, self._evaluate, lower, upper, opts.settings, linear=linear,
+        self._program = NonlinearProgram(n, self.evaluate, lower, upper, opts.settings, linear=linear,
                                          sparsity=self._sparsity(n), name="a")
 
     def _sparsity(self, n):
@@ -230,7 +230,8 @@ class OutputSpacePlanner:
         """Corner cut between nodes: add the violating instants as nodes (the planner keeps them)."""
         self._build(np.union1d(self._tau, self._violating_tau(reference)))
 
-    def _evaluate(self, a):
+    def evaluate(self, a):
+        """``(cost, gradient (n,), rows (m,), Jacobian (m, n))`` at coefficients ``a``."""
         cost, grad = self._cost(a)
         g, jac = self._node_constraints(a)
         return float(cost[0]), grad.ravel(), g, jac

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
-from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolverOptions
+from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver, SolutionResult, SolverOptions
 
 SOLVERS = ("snopt", "ipopt")
 
@@ -65,6 +65,8 @@ class SolveStats:
     solution: np.ndarray
     converged: bool
     status: str
+    iteration_limit: bool
+    """The solver stopped at its iteration limit (its last iterate is a fair warm start)."""
     cost: float
     evaluations: int
     solver_s: float
@@ -150,7 +152,9 @@ class NonlinearProgram:
                 os.unlink(print_path)
         return SolveStats(
             solution=result.GetSolution(self.z), converged=result.is_success(),
-            status=_status(result, self.settings.solver), cost=float(result.get_optimal_cost()),
+            status=_status(result, self.settings.solver),
+            iteration_limit=result.get_solution_result() == SolutionResult.kIterationLimit,
+            cost=float(result.get_optimal_cost()),
             evaluations=self.evaluations, solver_s=elapsed, evaluations_s=self.evaluations_s,
             iterations=iterations,
         )  # fmt: skip

@@ -3,7 +3,9 @@
 guess → solve → dense check → node refinement → fallbacks (thesis sections 3.7, 5.4):
 
 1. solve the planner's program from the guess;
-2. if the solver did not converge, try the next fallback guess (each node set has its own list);
+2. if the solver stopped at its iteration limit, resume once from its last iterate (a fresh
+   start resets SNOPT's quasi-Newton Hessian, which is what stalls: docs/decisions.md); if it
+   still did not converge, try the next fallback guess (each node set has its own list);
 3. check the plan on the dense grid (:func:`~quad_drake.planning.feasibility.dense_check`);
 4. converged and feasible: done. Converged but violated between nodes: the planner inserts
    nodes around the violation and the loop re-solves warm from the last solution, at most
@@ -79,6 +81,9 @@ def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list],
             iterations = (iterations or 0) + stats.iterations
         attempts.append(Attempt(guess_name, transcription.nodes, stats.converged, stats.status,
                                 stats.evaluations, stats.solver_s))
+        if stats.iteration_limit and not guess_name.startswith("resumed"):
+            guess, guess_name = stats.solution, f"resumed {guess_name}"
+            continue
         if not stats.converged and pending:  # a guess stalled in a local infeasibility
             guess_name, make = pending.pop(0)
             guess = make()

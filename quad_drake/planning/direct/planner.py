@@ -686,8 +686,8 @@ class DirectMethodPlanner:
         lb = np.concatenate(lb + [np.full(len(ub) - sum(map(len, lb)), -np.inf)])
         return lb, ub
 
-    def _evaluate_all(self, z):
-        """``(cost, gradient, rows, Jacobian)`` for :class:`~quad_drake.planning.program.NonlinearProgram`."""
+    def evaluate(self, z):
+        """``(cost, gradient (n,), rows (m,), Jacobian (m, n))`` at scaled ``z``, exact, for :class:`~quad_drake.planning.program.NonlinearProgram`."""
         ev = self._evaluate(z)
         if ev is None:  # a degenerate iterate (zero thrust, 90° roll): push back hard
             rows = len(self._bounds()[1])
@@ -723,7 +723,7 @@ class DirectMethodPlanner:
                 lo[self.i_tau], hi[self.i_tau] = 1e-2, 1e3
                 box = (lo, hi)
             settings = SolverSettings(o.solver, major_iterations=o.max_iterations, ipopt_iteration_factor=3)
-            self._program = NonlinearProgram(self.n_var, self._evaluate_all, lb, ub, settings, box=box)
+            self._program = NonlinearProgram(self.n_var, self.evaluate, lb, ub, settings, box=box)
         return self._program
 
     def refine(self, reference, violation: Violation) -> None:
