@@ -138,14 +138,12 @@ def _plan_direct(mission, options: DirectOptions):
 
 def plan_summary(plan, method: str) -> dict:
     """The summary.json ``plan`` entry of either planner's result."""
-    entry = {"method": method, "success": bool(plan.success), "cost": float(plan.cost),
-             "solve_time_s": float(plan.solve_time_s), "solver": plan.solver,
-             "t_final": float(plan.reference.duration)}
+    entry = {"method": method, "success": bool(plan.success), "feasible": bool(plan.feasible),
+             "cost": float(plan.cost), "solve_time_s": float(plan.solve_time_s), "solver": plan.solver,
+             "t_final": float(plan.t_final), "refinements": int(plan.refinements), "nodes": int(plan.nodes),
+             "evaluations": int(plan.evaluations), "message": plan.message, "basis": plan.basis}
     if method == "direct":
-        entry.update(tau_f=float(plan.tau_f), refinements=int(plan.refinements), nodes=int(plan.nodes),
-                     feasible=bool(plan.feasible), message=plan.message)
-    else:
-        entry["basis"] = plan.basis
+        entry["tau_f"] = float(plan.tau_f)
     return entry
 
 

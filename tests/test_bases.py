@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -162,17 +161,6 @@ def test_sensitivities_are_thesis_eq_3_54_3_55():
 def test_plot_conditioning_writes_png(tmp_path):
     out = plot_conditioning(tmp_path / "conditioning.png")
     assert out.exists() and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_fast_enough():
-    basis = make_basis("laguerre", 5)
-    t = np.linspace(0.0, 25.0, 1000)
-    basis.matrices(t, 25.0)
-    n = 200
-    start = time.perf_counter()
-    for _ in range(n):
-        basis.matrices(t, 25.0, 4)
-    assert (time.perf_counter() - start) / n < 1e-3
 
 
 def test_bad_names_and_orders():

@@ -35,9 +35,20 @@ def test_bad_mission_file_exits_2_with_one_line_naming_the_field(path, capsys):
     assert path.name in err and expected in err
 
 
-def test_bad_input_from_a_real_process_has_no_traceback(tmp_path):
-    for args in (["fly", str(BAD[0])], ["fly", "no-such-mission"], ["fly", "hover-xpro", "--model", "x"],
-                 ["fly", "rendezvous-1"], ["bench", "no_such_benchmark"], ["frobnicate"]):
+BAD_INPUT = (["fly", str(BAD[0])], ["fly", "no-such-mission"], ["fly", "hover-xpro", "--model", "x"],
+             ["fly", "rendezvous-1"], ["bench", "no_such_benchmark"], ["frobnicate"])
+
+
+@pytest.mark.parametrize("args", BAD_INPUT, ids=lambda a: "-".join(a)[:40])
+def test_bad_input_exits_2_with_one_line(args, cli):
+    result = cli(*args)
+    assert result.returncode == 2, (args, result.stderr)
+    assert "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, (args, result.stderr)
+
+
+def test_bad_input_from_a_real_process_has_no_traceback():
+    for args in (BAD_INPUT[0], BAD_INPUT[-1]):
         result = run_cli(*args)
         assert result.returncode == 2, (args, result.stderr)
         assert "Traceback" not in result.stderr

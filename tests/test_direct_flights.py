@@ -1,8 +1,6 @@
 """Flying direct-method references (chapter 5, missions i (c)–(e) of section 5.5) under LQR."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -39,9 +37,8 @@ def test_plan_reference_follows_the_mission_files_method():
         plan_reference(missions.load("i-d"), method="shooting")
 
 
-def test_fly_cli_with_the_direct_method_writes_the_speed_profile(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "fly", "i-d", "--method", "direct",
-                             "--model", "control", "--out", str(tmp_path)], capture_output=True, text=True, check=False)
+def test_fly_cli_with_the_direct_method_writes_the_speed_profile(tmp_path, cli):
+    result = cli("fly", "i-d", "--method", "direct", "--model", "control", "--out", tmp_path)
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["plan"]["method"] == "direct" and summary["reached_goal"]

@@ -3,8 +3,6 @@ the bang-bang optimum, finite differences, SciPy integration of eq. 2.31, the fl
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -300,19 +298,16 @@ def test_bad_requests_get_clear_errors():
         Boundary.from_flat(np.full((4, 4), np.nan))
 
 
-def test_plan_cli_direct_method_writes_the_json_contract(tmp_path):
+def test_plan_cli_direct_method_writes_the_json_contract(tmp_path, cli):
     out = tmp_path / "ii.json"
-    result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct",
-                             "--json", str(out), "--samples", "51", "--out", str(tmp_path / "fig")],
-                            capture_output=True, text=True)
+    result = cli("plan", "ii-b", "--method", "direct", "--json", out, "--samples", "51", "--out", tmp_path / "fig")
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     assert data["method"] == "direct" and data["success"] and abs(data["t_final"] - 15.0) < 0.05
     assert len(data["samples"]["x"]) == 51 and len(data["samples"]["u"][0]) == 4
     assert data["worst_violation"] <= 1e-6 and data["tau_f"] > 0
     assert (tmp_path / "fig" / "speed.png").exists()
-    refused = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", "ii-b", "--method", "direct",
-                              "--w", "1.5"], capture_output=True, text=True)
+    refused = cli("plan", "ii-b", "--method", "direct", "--w", "1.5")
     assert refused.returncode == 2 and "Traceback" not in refused.stderr and "w must be" in refused.stderr
 
 

@@ -1,4 +1,5 @@
-"""Every tutorial notebook in ``notebooks/`` runs top to bottom without a cell error."""
+"""Every tutorial notebook in ``notebooks/`` runs top to bottom without a cell error, in the quick
+mode of its first cell (``QUAD_DRAKE_QUICK=1``: smaller grids and fewer runs, every cell still runs)."""
 
 from __future__ import annotations
 
@@ -27,8 +28,9 @@ def kernel_env(tmp_path_factory):
     """
     from jupyter_client.kernelspec import find_kernel_specs
 
-    saved = {name: os.environ.get(name) for name in ("MPLBACKEND", "JUPYTER_PATH")}
+    saved = {name: os.environ.get(name) for name in ("MPLBACKEND", "JUPYTER_PATH", "QUAD_DRAKE_QUICK")}
     os.environ["MPLBACKEND"] = "Agg"
+    os.environ["QUAD_DRAKE_QUICK"] = "1"
     if "python3" not in find_kernel_specs():
         from ipykernel.kernelspec import install
 

@@ -1,8 +1,6 @@
 """The output-space planner (chapter 3): feasibility proven on dense grids, by independent routes."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -109,19 +107,15 @@ def write_mission(tmp_path, goal, duration=15.0):
     return path
 
 
-def run_plan(*args):
-    return subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", *args], capture_output=True, text=True)
-
-
-def test_goal_inside_an_obstacle_is_infeasible_with_the_reason(tmp_path):
-    result = run_plan(str(write_mission(tmp_path, (3.0, 0.0, 0.0))), "--out", str(tmp_path / "fig"))
+def test_goal_inside_an_obstacle_is_infeasible_with_the_reason(tmp_path, cli):
+    result = cli("plan", str(write_mission(tmp_path, (3.0, 0.0, 0.0))), "--out", str(tmp_path / "fig"))
     assert result.returncode == 1, result.stderr
     assert "inside ball" in result.stdout
 
 
-def test_goal_out_of_reach_in_the_time_given_is_infeasible(tmp_path):
+def test_goal_out_of_reach_in_the_time_given_is_infeasible(tmp_path, cli):
     out = tmp_path / "plan.json"
-    result = run_plan(str(write_mission(tmp_path, (60.0, 0.0, 0.0), duration=5.0)), "--json", str(out),
+    result = cli("plan", str(write_mission(tmp_path, (60.0, 0.0, 0.0), duration=5.0)), "--json", str(out),
                       "--out", str(tmp_path / "fig"))
     assert result.returncode == 1, result.stderr
     data = json.loads(out.read_text())
@@ -131,15 +125,15 @@ def test_goal_out_of_reach_in_the_time_given_is_infeasible(tmp_path):
 
 @pytest.mark.parametrize("args", [["ii-b", "--basis", "fourier"], ["ii-b", "--samples", "1"],
                                   ["ii-b", "--order", "0"], ["nowhere"], ["ii-b", "--solver", "cplex"]])
-def test_bad_plan_input_exits_2_with_one_line(args):
-    result = run_plan(*args)
+def test_bad_plan_input_exits_2_with_one_line(args, cli):
+    result = cli("plan", *args)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
 
 
-def test_plan_cli_writes_the_json_contract_and_figures(tmp_path):
+def test_plan_cli_writes_the_json_contract_and_figures(tmp_path, cli):
     out = tmp_path / "ii.json"
-    result = run_plan("ii-b", "--json", str(out), "--samples", "101", "--out", str(tmp_path / "fig"))
+    result = cli("plan", "ii-b", "--json", str(out), "--samples", "101", "--out", str(tmp_path / "fig"))
     assert result.returncode == 0, result.stderr
     data = json.loads(out.read_text())
     for key in ("mission", "method", "basis", "solver", "success", "cost", "iterations", "solve_time_s", "t_final"):

@@ -1,8 +1,6 @@
 """LQR tracking of planned references (section 4.2.3–4.2.4) on the full model."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -82,9 +80,8 @@ def test_wrong_mass_climbs_when_light_and_drops_when_heavy(mass, sign):
     assert sign * dz[np.argmax(np.abs(dz))] > 0.05
 
 
-def test_fly_cli_plans_and_flies_a_trajectory_mission(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "quad_drake.cli", "fly", "i-b", "--model", "control",
-                             "--out", str(tmp_path)], capture_output=True, text=True)
+def test_fly_cli_plans_and_flies_a_trajectory_mission(tmp_path, cli):
+    result = cli("fly", "i-b", "--model", "control", "--out", tmp_path)
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["reached_goal"] and summary["plan"]["success"]

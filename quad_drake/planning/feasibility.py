@@ -4,14 +4,14 @@ A plan is feasible when every constraint holds between the optimiser's nodes, no
 (thesis section 3.4: the nodes alone let a path cut corners). The check depends on the reference
 and the constraints only, so the same reference gets the same verdict whichever planner made it:
 
-* the reference is sampled by its own ``dense_samples`` (uniform in time for a chapter 3 plan,
-  uniform in the virtual argument for a chapter 5 plan), at least :data:`MIN_POINTS` points and
-  at most :data:`MAX_SPACING_S` apart (capped at :data:`MAX_POINTS`);
+* the reference is sampled on its own parameter (time for a chapter 3 plan, the virtual
+  argument for a chapter 5 plan: no time inversion), uniformly, at least :data:`MIN_POINTS`
+  points and at most :data:`MAX_SPACING_S` apart in time (capped at :data:`MAX_POINTS`);
 * obstacles are judged by their exact signed distance ``-clearance(p)`` (m), never by the
   optimiser's smooth rows (the superellipse building, the smoothed mineshaft);
 * terminal constraints at the last point only, every other constraint by its ``evaluate``;
-* the five highest local maxima are then zoomed into twice (33-point sub-grids in time), so a
-  narrow violation between samples cannot hide.
+* the five highest local maxima are then zoomed into twice (33-point sub-grids of the
+  parameter), so a narrow violation between samples cannot hide.
 """
 
 from __future__ import annotations
@@ -54,46 +54,45 @@ def _pointwise(constraints, x, u):
 def dense_check(reference, constraints) -> Violation:
     """The worst constraint value over the whole of ``reference`` (see the module docstring).
 
-    ``reference`` has ``duration``, ``states_inputs(t)`` and ``dense_samples(min_points,
-    max_spacing_s, max_points) -> (t, x, u)``. Returns a :class:`Violation` (value > 0 is
-    infeasible); a flat-map singularity (zero thrust, 90° roll) is an infinite violation.
+    ``reference`` has ``dense_parameters(min_points, max_spacing_s, max_points)`` (a uniform grid
+    of its parameter) and ``samples_at(p) -> (t, x, u)``. Returns a :class:`Violation` (value > 0
+    is infeasible); a flat-map singularity (zero thrust, 90° roll) is an infinite violation.
     """
     constraints = tuple(constraints)
     if not constraints:
         return Violation(-np.inf, None, None, None)
+    grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
     try:
-        t, x, u = reference.dense_samples(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
+        t, x, u = reference.samples_at(grid)
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
     worst, _ = _pointwise(constraints, x, u)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
-    peaks = np.r_[0, np.flatnonzero(interior) + 1, len(t) - 1]
+    peaks = np.r_[0, np.flatnonzero(interior) + 1, len(grid) - 1]
     peaks = peaks[np.argsort(worst[peaks])[::-1][:5]]
-    best_value, best_time = float(worst[peaks[0]]), float(t[peaks[0]])
-    centres = t[peaks]
-    half = float(np.max(np.diff(t))) if len(t) > 1 else 0.0
-    terminal_only = all(c.terminal for c in constraints)
-    for _ in range(2 if half > 0 and not terminal_only else 0):
+    best = (float(worst[peaks[0]]), float(grid[peaks[0]]))
+    centres = grid[peaks]
+    half = float(grid[1] - grid[0]) if len(grid) > 1 else 0.0
+    zoomed = [c for c in constraints if not c.terminal]
+    for _ in range(2 if half > 0 and zoomed else 0):
         offsets = np.linspace(-half, half, 33)
-        sub = np.clip(centres[:, None] + offsets[None, :], 0.0, reference.duration)
+        sub = np.clip(centres[:, None] + offsets[None, :], grid[0], grid[-1])
         try:
-            xs, us = reference.states_inputs(sub.ravel())
+            _, xs, us = reference.samples_at(sub.ravel())
         except FlatnessSingularityError as err:
-            return Violation(np.inf, "flat map", err.condition, float(sub.ravel()[err.index]))
-        values = np.stack([violations(c, xs, us).max(axis=1) for c in constraints if not c.terminal]).max(axis=0)
-        values = values.reshape(sub.shape)
+            return Violation(np.inf, "flat map", err.condition, None)
+        values = np.stack([violations(c, xs, us).max(axis=1) for c in zoomed]).max(axis=0).reshape(sub.shape)
         centres = sub[np.arange(len(sub)), values.argmax(axis=1)]
         half = offsets[1] - offsets[0]
         k = int(np.argmax(values.max(axis=1)))
-        if values[k].max() > best_value:
-            best_value, best_time = float(values[k].max()), float(centres[k])
-    return _explain(reference, constraints, best_value, best_time)
+        if values[k].max() > best[0]:
+            best = (float(values[k].max()), float(centres[k]))
+    return _explain(reference, constraints, best[0], best[1], at_end=best[1] >= grid[-1])
 
 
-def _explain(reference, constraints, value, time) -> Violation:
-    """Name the constraint and row that reach ``value`` at ``time``."""
-    x, u = reference.states_inputs([time])
-    at_end = time >= reference.duration
+def _explain(reference, constraints, value, parameter, at_end) -> Violation:
+    """Name the constraint and row that reach ``value`` at the grid ``parameter``."""
+    t, x, u = reference.samples_at(np.array([parameter]))
     best = (-np.inf, None, None)
     for c in constraints:
         if c.terminal and not at_end:
@@ -103,7 +102,7 @@ def _explain(reference, constraints, value, time) -> Violation:
         if g[j] > best[0]:
             row = EXACT_ROW if isinstance(c, ObstacleConstraint) else c.row_names[j]
             best = (g[j], c.name, row)
-    return Violation(float(value), best[1], best[2], float(time))
+    return Violation(float(value), best[1], best[2], float(t[0]))
 
 
 def is_feasible(violation: Violation) -> bool:

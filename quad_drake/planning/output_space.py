@@ -332,9 +332,10 @@ class OutputSpacePlanner:
     def solve(self, initial_guess=None) -> OutputSpaceResult:
         """Solve from ``initial_guess`` (coefficients (M+1, 4); default all zeros, as the thesis).
 
-        Idempotent: every call starts from the option's node set (a re-plan keeps the nodes that
-        refinement added)."""
-        if len(self._tau) != len(self._base_tau):
+        Idempotent: every call plans the problem the planner was built with from the options'
+        node set (a re-plan keeps the nodes that refinement added)."""
+        if self.problem is not self.original or len(self._tau) != len(self._base_tau):
+            self.problem, self.start = self.original, self.original.start.copy()
             self._build(self._base_tau)
         return self._solve(initial_guess)
 
@@ -414,7 +415,7 @@ class OutputSpacePlanner:
         """New nodes (in τ) for a plan that cuts corners: the midpoint of every node interval
         that holds a violation (mesh bisection) and the worst instant inside it."""
         tau = self._tau
-        t, x, u = reference.dense_samples(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
+        t, x, u = reference.samples_at(reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS))
         worst = np.stack([violations(c, x, u).max(axis=1) for c in self.problem.constraints if not c.terminal]).max(axis=0)
         violating = worst > TOLERANCE
         bad = t[violating] / self.problem.duration

@@ -38,11 +38,16 @@ class Reference:
         """States (N, 12) and inputs (N, 4) at times ``t`` (orders of docs/conventions.md)."""
         return flat_to_state_input(self.flat(t))
 
-    def dense_samples(self, min_points: int, max_spacing_s: float, max_points: int):
-        """``(t, x, u)`` uniform in time: at least ``min_points``, at most ``max_spacing_s`` apart
-        (up to ``max_points``), for :func:`quad_drake.planning.feasibility.dense_check`."""
+    def dense_parameters(self, min_points: int, max_spacing_s: float, max_points: int) -> np.ndarray:
+        """A uniform time grid for the dense check: at least ``min_points``, at most
+        ``max_spacing_s`` apart (up to ``max_points``)."""
         count = min(max(min_points, int(np.ceil(self.duration / max_spacing_s)) + 1), max_points)
-        return self.sample(count)
+        return np.linspace(0.0, self.duration, count)
+
+    def samples_at(self, t):
+        """``(t, x, u)`` at times ``t`` (this reference's parameter is time)."""
+        t = np.asarray(t, dtype=float)
+        return (t, *self.states_inputs(t))
 
     def sample(self, n: int = 501) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t, x, u)`` on a uniform grid of ``n`` points from 0 to ``duration``."""

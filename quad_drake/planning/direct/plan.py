@@ -201,13 +201,17 @@ class DirectReference:
         """|v| at times ``t`` (m/s), the speed profile of Fig. 5.10–5.11, 5.18, 5.22."""
         return np.linalg.norm(self.flat(t)[1, :3], axis=0)
 
-    def dense_samples(self, min_points: int, max_spacing_s: float, max_points: int):
-        """``(t, x, u)`` uniform in s (no time inversion): at least ``min_points`` and dense
-        enough that no two are more than ``max_spacing_s`` apart (up to ``max_points``), for
-        :func:`quad_drake.planning.feasibility.dense_check`."""
+    def dense_parameters(self, min_points: int, max_spacing_s: float, max_points: int) -> np.ndarray:
+        """A uniform grid in s for the dense check (no time inversion): at least ``min_points``,
+        dense enough that no two are more than ``max_spacing_s`` apart in time (up to
+        ``max_points``)."""
         slowest = float(np.max(self.plan.inv_lam(self._s)))  # dt/ds
         count = int(min(max(min_points, np.ceil(slowest / max_spacing_s) + 1), max_points))
-        s = np.linspace(0.0, 1.0, count)
+        return np.linspace(0.0, 1.0, count)
+
+    def samples_at(self, s):
+        """``(t, x, u)`` at virtual arguments ``s`` (this reference's parameter)."""
+        s = np.asarray(s, dtype=float)
         x, u = flat_to_state_input(self.plan.flat(s))
         return self.time_of(s), x, u
 
