@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import minimize_scalar
 
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
@@ -259,7 +260,8 @@ def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
        360 evenly spread rays are scanned from ``r_grid − 2·spacing`` (from 0 on any ray that is
        unstable there) to ``r_grid`` and bisected to ``tol`` at their first crossing (rays that
        cannot beat the best bracket are dropped).
-    3. A golden-section search over the direction around the best ray.
+    3. A bounded Brent search (:func:`scipy.optimize.minimize_scalar`) over the direction, within
+       one even-ray spacing of the best ray.
     """
     TH, PH = np.meshgrid(theta, phi, indexing="ij")
     R = np.hypot(TH, PH)
@@ -290,26 +292,13 @@ def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
     radii = crossing(alphas)
     best = int(np.argmin(radii))
     a_best, r_best = float(alphas[best]), float(radii[best])
-    # Golden-section search over the direction, within one even-ray spacing of the best ray.
+    # Bounded Brent search (scipy) over the direction, within one even-ray spacing of the best ray;
+    # a ray that does not cross below r_grid counts as r_grid (keeps the objective finite).
     span = 2 * math.pi / N_RAYS
-    a, b = a_best - span, a_best + span
-    invphi = (math.sqrt(5) - 1) / 2
-    c, d = b - invphi * (b - a), a + invphi * (b - a)
-    fc, fd = crossing(c)[0], crossing(d)[0]
-    for _ in range(40):
-        if b - a < 1e-9:
-            break
-        if fc < fd:
-            b, d, fd = d, c, fc
-            c = b - invphi * (b - a)
-            fc = crossing(c)[0]
-        else:
-            a, c, fc = c, d, fd
-            d = a + invphi * (b - a)
-            fd = crossing(d)[0]
-        for alpha_k, r_k in ((c, fc), (d, fd)):
-            if r_k < r_best:
-                a_best, r_best = float(alpha_k), float(r_k)
+    search = minimize_scalar(lambda alpha: min(float(crossing(alpha)[0]), r_grid), method="bounded",
+                             bounds=(a_best - span, a_best + span), options={"xatol": 1e-10})
+    if search.fun < r_best:
+        a_best, r_best = float(search.x), float(search.fun)
     r_best = min(r_best, r_grid)
     # The u1 that makes the limiting point unstable.
     out = r_best + 10 * tol
