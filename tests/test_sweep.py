@@ -3,12 +3,14 @@
 import os
 import threading
 import time
+import warnings
 
 import dask
 import numpy as np
 import pandas as pd
 import pytest
 
+from quad_drake.analysis import sweep
 from quad_drake.analysis.sweep import (
     SweepSpecError,
     demo_function,
@@ -145,6 +147,29 @@ def test_in_process_equals_pool_and_accepts_a_run_list():
     assert serial.loc[0, "noisy"] != serial.loc[1, "noisy"]  # the seed reaches the function
 
 
+PARENT_STATE = {"set_in_parent": False}
+"""Changed by the test process at run time: a forked worker would inherit the change."""
+
+
+def probe_worker(x: float = 0.0) -> dict:
+    """Sweep target reporting what the worker process inherited from the test process."""
+    return {"inherited": PARENT_STATE["set_in_parent"], "pid": os.getpid()}
+
+
+def test_local_pool_never_forks_the_parent(monkeypatch):
+    assert sweep._pool_context().get_start_method() in ("forkserver", "spawn")
+    with pytest.raises(ValueError, match="mp_context"):
+        run_sweep(demo_spec(range(2)), workers=2, progress=False, mp_context="fork")
+    monkeypatch.setitem(PARENT_STATE, "set_in_parent", True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        df = run_sweep({"function": probe_worker, "grid": {"x": [0.0, 1.0, 2.0]}}, workers=2, progress=False)
+    assert df["ok"].all(), df["error"].tolist()
+    assert not df["inherited"].any()  # a fresh interpreter state, not a copy of this process
+    assert os.getpid() not in df["pid"].tolist()
+    assert not [w for w in caught if "fork" in str(w.message)]  # no "multi-threaded ... fork()" warning
+
+
 def test_local_pool_resubmits_after_a_worker_dies(tmp_path):
     marker = tmp_path / "crashed"
     df = run_sweep(demo_spec(range(8), crash_if=2, crash_marker=str(marker), sleep_s=0.05), workers=2,
@@ -171,9 +196,20 @@ def cluster():
     with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                           "distributed.scheduler.worker-saturation": 1.0}):
         cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                           host="127.0.0.1", dashboard_address=":0")
+                                           host="127.0.0.1", dashboard_address="127.0.0.1:0")
     yield cluster
     cluster.close()
+
+
+def test_both_backends_return_identical_rows_on_their_own_workers():
+    """The same spec on a local pool and on the sweep's own LocalCluster (backend="dask")."""
+    pytest.importorskip("distributed")
+    spec = {**demo_spec(range(5), fail_if=2), "seeds": {"count": 2}}
+    on_pool = run_sweep(spec, workers=2, progress=False, backend="process")
+    on_dask = run_sweep(spec, workers=2, progress=False, backend="dask")
+    assert_every_row(on_pool, 10)
+    assert on_pool["ok"].sum() == 8
+    pd.testing.assert_frame_equal(without_timings(on_dask), without_timings(on_pool))
 
 
 def test_dask_returns_every_row_identical_to_the_local_pool(cluster):

@@ -41,20 +41,26 @@ required parameters must be given, and a name may appear in only one of ``[fixed
 
 :func:`run_sweep` runs the design and returns one row per run (sorted by ``run``): ``run``, the
 parameters, ``ok``, ``error`` (``"Type: message"``, empty when ok), the function's returned
-metrics and ``elapsed_s`` (time of the call, measured in the worker). Backends:
+metrics and ``elapsed_s`` (time of the call, measured in the worker). Both back-ends are one
+:class:`concurrent.futures.Executor` path: every run is submitted, results are gathered with
+``as_completed`` (with a ``tqdm`` progress bar), a run that raises becomes an error row, and the
+unfinished runs of a dead worker are re-run (by a fresh pool once, or by the Dask scheduler);
+runs lost again become error rows:
 
 * ``backend="process"`` (default): a local :class:`concurrent.futures.ProcessPoolExecutor` with
   ``workers`` processes (default ``os.cpu_count()``; ``workers=1`` runs in-process, no pool).
-  On Linux the pool forks (the function's module is imported in the parent first, so workers
-  start warm); pass ``mp_context="spawn"``/``"forkserver"`` to change that. If a worker dies
-  (``BrokenProcessPool``) the unfinished runs are re-submitted to a fresh pool once; runs lost
-  to a second break become error rows.
-* ``backend="dask"`` or ``scheduler="tcp://host:port"`` (or a :class:`distributed.Client`):
-  every run is a ``client.submit(..., retries=2, pure=False)`` task gathered with
-  ``as_completed``. Without a scheduler a ``LocalCluster`` of ``workers`` single-threaded worker
-  processes on loopback is started for the sweep. Tasks of a lost worker are re-run by the
-  scheduler on the remaining workers; a task that keeps killing workers (``KilledWorker``)
-  becomes an error row.
+  Its start method is ``"forkserver"`` on Linux and ``"spawn"`` elsewhere (``mp_context`` picks
+  one of the two), never ``"fork"``: forking a process that has threads (numpy's BLAS, pydrake)
+  may deadlock the child, and Python 3.12 warns about it. Workers therefore start cold: each
+  imports the function once, and per-process caches (e.g. the plan of ``sweep_flight``) are
+  made once per worker. A dead worker breaks the pool (``BrokenProcessPool``): its unfinished
+  runs are re-submitted to a fresh pool.
+* ``backend="dask"`` or ``scheduler="tcp://host:port"`` (or a :class:`distributed.Client`): the
+  client's executor (``Client.get_executor(retries=2, pure=False)``). Without a scheduler a
+  ``LocalCluster`` of ``workers`` single-threaded worker processes is started for the sweep, all
+  on loopback (the dashboard too, on a free port). The scheduler itself re-runs the tasks of a
+  dead worker on the others; a task that keeps killing workers fails with ``KilledWorker``
+  (after ``distributed.scheduler.allowed-failures`` deaths) and is not re-submitted again.
 
 The function runs inside the worker (it is imported there by its ``"module:function"`` path,
 and builds its own Drake diagram there). A run that raises becomes an error row, never a lost
@@ -350,8 +356,9 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
 
     ``spec_or_runs`` is a spec (parsed dict or TOML path) or a list of runs from :func:`design`
     (dicts with ``run`` and the parameters). ``function`` overrides the spec's function (needed
-    for a run list made for another function; default :data:`DEFAULT_FUNCTION`). See the module
-    docstring for the backends, failure handling and the table's columns.
+    for a run list made for another function; default :data:`DEFAULT_FUNCTION`); ``mp_context``
+    (``"forkserver"`` or ``"spawn"``) is the local pool's start method. See the module docstring
+    for the backends, failure handling and the table's columns.
     """
     import pandas as pd
     from tqdm import tqdm
@@ -360,17 +367,19 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers is not None and (not _is_int(workers) or workers < 1):
         raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    if mp_context is not None:
+        _pool_context(mp_context)  # refuses "fork"
     if isinstance(spec_or_runs, (str, os.PathLike, Mapping)):
         spec = load_spec(spec_or_runs) if not isinstance(spec_or_runs, Mapping) else dict(spec_or_runs)
         if function is not None:
             spec["function"] = function
-        spec = validate_spec(spec)  # imports the function here, so forked workers start warm
+        spec = validate_spec(spec)  # imports the function here: a bad one fails before any worker starts
         runs = design(spec)
         function = spec["function"]
     else:
         runs = _normalise_runs(spec_or_runs)
         function = DEFAULT_FUNCTION if function is None else function
-        resolve_function(function)  # fail early, and import it here so forked workers start warm
+        resolve_function(function)  # fail early
 
     results: dict[int, dict] = {}
     with tqdm(total=len(runs), desc="sweep", unit="run", file=sys.stderr, disable=not progress) as bar:
@@ -383,91 +392,99 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
                 results[run["run"]] = _execute(function, _params(run))
                 _tick(bar, results[run["run"]])
         else:
-            _run_pool(function, runs, workers or os.cpu_count() or 1, mp_context, results, bar)
+            _run_local(function, runs, workers or os.cpu_count() or 1, mp_context, results, bar)
     return _frame(pd, runs, results)
 
 
-def _run_pool(function, runs, workers, mp_context, results, bar) -> None:
-    """Local process pool; one fresh pool (re-submission) after a BrokenProcessPool."""
+def _pool_context(mp_context: str | None = None):
+    """The local pool's multiprocessing context: ``"forkserver"`` on Linux, else ``"spawn"``.
+
+    Never ``"fork"``: the parent has threads (numpy's BLAS, pydrake), and forking a multi-threaded
+    process may deadlock the child (Python 3.12 warns). The workers import the function by its
+    ``"module:function"`` path, so nothing of the parent's memory (caches, imports) is inherited.
+    """
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    if mp_context is None:
+        linux = sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods()
+        mp_context = "forkserver" if linux else "spawn"
+    if mp_context not in ("forkserver", "spawn"):
+        raise ValueError(f"mp_context: expected 'forkserver' or 'spawn' (fork may deadlock), got {mp_context!r}")
+    return multiprocessing.get_context(mp_context)
+
+
+def _run_local(function, runs, workers, mp_context, results, bar) -> None:
+    """A local ProcessPoolExecutor (a fresh one for each attempt: a broken pool cannot be reused)."""
+    from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
-    if mp_context is None and sys.platform.startswith("linux"):
-        mp_context = "fork"  # the function's module is already imported here: workers start warm
-    context = multiprocessing.get_context(mp_context)
-    pending = list(runs)
-    for _ in range(2):  # the first pool, then one fresh pool for the runs a dead worker lost
-        broken: BaseException | None = None
-        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context)
-        try:
-            futures = {pool.submit(_execute, function, _params(run)): run["run"] for run in pending}
-            for future in as_completed(futures):
-                try:
-                    result = future.result()
-                except BrokenProcessPool as exc:
-                    broken = exc
-                    break
-                except Exception as exc:  # noqa: BLE001 - e.g. an unpicklable result
-                    result = _error_result(_one_line(exc))
-                results[futures[future]] = result
-                _tick(bar, result)
-            if broken is not None:  # keep whatever finished before the break
-                for future, index in futures.items():
-                    if index not in results and future.done() and not future.cancelled() \
-                            and future.exception() is None:
-                        results[index] = future.result()
-                        _tick(bar, results[index])
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
-        pending = [run for run in pending if run["run"] not in results]
-        if broken is None or not pending:
-            return
-    message = _one_line(broken) + " (worker died; runs already re-submitted once)"
-    for run in pending:
-        results[run["run"]] = _error_result(message)
-        _tick(bar, results[run["run"]])
+    context = _pool_context(mp_context)
+    _run_executor(function, runs, results, bar,
+                  lambda n: ProcessPoolExecutor(max_workers=min(workers, n), mp_context=context),
+                  lost=(BrokenProcessPool,))
 
 
 def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
-    """Dask distributed: one task per run (retries=2), gathered as they complete."""
-    from distributed import Client, LocalCluster, as_completed
+    """Dask distributed through its concurrent.futures executor (``Client.get_executor``)."""
+    from distributed import Client, LocalCluster
 
     cluster = client = None
     try:
-        if scheduler is None:
+        if scheduler is None:  # loopback only; the dashboard (if any) on a free loopback port
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=":0")
+                                   host="127.0.0.1", dashboard_address="127.0.0.1:0")
             client = Client(cluster, set_as_default=False)
         elif isinstance(scheduler, Client):
             client = scheduler
         else:
             client = Client(scheduler, set_as_default=False)
-        futures = {}
-        for run in runs:
-            future = client.submit(_execute, function, _params(run), retries=2, pure=False,
-                                   key=f"sweep-run-{run['run']}-{os.urandom(6).hex()}")
-            futures[future.key] = (future, run["run"])
-        try:
-            for future in as_completed([f for f, _ in futures.values()], loop=client.loop):
-                index = futures[future.key][1]
-                try:
-                    result = future.result()
-                except Exception as exc:  # noqa: BLE001 - KilledWorker, lost data, ...
-                    result = _error_result(_one_line(exc))
-                results[index] = result
-                future.release()
-                _tick(bar, result)
-        except Exception as exc:  # noqa: BLE001 - the scheduler went away: keep what we have
-            for future, index in futures.values():
-                if index not in results:
-                    results[index] = _error_result(_one_line(exc))
-                    _tick(bar, results[index])
+        # lost=(): the scheduler re-runs a dead worker's tasks itself; KilledWorker is final
+        _run_executor(function, runs, results, bar, lambda n: client.get_executor(retries=2, pure=False),
+                      lost=())
     finally:
         if client is not None and client is not scheduler:
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _run_executor(function, runs, results, bar, open_executor, lost: tuple[type[BaseException], ...]) -> None:
+    """Both back-ends: submit every run, gather with ``as_completed``, one re-submission.
+
+    ``open_executor(n)`` makes a :class:`concurrent.futures.Executor` for ``n`` runs. A run whose
+    future raises one of ``lost`` (its worker died, e.g. ``BrokenProcessPool``) is re-submitted
+    once, to a new executor; lost a second time, or failing in any other way (e.g. an
+    unpicklable result, ``KilledWorker``), it becomes an error row.
+    """
+    from concurrent.futures import as_completed
+
+    pending = list(runs)
+    for attempt in range(2):
+        dead: list[dict] = []
+        executor = open_executor(len(pending))
+        futures = {}
+        try:
+            futures = {executor.submit(_execute, function, _params(run)): run for run in pending}
+            for future in as_completed(futures):
+                run = futures[future]
+                try:
+                    result = future.result()
+                except lost as exc:
+                    if attempt == 0:
+                        dead.append(run)
+                        continue
+                    result = _error_result(_one_line(exc) + " (worker died; run already re-submitted once)")
+                except Exception as exc:  # noqa: BLE001 - an unpicklable result, the scheduler went away, ...
+                    result = _error_result(_one_line(exc))
+                results[run["run"]] = result
+                _tick(bar, result)
+        finally:
+            for future in futures:  # on an interrupt: do not wait for runs not started
+                future.cancel()
+            executor.shutdown(wait=True)
+        if not dead:
+            return
+        pending = dead
 
 
 def _frame(pd, runs, results):
