@@ -47,7 +47,7 @@ READINGS = ("worst", "hover")
 """Stability-set readings: ``"worst"`` (all u1 in (0.5, u1_max), eq. 4.12) and ``"hover"`` (u1 = g)."""
 
 PHI, THETA = 6, 7
-"""State indices of roll phi and pitch theta (SPEC §1 order)."""
+"""State indices of roll phi and pitch theta in [x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]."""
 
 
 # --------------------------------------------------------------------------------------------
