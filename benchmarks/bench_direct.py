@@ -26,7 +26,9 @@ check and node refinement. Each check reports success, evaluations, t_f and the 
 output space (> 1: the direct method is slower) of medians timed inside the check with the two
 planners run alternately (7 each, same process, so the ratio holds on a loaded machine): the
 output-space planner on the same mission (fresh planner per run, ``solve()`` whole; for the
-re-plan its warm ``replan`` from its own plan's state at t = 3 s, ``shift`` = 3 s).
+re-plan its warm ``replan`` from its own plan's state at t = 3 s, ``shift`` = 3 s). The
+``plan_*`` and ``replan_*`` benchmarks also report ``over_snopt_floor`` (median over the
+``snopt_floor`` benchmark's, same run).
 """
 
 import math
@@ -36,7 +38,7 @@ import time
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.benchmarks import benchmark
+from quad_drake.benchmarks import SNOPT_FLOOR, benchmark, relative_to
 from quad_drake.planning.constraints import mission_constraints, worst_violation
 from quad_drake.reports.planner_comparison import compare_planners, markdown_table, summarise
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
@@ -144,7 +146,7 @@ _TARGETS = {
 }
 for _key in ("ii", "vertical_min_time", "iii"):
     benchmark(f"plan_direct_{_key}", setup=direct_setup(_key), repeats=9, target=_TARGETS[_key],
-              check=direct_check(_key))(direct_run(_key))
+              check=relative_to(SNOPT_FLOOR, f"plan_direct_{_key}", direct_check(_key)))(direct_run(_key))
 
 
 # -- warm re-plan from a moving state --------------------------------------------------------------
@@ -162,7 +164,7 @@ def replan_setup():
 
 
 @benchmark("replan_direct_moving", setup=replan_setup, repeats=9, target="≤ 5 ms, C³ junction",
-           check=lambda results: replan_check(results))
+           check=relative_to(SNOPT_FLOOR, "replan_direct_moving", lambda results: replan_check(results)))
 def _replan(state):
     planner, start, remaining, arrival = state
     _last["replan"] = planner.replan(start, arrival=arrival, previous=_replan_state["first"].reference,

@@ -1,5 +1,6 @@
 """Issue 3's speed targets: output-space planning of missions i–iii, Drake's DirectCollocation on
-mission ii (31 and 61 knots) in the same run, and the warm-started re-plan.
+mission ii (31 and 61 knots) in the same run, and the warm-started re-plan; each also reports
+``over_snopt_floor``, its median over the ``snopt_floor`` benchmark's, timed in the same run.
 
 Each output-space run builds a fresh planner (not timed) and times ``solve()`` whole: every
 solver call, dense feasibility check and node refinement. The thesis's times (Table 3.2, MATLAB
@@ -9,7 +10,7 @@ fmincon on a 3 GHz PC) are reported beside ours.
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.benchmarks import benchmark
+from quad_drake.benchmarks import SNOPT_FLOOR, benchmark, relative_to
 from quad_drake.baselines.dircol import build_program, solve_program
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions, PlanningProblem
 
@@ -50,9 +51,10 @@ def output_space_check(key):
 
 
 for _key in ("i", "ii", "iii"):
-    benchmark(f"plan_output_space_{_key}", setup=planner_for(_key), repeats=7,
+    _name = f"plan_output_space_{_key}"
+    benchmark(_name, setup=planner_for(_key), repeats=7,
               target=f"≤ {1e3 * TARGET_S[_key]:.0f} ms, dense check passes",
-              check=output_space_check(_key))(solve_and_keep(_key))
+              check=relative_to(SNOPT_FLOOR, _name, output_space_check(_key)))(solve_and_keep(_key))
 
 
 def dircol(knots):
@@ -88,9 +90,9 @@ def dircol_check(knots):
 
 
 for _knots in (31, 61):
-    benchmark(f"plan_dircol_ii_{_knots}", setup=dircol(_knots), repeats=3,
-              target="ours ≥ 100× faster" if _knots == 31 else "reported",
-              check=dircol_check(_knots))(dircol_run(_knots))
+    _name = f"plan_dircol_ii_{_knots}"
+    benchmark(_name, setup=dircol(_knots), repeats=3, target="ours ≥ 100× faster" if _knots == 31 else "reported",
+              check=relative_to(SNOPT_FLOOR, _name, dircol_check(_knots)))(dircol_run(_knots))
 
 
 def warm_setup():
@@ -101,10 +103,14 @@ def warm_setup():
     return planner, first, shifted[0]
 
 
+def warm_check(results):
+    result = _last["warm"]
+    extra = {"success": bool(result.success), "evaluations": result.evaluations}
+    return extra, bool(result.success) and results["replan_warm_ii"]["median_s"] <= 0.005
+
+
 @benchmark("replan_warm_ii", setup=warm_setup, repeats=9, target="≤ 5 ms",
-           check=lambda results: ({"success": bool(_last["warm"].success),
-                                   "evaluations": _last["warm"].evaluations},
-                                  bool(_last["warm"].success) and results["replan_warm_ii"]["median_s"] <= 0.005))
+           check=relative_to(SNOPT_FLOOR, "replan_warm_ii", warm_check))
 def _warm(state):
     planner, first, start = state
     _last["warm"] = planner.replan(start, first.reference.duration - 0.1, previous=first, shift=0.1)

@@ -1,8 +1,11 @@
-"""Benchmark runner behind ``quad-drake bench`` (ARCHITECTURE.md's benchmark contract).
+"""Benchmark runner behind ``quad-drake bench`` (``--json FILE`` writes
+``{"results": {name: {"median_s", "min_s", "max_s", "runs", ...its figures}}}``).
 
 Benchmarks live in the repository's ``benchmarks/`` folder, one module per topic; each registers
 functions with :func:`benchmark`. Every benchmark is timed as the median of repeated runs, in the
-same process as its baseline, so ratios hold on a noisy machine.
+same process as its baseline, so ratios hold on a noisy machine. A check names the baselines it
+compares against in ``check.needs``; :func:`relative_to` adds such a ratio (every planning
+benchmark reports ``over_snopt_floor``, its median over :data:`SNOPT_FLOOR`'s).
 """
 
 from __future__ import annotations
@@ -18,6 +21,8 @@ from typing import Callable
 from quad_drake.atomic import write_json_atomic
 
 BENCHMARKS_DIR = Path(__file__).resolve().parents[1] / "benchmarks"
+SNOPT_FLOOR = "snopt_floor"
+"""The benchmark every planning benchmark is also reported against (``benchmarks/bench_snopt_floor.py``)."""
 
 
 @dataclass
@@ -48,6 +53,19 @@ def benchmark(name, *, setup=lambda: None, repeats=5, target="", check=None, war
         return run
 
     return register
+
+
+def relative_to(baseline: str, name: str, check: Callable | None = None) -> Callable:
+    """``check`` (or none) extended with ``over_<baseline>`` = median of ``name`` / median of
+    ``baseline``; the baseline joins the check's ``needs``, so it is timed in the same run."""
+
+    def ratio_check(results):
+        extra, met = check(results) if check is not None else ({}, None)
+        ratio = results[name]["median_s"] / results[baseline]["median_s"]
+        return {**extra, f"over_{baseline}": ratio}, met
+
+    ratio_check.needs = (*getattr(check, "needs", ()), baseline)
+    return ratio_check
 
 
 def load_benchmarks() -> dict[str, Benchmark]:
