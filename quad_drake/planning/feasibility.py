@@ -10,8 +10,9 @@ and the constraints only, so the same reference gets the same verdict whichever 
 * obstacles are judged by their exact signed distance ``-clearance(p)`` (m), never by the
   optimiser's smooth rows (the superellipse building, the smoothed mineshaft);
 * terminal constraints at the last point only, every other constraint by its ``evaluate``;
-* the five highest local maxima are then zoomed into twice (33-point sub-grids of the
-  parameter), so a narrow violation between samples cannot hide.
+* the five highest local maxima within :data:`ZOOM_BAND` of the tolerance are then zoomed into
+  twice (33-point sub-grids of the parameter), so a narrow violation between samples cannot
+  hide.
 """
 
 from __future__ import annotations
@@ -29,6 +30,10 @@ MAX_POINTS = 20001
 """Most samples of a plan (a very long plan is checked at coarser spacing)."""
 TOLERANCE = 1e-6
 """Largest constraint value accepted (natural units: m, m/s, rad, m/s²)."""
+ZOOM_BAND = 0.05
+"""Only local maxima within this of the tolerance are zoomed into: between samples at most
+``MAX_SPACING_S`` apart a smooth row rises above its sampled maximum by about h²|g''|/8, so a
+violation could hide there only where |g''| exceeds 8 · 0.05 / 0.01² = 4000 units/s²."""
 EXACT_ROW = "clearance >= 0 (exact signed distance)"
 
 
@@ -67,32 +72,33 @@ def dense_check(reference, constraints) -> Violation:
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
     worst, _ = _pointwise(constraints, x, u)
+    k = int(np.argmax(worst))
+    best = (float(worst[k]), t[k:k + 1], x[k:k + 1], u[k:k + 1], k == len(grid) - 1)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
     peaks = np.r_[0, np.flatnonzero(interior) + 1, len(grid) - 1]
-    peaks = peaks[np.argsort(worst[peaks])[::-1][:5]]
-    best = (float(worst[peaks[0]]), float(grid[peaks[0]]))
-    centres = grid[peaks]
+    peaks = peaks[worst[peaks] > TOLERANCE - ZOOM_BAND]
+    centres = grid[peaks[np.argsort(worst[peaks])[::-1][:5]]]
     half = float(grid[1] - grid[0]) if len(grid) > 1 else 0.0
     zoomed = [c for c in constraints if not c.terminal]
-    for _ in range(2 if half > 0 and zoomed else 0):
+    for _ in range(2 if len(centres) and half > 0 and zoomed else 0):
         offsets = np.linspace(-half, half, 33)
-        sub = np.clip(centres[:, None] + offsets[None, :], grid[0], grid[-1])
+        sub = np.clip(centres[:, None] + offsets[None, :], grid[0], grid[-1]).ravel()
         try:
-            _, xs, us = reference.samples_at(sub.ravel())
+            ts, xs, us = reference.samples_at(sub)
         except FlatnessSingularityError as err:
             return Violation(np.inf, "flat map", err.condition, None)
-        values = np.stack([violations(c, xs, us).max(axis=1) for c in zoomed]).max(axis=0).reshape(sub.shape)
-        centres = sub[np.arange(len(sub)), values.argmax(axis=1)]
+        values = np.stack([violations(c, xs, us).max(axis=1) for c in zoomed]).max(axis=0)
+        k = int(np.argmax(values))
+        if values[k] > best[0]:
+            best = (float(values[k]), ts[k:k + 1], xs[k:k + 1], us[k:k + 1], False)
+        rows = values.reshape(len(centres), -1)
+        centres = sub.reshape(rows.shape)[np.arange(len(centres)), rows.argmax(axis=1)]
         half = offsets[1] - offsets[0]
-        k = int(np.argmax(values.max(axis=1)))
-        if values[k].max() > best[0]:
-            best = (float(values[k].max()), float(centres[k]))
-    return _explain(reference, constraints, best[0], best[1], at_end=best[1] >= grid[-1])
+    return _explain(constraints, *best)
 
 
-def _explain(reference, constraints, value, parameter, at_end) -> Violation:
-    """Name the constraint and row that reach ``value`` at the grid ``parameter``."""
-    t, x, u = reference.samples_at(np.array([parameter]))
+def _explain(constraints, value, t, x, u, at_end) -> Violation:
+    """Name the constraint and row that reach ``value`` at the point ``(t, x, u)``."""
     best = (-np.inf, None, None)
     for c in constraints:
         if c.terminal and not at_end:

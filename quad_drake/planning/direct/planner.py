@@ -723,8 +723,33 @@ class DirectMethodPlanner:
                 lo[self.i_tau], hi[self.i_tau] = 1e-2, 1e3
                 box = (lo, hi)
             settings = SolverSettings(o.solver, major_iterations=o.max_iterations, ipopt_iteration_factor=3)
-            self._program = NonlinearProgram(self.n_var, self.evaluate, lb, ub, settings, box=box)
+            self._program = NonlinearProgram(self.n_var, self.evaluate, lb, ub, settings, box=box,
+                                             linear=self._leaving_rows())
         return self._program
+
+    def _leaving_rows(self) -> list:
+        """A rest end on an obstacle's surface (mission iii's start on the ground) leaves it like
+        ``P‴ s³/6``: its free jerk must point out of the obstacle, ``∇g · P‴(0) ≤ −δ`` at the
+        start and ``∇g · P‴(1) ≥ δ`` at the end (linear in the jerks: SNOPT's constant rows).
+        The smooth ground row alone tolerates a few µm of penetration there (``−ε²/4b``), which
+        the exact dense check refuses."""
+        rows = []
+        for end, jerk, sign in ((self.start, self.i_j0, 1.0), (self.end, self.i_jf, -1.0)):
+            if end.moving or jerk is None:
+                continue
+            p12 = np.zeros((1, 12))
+            p12[0, :3] = end.flat[0, :3]
+            for c in self.obstacles:
+                if c.evaluate(p12, None).max() <= -self.options.obstacle_margin:
+                    continue
+                grad = c.jacobian(p12, None)[1][0, 0, :3]
+                if not np.linalg.norm(grad) > 0:
+                    continue
+                A = np.zeros((1, self.n_var))
+                A[0, jerk] = sign * grad * self.scale[jerk]
+                delta = 0.01 * self.scale[jerk.start]  # 1 % of a typical rest-to-rest s-jerk
+                rows.append((A, [-np.inf], [-delta]))
+        return rows
 
     def refine(self, reference, violation: Violation) -> None:
         """A violation between nodes: insert its instant and its interval's neighbours' midpoints
