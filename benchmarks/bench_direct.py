@@ -38,7 +38,7 @@ import time
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.benchmarks import SNOPT_FLOOR, benchmark, relative_to
+from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, relative_to, time_split
 from quad_drake.planning.constraints import mission_constraints, worst_violation
 from quad_drake.reports.planner_comparison import compare_planners, markdown_table, summarise
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
@@ -46,7 +46,7 @@ from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
-TARGET_S = {"ii": 0.010, "vertical_min_time": 0.010, "iii": 0.025, "replan": 0.005}
+TARGET_S = {"ii": 0.010, "vertical_min_time": 0.010, "iii": 0.025}
 MISSION = {"ii": "ii-b", "vertical_min_time": "i-min-time", "iii": "iii-b"}
 REPLAN_MISSION, REPLAN_AT_S = "i-w075", 3.0
 BANG_BANG_FACTOR = 1.25
@@ -112,6 +112,7 @@ def direct_check(key):
             "evaluations": int(result.evaluations),
             "refinements": result.refinements,
             "nodes": result.nodes,
+            **time_split(result),
             "t_final_s": result.t_final,
             "cost": result.cost,
             "worst_violation_dense": result.worst_violation,
@@ -164,7 +165,8 @@ def replan_setup():
     return s["planner"], s["start"]
 
 
-@benchmark("replan_direct_moving", setup=replan_setup, repeats=9, target="≤ 5 ms, C³ junction",
+@benchmark("replan_direct_moving", setup=replan_setup, repeats=9,
+           target=f"≤ {REPLAN_FLOOR_FACTOR}× snopt_floor, C³ junction",
            check=relative_to(SNOPT_FLOOR, "replan_direct_moving", lambda results: replan_check(results)))
 def _replan(state):
     planner, start = state
@@ -206,7 +208,9 @@ def replan_check(results):
         "interleaved_output_space_median_s": os_median,
         "direct_over_output_space": d_median / os_median,
     }
-    met = bool(result.success) and junction <= 1e-6 and median <= TARGET_S["replan"]
+    extra.update(time_split(result))
+    ratio = median / results[SNOPT_FLOOR]["median_s"]
+    met = bool(result.success) and junction <= 1e-6 and ratio <= REPLAN_FLOOR_FACTOR
     return extra, met
 
 

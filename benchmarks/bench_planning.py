@@ -10,7 +10,7 @@ fmincon on a 3 GHz PC) are reported beside ours.
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.benchmarks import SNOPT_FLOOR, benchmark, relative_to
+from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, relative_to, time_split
 from quad_drake.baselines.dircol import build_program, solve_program
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
@@ -43,6 +43,7 @@ def output_space_check(key):
             "cost_m_per_s": result.cost,
             "evaluations": result.evaluations,
             "refinements": result.refinements,
+            **time_split(result),
             "thesis_s": THESIS_S[key],
             "speedup_vs_thesis": THESIS_S[key] / median,
         }
@@ -106,11 +107,12 @@ def warm_setup():
 
 def warm_check(results):
     result = _last["warm"]
-    extra = {"success": bool(result.success), "evaluations": result.evaluations}
-    return extra, bool(result.success) and results["replan_warm_ii"]["median_s"] <= 0.005
+    extra = {"success": bool(result.success), "evaluations": result.evaluations, **time_split(result)}
+    ratio = results["replan_warm_ii"]["median_s"] / results[SNOPT_FLOOR]["median_s"]
+    return extra, bool(result.success) and ratio <= REPLAN_FLOOR_FACTOR
 
 
-@benchmark("replan_warm_ii", setup=warm_setup, repeats=9, target="≤ 5 ms",
+@benchmark("replan_warm_ii", setup=warm_setup, repeats=9, target=f"≤ {REPLAN_FLOOR_FACTOR}× snopt_floor",
            check=relative_to(SNOPT_FLOOR, "replan_warm_ii", warm_check))
 def _warm(state):
     planner, first, start = state

@@ -55,6 +55,16 @@ def benchmark(name, *, setup=lambda: None, repeats=5, target="", check=None, war
     return register
 
 
+def time_split(result) -> dict:
+    """Where a plan's solve time went (ms): set-up, solver (our evaluations included),
+    evaluations and the dense check (``PlanResult.timing``)."""
+    return {f"{key[:-2]}_ms": 1e3 * value for key, value in result.timing.items()}
+
+
+REPLAN_FLOOR_FACTOR = 2.5
+"""A warm re-plan's target: at most this many ``snopt_floor`` solves (10 Hz with headroom)."""
+
+
 def relative_to(baseline: str, name: str, check: Callable | None = None) -> Callable:
     """``check`` (or none) extended with ``over_<baseline>`` = median of ``name`` / median of
     ``baseline``; the baseline joins the check's ``needs``, so it is timed in the same run."""
