@@ -7,7 +7,7 @@ from quad_drake.analysis.robustness import STUDIES, largest_recoverable_wind, ru
 
 @pytest.fixture(scope="module")
 def wind_table():
-    return run_study("wind_x", workers=2, quick=True)
+    return run_study("wind_x", workers=1, quick=True)  # the pools are tested in test_sweep.py
 
 
 def test_wind_study_recovers_moderate_wind_and_reports_the_limit(wind_table):
@@ -19,7 +19,7 @@ def test_wind_study_recovers_moderate_wind_and_reports_the_limit(wind_table):
 
 
 def test_mass_study_shows_the_light_vehicle_is_worse_than_the_nominal(tmp_path):
-    result = write_study("mass", tmp_path, workers=2, quick=True)
+    result = write_study("mass", tmp_path, workers=1, quick=True)
     assert result["failed"] == 0 and result["runs"] >= 3
     assert (tmp_path / "mass.parquet").exists() and (tmp_path / "mass.png").exists()
 
