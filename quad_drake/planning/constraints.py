@@ -696,9 +696,18 @@ def clear_goal(goal, obstacles, margin):
     return goal
 
 
-def split_constraints(constraints):
-    """Input and tilt limits become two-sided bounds on u and (phi, theta) rows; obstacles
-    (positions only) go to the fine obstacle grid; the rest stay ``g <= 0`` node rows.
+UNBINDING_TILT = math.radians(80.0)
+"""A tilt limit this wide cannot bind before the flat map turns singular at 90°."""
+
+
+def split_constraints(constraints, steady_yaw: bool = False):
+    """The optimiser's rows of ``constraints``, shared by both planners.
+
+    Input and tilt limits become two-sided bounds on u and (phi, theta) rows; obstacles
+    (positions only) go to the fine obstacle grid; the rest stay ``g <= 0`` node rows. Rows
+    that cannot bind are left to the dense check (every SNOPT row costs AutoDiff marshalling
+    and SNOPT time in proportion to rows × variables): tilt limits of :data:`UNBINDING_TILT` or
+    more, and the yaw acceleration when the heading cannot change (``steady_yaw``: ψ ≡ const).
     Returns ``([(which, index, lower, upper)], [general constraints], [obstacles])``."""
     bounded, general, obstacles = [], [], []
     for c in constraints:
@@ -712,4 +721,7 @@ def split_constraints(constraints):
             obstacles.append(c)
         else:
             general.append(c)
+    bounded = [(which, i, lo, hi) for which, i, lo, hi in bounded
+               if not (which == "x" and min(-lo, hi) >= UNBINDING_TILT)
+               and not (which == "u" and i == 3 and steady_yaw and lo < 0.0 < hi)]
     return bounded, general, obstacles

@@ -411,17 +411,12 @@ class DirectMethodPlanner:
         if not (self.start.moving or self.end.moving) and self.distance < 1e-6:
             raise ZeroSpeedError("start and goal coincide: a rest-to-rest flight of zero length has no "
                                  "speed profile (V = 0 throughout)")
-        # input and tilt limits become two-sided bounds on u and (φ, θ); the goal is met exactly
-        self.bounded, self.general, self.obstacles = split_constraints(
-            [c for c in problem.constraints if not c.terminal])
-        # Rows the optimiser never needs (the dense check still holds the plan to them): a tilt
-        # limit of 80° or more (the flat map is singular at 90° before it binds) and the yaw
-        # acceleration of a flight whose heading never changes (ψ constant: u4 ≡ 0).
+        # input and tilt limits become two-sided bounds on u and (φ, θ); the goal is met exactly.
+        # A heading that never changes (ψ constant, u4 ≡ 0) needs no yaw-acceleration rows.
         steady_yaw = (self.start.flat[0, 3] == self.end.flat[0, 3]
                       and not np.any(self.start.flat[1:, 3]) and not np.any(self.end.flat[1:, 3]))
-        self.bounded = [(which, i, lo, hi) for which, i, lo, hi in self.bounded
-                        if not (which == "x" and min(-lo, hi) >= math.radians(80.0))
-                        and not (which == "u" and i == 3 and steady_yaw and lo < 0.0 < hi)]
+        self.bounded, self.general, self.obstacles = split_constraints(
+            [c for c in problem.constraints if not c.terminal], steady_yaw=steady_yaw)
         self.spheres = tuple(c for c in self.obstacles if isinstance(c, SphereObstacle))
         self._detours = self._find_detours()
         self._layout(np.linspace(0.0, 1.0, options.nodes))
