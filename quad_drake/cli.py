@@ -67,9 +67,7 @@ def cmd_plan(args) -> int:
 
         direct = DirectOptions(order=7 if args.order is None else args.order,
                                nodes=20 if args.nodes is None else args.nodes, solver=args.solver,
-                               cost=args.cost, w=mission.planner.w if args.w is None else args.w,
-                               arrival=mission.planner.arrival_s if args.arrival is None else args.arrival,
-                               speed=args.speed)
+                               cost=args.cost, w=args.w, arrival=args.arrival, speed=args.speed)
         result = DirectMethodPlanner(problem, direct).solve()
     else:
         options = PlannerOptions(basis=args.basis, solver=args.solver, order=5 if args.order is None else args.order,
@@ -79,7 +77,7 @@ def cmd_plan(args) -> int:
     if args.json:
         write_json_atomic(Path(args.json), data)
     out = Path(args.out) if args.out else Path("out") / f"plan-{mission.id}"
-    write_plan_figures(out, mission.id, problem, result, args.samples)
+    write_plan_figures(out, mission.id, problem, result, args.samples, args.method)
     verdict = "feasible" if result.success else "INFEASIBLE"
     t_final = "none" if data["t_final"] is None else f"{data['t_final']:.3f} s"
     print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {t_final}, "

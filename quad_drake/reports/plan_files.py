@@ -26,12 +26,14 @@ def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
     data = {
         "mission": mission_id,
         "method": method,
-        "basis": getattr(result, "basis", "tau^k/max(1,k(k-1))"),
-        "solver": getattr(result, "solver", "snopt"),
+        "basis": result.basis,
+        "solver": result.solver,
         "success": bool(result.success),
+        "feasible": bool(result.feasible),
         "message": result.message,
         "cost": _number(result.cost),
-        "iterations": getattr(result, "iterations", None),
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
         "solve_time_s": result.solve_time_s,
         "t_final": None if reference is None else float(reference.duration),
         "nodes": result.nodes,
@@ -44,13 +46,14 @@ def plan_json(mission_id: str, method: str, result, samples: int = 501) -> dict:
     if method == "output-space":
         data["coefficients"] = result.coefficients.tolist()
     else:
-        data.update({"feasible": bool(result.feasible), "speed_parametrisation": result.speed,
+        data.update({"speed_parametrisation": result.speed,
                      "tau_f": _number(result.tau_f), "t_final_eq513": _number(result.t_final_eq513),
                      "variables": np.asarray(result.variables).tolist()})
     return data
 
 
-def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int = 501) -> list[Path]:
+def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int = 501,
+                       method: str = "output-space") -> list[Path]:
     """The 3-D path with obstacles and the states/inputs against their limits (Fig. 3.12–3.14);
     for the direct method also the speed profile and the virtual argument (Fig. 5.10–5.11)."""
     if result.reference is None:
@@ -59,12 +62,12 @@ def write_plan_figures(out: Path, mission_id: str, problem, result, samples: int
     out.mkdir(parents=True, exist_ok=True)
     t, x, u = result.reference.sample(samples)
     verdict = "feasible" if result.success else "FAILED"
-    how = f"{result.basis} basis, {result.solver}" if hasattr(result, "coefficients") else "direct method"
+    how = "direct method" if method == "direct" else f"{result.basis} basis, {result.solver}"
     title = f"{mission_id}: {how}, cost {result.cost:.3f}, t_f {result.reference.duration:.2f} s ({verdict})"
     figures = [
         plots.plot_plan_3d(t, x, problem.obstacles, problem.goal, out / "path3d.png", title),
         plots.plot_plan_states(t, x, u, problem.vehicle.limits, out / "states.png", title),
     ]
-    if hasattr(result.reference, "virtual"):
+    if method == "direct":
         figures.append(plots.plot_plan_speed(result.reference, problem.vehicle.limits, out / "speed.png", title))
     return figures

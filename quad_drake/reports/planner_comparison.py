@@ -127,8 +127,7 @@ def _run_output_space(problem, options, guess, repeats):
 
 
 def _row(mission, planner, guess, kind, result, times, fell_back, evaluations):
-    ref = result.reference
-    t_final = float(getattr(result, "t_final", ref.duration if ref is not None else math.nan))
+    t_final = float(result.t_final)
     return {
         "mission": mission, "planner": planner, "guess": guess, "kind": kind,
         "success": bool(result.success), "from_guess": bool(result.success and not fell_back),
