@@ -17,7 +17,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -q -n $(WORKERS) --durations=15
+	$(PY) -m pytest -q -n $(WORKERS) --dist worksteal --durations=15
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -n $(WORKERS) -m slow --durations=15

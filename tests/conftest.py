@@ -29,3 +29,13 @@ def cli(capsys):
         return CliResult(code, out.out, out.err)
 
     return run
+
+
+HEAVY_FIRST = ("test_notebooks.py", "test_direct_report.py", "test_sweep.py", "test_robustness.py",
+               "test_envelope.py")
+"""Modules with the longest tests, run first so that the workers finish together."""
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(HEAVY_FIRST)))

@@ -501,18 +501,20 @@ FLIGHTS = (("i-d", "no wind"), ("i-c", "constant wind 0.1 m/s on x, y, z"),
 
 def study_flights(out: Path, quick: bool) -> dict:
     """Missions i-d, i-c, i-e planned by the direct method and flown with LQR on the full model in
-    their wind (Fig. 5.17–5.20); each flight's figures, speed profile included, in its folder."""
+    their wind (Fig. 5.17–5.20); each flight's figures, speed profile included, in its folder.
+    ``quick`` flies i-d only."""
     from quad_drake.flight import fly  # the flight layer sits above the planners
 
     rows = []
-    for mission_id, wind in FLIGHTS:
+    flights = FLIGHTS[:1] if quick else FLIGHTS
+    for mission_id, wind in flights:
         summary, _ = fly(missions.load(mission_id), model="full", seed=0, out=out / f"flight-{mission_id}",
                          method="direct")
         rows.append({"mission": mission_id, "wind": wind, "reached_goal": summary["reached_goal"],
                      "max_tracking_error_m": summary["max_tracking_error_m"],
                      "final_position_error_m": summary["final_position_error_m"],
                      "plan_t_final_s": summary["plan"]["t_final"], "plan_solve_ms": 1e3 * summary["plan"]["solve_time_s"]})
-    return {"rows": rows, "figures": [f"flight-{m}/speed.png" for m, _ in FLIGHTS]}
+    return {"rows": rows, "figures": [f"flight-{m}/speed.png" for m, _ in flights]}
 
 
 STUDIES = (
