@@ -38,7 +38,7 @@ import time
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, relative_to, time_split
+from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, ratio_to, relative_to, time_split
 from quad_drake.planning.constraints import mission_constraints, worst_violation
 from quad_drake.reports.planner_comparison import compare_planners, markdown_table, summarise
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
@@ -183,7 +183,7 @@ def output_space_replan_workload():
 
 
 def replan_check(results):
-    result, median = _last["replan"], results["replan_direct_moving"]["median_s"]
+    result = _last["replan"]
     s = _replan_state
     first = s["first"]
     junction = np.nan
@@ -209,7 +209,7 @@ def replan_check(results):
         "direct_over_output_space": d_median / os_median,
     }
     extra.update(time_split(result))
-    ratio = median / results[SNOPT_FLOOR]["median_s"]
+    ratio = ratio_to(results, "replan_direct_moving", SNOPT_FLOOR)
     met = bool(result.success) and junction <= 1e-6 and ratio <= REPLAN_FLOOR_FACTOR
     return extra, met
 

@@ -10,7 +10,7 @@ fmincon on a 3 GHz PC) are reported beside ours.
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, relative_to, time_split
+from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, ratio_to, relative_to, time_split
 from quad_drake.baselines.dircol import build_program, solve_program
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
@@ -108,7 +108,7 @@ def warm_setup():
 def warm_check(results):
     result = _last["warm"]
     extra = {"success": bool(result.success), "evaluations": result.evaluations, **time_split(result)}
-    ratio = results["replan_warm_ii"]["median_s"] / results[SNOPT_FLOOR]["median_s"]
+    ratio = ratio_to(results, "replan_warm_ii", SNOPT_FLOOR)
     return extra, bool(result.success) and ratio <= REPLAN_FLOOR_FACTOR
 
 

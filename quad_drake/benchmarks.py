@@ -71,11 +71,17 @@ def relative_to(baseline: str, name: str, check: Callable | None = None) -> Call
 
     def ratio_check(results):
         extra, met = check(results) if check is not None else ({}, None)
-        ratio = results[name]["median_s"] / results[baseline]["median_s"]
-        return {**extra, f"over_{baseline}": ratio}, met
+        return {**extra, f"over_{baseline}": ratio_to(results, name, baseline)}, met
 
     ratio_check.needs = (*getattr(check, "needs", ()), baseline)
+    ratio_check.alongside = baseline
     return ratio_check
+
+
+def ratio_to(results, name: str, baseline: str) -> float:
+    """``name``'s median over ``baseline``'s, the baseline as timed alongside ``name`` (interleaved
+    run by run) when it was, else its own median."""
+    return results[name]["median_s"] / results[name].get(f"{baseline}_alongside_s", results[baseline]["median_s"])
 
 
 def load_benchmarks() -> dict[str, Benchmark]:
@@ -87,17 +93,30 @@ def load_benchmarks() -> dict[str, Benchmark]:
     return REGISTRY
 
 
-def time_benchmark(bench: Benchmark) -> dict:
-    """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run)."""
+def _timed(bench: Benchmark) -> float:
+    value = bench.setup()
+    start = time.perf_counter()
+    bench.run(value)
+    return time.perf_counter() - start
+
+
+def time_benchmark(bench: Benchmark, alongside: Benchmark | None = None) -> dict:
+    """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run).
+
+    With ``alongside`` (its baseline), each run of ``bench`` follows one run of the baseline and
+    the baseline's median over those runs is ``<baseline>_alongside_s``: the ratio of the two
+    then holds while the machine's speed drifts."""
     if bench.warmup:
         bench.run(bench.setup())
-    times = []
+    times, beside = [], []
     for _ in range(bench.repeats):
-        value = bench.setup()
-        start = time.perf_counter()
-        bench.run(value)
-        times.append(time.perf_counter() - start)
-    return {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": len(times)}
+        if alongside is not None:
+            beside.append(_timed(alongside))
+        times.append(_timed(bench))
+    out = {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": len(times)}
+    if beside:
+        out[f"{alongside.name}_alongside_s"] = statistics.median(beside)
+    return out
 
 
 def run_benchmarks(names=(), json_path=None) -> int:
@@ -116,7 +135,8 @@ def run_benchmarks(names=(), json_path=None) -> int:
     results = {}
     for bench in selected:
         print(f"running {bench.name} ...", file=sys.stderr, flush=True)
-        results[bench.name] = time_benchmark(bench)
+        alongside = getattr(bench.check, "alongside", None)
+        results[bench.name] = time_benchmark(bench, registry[alongside] if alongside else None)
     verdicts = {}
     for bench in selected:
         met = None

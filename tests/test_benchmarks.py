@@ -54,3 +54,19 @@ def test_relative_to_keeps_the_check_and_its_needs():
     assert met is True and extra["figure"] == 1.0 and extra["over_floor"] == pytest.approx(3.0)
     assert combined.needs == ("other", "floor")
     assert relative_to("floor", "a")(results) == ({"over_floor": pytest.approx(3.0)}, None)
+
+
+def test_a_ratio_uses_the_baseline_timed_alongside(registry):
+    """Each run of a planning benchmark follows a run of snopt_floor, so a machine that slows
+    down mid-run does not skew the ratio."""
+    from quad_drake.benchmarks import Benchmark, ratio_to, time_benchmark
+
+    clock = {"t": 0}
+    baseline = Benchmark("floor", lambda _: clock.update(t=clock["t"] + 1), repeats=3, warmup=False)
+    bench = Benchmark("a", lambda _: None, repeats=3, warmup=False)
+    timed = time_benchmark(bench, alongside=baseline)
+    assert timed["runs"] == 3 and "floor_alongside_s" in timed and clock["t"] == 3
+    results = {"a": {"median_s": 0.3, "floor_alongside_s": 0.15}, "floor": {"median_s": 0.1}}
+    assert ratio_to(results, "a", "floor") == pytest.approx(2.0)
+    assert all(getattr(registry[n].check, "alongside", None) == SNOPT_FLOOR
+               for n in registry if n.startswith(("plan_", "replan_")))
