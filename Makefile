@@ -7,7 +7,8 @@ WORKERS ?= auto
 .PHONY: demo test test-slow bench diagrams clean
 
 $(STAMP): pyproject.toml
-	@test -x $(PY) || { python=$$(./scripts/find-python) && $$python -m venv $(VENV); }
+	@$(PY) -c 'import sys; sys.exit(sys.version_info < (3, 12))' 2>/dev/null || { \
+	  python=$$(./scripts/find-python) && rm -rf $(VENV) && $$python -m venv $(VENV); }
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
