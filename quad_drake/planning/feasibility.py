@@ -45,15 +45,22 @@ def violations(constraint, x, u) -> np.ndarray:
     return constraint.evaluate(x, u)
 
 
-def _pointwise(constraints, x, u):
-    """Worst value over every constraint per point (N,) and which constraint gives it (N,)."""
-    per = np.full((len(constraints), x.shape[0]), -np.inf)
-    for i, c in enumerate(constraints):
-        if c.terminal:
-            per[i, -1] = violations(c, x[-1:], u[-1:]).max()
-        else:
-            per[i] = violations(c, x, u).max(axis=1)
-    return per.max(axis=0), per.argmax(axis=0)
+def worst_per_point(constraints, x, u, terminal: bool = True) -> np.ndarray:
+    """Worst value over ``constraints`` at each point (N,); terminal constraints count at the
+    last point only, and not at all with ``terminal=False`` (a sub-grid inside the flight)."""
+    worst = np.full(x.shape[0], -np.inf)
+    for c in constraints:
+        if not c.terminal:
+            worst = np.maximum(worst, violations(c, x, u).max(axis=1))
+        elif terminal:
+            worst[-1] = max(worst[-1], violations(c, x[-1:], u[-1:]).max())
+    return worst
+
+
+def dense_samples(reference):
+    """The dense check's grid of ``reference``'s parameter and ``(t, x, u)`` on it."""
+    grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
+    return (grid, *reference.samples_at(grid))
 
 
 def dense_check(reference, constraints) -> Violation:
@@ -66,12 +73,11 @@ def dense_check(reference, constraints) -> Violation:
     constraints = tuple(constraints)
     if not constraints:
         return Violation(-np.inf, None, None, None)
-    grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
     try:
-        t, x, u = reference.samples_at(grid)
+        grid, t, x, u = dense_samples(reference)
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
-    worst, _ = _pointwise(constraints, x, u)
+    worst = worst_per_point(constraints, x, u)
     k = int(np.argmax(worst))
     best = (float(worst[k]), t[k:k + 1], x[k:k + 1], u[k:k + 1], k == len(grid) - 1)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
@@ -79,7 +85,7 @@ def dense_check(reference, constraints) -> Violation:
     peaks = peaks[worst[peaks] > TOLERANCE - ZOOM_BAND]
     centres = grid[peaks[np.argsort(worst[peaks])[::-1][:5]]]
     half = float(grid[1] - grid[0]) if len(grid) > 1 else 0.0
-    zoomed = [c for c in constraints if not c.terminal]
+    zoomed = any(not c.terminal for c in constraints)
     for _ in range(2 if len(centres) and half > 0 and zoomed else 0):
         offsets = np.linspace(-half, half, 33)
         sub = np.clip(centres[:, None] + offsets[None, :], grid[0], grid[-1]).ravel()
@@ -87,7 +93,7 @@ def dense_check(reference, constraints) -> Violation:
             ts, xs, us = reference.samples_at(sub)
         except FlatnessSingularityError as err:
             return Violation(np.inf, "flat map", err.condition, None)
-        values = np.stack([violations(c, xs, us).max(axis=1) for c in zoomed]).max(axis=0)
+        values = worst_per_point(constraints, xs, us, terminal=False)
         k = int(np.argmax(values))
         if values[k] > best[0]:
             best = (float(values[k]), ts[k:k + 1], xs[k:k + 1], us[k:k + 1], False)

@@ -38,7 +38,7 @@ def values(planner, a) -> np.ndarray:
     speed = np.sqrt((v * v * weights).sum(axis=1) + opts.speed_smoothing**2)
     cost = planner._quad_weights @ speed
     x, u = flat_to_state_input(np.einsum("dnk,kj->djn", ev.B, A), pitch_beyond_90=True)
-    rows = [x[0, 9:11] - planner.start[9:11]]
+    rows = [x[0, 9:11] - planner.problem.start[9:11]]
     rows += [(x if which == "x" else u)[:, index] for which, index, _, _ in planner._bounded]
     rows += [c.evaluate(x, u).ravel() for c in planner._general]
     if planner._obstacles:

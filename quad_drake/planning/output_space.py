@@ -30,7 +30,7 @@ import numpy as np
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian
 from quad_drake.planning.bases import make_basis, refit
 from quad_drake.planning.constraints import Violation, split_constraints
-from quad_drake.planning.feasibility import MAX_POINTS, MAX_SPACING_S, MIN_POINTS, TOLERANCE, violations
+from quad_drake.planning.feasibility import TOLERANCE, dense_samples, worst_per_point
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.reference import Reference
@@ -161,7 +161,6 @@ class OutputSpacePlanner:
         self.options = options
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
-        self.start = self.problem.start.copy()
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
         self._base_tau = np.linspace(0.0, 1.0, options.nodes)
         self._build(self._base_tau)
@@ -254,7 +253,7 @@ class OutputSpacePlanner:
         """Eq. 3.29's rows that are linear in the coefficients: position, velocity, yaw, yaw rate
         and the attitude: (phi0, theta0) fix the thrust direction ``q = (-xdd, ydd, g - zdd)``,
         i.e. ``q_x cos θ0 = q_w sin θ0`` and ``q_y cos θ0 cos φ0 = q_w sin φ0`` (eq. 2.31)."""
-        x0 = self.start
+        x0 = self.problem.start
         scale = self.evaluator.duration ** -np.arange(3.0)
         B = self._start_basis[:3] * scale[:, None]  # (3, M+1): value, d/dt, d²/dt² at t = 0
         n = self.n_coef * 4
@@ -306,7 +305,7 @@ class OutputSpacePlanner:
         if cached is None:  # a degenerate iterate (zero thrust or 90° roll): push back hard
             return np.full(self._node_rows, 1e3), np.zeros((self._node_rows, a.size))
         x, u, Jx, Ju = cached
-        values = [x[0, 9:11] - self.start[9:11]]  # eq. 3.29's nonlinear rows (node 0 is t = 0)
+        values = [x[0, 9:11] - self.problem.start[9:11]]  # eq. 3.29's nonlinear rows (node 0 is t = 0)
         jacobians = [Jx[0, 9:11]]
         for which, index, _, _ in self._bounded:
             values.append((x if which == "x" else u)[:, index])
@@ -335,7 +334,7 @@ class OutputSpacePlanner:
         Idempotent: every call plans the problem the planner was built with from the options'
         node set (a re-plan keeps the nodes that refinement added)."""
         if self.problem is not self.original or len(self._tau) != len(self._base_tau):
-            self.problem, self.start = self.original, self.original.start.copy()
+            self.problem = self.original
             self._build(self._base_tau)
         return self._solve(initial_guess)
 
@@ -372,7 +371,7 @@ class OutputSpacePlanner:
     def guess_through(self, waypoints) -> np.ndarray:
         """Coefficients of a rest-to-rest polyline start → waypoints → goal, equally timed
         (quintic smoothstep per leg) and fitted in this basis by least squares."""
-        points = np.vstack([self.start[:3], *np.atleast_2d(np.asarray(waypoints, float)).reshape(-1, 3),
+        points = np.vstack([self.problem.start[:3], *np.atleast_2d(np.asarray(waypoints, float)).reshape(-1, 3),
                             self.problem.goal])
         legs = len(points) - 1
         tau = np.linspace(0.0, 1.0, 50 * legs)
@@ -381,7 +380,7 @@ class OutputSpacePlanner:
         s = 10 * local**3 - 15 * local**4 + 6 * local**5
         path = np.zeros((len(tau), 4))
         path[:, :3] = points[leg] + s[:, None] * (points[leg + 1] - points[leg])
-        path[:, 3] = self.start[8] + tau * (self.problem.goal_yaw - self.start[8])
+        path[:, 3] = self.problem.start[8] + tau * (self.problem.goal_yaw - self.problem.start[8])
         B = self.basis.matrices(tau, 1.0, 0)[0]
         return np.linalg.lstsq(B, path, rcond=None)[0].ravel()
 
@@ -397,7 +396,6 @@ class OutputSpacePlanner:
         duration = self.original.duration - float(t_now)
         if not duration > 0:
             raise PlanningError(f"nothing left to plan at t = {t_now!r} s (duration {self.original.duration} s)")
-        self.start = state
         self.problem = replace(self.problem, start=state, duration=duration)
         self.evaluator.set_duration(duration)
         A0, b0 = self._initial_linear_rows()
@@ -415,8 +413,8 @@ class OutputSpacePlanner:
         """New nodes (in τ) for a plan that cuts corners: the midpoint of every node interval
         that holds a violation (mesh bisection) and the worst instant inside it."""
         tau = self._tau
-        t, x, u = reference.samples_at(reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS))
-        worst = np.stack([violations(c, x, u).max(axis=1) for c in self.problem.constraints if not c.terminal]).max(axis=0)
+        _, t, x, u = dense_samples(reference)
+        worst = worst_per_point(self.problem.constraints, x, u, terminal=False)
         violating = worst > TOLERANCE
         bad = t[violating] / self.problem.duration
         interval = np.searchsorted(tau, bad, side="right") - 1
