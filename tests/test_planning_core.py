@@ -11,7 +11,7 @@ from quad_drake.planning.constraints import StabilityDisk
 from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 from quad_drake.planning.feasibility import dense_check
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
-from quad_drake.planning.problem import PlanningProblem
+from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.solve import Planner
 from quad_drake.vehicle import DRAGANFLYER_V
@@ -123,3 +123,11 @@ def test_a_problem_means_the_same_by_hand_and_from_a_mission():
     a, b = DirectMethodPlanner(mission), DirectMethodPlanner(by_hand)
     assert (a.w, a.arrival) == (b.w, b.arrival)
     assert a.solve().t_final == pytest.approx(b.solve().t_final, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+@pytest.mark.parametrize("t_now", [-1.0, float("nan"), 7.0, 1e9])
+def test_a_replan_outside_the_problem_s_time_is_refused(name, t_now):
+    problem = PlanningProblem.from_mission(missions.load("i-b"))  # 7 s
+    with pytest.raises(PlanningError, match="t_now"):
+        PLANNERS[name](problem).replan(problem.start, t_now)

@@ -35,7 +35,7 @@ from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSetting
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.reference import Reference
 from quad_drake.planning.result import PlanResult
-from quad_drake.planning.solve import solve_loop
+from quad_drake.planning.solve import solve_loop, time_left
 from quad_drake.vehicle import G
 
 
@@ -393,9 +393,7 @@ class OutputSpacePlanner:
         state = np.asarray(state, dtype=float)
         if state.shape != (12,) or not np.all(np.isfinite(state)):
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
-        duration = self.original.duration - float(t_now)
-        if not duration > 0:
-            raise PlanningError(f"nothing left to plan at t = {t_now!r} s (duration {self.original.duration} s)")
+        duration = time_left(t_now, self.original.duration)
         self.problem = replace(self.problem, start=state, duration=duration)
         self.evaluator.set_duration(duration)
         A0, b0 = self._initial_linear_rows()

@@ -43,6 +43,15 @@ class Planner(Protocol):
     def replan(self, state, t_now: float, previous: PlanResult | None = None) -> PlanResult: ...
 
 
+def time_left(t_now, duration: float) -> float:
+    """The time budget left at ``t_now`` s of a problem ``duration`` s long, for a re-plan;
+    :class:`PlanningError` unless ``0 <= t_now < duration``."""
+    t_now = float(t_now)
+    if not 0.0 <= t_now < duration:
+        raise PlanningError(f"a re-plan needs 0 <= t_now < {duration:g} s (the problem's duration), got {t_now:g}")
+    return duration - t_now
+
+
 class Transcription(Protocol):
     """What a planner gives the solve loop: its program for the current nodes and the maps from
     a solution to a reference."""

@@ -111,7 +111,7 @@ from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan, 
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.result import PlanResult
-from quad_drake.planning.solve import solve_loop
+from quad_drake.planning.solve import solve_loop, time_left
 from quad_drake.vehicle import G
 
 __all__ = [
@@ -1006,11 +1006,9 @@ class DirectMethodPlanner:
         or a :class:`Boundary` (e.g. the flat derivatives of the plan being flown, continuous to
         the jerk). Warm start: ``previous`` (the plan being flown, started at its
         ``start_time``) is fitted over its remainder (:meth:`guess_from`)."""
+        budget = time_left(t_now, self.problem.duration)
         t_now = float(t_now)
         start = state if isinstance(state, Boundary) else Boundary.from_state(state, rest_speed=self.options.rest_speed)
-        budget = self.problem.duration - t_now
-        if not budget > 0:
-            raise PlanningError(f"nothing left to plan at t = {t_now:g} s (time budget {self.problem.duration:g} s)")
         arrival = max(self.arrival - t_now, 0.0) if self.arrival > 0 else 0.0
         options = replace(self.options, w=self.w, arrival=arrival)
         problem = replace(self.problem, start=self.problem.start if isinstance(state, Boundary) else state,
