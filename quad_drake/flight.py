@@ -14,13 +14,26 @@ import numpy as np
 
 from quad_drake import plots
 from quad_drake.atomic import write_atomic, write_json_atomic
+from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
+from quad_drake.diagrams.mbpc import build_mbpc_diagram
 from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.missions import load as load_mission
-from quad_drake.planning.constraints import clear_goal, obstacle_constraint
-from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
-from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
-from quad_drake.planning.problem import PlanningProblem
+from quad_drake.online.config import CONTROLLERS, OnlineConfig
+from quad_drake.online.planners import (  # noqa: F401  (the flight API)
+    FLIGHT_DIRECT_PLAN,
+    FLIGHT_GOAL_FRACTION,
+    FLIGHT_PLAN,
+    PLAN_METHODS,
+    FlightPlanner,
+    PlanFailedError,
+    UnsupportedMissionError,
+    plan_reference,
+)
+from quad_drake.online.world import Environment, true_world
+from quad_drake.planning.constraints import obstacle_constraint
+from quad_drake.planning.direct.planner import DirectOptions
+from quad_drake.planning.output_space import PlannerOptions
 from quad_drake.simulation import FlightLog, simulate
 from quad_drake.vehicle import get_vehicle
 
@@ -28,14 +41,6 @@ SETPOINT_KINDS = ("hover", "regulation")
 """Mission kinds flown to set-points (section 4.2.3)."""
 TRAJECTORY_KINDS = ("trajectory", "retarget")
 """Mission kinds flown along a plan (section 4.2.3's missions i–iii; later events are ignored)."""
-
-
-class UnsupportedMissionError(ValueError):
-    """The mission needs a capability that this command does not provide."""
-
-
-class PlanFailedError(RuntimeError):
-    """No feasible reference could be planned, so there is nothing to fly."""
 
 
 @dataclass(frozen=True)
@@ -77,63 +82,6 @@ def setpoint_schedule(mission) -> tuple:
         current[STATE_NAMES.index(step.state)] = step.value
         schedule.append((float(step.t_s), tuple(current)))
     return tuple(schedule)
-
-
-FLIGHT_PLAN = PlannerOptions(order=9, terminal_rest=True, obstacle_margin=0.25)
-"""Plans made to be flown arrive hovering (order 9: 5th order leaves no freedom once
-start and end states are fixed) and keep 25 cm from obstacles, since the tracking loop lags its
-reference by about the 0.1 s delay (the thesis's "factor of safety", section 4.2.3)."""
-FLIGHT_GOAL_FRACTION = 0.4
-"""Plans made to be flown aim at this fraction of the goal box (the flight is judged on all of
-it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
-
-FLIGHT_DIRECT_PLAN = DirectOptions(obstacle_margin=0.25)
-"""Direct-method plans made to be flown (chapter 5): eq. 5.49's ``w`` and ``T`` from the mission
-(``w = 1`` and ``T = duration_s`` for an output-space mission file), rest-to-rest to the goal
-itself, 25 cm from obstacles for the same reason as :data:`FLIGHT_PLAN`."""
-PLAN_METHODS = ("output-space", "direct")
-
-
-def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):
-    """The mission's reference, planned from its nominal start.
-
-    ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (Taranenko's direct method,
-    chapter 5); None means the mission file's ``[planner] method``. ``options`` are the chosen
-    planner's (default :data:`FLIGHT_PLAN` / :data:`FLIGHT_DIRECT_PLAN`); options of the other
-    planner are ignored. Raises :class:`PlanFailedError` when no feasible plan is found.
-    """
-    method = mission.planner.method if method is None else method
-    if method not in PLAN_METHODS:
-        raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
-    if method == "direct":
-        return _plan_direct(mission, options if isinstance(options, DirectOptions) else FLIGHT_DIRECT_PLAN)
-    if not isinstance(options, PlannerOptions):
-        options = FLIGHT_PLAN
-    problem = PlanningProblem.from_mission(mission)
-    problem = replace(problem, tolerance=problem.tolerance * FLIGHT_GOAL_FRACTION,
-                      goal=clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2))
-    planner = OutputSpacePlanner(problem, options)
-    result = planner.solve()
-    # Multi-start: also through 1 m above each shaft's mouth; keep the cheapest feasible plan.
-    for shaft in (o for o in problem.obstacles if hasattr(o, "bottom_z")):
-        above = np.array(shaft.top) - (0.0, 0.0, 1.0)
-        other = OutputSpacePlanner(problem, options).solve(planner.guess_through([above]))
-        if other.success and (not result.success or other.cost < result.cost):
-            result = other
-    if not result.success:
-        raise PlanFailedError(f"mission {mission.id}: no feasible plan: {result.message}")
-    return result
-
-
-def _plan_direct(mission, options: DirectOptions):
-    """Chapter 5's plan: rest at the start to hover at the goal (the direct method's ends are
-    exact, so no goal-box shrinking); eq. 5.49's weights from ``options`` or the mission. A plan
-    feasible on the dense grid is flown even if the solver stopped before proving it optimal
-    (the summary's ``plan.success`` then says false)."""
-    result = DirectMethodPlanner(mission, options).solve()
-    if not result.feasible:
-        raise PlanFailedError(f"mission {mission.id}: no feasible direct-method plan: {result.message}")
-    return result
 
 
 def plan_summary(plan, method: str) -> dict:
@@ -187,23 +135,26 @@ def settling_time(t, error, tolerance) -> float | None:
 
 
 def obstacle_clearances(mission, positions) -> dict:
-    """Smallest exact clearance (m) to each of the mission's obstacles over a flight."""
-    return {o.name: float(obstacle_constraint(o).clearance(positions).min()) for o in mission.obstacles}
+    """Smallest exact clearance (m) to each of the mission's obstacles, where they really are
+    (every event applied: :func:`~quad_drake.online.world.true_world`), over a flight."""
+    obstacles = true_world(mission).obstacles if mission.goal is not None else mission.obstacles
+    return {o.name: float(obstacle_constraint(o).clearance(positions).min()) for o in obstacles}
 
 
-def summarise(mission, config: LqrConfig, log: FlightLog, seed: int) -> dict:
-    """The summary.json of a flight (docs/architecture.md, Contracts)."""
+def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller: str = "lqr") -> dict:
+    """The summary.json of a flight (docs/architecture.md, Contracts), judged against the true
+    world: every obstacle, and the goal where it finally is."""
     position = log["x"][:, :3]
     clearances = obstacle_clearances(mission, position)
     tracking = np.linalg.norm(position - log["x_ref"][:, :3], axis=1)
     # The goal, or a regulation mission's last set-point.
-    goal = np.array(mission.goal.position) if mission.goal is not None else log["x_ref"][-1, :3]
+    goal = np.array(true_world(mission).goal) if mission.goal is not None else log["x_ref"][-1, :3]
     tolerance = mission.goal.tolerance_m if mission.goal is not None else 0.25
     final_error = float(np.linalg.norm(position[-1] - goal))
     in_box = bool(np.all(np.abs(position[-1] - goal) <= tolerance))
     summary = {
         "mission": mission.id,
-        "controller": "lqr",
+        "controller": controller,
         "model": config.model,
         "vehicle": (config.plant_vehicle or config.vehicle).name,
         "weights": config.weights,
@@ -265,16 +216,30 @@ def reference_speed(reference, log: FlightLog):
     return log.t, np.linalg.norm(log["x_ref"][:, 3:6], axis=1)
 
 
+def default_controller(mission) -> str:
+    """``combined`` for a mission whose world changes in flight, else ``lqr``."""
+    return "combined" if mission.events else "lqr"
+
+
 def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = None,
         overrides: FlightOverrides = FlightOverrides(), plan_options: PlannerOptions | DirectOptions | None = None,
-        method: str | None = None):
-    """Fly a mission under LQR (Fig. 1.5): to its set-points, or along a plan made first.
+        method: str | None = None, controller: str | None = None, online: OnlineConfig = OnlineConfig()):
+    """Fly a mission: under LQR to its set-points or along one plan made first (Fig. 1.5), or
+    re-planning in flight: ``controller="mbpc"`` (Fig. 1.6, section 4.1) or ``"combined"``
+    (Fig. 4.17, section 4.3; the default for a mission with events, :func:`default_controller`).
 
-    ``method`` chooses the planner (:func:`plan_reference`; None: the mission file's).
-    Returns ``(summary, log)``; raises :class:`PlanFailedError` when no plan is feasible.
+    ``method`` chooses the planner (None: the mission file's); ``online`` configures the outer
+    loop. Returns ``(summary, log)``; raises :class:`PlanFailedError` when no first plan is
+    feasible. A re-plan that fails in flight is not an error: the summary's ``outcome`` says what
+    the vehicle did.
     """
-    plan = None
+    controller = default_controller(mission) if controller is None else controller
+    if controller not in CONTROLLERS:
+        raise UnsupportedMissionError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     method = mission.planner.method if method is None else method
+    if controller != "lqr":
+        return _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online)
+    plan = None
     if mission.kind in TRAJECTORY_KINDS:
         plan = plan_reference(mission, plan_options, method=method)
     elif mission.kind not in SETPOINT_KINDS:
@@ -291,6 +256,56 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
     if out is not None:
         write_flight(Path(out), summary, log, config, mission)
     return summary, log
+
+
+def _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online: OnlineConfig):
+    if mission.kind not in TRAJECTORY_KINDS:
+        raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
+                                      f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
+    planner = FlightPlanner(mission, method, plan_options)
+    start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
+    world = Environment(mission, sensing_range_m=online.sensing_range_m).initial_world(start[:3])
+    first = planner.plan(world)
+    if not first.feasible:
+        raise PlanFailedError(f"mission {mission.id}: no feasible first plan: {first.message}")
+    config = lqr_config(mission, model=model, seed=seed, reference=first.reference, overrides=overrides)
+    build = build_mbpc_diagram if controller == "mbpc" else build_combined_diagram
+    built = build(config, mission, planner, first, online)
+    log = simulate(built, start, mission.duration_s)
+    summary = summarise(mission, config, log, seed, controller)
+    summary["plan"] = plan_summary(first, planner.method)
+    summary.update(online_summary(log.history, summary))
+    if out is not None:
+        write_flight(Path(out), summary, log, config, mission)
+    return summary, log
+
+
+def online_summary(history, summary: dict) -> dict:
+    """What the outer loop did: every re-plan (time, reason, outcome, solve time, success), the
+    totals, and the flight's outcome in one sentence."""
+    records = history.records
+    failed = [r for r in records if not r.success]
+    hovered = [r for r in records if r.outcome.startswith("hover")]
+    if summary.get("collided"):
+        outcome = "collided"
+    elif summary["reached_goal"]:
+        outcome = f"reached the goal ({sum(r.success for r in records)} re-plans flown)"
+    elif hovered:
+        outcome = f"held a hover from t = {hovered[0].t_s:.2f} s: no safe re-plan ({failed[-1].message})"
+    elif failed:
+        outcome = f"kept its last reference: re-planning failed ({failed[-1].message})"
+    else:
+        outcome = "did not reach the goal"
+    solve = np.array([r.solve_time_s for r in records]) if records else np.zeros(1)
+    return {
+        "replans": sum(r.success for r in records),
+        "replan_attempts": len(records),
+        "replan_failures": len(failed),
+        "computation_s": float(solve.sum()),
+        "max_solve_time_s": float(solve.max()),
+        "replan_log": [r.to_dict() for r in records],
+        "outcome": outcome,
+    }
 
 
 @lru_cache(maxsize=32)

@@ -25,6 +25,8 @@ class FlightLog:
     signals: dict
     wall_time_s: float
     sample_times: dict = field(default_factory=dict)
+    history: object = None
+    """An on-line flight's generator record (its references and re-plans), else None."""
 
     def __getitem__(self, name) -> np.ndarray:
         return self.signals[name]
@@ -76,4 +78,5 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
     if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_LIMIT:
         bad = int(np.argmax(~np.isfinite(x).all(axis=1) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=1)))
         raise FlightDivergedError(f"flight diverged: state out of range at t = {t[bad]:.2f} s")
-    return FlightLog(t=t, signals=signals, wall_time_s=wall, sample_times=sample_times)
+    return FlightLog(t=t, signals=signals, wall_time_s=wall, sample_times=sample_times,
+                     history=built.history(context))

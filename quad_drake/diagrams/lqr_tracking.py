@@ -97,6 +97,14 @@ class LqrDiagram:
     holds: list = field(default_factory=list)
     """``(ZeroOrderHold, source output port)`` pairs; :meth:`set_initial_state` starts each hold at
     its source's value."""
+    parts: dict = field(default_factory=dict)
+    """The reference side's systems by name (an on-line diagram's generator, switch, environment)."""
+
+    def history(self, context):
+        """The on-line generator's record (a :class:`~quad_drake.online.generator.GeneratorState`)
+        in the root ``context``, or None for a diagram without one."""
+        generator = self.parts.get("generator")
+        return None if generator is None else generator.history(generator.GetMyContextFromRoot(context))
 
     def set_initial_state(self, context, x0) -> None:
         """Start a flight from the eq. 2.12 state ``x0`` (12) in the diagram's root ``context``.
@@ -130,6 +138,24 @@ def _reference_source(setpoints):
 
 def build_lqr_diagram(config: LqrConfig = LqrConfig()) -> LqrDiagram:
     """Build the LQR diagram of Fig. 1.5 for ``config``."""
+
+    def references(builder, plant, measured):
+        if config.reference is not None:
+            generator = builder.AddNamedSystem("reference", ReferenceSource(config.reference))
+            return {name: generator.GetOutputPort(name) for name in ("x_ref", "u_ref")}, {}
+        return {
+            "x_ref": builder.AddNamedSystem("x_ref", _reference_source(config.setpoints)).get_output_port(),
+            "u_ref": builder.AddNamedSystem("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0])).get_output_port(),
+        }, {}
+
+    return build_tracking_diagram(config, references, f"lqr_{config.model}")
+
+
+def build_tracking_diagram(config: LqrConfig, references, diagram_name: str) -> LqrDiagram:
+    """The loop of Fig. 1.5 around any reference side: plant, wind, delay, LQR, mixer, sensors
+    and loggers. ``references(builder, plant, measured)`` adds the systems that make the
+    references and returns ``({"x_ref": port, "u_ref": port}, parts)``; the LQR samples both
+    at the control period."""
     vehicle = config.vehicle
     flown = config.plant_vehicle or vehicle
     builder = DiagramBuilder()
@@ -155,14 +181,7 @@ def build_lqr_diagram(config: LqrConfig = LqrConfig()) -> LqrDiagram:
     builder.Connect(measured, tracker.GetInputPort("x"))
     # The controller is digital: it samples its references at its own rate, like the state.
     holds = []
-    if config.reference is not None:
-        generator = builder.AddNamedSystem("reference", ReferenceSource(config.reference))
-        signals = {name: generator.GetOutputPort(name) for name in ("x_ref", "u_ref")}
-    else:
-        signals = {
-            "x_ref": builder.AddNamedSystem("x_ref", _reference_source(config.setpoints)).get_output_port(),
-            "u_ref": builder.AddNamedSystem("u_ref", ConstantVectorSource([G, 0.0, 0.0, 0.0])).get_output_port(),
-        }
+    signals, parts = references(builder, plant, measured)
     for name, signal in signals.items():
         hold = builder.AddNamedSystem(f"{name}_hold", ZeroOrderHold(period, signal.size()))
         builder.Connect(signal, hold.get_input_port())
@@ -204,5 +223,5 @@ def build_lqr_diagram(config: LqrConfig = LqrConfig()) -> LqrDiagram:
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
-    diagram.set_name(f"lqr_{config.model}")
-    return LqrDiagram(diagram, plant, delay, loggers, config, holds)
+    diagram.set_name(diagram_name)
+    return LqrDiagram(diagram, plant, delay, loggers, config, holds, parts)

@@ -597,24 +597,30 @@ def mission_constraints(mission, limits: ControlLimits | None = None, stability_
                         smoothing: float = DEFAULT_SHAFT_SMOOTHING_M) -> list[Constraint]:
     """The inequality constraints of ``mission`` (a :class:`quad_drake.missions.Mission`).
 
-    :class:`InputLimits`, :class:`TiltLimits`, :class:`SpeedLimit`, :class:`StabilityDisk` (if
-    ``stability_disk``), then one constraint per obstacle known at t = 0 (``appears_at_s == 0``;
-    all obstacles if ``include_late_obstacles``), and the :class:`TerminalBox` around the goal if
-    ``terminal`` and the mission has a goal. ``limits`` defaults to the mission vehicle's;
-    ``smoothing`` (m) is passed to each :class:`MineshaftObstacle`.
+    :func:`flight_constraints` of the obstacles known at t = 0 (``appears_at_s == 0``; all
+    obstacles if ``include_late_obstacles``), and the :class:`TerminalBox` around the goal if
+    ``terminal`` and the mission has a goal. ``limits`` defaults to the mission vehicle's.
     """
     if limits is None:
         from quad_drake.vehicle import get_vehicle
 
         limits = get_vehicle(mission.vehicle).limits
+    known = [o for o in mission.obstacles if include_late_obstacles or o.appears_at_s == 0]
+    out = flight_constraints(known, limits, stability_disk=stability_disk, smoothing=smoothing)
+    if terminal and mission.goal is not None:
+        out.append(TerminalBox(mission.goal.position, mission.goal.tolerance_m))
+    return out
+
+
+def flight_constraints(obstacles, limits: ControlLimits, stability_disk: bool = False,
+                       smoothing: float = DEFAULT_SHAFT_SMOOTHING_M) -> list[Constraint]:
+    """:class:`InputLimits`, :class:`TiltLimits`, :class:`SpeedLimit`, :class:`StabilityDisk` (if
+    ``stability_disk``), then one constraint per obstacle in ``obstacles`` (mission obstacles or
+    constraints; ``smoothing`` (m) is passed to each :class:`MineshaftObstacle`)."""
     out: list[Constraint] = [InputLimits(limits), TiltLimits(limits), SpeedLimit(limits)]
     if stability_disk:
         out.append(StabilityDisk(limits))
-    for obstacle in mission.obstacles:
-        if include_late_obstacles or obstacle.appears_at_s == 0:
-            out.append(obstacle_constraint(obstacle, smoothing=smoothing))
-    if terminal and mission.goal is not None:
-        out.append(TerminalBox(mission.goal.position, mission.goal.tolerance_m))
+    out.extend(obstacle_constraint(o, smoothing=smoothing) for o in obstacles)
     return out
 
 

@@ -37,47 +37,52 @@ violation could hide there only where |g''| exceeds 8 · 0.05 / 0.01² = 4000 un
 EXACT_ROW = "clearance >= 0 (exact signed distance)"
 
 
-def violations(constraint, x, u) -> np.ndarray:
+def violations(constraint, x, u, margin: float = 0.0) -> np.ndarray:
     """``(N, rows)`` values of one constraint as the dense check judges them (> 0 violated):
-    an obstacle's exact penetration ``-clearance``, any other constraint's ``evaluate``."""
+    an obstacle's exact penetration ``margin - clearance``, any other constraint's ``evaluate``."""
     if isinstance(constraint, ObstacleConstraint):
-        return -constraint.clearance(x[:, :3])[:, None]
+        return margin - constraint.clearance(x[:, :3])[:, None]
     return constraint.evaluate(x, u)
 
 
-def worst_per_point(constraints, x, u, terminal: bool = True) -> np.ndarray:
+def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.0) -> np.ndarray:
     """Worst value over ``constraints`` at each point (N,); terminal constraints count at the
-    last point only, and not at all with ``terminal=False`` (a sub-grid inside the flight)."""
+    last point only, and not at all with ``terminal=False`` (a sub-grid inside the flight);
+    obstacles must be cleared by ``margin`` (m)."""
     worst = np.full(x.shape[0], -np.inf)
     for c in constraints:
         if not c.terminal:
-            worst = np.maximum(worst, violations(c, x, u).max(axis=1))
+            worst = np.maximum(worst, violations(c, x, u, margin).max(axis=1))
         elif terminal:
             worst[-1] = max(worst[-1], violations(c, x[-1:], u[-1:]).max())
     return worst
 
 
-def dense_samples(reference):
-    """The dense check's grid of ``reference``'s parameter and ``(t, x, u)`` on it."""
-    grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS)
+def dense_samples(reference, from_time: float = 0.0):
+    """The dense check's grid of ``reference``'s parameter (after ``from_time`` s of it) and
+    ``(t, x, u)`` on it."""
+    grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
     return (grid, *reference.samples_at(grid))
 
 
-def dense_check(reference, constraints) -> Violation:
-    """The worst constraint value over the whole of ``reference`` (see the module docstring).
+def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 0.0) -> Violation:
+    """The worst constraint value over ``reference`` from ``from_time`` s (its own clock) to its
+    end (see the module docstring): the whole plan by default, the remaining horizon for the
+    update switch (section 4.3.1), which also asks obstacles to be cleared by ``margin`` m.
 
-    ``reference`` has ``dense_parameters(min_points, max_spacing_s, max_points)`` (a uniform grid
-    of its parameter) and ``samples_at(p) -> (t, x, u)``. Returns a :class:`Violation` (value > 0
-    is infeasible); a flat-map singularity (zero thrust, 90° roll) is an infinite violation.
+    ``reference`` has ``dense_parameters(min_points, max_spacing_s, max_points, from_time)`` (a
+    uniform grid of its parameter) and ``samples_at(p) -> (t, x, u)``. Returns a
+    :class:`Violation` (value > 0 is infeasible); a flat-map singularity (zero thrust, 90° roll)
+    is an infinite violation.
     """
     constraints = tuple(constraints)
     if not constraints:
         return Violation(-np.inf, None, None, None)
     try:
-        grid, t, x, u = dense_samples(reference)
+        grid, t, x, u = dense_samples(reference, from_time)
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
-    worst = worst_per_point(constraints, x, u)
+    worst = worst_per_point(constraints, x, u, margin=margin)
     k = int(np.argmax(worst))
     best = (float(worst[k]), t[k:k + 1], x[k:k + 1], u[k:k + 1], k == len(grid) - 1)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
@@ -93,23 +98,23 @@ def dense_check(reference, constraints) -> Violation:
             ts, xs, us = reference.samples_at(sub)
         except FlatnessSingularityError as err:
             return Violation(np.inf, "flat map", err.condition, None)
-        values = worst_per_point(constraints, xs, us, terminal=False)
+        values = worst_per_point(constraints, xs, us, terminal=False, margin=margin)
         k = int(np.argmax(values))
         if values[k] > best[0]:
             best = (float(values[k]), ts[k:k + 1], xs[k:k + 1], us[k:k + 1], False)
         rows = values.reshape(len(centres), -1)
         centres = sub.reshape(rows.shape)[np.arange(len(centres)), rows.argmax(axis=1)]
         half = offsets[1] - offsets[0]
-    return _explain(constraints, *best)
+    return _explain(constraints, margin, *best)
 
 
-def _explain(constraints, value, t, x, u, at_end) -> Violation:
+def _explain(constraints, margin, value, t, x, u, at_end) -> Violation:
     """Name the constraint and row that reach ``value`` at the point ``(t, x, u)``."""
     best = (-np.inf, None, None)
     for c in constraints:
         if c.terminal and not at_end:
             continue
-        g = violations(c, x, u)[0]
+        g = violations(c, x, u, margin)[0]
         j = int(np.argmax(g))
         if g[j] > best[0]:
             row = EXACT_ROW if isinstance(c, ObstacleConstraint) else c.row_names[j]

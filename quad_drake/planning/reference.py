@@ -38,11 +38,13 @@ class Reference:
         """States (N, 12) and inputs (N, 4) at times ``t`` (orders of docs/conventions.md)."""
         return flat_to_state_input(self.flat(t))
 
-    def dense_parameters(self, min_points: int, max_spacing_s: float, max_points: int) -> np.ndarray:
-        """A uniform time grid for the dense check: at least ``min_points``, at most
-        ``max_spacing_s`` apart (up to ``max_points``)."""
-        count = min(max(min_points, int(np.ceil(self.duration / max_spacing_s)) + 1), max_points)
-        return np.linspace(0.0, self.duration, count)
+    def dense_parameters(self, min_points: int, max_spacing_s: float, max_points: int,
+                         from_time: float = 0.0) -> np.ndarray:
+        """A uniform time grid for the dense check over ``[from_time, duration]``: at least
+        ``min_points``, at most ``max_spacing_s`` apart (up to ``max_points``)."""
+        start = min(max(float(from_time), 0.0), self.duration)
+        count = min(max(min_points, int(np.ceil((self.duration - start) / max_spacing_s)) + 1), max_points)
+        return np.linspace(start, self.duration, count)
 
     def samples_at(self, t):
         """``(t, x, u)`` at times ``t`` (this reference's parameter is time)."""

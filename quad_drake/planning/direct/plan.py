@@ -201,13 +201,16 @@ class DirectReference:
         """|v| at times ``t`` (m/s), the speed profile of Fig. 5.10–5.11, 5.18, 5.22."""
         return np.linalg.norm(self.flat(t)[1, :3], axis=0)
 
-    def dense_parameters(self, min_points: int, max_spacing_s: float, max_points: int) -> np.ndarray:
-        """A uniform grid in s for the dense check (no time inversion): at least ``min_points``,
-        dense enough that no two are more than ``max_spacing_s`` apart in time (up to
-        ``max_points``)."""
-        slowest = float(np.max(self.plan.inv_lam(self._s)))  # dt/ds
-        count = int(min(max(min_points, np.ceil(slowest / max_spacing_s) + 1), max_points))
-        return np.linspace(0.0, 1.0, count)
+    def dense_parameters(self, min_points: int, max_spacing_s: float, max_points: int,
+                         from_time: float = 0.0) -> np.ndarray:
+        """A uniform grid in s over the plan after ``from_time`` for the dense check (no time
+        inversion but the start's): at least ``min_points``, dense enough that no two are more
+        than ``max_spacing_s`` apart in time (up to ``max_points``)."""
+        start = float(self.virtual(from_time)[0]) if from_time > 0 else 0.0
+        ahead = self._s >= start
+        slowest = float(np.max(self.plan.inv_lam(self._s[ahead]))) if ahead.any() else 0.0  # dt/ds
+        count = int(min(max(min_points, np.ceil(slowest * (1.0 - start) / max_spacing_s) + 1), max_points))
+        return np.linspace(start, 1.0, count)
 
     def samples_at(self, s):
         """``(t, x, u)`` at virtual arguments ``s`` (this reference's parameter)."""

@@ -1,0 +1,40 @@
+"""What an on-line flight adds to the LQR loop's configuration (thesis sections 4.1, 4.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from quad_drake.online.switch import SwitchConfig
+
+CONTROLLERS = ("lqr", "mbpc", "combined")
+"""``lqr``: one plan, tracked (Fig. 1.5); ``mbpc``: re-solved every tick (Fig. 1.6);
+``combined``: re-planned when the update switch says so (Fig. 4.17)."""
+
+
+@dataclass(frozen=True)
+class OnlineConfig:
+    """The outer loop of an MBPC or combined flight (docs/decisions.md, "On-line control")."""
+
+    switch: SwitchConfig = SwitchConfig()
+    """The combined controller's update switch."""
+    latency_s: float | str | None = None
+    """Computation time of a re-plan modelled as latency: None (instant), seconds, or
+    ``"measured"`` (each solve's own wall time; not reproducible across runs)."""
+    sensing_range_m: float | None = None
+    """Obstacles are known only within this distance (m) of the vehicle; None: from their time on."""
+    mbpc_period_s: float = 0.1
+    """MBPC's re-solve period (s), section 4.1.5's 10 Hz."""
+    budget_evaluations: int | None = None
+    """MBPC: a tick's solve may take at most this many evaluations, else the last reference is kept."""
+    budget_s: float | None = None
+    """MBPC: a tick's wall-time budget (s; not reproducible); None: none."""
+    min_horizon_s: float = 0.5
+    """MBPC: below this much time left the last reference is flown (section 4.1.3, T < 0.5 s)."""
+
+    def __post_init__(self):
+        if not self.mbpc_period_s > 0:
+            raise ValueError(f"MBPC period must be > 0 s, got {self.mbpc_period_s!r}")
+        if self.budget_evaluations is not None and self.budget_evaluations < 1:
+            raise ValueError(f"MBPC evaluation budget must be >= 1, got {self.budget_evaluations!r}")
+        if self.min_horizon_s < 0:
+            raise ValueError(f"MBPC minimum horizon must be >= 0 s, got {self.min_horizon_s!r}")

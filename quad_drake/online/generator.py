@@ -1,0 +1,254 @@
+"""The trajectory generator as a Drake system (Fig. 1.6's and Fig. 4.17's outer loop).
+
+:class:`TrajectoryGenerator` holds the reference being flown in abstract state and outputs its
+``x_ref``, ``u_ref`` at the context time; on the update switch's request it re-plans from the
+measured state through a :class:`~quad_drake.online.planners.FlightPlanner` (either planner, via
+the :class:`~quad_drake.planning.solve.Planner` protocol), keeps the old reference when the
+re-plan fails, hovers on an immediate threat, and can model the solve's computation time as
+latency. :class:`MbpcController` is section 4.1's predictive controller: the same generator
+re-solving every tick. Every re-plan is recorded as a :class:`Replan`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+from quad_drake.flatness import FlatnessSingularityError
+from quad_drake.online.switch import KEEP, Decision
+from quad_drake.planning.problem import PlanningError
+from quad_drake.vehicle import G
+
+
+@dataclass(frozen=True)
+class Active:
+    """The reference being flown: a plan started at ``start_time`` s, or a hover at ``hover``
+    (12-state) while no safe plan exists."""
+
+    plan: object | None
+    start_time: float
+    hover: np.ndarray | None = None
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def states_inputs(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``x_ref`` (12) and ``u_ref`` (4) at mission time ``t``."""
+        if self.hover is not None:
+            return self.hover, np.array([G, 0.0, 0.0, 0.0])
+        x, u = self.plan.reference.states_inputs([t - self.start_time])
+        return x[0], u[0]
+
+    @cached_property
+    def end_position(self) -> np.ndarray:
+        """Where the reference ends (the hover point while hovering)."""
+        if self.hover is not None:
+            return self.hover[:3]
+        return self.plan.reference.states_inputs([self.plan.reference.duration])[0][0, :3]
+
+
+@dataclass(frozen=True)
+class Replan:
+    """One re-plan: when, why, what came of it and what it cost."""
+
+    t_s: float
+    reason: str
+    detail: str
+    outcome: str
+    """``"new reference"``, ``"kept reference"``, ``"hover"`` or ``"overrun: kept reference"``."""
+    success: bool
+    solve_time_s: float
+    evaluations: int
+    message: str
+    ready_s: float
+    """When the new reference took over (``t_s`` plus the modelled latency)."""
+    cost: float = float("nan")
+
+    def to_dict(self) -> dict:
+        return {key: getattr(self, key) for key in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class GeneratorState:
+    """Abstract state: the active reference, one waiting out its latency, and the history."""
+
+    active: Active
+    pending: tuple | None = None
+    """``(ready_s, Active)`` of a plan whose computation is still "running"."""
+    records: tuple = ()
+    flown: tuple = ()
+    """Every reference that was active, in order (the first plan first)."""
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+LATENCIES = ("none", "measured")
+
+
+class TrajectoryGenerator(LeafSystem):
+    """Outer loop of Fig. 4.17. Inputs ``x`` (12, the measured state), ``world`` and, for the
+    combined controller, ``decision`` (the :class:`~quad_drake.online.switch.UpdateSwitch`'s);
+    outputs ``x_ref`` (12), ``u_ref`` (4) and ``active`` (the :class:`Active` reference).
+
+    ``planner`` re-plans; ``first`` is the plan flown from t = 0. Every ``period_s`` the
+    generator takes the switch's decision. ``latency_s``: None flies a new plan at once; a number
+    (s) or ``"measured"`` (the solve's own wall time: not reproducible) delays it, while the old
+    reference is flown. ``retry_s``: after a failure the same reason re-plans only after this long.
+    """
+
+    def __init__(self, planner, first, period_s: float = 0.05, latency_s: float | str | None = None,
+                 retry_s: float = 0.5, offset_s: float = 0.0):
+        super().__init__()
+        if not period_s > 0:
+            raise ValueError(f"generator period must be > 0 s, got {period_s!r}")
+        if not (latency_s is None or latency_s == "measured" or (isinstance(latency_s, (int, float)) and latency_s >= 0)):
+            raise ValueError(f"latency must be None, a time >= 0 s or 'measured', got {latency_s!r}")
+        self.planner, self.period_s, self.latency_s, self.retry_s = planner, float(period_s), latency_s, retry_s
+        self._x = self.DeclareVectorInputPort("x", 12)
+        self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
+        self._decision = self._declare_decision_input()
+        start = Active(first, float(first.start_time))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(GeneratorState(start, flown=(start,))))
+        self._ref = self.DeclareCacheEntry(
+            "x_ref and u_ref of the active reference",
+            ValueProducer(allocate=AbstractValue.Make(BasicVector(16)).Clone, calc=self._calc_ref),
+            prerequisites_of_calc={self.time_ticket(), self.abstract_state_ticket(self._state)},
+        )
+        needs = {self._ref.ticket()}
+        self.DeclareVectorOutputPort("x_ref", 12, lambda c, o: o.SetFromVector(self._ref.Eval(c).value()[:12]),
+                                     prerequisites_of_calc=needs)
+        self.DeclareVectorOutputPort("u_ref", 4, lambda c, o: o.SetFromVector(self._ref.Eval(c).value()[12:]),
+                                     prerequisites_of_calc=needs)
+        self.DeclareAbstractOutputPort(
+            "active", lambda: AbstractValue.Make(start),
+            lambda c, o: o.set_value(c.get_abstract_state(self._state).get_value().active),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.period_s, offset_s, self._update)
+
+    def _declare_decision_input(self):
+        return self.DeclareAbstractInputPort("decision", AbstractValue.Make(KEEP))
+
+    def _calc_ref(self, context, value):
+        active = context.get_abstract_state(self._state).get_value().active
+        x, u = active.states_inputs(context.get_time())
+        value.get_mutable_value().SetFromVector(np.concatenate([x, u]))
+
+    def history(self, context) -> GeneratorState:
+        """The generator's state in this system's ``context`` (after a flight: its records)."""
+        return context.get_abstract_state(self._state).get_value()
+
+    def decision(self, context, t: float, old: GeneratorState) -> Decision:
+        """What to do at ``t``: the switch's decision, throttled after a failure."""
+        decision = self._decision.Eval(context)
+        if decision.reason is None or decision.threat:
+            return decision
+        last = old.records[-1] if old.records else None
+        if last is not None and not last.success and last.reason == decision.reason and t - last.t_s < self.retry_s - 1e-9:
+            return KEEP
+        return decision
+
+    def _update(self, context, state):
+        t = context.get_time()
+        old = context.get_abstract_state(self._state).get_value()
+        new = old
+        if old.pending is not None and t >= old.pending[0] - 1e-9:
+            new = GeneratorState(old.pending[1], None, old.records, old.flown + (old.pending[1],))
+        decision = self.decision(context, t, new)
+        if decision.reason is not None and new.pending is None:
+            new = self._replan(context, t, new, decision)
+        if new is not old:
+            state.get_mutable_abstract_state(self._state).set_value(new)
+
+    def _solve(self, context, t, active):
+        """``(result or None, wall time, message)`` of a re-plan from the measured state."""
+        x = np.array(self._x.Eval(context))
+        world = self._world.Eval(context)
+        started = time.perf_counter()
+        try:
+            result = self.planner.replan(world, x, t, active.plan)
+        except (PlanningError, FlatnessSingularityError) as err:
+            return None, time.perf_counter() - started, f"not posed: {err}"
+        return result, time.perf_counter() - started, result.message
+
+    def _accept(self, result, wall_s) -> tuple[bool, str]:
+        """Whether a re-plan's result may be flown, and the outcome's name if not."""
+        return result is not None and result.feasible, "kept reference"
+
+    def _replan(self, context, t, old: GeneratorState, decision: Decision) -> GeneratorState:
+        result, wall, message = self._solve(context, t, old.active)
+        accepted, refused = self._accept(result, wall)
+        latency = 0.0 if self.latency_s is None else (wall if self.latency_s == "measured" else float(self.latency_s))
+        ready = t + latency
+        active, pending, flown = old.active, None, old.flown
+        if accepted:
+            fresh = Active(result, t)
+            if latency > 0:
+                pending = (ready, fresh)
+                outcome = "new reference (after latency)"
+            else:
+                active, flown = fresh, flown + (fresh,)
+                outcome = "new reference"
+            if decision.threat and latency > 0:
+                active, outcome = self._hover(context, old.active), "hover, then new reference"
+        elif decision.threat or old.active.hover is not None:
+            active, outcome = self._hover(context, old.active), "hover"
+        else:
+            outcome = refused
+        record = Replan(
+            t_s=t, reason=decision.reason, detail=decision.detail, outcome=outcome, success=accepted,
+            solve_time_s=wall, evaluations=int(result.evaluations) if result is not None else 0,
+            message=message, ready_s=ready if accepted else t,
+            cost=float(result.cost) if result is not None else float("nan"),
+        )  # fmt: skip
+        return GeneratorState(active, pending, old.records + (record,), flown)
+
+    def _hover(self, context, active: Active) -> Active:
+        if active.hover is not None:
+            return active
+        x = np.array(self._x.Eval(context))
+        hover = np.zeros(12)
+        hover[:3], hover[8] = x[:3], x[8]
+        return Active(None, context.get_time(), hover)
+
+
+class MbpcController(TrajectoryGenerator):
+    """Section 4.1's model-based predictive controller: every ``period_s`` (10 Hz) the plan is
+    solved again from the (delayed) measured state to the current goal, the horizon shrinking to
+    the arrival time (eq. 4.2), warm-started from the previous solution (section 4.1.3). A
+    solve that fails, or exceeds the tick's budget, leaves the last feasible reference flown
+    (tracked by the LQR inner loop); below ``min_horizon_s`` of time left the last reference is
+    flown to the end, as the thesis does for T < 0.5 s.
+
+    ``budget_evaluations`` (deterministic) and ``budget_s`` (wall time: not reproducible across
+    machines) bound a tick's solve; None means no bound.
+    """
+
+    def __init__(self, planner, first, duration_s: float, period_s: float = 0.1,
+                 budget_evaluations: int | None = None, budget_s: float | None = None,
+                 min_horizon_s: float = 0.5, latency_s=None):
+        self.duration_s = float(duration_s)
+        self.budget_evaluations, self.budget_s, self.min_horizon_s = budget_evaluations, budget_s, min_horizon_s
+        super().__init__(planner, first, period_s=period_s, latency_s=latency_s, retry_s=0.0, offset_s=period_s)
+
+    def _declare_decision_input(self):
+        return None
+
+    def decision(self, context, t: float, old: GeneratorState) -> Decision:
+        if self.duration_s - t < self.min_horizon_s - 1e-9:
+            return KEEP
+        return Decision("periodic", f"{self.duration_s - t:.1f} s horizon")
+
+    def _accept(self, result, wall_s):
+        if result is None or not result.feasible:
+            return False, "kept reference"
+        if self.budget_evaluations is not None and result.evaluations > self.budget_evaluations:
+            return False, f"overrun ({result.evaluations} evaluations): kept reference"
+        if self.budget_s is not None and wall_s > self.budget_s:
+            return False, f"overrun ({1e3 * wall_s:.0f} ms): kept reference"
+        return True, ""

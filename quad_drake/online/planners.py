@@ -1,0 +1,129 @@
+"""Plans made to be flown, in the world known at the time: the planners behind the trajectory
+generator (thesis sections 4.1, 4.3, 5.5).
+
+:class:`FlightPlanner` holds one :class:`~quad_drake.planning.solve.Planner` per world version
+(either planner, through the protocol only), so MBPC's ticks in an unchanged world re-solve the
+same program warm, and a change of the world (a new obstacle, a moved goal) builds the problem
+again from the world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from quad_drake.planning.constraints import clear_goal
+from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
+from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
+from quad_drake.planning.problem import PlanningProblem
+from quad_drake.planning.solve import Planner
+
+PLAN_METHODS = ("output-space", "direct")
+
+FLIGHT_PLAN = PlannerOptions(order=9, terminal_rest=True, obstacle_margin=0.25)
+"""Plans made to be flown arrive hovering (order 9: 5th order leaves no freedom once
+start and end states are fixed) and keep 25 cm from obstacles, since the tracking loop lags its
+reference by about the 0.1 s delay (the thesis's "factor of safety", section 4.2.3)."""
+FLIGHT_GOAL_FRACTION = 0.4
+"""Plans made to be flown aim at this fraction of the goal box (the flight is judged on all of
+it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
+
+FLIGHT_DIRECT_PLAN = DirectOptions(obstacle_margin=0.25)
+"""Direct-method plans made to be flown (chapter 5): eq. 5.49's ``w`` and ``T`` from the mission
+(``w = 1`` and ``T = duration_s`` for an output-space mission file), rest-to-rest to the goal
+itself, 25 cm from obstacles for the same reason as :data:`FLIGHT_PLAN`."""
+
+
+class UnsupportedMissionError(ValueError):
+    """The mission needs a capability that this command does not provide."""
+
+
+class PlanFailedError(RuntimeError):
+    """No feasible reference could be planned, so there is nothing to fly."""
+
+
+def flight_problem(mission, method: str, world=None) -> PlanningProblem:
+    """The planning problem of flying ``mission`` in ``world`` (an
+    :class:`~quad_drake.online.world.World`; None: what is known at t = 0), from its nominal start.
+
+    An output-space plan aims at :data:`FLIGHT_GOAL_FRACTION` of the goal box, moved half a box
+    off any obstacle's surface; a direct-method plan ends exactly at the goal (its planner moves
+    the goal off surfaces itself).
+    """
+    problem = PlanningProblem.from_mission(mission)
+    if world is not None:
+        problem = replace(problem, goal=np.array(world.goal),
+                          constraints=world.constraints(problem.vehicle.limits))
+    if method == "output-space":
+        problem = replace(problem, tolerance=problem.tolerance * FLIGHT_GOAL_FRACTION,
+                          goal=clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2))
+    return problem
+
+
+class FlightPlanner:
+    """Plans and re-plans one mission's flight, in whatever world is known.
+
+    ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (chapter 5; None: the mission
+    file's); ``options`` are that planner's (default :data:`FLIGHT_PLAN` /
+    :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored).
+    """
+
+    def __init__(self, mission, method: str | None = None, options=None):
+        method = mission.planner.method if method is None else method
+        if method not in PLAN_METHODS:
+            raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
+        if method == "direct":
+            options = options if isinstance(options, DirectOptions) else FLIGHT_DIRECT_PLAN
+        else:
+            options = options if isinstance(options, PlannerOptions) else FLIGHT_PLAN
+        self.mission, self.method, self.options = mission, method, options
+        self._planners: dict = {}
+
+    def planner(self, world=None) -> Planner:
+        """The planner of ``world`` (built once per world version)."""
+        key = None if world is None else world.version
+        if key not in self._planners:
+            problem = flight_problem(self.mission, self.method, world)
+            make = DirectMethodPlanner if self.method == "direct" else OutputSpacePlanner
+            self._planners = {key: make(problem, self.options)}  # an older world is never planned again
+        return self._planners[key]
+
+    def plan(self, world=None):
+        """The flight's first plan, from the mission's start (section 4.3's step 1).
+
+        Output-space plans are multi-started through 1 m above each shaft's mouth as well; the
+        cheapest feasible plan wins."""
+        planner = self.planner(world)
+        result = planner.solve()
+        if self.method == "output-space":
+            problem = planner.problem
+            for shaft in (o for o in problem.obstacles if hasattr(o, "bottom_z")):
+                above = np.array(shaft.top) - (0.0, 0.0, 1.0)
+                other = OutputSpacePlanner(problem, self.options).solve(planner.guess_through([above]))
+                if other.success and (not result.success or other.cost < result.cost):
+                    result = other
+        return result
+
+    def replan(self, world, state, t_now: float, previous=None):
+        """A plan from the measured ``state`` at ``t_now`` s to the goal of ``world``, arriving
+        when the mission's time says (eq. 4.2), warm-started from ``previous``."""
+        return self.planner(world).replan(state, t_now, previous)
+
+
+def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):
+    """The mission's reference, planned from its nominal start with the obstacles known at t = 0.
+
+    ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (Taranenko's direct method,
+    chapter 5); None means the mission file's ``[planner] method``. Raises
+    :class:`PlanFailedError` when no feasible plan is found. A direct-method plan feasible on the
+    dense grid is flown even if the solver stopped before proving it optimal (the summary's
+    ``plan.success`` then says false).
+    """
+    planner = FlightPlanner(mission, method, options)
+    result = planner.plan()
+    usable = result.feasible if planner.method == "direct" else result.success
+    if not usable:
+        kind = "direct-method " if planner.method == "direct" else ""
+        raise PlanFailedError(f"mission {mission.id}: no feasible {kind}plan: {result.message}")
+    return result

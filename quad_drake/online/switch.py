@@ -1,0 +1,125 @@
+"""The update switch of the combined controller (thesis section 4.3.1, Fig. 4.17).
+
+At each control period it judges the reference being flown against the world known now:
+
+1. **goal** — the reference must end in the current goal box (a moved target, missions v and
+   iii-retarget);
+2. **feasibility** — the remaining horizon must clear every known obstacle by ``margin_m`` on
+   the planning core's dense grid (:func:`~quad_drake.planning.feasibility.dense_check`; a new
+   obstacle, iv and vii; a moved shaft, vi). The input, tilt and speed limits do not change in
+   flight, so a reference once planned keeps them;
+3. **drift** — the measured position must stay within ``drift_m`` of the reference's.
+
+It asks for a re-plan with its reason, and flags an **immediate threat** (the first violation
+is less than ``threat_horizon_s`` ahead) on which the vehicle holds a hover until a safe
+reference is ready. A verdict on one reference in one world is computed once: the remaining
+horizon only shrinks, so a feasible reference stays feasible until the world changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from quad_drake.planning.feasibility import TOLERANCE, dense_check, dense_samples, worst_per_point
+
+
+@dataclass(frozen=True)
+class SwitchConfig:
+    """Thresholds of the update switch (docs/decisions.md, "On-line control")."""
+
+    margin_m: float = 0.1
+    """Clearance (m) the remaining reference must keep from every known obstacle. Plans keep
+    0.25 m, so a plan is never judged infeasible by the world it was planned in."""
+    drift_m: float = 0.5
+    """Largest distance (m) of the measured position from the reference's before a re-plan."""
+    threat_horizon_s: float = 1.0
+    """A violation less than this far ahead (s) is an immediate threat: hover."""
+    retry_s: float = 0.5
+    """After a failed re-plan the same reason asks again only after this long (s)."""
+
+    def __post_init__(self):
+        for name in ("margin_m", "drift_m", "threat_horizon_s", "retry_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"update switch {name} must be >= 0, got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the switch asks of the trajectory generator: ``reason`` None means keep flying."""
+
+    reason: str | None = None
+    """``"goal moved"``, ``"infeasible"``, ``"drift"``, ``"holding"`` or ``"periodic"`` (MBPC)."""
+    detail: str = ""
+    threat: bool = False
+    """The reference runs into an obstacle within the threat horizon."""
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+KEEP = Decision()
+
+
+class UpdateSwitch(LeafSystem):
+    """Section 4.3.1's switch. Inputs ``x`` (12, measured state), ``x_ref`` (12, the
+    generator's), ``world`` (a :class:`~quad_drake.online.world.World`) and ``active`` (the
+    generator's :class:`~quad_drake.online.generator.Active`); output ``decision`` (a
+    :class:`Decision`), evaluated whenever the generator updates."""
+
+    def __init__(self, config: SwitchConfig = SwitchConfig()):
+        super().__init__()
+        self.config = config
+        self._x = self.DeclareVectorInputPort("x", 12)
+        self._x_ref = self.DeclareVectorInputPort("x_ref", 12)
+        self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
+        self._active = self.DeclareAbstractInputPort("active", AbstractValue.Make(object()))
+        self.DeclareAbstractOutputPort("decision", lambda: AbstractValue.Make(KEEP), self._decide)
+        self._verdicts: dict = {}  # (reference id, world version) -> (feasible, first violation, text)
+
+    def _decide(self, context, output):
+        output.set_value(self.decide(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
+                                     self._world.Eval(context), self._active.Eval(context)))
+
+    def decide(self, t: float, x, x_ref, world, active) -> Decision:
+        """The decision at ``t`` for the measured state ``x`` and the reference's ``x_ref`` (12
+        each) in ``world`` on ``active``."""
+        if active.hover is not None:
+            return Decision("holding", f"hovering at {_vec(active.hover[:3])}")
+        end = active.end_position
+        off = np.abs(end - np.asarray(world.goal)) > world.tolerance_m
+        if off.any():
+            return Decision("goal moved", f"reference ends at {_vec(end)}, goal is {_vec(world.goal)}")
+        feasible, first, text = self._verdict(t, world, active)
+        if not feasible:
+            return Decision("infeasible", text, threat=first - t <= self.config.threat_horizon_s)
+        drift = float(np.linalg.norm(np.asarray(x)[:3] - x_ref[:3]))
+        if drift > self.config.drift_m:
+            return Decision("drift", f"{drift:.2f} m off the reference")
+        return KEEP
+
+    def _verdict(self, t, world, active):
+        key = (id(active.plan), world.version)
+        cached = self._verdicts.get(key)
+        if cached is not None and (cached[0] or cached[1] >= t):
+            return cached
+        obstacles = world.obstacle_constraints()
+        local = t - active.start_time
+        worst = dense_check(active.plan.reference, obstacles, from_time=local, margin=self.config.margin_m)
+        if worst.value <= TOLERANCE:
+            verdict = (True, np.inf, "")
+        else:
+            _, times, x, u = dense_samples(active.plan.reference, local)
+            bad = np.flatnonzero(worst_per_point(obstacles, x, u, margin=self.config.margin_m) > TOLERANCE)
+            first = active.start_time + float(times[bad[0]] if bad.size else worst.time)
+            verdict = (False, first, f"{worst.constraint}: {-worst.value + self.config.margin_m:+.2f} m clearance "
+                                     f"at t = {active.start_time + worst.time:.2f} s")
+        self._verdicts = {key: verdict}  # only the current reference and world are ever asked again
+        return verdict
+
+
+def _vec(v) -> str:
+    return "(" + ", ".join(f"{float(c):.2f}" for c in v) + ")"
