@@ -270,7 +270,7 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
         raise PlanFailedError(f"mission {mission.id}: no feasible first plan: {first.message}")
     config = lqr_config(mission, model=model, seed=seed, reference=first.reference, overrides=overrides)
     build = build_mbpc_diagram if controller == "mbpc" else build_combined_diagram
-    built = build(config, mission, planner, first, online)
+    built = build(config, mission, planner, first, world, online)
     log = simulate(built, start, mission.duration_s)
     summary = summarise(mission, config, log, seed, controller)
     summary["plan"] = plan_summary(first, planner.method)

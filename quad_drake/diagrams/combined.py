@@ -28,14 +28,15 @@ def add_environment(builder, plant, mission, config: LqrConfig, online: OnlineCo
     return environment
 
 
-def build_combined_diagram(config: LqrConfig, mission, planner, first, online: OnlineConfig = OnlineConfig()) -> LqrDiagram:
+def build_combined_diagram(config: LqrConfig, mission, planner, first, first_world,
+                           online: OnlineConfig = OnlineConfig()) -> LqrDiagram:
     """Fig. 4.17 for ``mission``: ``planner`` (a :class:`~quad_drake.online.planners.FlightPlanner`)
-    re-plans, ``first`` is the plan flown from t = 0; ``config`` is the LQR loop's."""
+    re-plans, ``first`` is the plan flown from t = 0, made in ``first_world``; ``config`` is the LQR loop's."""
 
     def references(builder, plant, measured):
         environment = add_environment(builder, plant, mission, config, online)
         generator = builder.AddNamedSystem("trajectory_generator", TrajectoryGenerator(
-            planner, first, config.control_period_s, online.latency_s, online.switch.retry_s))
+            planner, first, first_world, config.control_period_s, online.latency_s, online.switch.retry_s))
         switch = builder.AddNamedSystem("update_switch", UpdateSwitch(online.switch))
         for system in (generator, switch):
             builder.Connect(measured, system.GetInputPort("x"))

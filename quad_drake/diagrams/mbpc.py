@@ -20,14 +20,15 @@ from quad_drake.online.config import OnlineConfig
 from quad_drake.online.generator import MbpcController
 
 
-def build_mbpc_diagram(config: LqrConfig, mission, planner, first, online: OnlineConfig = OnlineConfig()) -> LqrDiagram:
+def build_mbpc_diagram(config: LqrConfig, mission, planner, first, first_world,
+                           online: OnlineConfig = OnlineConfig()) -> LqrDiagram:
     """Fig. 1.6 for ``mission``: ``planner`` (a :class:`~quad_drake.online.planners.FlightPlanner`)
-    re-solves, ``first`` is the plan at t = 0; ``config`` is the LQR loop's."""
+    re-solves, ``first`` is the plan at t = 0, made in ``first_world``; ``config`` is the LQR loop's."""
 
     def references(builder, plant, measured):
         environment = add_environment(builder, plant, mission, config, online)
         controller = builder.AddNamedSystem("mbpc", MbpcController(
-            planner, first, mission.duration_s, online.mbpc_period_s, online.budget_evaluations,
+            planner, first, first_world, mission.duration_s, online.mbpc_period_s, online.budget_evaluations,
             online.budget_s, online.min_horizon_s, online.latency_s))
         builder.Connect(measured, controller.GetInputPort("x"))
         builder.Connect(environment.GetOutputPort("world"), controller.GetInputPort("world"))

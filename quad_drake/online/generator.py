@@ -27,11 +27,13 @@ from quad_drake.vehicle import G
 
 @dataclass(frozen=True)
 class Active:
-    """The reference being flown: a plan started at ``start_time`` s, or a hover at ``hover``
+    """The reference being flown: a plan started at ``start_time`` s in ``world`` (the
+    :class:`~quad_drake.online.world.World` it was planned in), or a hover at ``hover``
     (12-state) while no safe plan exists."""
 
     plan: object | None
     start_time: float
+    world: object = None
     hover: np.ndarray | None = None
 
     def __deepcopy__(self, memo):
@@ -96,13 +98,13 @@ class TrajectoryGenerator(LeafSystem):
     combined controller, ``decision`` (the :class:`~quad_drake.online.switch.UpdateSwitch`'s);
     outputs ``x_ref`` (12), ``u_ref`` (4) and ``active`` (the :class:`Active` reference).
 
-    ``planner`` re-plans; ``first`` is the plan flown from t = 0. Every ``period_s`` the
+    ``planner`` re-plans; ``first`` is the plan flown from t = 0, made in ``first_world``. Every ``period_s`` the
     generator takes the switch's decision. ``latency_s``: None flies a new plan at once; a number
     (s) or ``"measured"`` (the solve's own wall time: not reproducible) delays it, while the old
     reference is flown. ``retry_s``: after a failure the same reason re-plans only after this long.
     """
 
-    def __init__(self, planner, first, period_s: float = 0.05, latency_s: float | str | None = None,
+    def __init__(self, planner, first, first_world, period_s: float = 0.05, latency_s: float | str | None = None,
                  retry_s: float = 0.5, offset_s: float = 0.0):
         super().__init__()
         if not period_s > 0:
@@ -113,7 +115,7 @@ class TrajectoryGenerator(LeafSystem):
         self._x = self.DeclareVectorInputPort("x", 12)
         self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
         self._decision = self._declare_decision_input()
-        start = Active(first, float(first.start_time))
+        start = Active(first, float(first.start_time), first_world)
         self._state = self.DeclareAbstractState(AbstractValue.Make(GeneratorState(start, flown=(start,))))
         self._ref = self.DeclareCacheEntry(
             "x_ref and u_ref of the active reference",
@@ -165,29 +167,35 @@ class TrajectoryGenerator(LeafSystem):
         if new is not old:
             state.get_mutable_abstract_state(self._state).set_value(new)
 
-    def _solve(self, context, t, active):
-        """``(result or None, wall time, message)`` of a re-plan from the measured state."""
-        x = np.array(self._x.Eval(context))
-        world = self._world.Eval(context)
+    def _solve(self, context, t, active, world, decision):
+        """``(result or None, wall time, message)`` of a re-plan: from the measured state after
+        a drift or a hover (or always, :attr:`from_measured`), else from the reference's own."""
+        measured = None
+        if self.from_measured or decision.reason == "drift" or active.plan is None:
+            measured = np.array(self._x.Eval(context))
         started = time.perf_counter()
         try:
-            result = self.planner.replan(world, x, t, active.plan)
+            result = self.planner.replan(world, t, active.plan, measured=measured)
         except (PlanningError, FlatnessSingularityError) as err:
             return None, time.perf_counter() - started, f"not posed: {err}"
         return result, time.perf_counter() - started, result.message
+
+    from_measured = False
+    """Every re-plan starts from the measured state (MBPC closes the loop this way)."""
 
     def _accept(self, result, wall_s) -> tuple[bool, str]:
         """Whether a re-plan's result may be flown, and the outcome's name if not."""
         return result is not None and result.feasible, "kept reference"
 
     def _replan(self, context, t, old: GeneratorState, decision: Decision) -> GeneratorState:
-        result, wall, message = self._solve(context, t, old.active)
+        world = self._world.Eval(context)
+        result, wall, message = self._solve(context, t, old.active, world, decision)
         accepted, refused = self._accept(result, wall)
         latency = 0.0 if self.latency_s is None else (wall if self.latency_s == "measured" else float(self.latency_s))
         ready = t + latency
         active, pending, flown = old.active, None, old.flown
         if accepted:
-            fresh = Active(result, t)
+            fresh = Active(result, t, world)
             if latency > 0:
                 pending = (ready, fresh)
                 outcome = "new reference (after latency)"
@@ -214,7 +222,7 @@ class TrajectoryGenerator(LeafSystem):
         x = np.array(self._x.Eval(context))
         hover = np.zeros(12)
         hover[:3], hover[8] = x[:3], x[8]
-        return Active(None, context.get_time(), hover)
+        return Active(None, context.get_time(), self._world.Eval(context), hover)
 
 
 class MbpcController(TrajectoryGenerator):
@@ -229,12 +237,15 @@ class MbpcController(TrajectoryGenerator):
     machines) bound a tick's solve; None means no bound.
     """
 
-    def __init__(self, planner, first, duration_s: float, period_s: float = 0.1,
+    from_measured = True
+
+    def __init__(self, planner, first, first_world, duration_s: float, period_s: float = 0.1,
                  budget_evaluations: int | None = None, budget_s: float | None = None,
                  min_horizon_s: float = 0.5, latency_s=None):
         self.duration_s = float(duration_s)
         self.budget_evaluations, self.budget_s, self.min_horizon_s = budget_evaluations, budget_s, min_horizon_s
-        super().__init__(planner, first, period_s=period_s, latency_s=latency_s, retry_s=0.0, offset_s=period_s)
+        super().__init__(planner, first, first_world, period_s=period_s, latency_s=latency_s, retry_s=0.0,
+                         offset_s=period_s)
 
     def _declare_decision_input(self):
         return None

@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from quad_drake.planning.constraints import clear_goal
-from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
+from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 from quad_drake.planning.solve import Planner
@@ -105,10 +105,23 @@ class FlightPlanner:
                     result = other
         return result
 
-    def replan(self, world, state, t_now: float, previous=None):
-        """A plan from the measured ``state`` at ``t_now`` s to the goal of ``world``, arriving
-        when the mission's time says (eq. 4.2), warm-started from ``previous``."""
-        return self.planner(world).replan(state, t_now, previous)
+    def replan(self, world, t_now: float, previous=None, measured=None):
+        """A plan at ``t_now`` s to the goal of ``world``, arriving when the mission's time says
+        (eq. 4.2), warm-started from ``previous`` (the plan being flown, a :class:`PlanResult`).
+
+        It starts from the ``measured`` 12-state when one is given (MBPC, a drifted vehicle),
+        else from ``previous``'s own state at ``t_now``: continuous to the jerk, so the LQR sees
+        no step when the new reference takes over (docs/decisions.md, "On-line control")."""
+        if measured is not None:
+            start = np.asarray(measured, dtype=float)
+        elif previous is None:
+            raise ValueError("a re-plan needs a measured state or the plan being flown")
+        else:
+            local = [float(t_now) - previous.start_time]
+            reference = previous.reference
+            start = (Boundary.from_flat(reference.flat(local)[:, :, 0]) if self.method == "direct"
+                     else reference.states_inputs(local)[0][0])
+        return self.planner(world).replan(start, t_now, previous)
 
 
 def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):

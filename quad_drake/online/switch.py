@@ -4,10 +4,11 @@ At each control period it judges the reference being flown against the world kno
 
 1. **goal** — the reference must end in the current goal box (a moved target, missions v and
    iii-retarget);
-2. **feasibility** — the remaining horizon must clear every known obstacle by ``margin_m`` on
-   the planning core's dense grid (:func:`~quad_drake.planning.feasibility.dense_check`; a new
-   obstacle, iv and vii; a moved shaft, vi). The input, tilt and speed limits do not change in
-   flight, so a reference once planned keeps them;
+2. **feasibility** — the remaining horizon must clear by ``margin_m`` every obstacle that is
+   new or has moved since the reference was planned, on the planning core's dense grid
+   (:func:`~quad_drake.planning.feasibility.dense_check`; a new obstacle, iv and vii; a moved
+   shaft, vi). The obstacles it was planned around, and the input, tilt and speed limits, do
+   not change, so the reference keeps them;
 3. **drift** — the measured position must stay within ``drift_m`` of the reference's.
 
 It asks for a re-plan with its reason, and flags an **immediate threat** (the first violation
@@ -106,7 +107,8 @@ class UpdateSwitch(LeafSystem):
         cached = self._verdicts.get(key)
         if cached is not None and (cached[0] or cached[1] >= t):
             return cached
-        obstacles = world.obstacle_constraints()
+        planned = set(active.world.obstacles) if active.world is not None else set()
+        obstacles = [c for o, c in zip(world.obstacles, world.obstacle_constraints()) if o not in planned]
         local = t - active.start_time
         worst = dense_check(active.plan.reference, obstacles, from_time=local, margin=self.config.margin_m)
         if worst.value <= TOLERANCE:
