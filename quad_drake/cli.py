@@ -35,20 +35,40 @@ def cmd_missions(args) -> int:
 
 def cmd_fly(args) -> int:
     from quad_drake import flight, missions
+    from quad_drake.online.config import OnlineConfig
     from quad_drake.simulation import FlightDivergedError
 
     mission = missions.load(args.mission)
     out = Path(args.out) if args.out else Path("out") / mission.id
     overrides = flight.FlightOverrides(weights=args.weights)
+    latency = args.latency if args.latency in (None, "measured") else _seconds(args.latency, "--latency")
+    try:
+        online = OnlineConfig(latency_s=latency, sensing_range_m=args.sensing_range)
+    except ValueError as err:
+        return _fail(str(err))
     try:
         summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
-                                method=None if args.method == "mission" else args.method)
+                                method=None if args.method == "mission" else args.method,
+                                controller=args.controller, online=online, html=args.html)
     except (FlightDivergedError, flight.PlanFailedError) as err:
         print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
         return 1
     print(json.dumps(summary, indent=2))
-    print(f"wrote {out}/summary.json, log.npz and figures", file=sys.stderr)
+    extra = ", replay.html" if args.html else ""
+    print(f"wrote {out}/summary.json, log.npz, figures{extra}", file=sys.stderr)
+    if "outcome" in summary:
+        print(f"{mission.id}: {summary['outcome']}", file=sys.stderr)
     return 1 if summary["reached_goal"] is False or summary.get("collided") else 0
+
+
+def _seconds(text: str, option: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value >= 0:
+        raise SystemExit(_fail(f"{option} must be a time >= 0 s or 'measured', got {text!r}"))
+    return value
 
 
 def cmd_plan(args) -> int:
@@ -156,9 +176,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sub.add_parser("missions", help="list missions with one-line descriptions").set_defaults(run=cmd_missions)
 
-    fly = sub.add_parser("fly", help="fly a mission under LQR (trajectory missions are planned first)")
+    fly = sub.add_parser("fly", help="fly a mission: LQR along one plan, MBPC, or the combined controller")
     fly.add_argument("mission", help="mission id (see 'quad-drake missions') or path to a mission file")
-    fly.add_argument("--controller", choices=["lqr"], default="lqr")
+    fly.add_argument("--controller", choices=["lqr", "mbpc", "combined"], default=None,
+                     help="lqr: one plan, tracked; mbpc: re-solved at 10 Hz; combined: re-planned when the "
+                          "update switch says so (default: combined for a mission with events, else lqr)")
+    fly.add_argument("--latency", default=None,
+                     help="model each re-plan's computation time as latency: seconds, or 'measured'")
+    fly.add_argument("--sensing-range", type=float, default=None,
+                     help="obstacles are known only within this distance (m) of the vehicle")
+    fly.add_argument("--html", action="store_true", help="also write replay.html, a 3-D replay (Meshcat)")
     fly.add_argument("--model", choices=["control", "full"], default=None,
                      help="plant (default: the mission's, normally full)")
     fly.add_argument("--seed", type=int, default=0, help="seed of gusts, sensor noise and link jitter")

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake import plots
+from quad_drake.replay import write_replay
 from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
@@ -29,6 +30,7 @@ from quad_drake.online.planners import (  # noqa: F401  (the flight API)
     PlanFailedError,
     UnsupportedMissionError,
     plan_reference,
+    tick_options,
 )
 from quad_drake.online.world import Environment, true_world
 from quad_drake.planning.constraints import obstacle_constraint
@@ -178,8 +180,10 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
     return summary
 
 
-def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission=None) -> list[Path]:
-    """Write summary.json, log.npz and the figures into ``out``; returns the figure paths."""
+def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission=None,
+                 html: bool = False) -> list[Path]:
+    """Write summary.json, log.npz and the figures (with ``html``, also ``replay.html``, a 3-D
+    replay) into ``out``; returns the figure paths."""
     out.mkdir(parents=True, exist_ok=True)
 
     def write_npz(tmp):
@@ -205,7 +209,55 @@ def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mi
     if config.reference is not None:  # Fig. 5.18, 5.20(d), 5.22
         figures.append(plots.plot_speed_profile(log.t, np.linalg.norm(log["x"][:, 3:6], axis=1),
                                                 *reference_speed(config.reference, log), out / "speed.png", title))
+    if log.history is not None:  # Fig. 4.18–4.22, 5.23–5.24
+        world = true_world(mission)
+        figures.append(plots.plot_replans(
+            log.t, log["x"], flown_references(log), [(t, text) for t, text in world.changes],
+            [obstacle_constraint(o) for o in world.obstacles], goal_positions(mission),
+            out / "replans.png", title))
+    if html:
+        figures.append(write_flight_replay(out / "replay.html", log, mission, title))
     return figures
+
+
+def flown_references(log: FlightLog, samples: int = 400) -> list:
+    """``(label, t, x_ref, active_from_s, active_until_s)`` of each reference an on-line flight
+    flew (mission time; a hover hold is a point)."""
+    flown = list(log.history.flown)
+    out = []
+    for k, active in enumerate(flown):
+        until = flown[k + 1].start_time if k + 1 < len(flown) else float(log.t[-1])
+        if active.plan is None:
+            t = np.array([active.start_time, until])
+        else:
+            t = active.start_time + np.linspace(0.0, active.plan.reference.duration, samples)
+        x = np.array([active.states_inputs(ti)[0] for ti in t]) if active.plan is None else \
+            active.plan.reference.states_inputs(t - active.start_time)[0]
+        label = "first plan" if k == 0 else ("hover hold" if active.plan is None else f"re-plan at {active.start_time:.2f} s")
+        out.append((label, t, x, active.start_time, until))
+    return out
+
+
+def goal_positions(mission) -> list:
+    """The goal and every position it moves to, in order."""
+    goals = [tuple(mission.goal.position)]
+    goals += [tuple(e.position) for e in mission.events if e.position is not None]
+    return goals
+
+
+def write_flight_replay(path: Path, log: FlightLog, mission, title: str) -> Path:
+    """``replay.html`` of a flight: the vehicle, the obstacles as they became known, the goal as it
+    moved, every reference and the events (:func:`quad_drake.replay.write_replay`)."""
+    changes = true_world(mission).changes
+    obstacles = [(o, o.appears_at_s, None) for o in true_world(mission).obstacles] if mission.goal else \
+        [(o, 0.0, None) for o in mission.obstacles]
+    goals, times = goal_positions(mission), [0.0] + [e.t_s for e in mission.events if e.position is not None]
+    goal_spans = [(g, t0, t1) for g, t0, t1 in zip(goals, times, times[1:] + [None])]
+    if log.history is not None:
+        references = [(label, t, x, start) for label, t, x, start, _ in flown_references(log)]
+    else:
+        references = [("reference", log.t, log["x_ref"], 0.0)]
+    return write_replay(path, log.t, log["x"], obstacles, goal_spans, references, changes, title)
 
 
 def reference_speed(reference, log: FlightLog):
@@ -223,13 +275,14 @@ def default_controller(mission) -> str:
 
 def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = None,
         overrides: FlightOverrides = FlightOverrides(), plan_options: PlannerOptions | DirectOptions | None = None,
-        method: str | None = None, controller: str | None = None, online: OnlineConfig = OnlineConfig()):
+        method: str | None = None, controller: str | None = None, online: OnlineConfig = OnlineConfig(),
+        html: bool = False):
     """Fly a mission: under LQR to its set-points or along one plan made first (Fig. 1.5), or
     re-planning in flight: ``controller="mbpc"`` (Fig. 1.6, section 4.1) or ``"combined"``
     (Fig. 4.17, section 4.3; the default for a mission with events, :func:`default_controller`).
 
     ``method`` chooses the planner (None: the mission file's); ``online`` configures the outer
-    loop. Returns ``(summary, log)``; raises :class:`PlanFailedError` when no first plan is
+    loop; ``html`` also writes ``replay.html`` (a 3-D replay) into ``out``. Returns ``(summary, log)``; raises :class:`PlanFailedError` when no first plan is
     feasible. A re-plan that fails in flight is not an error: the summary's ``outcome`` says what
     the vehicle did.
     """
@@ -238,7 +291,7 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
         raise UnsupportedMissionError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     method = mission.planner.method if method is None else method
     if controller != "lqr":
-        return _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online)
+        return _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online, html)
     plan = None
     if mission.kind in TRAJECTORY_KINDS:
         plan = plan_reference(mission, plan_options, method=method)
@@ -254,15 +307,18 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
     if plan is not None:
         summary["plan"] = plan_summary(plan, method)
     if out is not None:
-        write_flight(Path(out), summary, log, config, mission)
+        write_flight(Path(out), summary, log, config, mission, html)
     return summary, log
 
 
-def _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online: OnlineConfig):
+def _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online: OnlineConfig,
+                html: bool):
     if mission.kind not in TRAJECTORY_KINDS:
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
                                       f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
     planner = FlightPlanner(mission, method, plan_options)
+    if controller == "mbpc":
+        planner.replan_options = tick_options(planner.options, online.tick_iterations)
     start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
     world = Environment(mission, sensing_range_m=online.sensing_range_m).initial_world(start[:3])
     first = planner.plan(world)
@@ -276,7 +332,7 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
     summary["plan"] = plan_summary(first, planner.method)
     summary.update(online_summary(log.history, summary))
     if out is not None:
-        write_flight(Path(out), summary, log, config, mission)
+        write_flight(Path(out), summary, log, config, mission, html)
     return summary, log
 
 

@@ -210,3 +210,60 @@ def plot_plan_speed(reference, limits, path: Path, title: str = "") -> Path:
     bottom.set_xlabel("time (s)")
     bottom.legend(loc="best")
     return save_figure(fig, path)
+
+
+def _draw_obstacle_2d(ax, obstacle, top: bool):
+    """A planning obstacle in the top view (north, east) or the side view (north, altitude)."""
+    kind = type(obstacle).__name__
+    style = dict(fill=False, color="grey", lw=1.0)
+    if kind == "SphereObstacle":
+        c, r = obstacle.centre, obstacle.radius
+        ax.add_patch(plt.Circle((c[0], c[1] if top else -c[2]), r, **style))
+    elif kind == "BuildingObstacle" and top:
+        (x0, y0), (a, b) = obstacle.centre, obstacle.half_width
+        ax.add_patch(plt.Rectangle((x0 - a, y0 - b), 2 * a, 2 * b, **style))
+    elif kind == "BuildingObstacle":
+        (x0, _), (a, _) = obstacle.centre, obstacle.half_width
+        ax.axvspan(x0 - a, x0 + a, color="grey", alpha=0.15)
+    elif kind == "MineshaftObstacle":
+        top_, r = obstacle.top, obstacle.radius
+        if top:
+            ax.add_patch(plt.Circle((top_[0], top_[1]), r, **style))
+        else:
+            ground = -top_[2]
+            ax.plot([top_[0] - r, top_[0] - r, top_[0] + r, top_[0] + r],
+                    [ground, ground - obstacle.depth, ground - obstacle.depth, ground], color="grey", lw=1.0)
+
+
+def plot_replans(t, x, references, events, obstacles, goals, path: Path, title: str = "") -> Path:
+    """Fig. 4.18–4.22, 5.23–5.24: top and side views of the flown path, every reference (the
+    part flown solid, the part abandoned at a re-plan dotted) and each event where it happened.
+
+    ``references``: ``(label, t_ref, x_ref, active_from_s, active_until_s)``; ``events``:
+    ``(t_s, label)``; ``goals``: the goal positions in order (a moved target: several)."""
+    fig, axes = plt.subplots(2, 1, figsize=(8, 8))
+    for ax, top in zip(axes, (True, False)):
+        vertical = (lambda s: s[:, 1]) if top else (lambda s: -s[:, 2])
+        for k, (label, t_ref, x_ref, start, end) in enumerate(references):
+            colour = f"C{(k + 1) % 10}"
+            flown = (t_ref >= start - 1e-9) & (t_ref <= end + 1e-9)
+            ax.plot(x_ref[flown, 0], vertical(x_ref[flown]), "-", color=colour, lw=1.2, label=label)
+            ax.plot(x_ref[t_ref >= end, 0], vertical(x_ref[t_ref >= end]), ":", color=colour, lw=1.0)
+        ax.plot(x[:, 0], vertical(x), color="k", lw=1.8, label="flown")
+        for t_event, label in events:
+            k = min(int(np.searchsorted(t, t_event)), len(t) - 1)
+            ax.plot(x[k, 0], vertical(x[k:k + 1])[0], "*", color="m", ms=12)
+            ax.annotate(f"{label} ({t_event:g} s)", (x[k, 0], vertical(x[k:k + 1])[0]), fontsize=7,
+                        xytext=(4, 6), textcoords="offset points")
+        for goal in goals:
+            g = np.asarray(goal, dtype=float)[None, :]
+            ax.plot(g[0, 0], vertical(g)[0], "rx", ms=9)
+        for obstacle in obstacles:
+            _draw_obstacle_2d(ax, obstacle, top)
+        ax.set_xlabel("north x (m)")
+        ax.set_ylabel("east y (m)" if top else "altitude −z (m)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    axes[0].set_title(title or "References and re-plans")
+    return save_figure(fig, path)

@@ -24,6 +24,8 @@ class OnlineConfig:
     """Obstacles are known only within this distance (m) of the vehicle; None: from their time on."""
     mbpc_period_s: float = 0.1
     """MBPC's re-solve period (s), section 4.1.5's 10 Hz."""
+    tick_iterations: int = 40
+    """MBPC: SNOPT major iterations a tick's solve may take (deterministic; output-space planner)."""
     budget_evaluations: int | None = None
     """MBPC: a tick's solve may take at most this many evaluations, else the last reference is kept."""
     budget_s: float | None = None
@@ -32,8 +34,15 @@ class OnlineConfig:
     """MBPC: below this much time left the last reference is flown (section 4.1.3, T < 0.5 s)."""
 
     def __post_init__(self):
+        if self.sensing_range_m is not None and not self.sensing_range_m > 0:
+            raise ValueError(f"sensing range must be > 0 m, got {self.sensing_range_m!r}")
+        if not (self.latency_s is None or self.latency_s == "measured"
+                or (isinstance(self.latency_s, (int, float)) and self.latency_s >= 0)):
+            raise ValueError(f"latency must be None, a time >= 0 s or 'measured', got {self.latency_s!r}")
         if not self.mbpc_period_s > 0:
             raise ValueError(f"MBPC period must be > 0 s, got {self.mbpc_period_s!r}")
+        if self.tick_iterations < 1:
+            raise ValueError(f"MBPC tick iterations must be >= 1, got {self.tick_iterations!r}")
         if self.budget_evaluations is not None and self.budget_evaluations < 1:
             raise ValueError(f"MBPC evaluation budget must be >= 1, got {self.budget_evaluations!r}")
         if self.min_horizon_s < 0:

@@ -175,7 +175,8 @@ class TrajectoryGenerator(LeafSystem):
             measured = np.array(self._x.Eval(context))
         started = time.perf_counter()
         try:
-            result = self.planner.replan(world, t, active.plan, measured=measured)
+            result = self.planner.replan(world, t, active.plan, measured=measured,
+                                         warm=decision.reason != "infeasible")
         except (PlanningError, FlatnessSingularityError) as err:
             return None, time.perf_counter() - started, f"not posed: {err}"
         return result, time.perf_counter() - started, result.message

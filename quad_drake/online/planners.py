@@ -66,10 +66,11 @@ class FlightPlanner:
 
     ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (chapter 5; None: the mission
     file's); ``options`` are that planner's (default :data:`FLIGHT_PLAN` /
-    :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored).
+    :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored). ``replan_options``
+    (default ``options``) are used in flight, e.g. :func:`tick_options` for MBPC.
     """
 
-    def __init__(self, mission, method: str | None = None, options=None):
+    def __init__(self, mission, method: str | None = None, options=None, replan_options=None):
         method = mission.planner.method if method is None else method
         if method not in PLAN_METHODS:
             raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
@@ -78,15 +79,19 @@ class FlightPlanner:
         else:
             options = options if isinstance(options, PlannerOptions) else FLIGHT_PLAN
         self.mission, self.method, self.options = mission, method, options
+        self.replan_options = options if replan_options is None else replan_options
         self._planners: dict = {}
 
-    def planner(self, world=None) -> Planner:
-        """The planner of ``world`` (built once per world version)."""
-        key = None if world is None else world.version
+    def planner(self, world=None, in_flight: bool = False) -> Planner:
+        """The planner of ``world`` (built once per world version), with the in-flight options."""
+        key = (None if world is None else world.version, in_flight)
         if key not in self._planners:
             problem = flight_problem(self.mission, self.method, world)
             make = DirectMethodPlanner if self.method == "direct" else OutputSpacePlanner
-            self._planners = {key: make(problem, self.options)}  # an older world is never planned again
+            options = self.replan_options if in_flight else self.options
+            # an older world is never planned again
+            self._planners = {k: v for k, v in self._planners.items() if k[0] == key[0]}
+            self._planners[key] = make(problem, options)
         return self._planners[key]
 
     def plan(self, world=None):
@@ -105,9 +110,11 @@ class FlightPlanner:
                     result = other
         return result
 
-    def replan(self, world, t_now: float, previous=None, measured=None):
+    def replan(self, world, t_now: float, previous=None, measured=None, warm: bool = True):
         """A plan at ``t_now`` s to the goal of ``world``, arriving when the mission's time says
-        (eq. 4.2), warm-started from ``previous`` (the plan being flown, a :class:`PlanResult`).
+        (eq. 4.2), warm-started from ``previous`` (the plan being flown, a :class:`PlanResult`)
+        unless ``warm`` is false (the old plan runs through a new obstacle: the planner's own
+        guess in the new world is the better start).
 
         It starts from the ``measured`` 12-state when one is given (MBPC, a drifted vehicle),
         else from ``previous``'s own state at ``t_now``: continuous to the jerk, so the LQR sees
@@ -121,7 +128,16 @@ class FlightPlanner:
             reference = previous.reference
             start = (Boundary.from_flat(reference.flat(local)[:, :, 0]) if self.method == "direct"
                      else reference.states_inputs(local)[0][0])
-        return self.planner(world).replan(start, t_now, previous)
+        return self.planner(world, in_flight=True).replan(start, t_now, previous if warm else None)
+
+
+def tick_options(options, iterations: int):
+    """Output-space ``options`` for one MBPC tick: at most ``iterations`` SNOPT major iterations,
+    one node refinement, no resumption or fallback guesses (a failed tick flies the last plan).
+    Direct-method options are returned unchanged."""
+    if not isinstance(options, PlannerOptions):
+        return options
+    return replace(options, major_iterations=iterations, max_refinements=1, retries=False)
 
 
 def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):

@@ -69,6 +69,11 @@ class PlannerOptions:
     mission ii); a vehicle that must stop at the goal wants this."""
     max_refinements: int = 8
     """Re-solves with extra nodes at dense-grid violations before giving up."""
+    major_iterations: int = 500
+    """SNOPT's major-iteration limit per solve (IPOPT gets twice as many)."""
+    retries: bool = True
+    """After a solver failure, resume once from its last iterate and try the fallback guesses
+    (an MBPC tick has no time for them: it flies its last plan instead)."""
     speed_smoothing: float = 1e-2
     """ε of the cost's sqrt(v² + ε²) (m/s)."""
     count_iterations: bool = True
@@ -88,7 +93,8 @@ class PlannerOptions:
 
     @property
     def settings(self) -> SolverSettings:
-        return SolverSettings(self.solver, major_iterations=500, count_iterations=self.count_iterations)
+        return SolverSettings(self.solver, major_iterations=self.major_iterations,
+                              count_iterations=self.count_iterations)
 
 
 @dataclass
@@ -347,10 +353,10 @@ class OutputSpacePlanner:
             raise PlanningError(f"initial guess must have {self.n_coef * 4} coefficients, got {guess.size}")
 
         def fallbacks():  # a guess can stall in a local infeasibility: the zeros, then a line
-            return [("zeros", self.zero_guess), ("line", self.line_guess)]
+            return [("zeros", self.zero_guess), ("line", self.line_guess)] if self.options.retries else []
 
         base, _ = solve_loop(self, self.problem.constraints, guess, fallbacks, self.options.max_refinements,
-                             "default" if initial_guess is None else "caller")
+                             "default" if initial_guess is None else "caller", resume=self.options.retries)
         return OutputSpaceResult.extending(base, basis=self.options.basis)
 
     def zero_guess(self) -> np.ndarray:

@@ -66,10 +66,11 @@ class Transcription(Protocol):
 
 
 def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list], max_refinements: int,
-               guess_name: str = "default") -> tuple[PlanResult, np.ndarray]:
+               guess_name: str = "default", resume: bool = True) -> tuple[PlanResult, np.ndarray]:
     """Run the loop of the module docstring; returns the result and the last solution ``z``.
 
-    ``fallbacks()`` gives a fresh list of ``(name, make_guess)`` for each node set.
+    ``fallbacks()`` gives a fresh list of ``(name, make_guess)`` for each node set; ``resume``
+    false skips step 2's resumption.
     The result's ``message`` says why it stopped; a planner may add to it.
     """
     start = time.perf_counter()
@@ -90,7 +91,7 @@ def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list],
             iterations = (iterations or 0) + stats.iterations
         attempts.append(Attempt(guess_name, transcription.nodes, stats.converged, stats.status,
                                 stats.evaluations, stats.solver_s))
-        if stats.iteration_limit and not guess_name.startswith("resumed"):
+        if resume and stats.iteration_limit and not guess_name.startswith("resumed"):
             guess, guess_name = stats.solution, f"resumed {guess_name}"
             continue
         if not stats.converged and pending:  # a guess stalled in a local infeasibility

@@ -1,0 +1,317 @@
+"""The on-line layer (thesis sections 4.1, 4.3, 5.5): the world as known in flight, the update
+switch, the trajectory generator and the combined controller flying missions iv–vii and
+iii-retarget, plus mission files written here that the repository does not have."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from quad_drake import missions
+from quad_drake.flight import fly
+from quad_drake.online.config import OnlineConfig
+from quad_drake.online.generator import Active
+from quad_drake.online.planners import FlightPlanner
+from quad_drake.online.switch import SwitchConfig, UpdateSwitch
+from quad_drake.online.world import Environment, true_world, world_at
+from quad_drake.planning.constraints import obstacle_constraint
+
+PERIOD = 0.05  # the control period: the switch decides this often
+
+
+def _flight(mission_id, **kwargs):
+    summary, log = fly(missions.load(mission_id), **kwargs)
+    return summary, log
+
+
+@pytest.fixture(scope="module")
+def iv_flight():
+    return _flight("iv")
+
+
+def _event_replanned(summary, mission):
+    """The first re-plan after each event came within one control period of it."""
+    for event in mission.events:
+        after = [r for r in summary["replan_log"] if r["t_s"] >= event.t_s - 1e-9]
+        assert after, f"no re-plan after the event at {event.t_s} s"
+        assert after[0]["t_s"] - event.t_s <= PERIOD + 1e-9, (event, after[0])
+        assert after[0]["reason"] in ("infeasible", "goal moved")
+
+
+def _safe_and_arrived(summary, log, mission):
+    assert summary["controller"] == "combined"
+    assert not summary["collided"]
+    airborne = log.t >= 0.5  # a mineshaft mission starts touching the ground
+    clearance = [obstacle_constraint(o).clearance(log["x"][airborne, :3]).min() for o in true_world(mission).obstacles]
+    assert min(clearance, default=np.inf) > 0.0
+    assert summary["reached_goal"], summary["outcome"]
+    final = log["x"][-1, :3]
+    assert np.all(np.abs(final - np.array(true_world(mission).goal)) <= mission.goal.tolerance_m)
+
+
+# -- the world -------------------------------------------------------------------------------------
+def test_world_follows_the_mission_events():
+    iv = missions.load("iv")
+    assert [o.name for o in world_at(iv, 4.99).obstacles] == ["sphere-1"]
+    assert [o.name for o in world_at(iv, 5.0).obstacles] == ["sphere-1", "sphere-2"]
+    vi = missions.load("vi")
+    moved = world_at(vi, 5.0)
+    assert moved.obstacles[0].top == (12.0, 0.0, 0.0) and moved.goal == (12.0, 0.0, 5.0)
+    assert world_at(vi, 4.0).version == 0 and moved.version == 1
+    assert true_world(missions.load("v")).goal == (7.0, 2.0, -2.0)
+
+
+def test_sensing_range_discovers_obstacles_only_near_the_vehicle():
+    ii = missions.load("ii-a")  # the sphere's surface is 2 m from the start
+    env = Environment(ii, sensing_range_m=1.5)
+    assert env.initial_world((0.0, 0.0, 0.0)).obstacles == ()
+    assert [o.name for o in env.initial_world((0.8, 0.0, 0.0)).obstacles] == ["sphere"]
+    simulator = Simulator(env)
+    context = simulator.get_mutable_context()
+    env.GetInputPort("position").FixValue(context, [0.0, 0.0, 0.0])
+    simulator.AdvanceTo(0.12)
+    assert env.GetOutputPort("world").Eval(context).obstacles == ()
+    env.GetInputPort("position").FixValue(context, [0.9, 0.0, 0.0])  # 1.1 m from the surface
+    simulator.AdvanceTo(0.22)
+    world = env.GetOutputPort("world").Eval(context)
+    assert [o.name for o in world.obstacles] == ["sphere"] and world.changes == ((pytest.approx(0.15), "sphere detected"),)
+    env.GetInputPort("position").FixValue(context, [0.0, 0.0, 0.0])  # once seen, always known
+    simulator.AdvanceTo(0.32)
+    assert [o.name for o in env.GetOutputPort("world").Eval(context).obstacles] == ["sphere"]
+
+
+def test_bad_online_settings_are_refused():
+    with pytest.raises(ValueError, match="sensing range"):
+        Environment(missions.load("iv"), sensing_range_m=0.0)
+    with pytest.raises(ValueError, match="drift_m"):
+        SwitchConfig(drift_m=-1.0)
+    with pytest.raises(ValueError, match="MBPC period"):
+        OnlineConfig(mbpc_period_s=0.0)
+    with pytest.raises(ValueError, match="unknown controller"):
+        fly(missions.load("iv"), controller="pid")
+
+
+# -- the switch ------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def iv_first_plan():
+    mission = missions.load("iv")
+    planner = FlightPlanner(mission)
+    world = world_at(mission, 0.0)
+    return mission, planner, world, planner.plan(world)
+
+
+def test_switch_keeps_a_feasible_reference_and_flags_new_obstacles(iv_first_plan):
+    mission, _, world, plan = iv_first_plan
+    switch = UpdateSwitch()
+    active = Active(plan, 0.0, world)
+    x_ref = active.states_inputs(4.0)[0]
+    assert switch.decide(4.0, x_ref, x_ref, world, active).reason is None
+    later = world_at(mission, 5.0)
+    decision = switch.decide(5.0, x_ref, x_ref, later, active)
+    assert decision.reason == "infeasible" and "sphere-2" in decision.detail
+    assert not decision.threat  # the reference reaches the sphere seconds later
+    # Late in the flight the same violation is immediate: hover.
+    first_violation = switch._verdict(5.0, later, active)[1]
+    assert switch.decide(first_violation - 0.5, x_ref, x_ref, later, active).threat
+
+
+def test_switch_detects_drift_and_a_moved_goal(iv_first_plan):
+    _, _, world, plan = iv_first_plan
+    switch = UpdateSwitch(SwitchConfig(drift_m=0.5))
+    active = Active(plan, 0.0, world)
+    x_ref = active.states_inputs(3.0)[0]
+    off = x_ref.copy()
+    off[1] += 0.6
+    assert switch.decide(3.0, off, x_ref, world, active).reason == "drift"
+    moved = world_at(missions.load("v"), 2.0)  # same start, goal moved to (7, 2, -2)
+    assert switch.decide(3.0, x_ref, x_ref, moved, active).reason == "goal moved"
+
+
+# -- combined flights of the thesis ----------------------------------------------------------------
+def test_iv_replans_within_a_period_of_the_detection_and_arrives_clear(iv_flight):
+    summary, log = iv_flight
+    mission = missions.load("iv")
+    _event_replanned(summary, mission)
+    _safe_and_arrived(summary, log, mission)
+    # Without re-planning the same flight runs into the second sphere.
+    lqr, _ = fly(mission, controller="lqr")
+    assert lqr["collided"] and lqr["obstacle_clearance_m"]["sphere-2"] < 0
+
+
+def test_replan_starts_where_the_old_reference_was(iv_flight):
+    """The new reference continues the old one's state at the switch-over (the output-space
+    start fixes the 12-state, eq. 3.29; the direct method's also the jerk, section 5.5)."""
+    summary, log = iv_flight
+    flown = log.history.flown
+    assert len(flown) == 2
+    old, new = flown
+    t = new.start_time
+    assert np.allclose(old.states_inputs(t)[0], new.states_inputs(t)[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("mission_id", ["v", "vi"])
+def test_moved_target_and_moved_shaft(mission_id):
+    mission = missions.load(mission_id)
+    summary, log = _flight(mission_id)
+    _event_replanned(summary, mission)
+    _safe_and_arrived(summary, log, mission)
+
+
+@pytest.mark.parametrize("mission_id", ["vii", "iii-retarget"])
+def test_direct_method_missions_of_section_5_5(mission_id):
+    mission = missions.load(mission_id)
+    summary, log = _flight(mission_id)
+    assert summary["plan"]["method"] == "direct"
+    _event_replanned(summary, mission)
+    _safe_and_arrived(summary, log, mission)
+
+
+def test_combined_flights_are_deterministic(iv_flight):
+    summary, log = iv_flight
+    again, log2 = _flight("iv")
+    assert np.array_equal(log["x"], log2["x"])
+    assert [(r["t_s"], r["reason"], r["outcome"]) for r in summary["replan_log"]] == \
+        [(r["t_s"], r["reason"], r["outcome"]) for r in again["replan_log"]]
+
+
+# -- mission files the repository does not have ----------------------------------------------------
+def _write(tmp_path, name, text):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(textwrap.dedent(text))
+    return missions.load(path)
+
+
+def test_a_target_that_moves_twice(tmp_path):
+    mission = _write(tmp_path, "twice", """
+        description = "to (6,0,0) round a sphere; the target moves at 3 s and again at 7 s"
+        kind = "retarget"
+        duration_s = 15.0
+        [goal]
+        position = [6.0, 0.0, 0.0]
+        [wind]
+        constant = [0.1, 0.0, 0.0]
+        [[obstacles]]
+        kind = "sphere"
+        name = "rock"
+        centre = [3.0, 0.0, 0.0]
+        radius = 1.0
+        [[events]]
+        t_s = 3.0
+        kind = "target-moves"
+        position = [6.0, -2.0, -1.0]
+        [[events]]
+        t_s = 7.0
+        kind = "target-moves"
+        position = [5.0, 1.5, -1.5]
+        """)
+    summary, log = fly(mission)
+    _event_replanned(summary, mission)
+    _safe_and_arrived(summary, log, mission)
+
+
+def test_an_obstacle_that_appears_late_and_off_the_axis(tmp_path):
+    mission = _write(tmp_path, "late", """
+        description = "to (8,0,-1) in 16 s; a sphere beside the way appears at 6.5 s"
+        kind = "trajectory"
+        duration_s = 16.0
+        [goal]
+        position = [8.0, 0.0, -1.0]
+        [[obstacles]]
+        kind = "sphere"
+        name = "balloon"
+        centre = [5.5, 0.4, -0.9]
+        radius = 0.7
+        appears_at_s = 6.5
+        [[events]]
+        t_s = 6.5
+        kind = "obstacle-appears"
+        obstacle = "balloon"
+        """)
+    summary, log = fly(mission)
+    _event_replanned(summary, mission)
+    _safe_and_arrived(summary, log, mission)
+
+
+def test_an_impossible_new_goal_keeps_the_vehicle_safe_and_says_so(tmp_path, cli):
+    text = """
+        description = "the target moves into the rock at 3 s"
+        kind = "retarget"
+        duration_s = 12.0
+        [goal]
+        position = [5.0, 0.0, 0.0]
+        [[obstacles]]
+        kind = "sphere"
+        name = "rock"
+        centre = [3.0, 3.0, 0.0]
+        radius = 1.0
+        [[events]]
+        t_s = 3.0
+        kind = "target-moves"
+        position = [3.0, 3.0, 0.0]
+        """
+    mission = _write(tmp_path, "impossible", text)
+    summary, log = fly(mission, model="control")
+    assert not summary["collided"] and summary["min_clearance_m"] > 0
+    assert summary["reached_goal"] is False
+    assert summary["replan_failures"] >= 1 and "inside rock" in summary["outcome"]
+    # The CLI flies it too: no traceback, exit code 1, the outcome in the summary.
+    result = cli("fly", tmp_path / "impossible.toml", "--model", "control", "--out", tmp_path / "out")
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    assert "inside rock" in result.stdout
+
+
+# -- MBPC --------------------------------------------------------------------------------------------
+def test_mbpc_climb_resolves_every_tick_and_is_deterministic():
+    mission = missions.load("i-a")
+    summary, log = fly(mission, controller="mbpc", model="control")
+    ticks = summary["replan_log"]
+    assert summary["reached_goal"] and summary["controller"] == "mbpc"
+    times = np.array([r["t_s"] for r in ticks])
+    assert np.allclose(np.diff(times), 0.1) and times[0] == pytest.approx(0.1)
+    assert times[-1] <= mission.duration_s - 0.5 + 1e-9  # section 4.1.3: T < 0.5 s flies the last plan
+    again, log2 = fly(mission, controller="mbpc", model="control")
+    assert np.array_equal(log["x"], log2["x"])
+
+
+def test_mbpc_falls_back_to_the_last_feasible_reference(tmp_path):
+    mission = _write(tmp_path, "mbpc-fallback", """
+        description = "climb 3 m in 6 s; at 2 s the target moves into a rock"
+        kind = "retarget"
+        duration_s = 6.0
+        [goal]
+        position = [0.0, 0.0, -3.0]
+        [[obstacles]]
+        kind = "sphere"
+        name = "rock"
+        centre = [4.0, 0.0, -3.0]
+        radius = 1.0
+        [[events]]
+        t_s = 2.0
+        kind = "target-moves"
+        position = [4.0, 0.0, -3.0]
+        """)
+    summary, log = fly(mission, controller="mbpc", model="control")
+    failed = [r for r in summary["replan_log"] if not r["success"]]
+    assert failed and all(r["t_s"] >= 2.0 for r in failed)
+    assert all(r["outcome"] == "kept reference" for r in failed)
+    # The flight went on along the last feasible plan, to the old target.
+    assert np.linalg.norm(log["x"][-1, :3] - (0.0, 0.0, -3.0)) < 0.25
+    assert not summary["collided"]
+
+
+def test_mbpc_evaluation_budget_overruns_keep_the_reference():
+    mission = missions.load("i-a")
+    summary, _ = fly(mission, controller="mbpc", model="control", online=OnlineConfig(budget_evaluations=1))
+    overruns = [r for r in summary["replan_log"] if r["outcome"].startswith("overrun")]
+    assert overruns and summary["reached_goal"]
+
+
+def test_modelled_latency_delays_the_switch_over():
+    summary, log = _flight("iv", online=OnlineConfig(latency_s=0.3))
+    record = summary["replan_log"][0]
+    assert record["ready_s"] == pytest.approx(record["t_s"] + 0.3)
+    assert log.history.flown[1].start_time == pytest.approx(record["t_s"])
+    assert summary["reached_goal"] and not summary["collided"]
