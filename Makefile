@@ -14,7 +14,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/quad-drake fly hover-xpro --model full --out out/hover-xpro
+	$(VENV)/bin/quad-drake fly iv --controller combined --html --out out/iv > /dev/null
+	@echo "mission iv (combined controller): out/iv/summary.json, out/iv/replans.png, out/iv/replay.html"
 
 test: $(STAMP)
 	$(VENV)/bin/lint-imports

@@ -113,8 +113,9 @@ class FlightPlanner:
     def replan(self, world, t_now: float, previous=None, measured=None, warm: bool = True):
         """A plan at ``t_now`` s to the goal of ``world``, arriving when the mission's time says
         (eq. 4.2), warm-started from ``previous`` (the plan being flown, a :class:`PlanResult`)
-        unless ``warm`` is false (the old plan runs through a new obstacle: the planner's own
-        guess in the new world is the better start).
+        unless ``warm`` is false (the old plan runs through a new obstacle: the direct planner's
+        own guess in the new world is the better start; the output-space planner pushes the old
+        path clear of it and starts there).
 
         It starts from the ``measured`` 12-state when one is given (MBPC, a drifted vehicle),
         else from ``previous``'s own state at ``t_now``: continuous to the jerk, so the LQR sees
@@ -128,7 +129,9 @@ class FlightPlanner:
             reference = previous.reference
             start = (Boundary.from_flat(reference.flat(local)[:, :, 0]) if self.method == "direct"
                      else reference.states_inputs(local)[0][0])
-        return self.planner(world, in_flight=True).replan(start, t_now, previous if warm else None)
+        # The output-space planner pushes the old path out of new obstacles itself (pushed_clear).
+        guess = previous if warm or self.method == "output-space" else None
+        return self.planner(world, in_flight=True).replan(start, t_now, guess)
 
 
 def tick_options(options, iterations: int):

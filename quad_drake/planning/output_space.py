@@ -29,7 +29,7 @@ import numpy as np
 
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian
 from quad_drake.planning.bases import make_basis, refit
-from quad_drake.planning.constraints import Violation, split_constraints
+from quad_drake.planning.constraints import Violation, clear_goal, split_constraints
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, worst_per_point
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.problem import PlanningError, PlanningProblem
@@ -359,6 +359,23 @@ class OutputSpacePlanner:
                              "default" if initial_guess is None else "caller", resume=self.options.retries)
         return OutputSpaceResult.extending(base, basis=self.options.basis)
 
+    def pushed_clear(self, coefficients, samples: int = 60) -> np.ndarray:
+        """``coefficients`` (M+1, 4) with the path pushed out of every obstacle it comes within
+        the obstacle margin of (each sample moved along the obstacle row's gradient, as
+        :func:`~quad_drake.planning.constraints.clear_goal` moves a goal) and fitted again: the
+        warm start of a re-plan whose old path runs through a newly known obstacle."""
+        a = np.asarray(coefficients, dtype=float).reshape(self.n_coef, 4)
+        tau = np.linspace(0.0, 1.0, samples)
+        B = self.basis.matrices(tau * self.problem.duration, self.problem.duration, 0)[0]
+        path = B @ a
+        margin = self.options.obstacle_margin + 0.05
+        moved = path.copy()
+        for k in range(1, samples):  # the start stays where it is
+            moved[k, :3] = clear_goal(moved[k, :3], self.problem.obstacles, margin)
+        if np.array_equal(moved, path):
+            return a.ravel()
+        return np.linalg.lstsq(B, moved, rcond=None)[0].ravel()
+
     def zero_guess(self) -> np.ndarray:
         """The thesis's all-zero initial guess (section 3.7.1), with a 1 mm bias on z.
 
@@ -408,6 +425,7 @@ class OutputSpacePlanner:
         if previous is not None:
             old = previous.reference
             guess = refit(self.basis, old.coefficients, old.duration, float(t_now) - previous.start_time, duration)
+            guess = self.pushed_clear(guess)
         result = self._solve(guess)
         result.start_time = float(t_now)
         return result
