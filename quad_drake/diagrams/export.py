@@ -11,11 +11,28 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
+from quad_drake.diagrams.mbpc import build_mbpc_diagram
+from quad_drake.missions import load as load_mission
+from quad_drake.online.planners import FlightPlanner
+from quad_drake.online.world import world_at
+
+
+def _online(build, mission_id: str):
+    """An on-line diagram of ``mission_id`` around its first plan (full model, default loop)."""
+    mission = load_mission(mission_id)
+    planner = FlightPlanner(mission)
+    world = world_at(mission, 0.0)
+    first = planner.plan(world)
+    return build(LqrConfig(model="full", reference=first.reference), mission, planner, first, world).diagram
+
 
 BUILDERS = {
     "lqr_full": lambda: build_lqr_diagram(LqrConfig(model="full")).diagram,
     "lqr_control": lambda: build_lqr_diagram(LqrConfig(model="control")).diagram,
+    "mbpc_full": lambda: _online(build_mbpc_diagram, "ii-a"),
+    "combined_full": lambda: _online(build_combined_diagram, "iv"),
 }
 """Diagram name → function building it with default settings."""
 
