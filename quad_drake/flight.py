@@ -226,7 +226,7 @@ def flown_references(log: FlightLog, samples: int = 400) -> list:
     flown = list(log.history.flown)
     out = []
     for k, active in enumerate(flown):
-        until = flown[k + 1].start_time if k + 1 < len(flown) else float(log.t[-1])
+        until = flown[k + 1].took_over if k + 1 < len(flown) else float(log.t[-1])
         if active.plan is None:
             t = np.array([active.start_time, until])
         else:
@@ -234,7 +234,7 @@ def flown_references(log: FlightLog, samples: int = 400) -> list:
         x = np.array([active.states_inputs(ti)[0] for ti in t]) if active.plan is None else \
             active.plan.reference.states_inputs(t - active.start_time)[0]
         label = "first plan" if k == 0 else ("hover hold" if active.plan is None else f"re-plan at {active.start_time:.2f} s")
-        out.append((label, t, x, active.start_time, until))
+        out.append((label, t, x, active.took_over, until))
     return out
 
 

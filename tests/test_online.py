@@ -313,5 +313,35 @@ def test_modelled_latency_delays_the_switch_over():
     summary, log = _flight("iv", online=OnlineConfig(latency_s=0.3))
     record = summary["replan_log"][0]
     assert record["ready_s"] == pytest.approx(record["t_s"] + 0.3)
-    assert log.history.flown[1].start_time == pytest.approx(record["t_s"])
+    new = log.history.flown[1]
+    assert new.start_time == pytest.approx(record["t_s"]) and new.took_over == pytest.approx(record["ready_s"])
     assert summary["reached_goal"] and not summary["collided"]
+
+
+def test_an_immediate_threat_hovers_while_the_new_plan_is_computed(tmp_path):
+    mission = _write(tmp_path, "threat", """
+        description = "to (8,0,0) in 12 s; at 4 s a sphere is seen just ahead"
+        kind = "trajectory"
+        duration_s = 12.0
+        [goal]
+        position = [8.0, 0.0, 0.0]
+        [[obstacles]]
+        kind = "sphere"
+        name = "ahead"
+        centre = [2.9, 0.0, 0.0]
+        radius = 0.4
+        appears_at_s = 4.0
+        [[events]]
+        t_s = 4.0
+        kind = "obstacle-appears"
+        obstacle = "ahead"
+        """)
+    summary, log = fly(mission, model="control", online=OnlineConfig(latency_s=0.5))
+    first = summary["replan_log"][0]
+    assert first["t_s"] == pytest.approx(4.05) and first["outcome"] == "hover, then new reference"
+    first_plan, hover, new = log.history.flown
+    assert hover.plan is None and hover.start_time == pytest.approx(4.05)
+    assert new.plan is not None and new.start_time == pytest.approx(4.05) and new.took_over == pytest.approx(4.55)
+    at = np.searchsorted(log.t, 4.3)
+    assert np.allclose(log["x_ref"][at, :3], hover.hover[:3])  # holding, not flying into the sphere
+    assert not summary["collided"] and summary["reached_goal"]

@@ -12,7 +12,7 @@ re-solving every tick. Every re-plan is recorded as a :class:`Replan`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -35,6 +35,13 @@ class Active:
     start_time: float
     world: object = None
     hover: np.ndarray | None = None
+    flown_from: float | None = None
+    """When it took over (after a modelled latency: later than ``start_time``); None: at once."""
+
+    @property
+    def took_over(self) -> float:
+        """The time this reference started being flown."""
+        return self.start_time if self.flown_from is None else self.flown_from
 
     def __deepcopy__(self, memo):
         return self
@@ -160,7 +167,8 @@ class TrajectoryGenerator(LeafSystem):
         old = context.get_abstract_state(self._state).get_value()
         new = old
         if old.pending is not None and t >= old.pending[0] - 1e-9:
-            new = GeneratorState(old.pending[1], None, old.records, old.flown + (old.pending[1],))
+            ready = replace(old.pending[1], flown_from=t)
+            new = GeneratorState(ready, None, old.records, old.flown + (ready,))
         decision = self.decision(context, t, new)
         if decision.reason is not None and new.pending is None:
             new = self._replan(context, t, new, decision)
@@ -194,15 +202,14 @@ class TrajectoryGenerator(LeafSystem):
         accepted, refused = self._accept(result, wall)
         latency = 0.0 if self.latency_s is None else (wall if self.latency_s == "measured" else float(self.latency_s))
         ready = t + latency
-        active, pending, flown = old.active, None, old.flown
+        active, pending = old.active, None
         if accepted:
             fresh = Active(result, t, world)
             if latency > 0:
                 pending = (ready, fresh)
                 outcome = "new reference (after latency)"
             else:
-                active, flown = fresh, flown + (fresh,)
-                outcome = "new reference"
+                active, outcome = fresh, "new reference"
             if decision.threat and latency > 0:
                 active, outcome = self._hover(context, old.active), "hover, then new reference"
         elif decision.threat or old.active.hover is not None:
@@ -215,6 +222,7 @@ class TrajectoryGenerator(LeafSystem):
             message=message, ready_s=ready if accepted else t,
             cost=float(result.cost) if result is not None else float("nan"),
         )  # fmt: skip
+        flown = old.flown if active is old.active else old.flown + (active,)
         return GeneratorState(active, pending, old.records + (record,), flown)
 
     def _hover(self, context, active: Active) -> Active:

@@ -132,13 +132,11 @@ class Basis:
             g[0, 1] = 1.0 - tau
             if n_d > 1:
                 g[1, 1] = -1.0
-            for k in range(1, n_k - 1):
-                a = 2 * k + 1 - tau
-                for d in range(n_d):
-                    v = a * g[d, k] - k * g[d, k - 1]
-                    if d:
-                        v -= d * g[d - 1, k]
-                    g[d, k + 1] = v / (k + 1)
+            orders = np.arange(1, n_d)[:, None]
+            for k in range(1, n_k - 1):  # all derivative orders at once
+                v = (2 * k + 1 - tau) * g[:, k] - k * g[:, k - 1]
+                v[1:] -= orders * g[:-1, k]
+                g[:, k + 1] = v / (k + 1)
             scale = 1.0 / unit
         else:  # chebyshev, first kind
             s = 2.0 * tau - 1.0 if self.scaled else tau
@@ -146,12 +144,11 @@ class Basis:
             g[0, 1] = s
             if n_d > 1:
                 g[1, 1] = 1.0
-            for k in range(1, n_k - 1):
-                for d in range(n_d):
-                    v = 2.0 * s * g[d, k] - g[d, k - 1]
-                    if d:
-                        v += 2.0 * d * g[d - 1, k]
-                    g[d, k + 1] = v
+            orders = np.arange(1, n_d)[:, None]
+            for k in range(1, n_k - 1):  # all derivative orders at once
+                v = 2.0 * s * g[:, k] - g[:, k - 1]
+                v[1:] += 2.0 * orders * g[:-1, k]
+                g[:, k + 1] = v
             scale = (2.0 / unit) if self.scaled else 1.0
         if scale != 1.0:
             g *= (scale ** np.arange(n_d))[:, None, None]
