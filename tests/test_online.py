@@ -294,9 +294,9 @@ def test_mbpc_falls_back_to_the_last_feasible_reference(tmp_path):
         position = [4.0, 0.0, -3.0]
         """)
     summary, log = fly(mission, controller="mbpc", model="control")
-    failed = [r for r in summary["replan_log"] if not r["success"]]
-    assert failed and all(r["t_s"] >= 2.0 for r in failed)
-    assert all(r["outcome"] == "kept reference" for r in failed)
+    after = [r for r in summary["replan_log"] if r["t_s"] >= 2.0]
+    assert after and not any(r["success"] for r in after)  # the new goal lies inside the rock
+    assert all(r["outcome"] == "kept reference" and "inside rock" in r["message"] for r in after)
     # The flight went on along the last feasible plan, to the old target.
     assert np.linalg.norm(log["x"][-1, :3] - (0.0, 0.0, -3.0)) < 0.25
     assert not summary["collided"]
@@ -328,7 +328,7 @@ def test_an_immediate_threat_hovers_while_the_new_plan_is_computed(tmp_path):
         [[obstacles]]
         kind = "sphere"
         name = "ahead"
-        centre = [2.9, 0.0, 0.0]
+        centre = [4.7, 0.0, 0.0]
         radius = 0.4
         appears_at_s = 4.0
         [[events]]
@@ -336,12 +336,15 @@ def test_an_immediate_threat_hovers_while_the_new_plan_is_computed(tmp_path):
         kind = "obstacle-appears"
         obstacle = "ahead"
         """)
-    summary, log = fly(mission, model="control", online=OnlineConfig(latency_s=0.5))
-    first = summary["replan_log"][0]
-    assert first["t_s"] == pytest.approx(4.05) and first["outcome"] == "hover, then new reference"
-    first_plan, hover, new = log.history.flown
+    online = OnlineConfig(latency_s=0.5, switch=SwitchConfig(threat_horizon_s=2.0))
+    summary, log = fly(mission, model="control", online=online)
+    first, second = summary["replan_log"][:2]
+    assert first["t_s"] == pytest.approx(4.05) and first["reason"] == "infeasible"
+    assert first["outcome"] == "hover"  # the vehicle cannot fly on while the new plan is computed
+    assert second["reason"] == "holding" and second["outcome"] == "new reference (after latency)"
+    first_plan, hover, new = log.history.flown[:3]
     assert hover.plan is None and hover.start_time == pytest.approx(4.05)
-    assert new.plan is not None and new.start_time == pytest.approx(4.05) and new.took_over == pytest.approx(4.55)
+    assert new.took_over == pytest.approx(second["ready_s"])
     at = np.searchsorted(log.t, 4.3)
     assert np.allclose(log["x_ref"][at, :3], hover.hover[:3])  # holding, not flying into the sphere
     assert not summary["collided"] and summary["reached_goal"]

@@ -165,13 +165,16 @@ class TrajectoryGenerator(LeafSystem):
     def _update(self, context, state):
         t = context.get_time()
         old = context.get_abstract_state(self._state).get_value()
-        new = old
         if old.pending is not None and t >= old.pending[0] - 1e-9:
+            # A new reference takes over; the switch judges it from the next period on (its
+            # inputs still show the old one).
             ready = replace(old.pending[1], flown_from=t)
             new = GeneratorState(ready, None, old.records, old.flown + (ready,))
-        decision = self.decision(context, t, new)
-        if decision.reason is not None and new.pending is None:
-            new = self._replan(context, t, new, decision)
+        else:
+            new = old
+            decision = self.decision(context, t, old)
+            if decision.reason is not None and old.pending is None:
+                new = self._replan(context, t, old, decision)
         if new is not old:
             state.get_mutable_abstract_state(self._state).set_value(new)
 
@@ -203,15 +206,18 @@ class TrajectoryGenerator(LeafSystem):
         latency = 0.0 if self.latency_s is None else (wall if self.latency_s == "measured" else float(self.latency_s))
         ready = t + latency
         active, pending = old.active, None
-        if accepted:
+        if accepted and decision.threat and latency > 0:
+            # It starts where the vehicle would have been, flying on into the threat: hover
+            # instead, and plan again from the hover (reason "holding").
+            accepted, outcome = False, "hover"
+            active = self._hover(context, old.active)
+        elif accepted:
             fresh = Active(result, t, world)
             if latency > 0:
                 pending = (ready, fresh)
                 outcome = "new reference (after latency)"
             else:
                 active, outcome = fresh, "new reference"
-            if decision.threat and latency > 0:
-                active, outcome = self._hover(context, old.active), "hover, then new reference"
         elif decision.threat or old.active.hover is not None:
             active, outcome = self._hover(context, old.active), "hover"
         else:
