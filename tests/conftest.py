@@ -31,7 +31,7 @@ def cli(capsys):
     return run
 
 
-HEAVY_FIRST = ("test_notebooks.py", "test_direct_report.py", "test_sweep.py", "test_robustness.py",
+HEAVY_FIRST = ("test_online.py", "test_notebooks.py", "test_direct_report.py", "test_sweep.py", "test_robustness.py",
                "test_envelope.py")
 """Modules with the longest tests, run first so that the workers finish together."""
 

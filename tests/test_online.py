@@ -4,6 +4,7 @@ iii-retarget, plus mission files written here that the repository does not have.
 
 from __future__ import annotations
 
+import json
 import textwrap
 
 import numpy as np
@@ -28,8 +29,13 @@ def _flight(mission_id, **kwargs):
 
 
 @pytest.fixture(scope="module")
-def iv_flight():
-    return _flight("iv")
+def iv_out(tmp_path_factory):
+    return tmp_path_factory.mktemp("iv")
+
+
+@pytest.fixture(scope="module")
+def iv_flight(iv_out):
+    return _flight("iv", out=iv_out, html=True)
 
 
 def _event_replanned(summary, mission):
@@ -141,6 +147,16 @@ def test_iv_replans_within_a_period_of_the_detection_and_arrives_clear(iv_flight
     assert lqr["collided"] and lqr["obstacle_clearance_m"]["sphere-2"] < 0
 
 
+def test_the_flight_directory_shows_the_replan(iv_flight, iv_out):
+    summary, _ = iv_flight
+    written = json.loads((iv_out / "summary.json").read_text())
+    assert written["replan_log"] == summary["replan_log"] and written["outcome"] == summary["outcome"]
+    assert (iv_out / "replans.png").stat().st_size > 10_000
+    page = (iv_out / "replay.html").read_text()  # the scene itself is checked in a browser (test_replay.py)
+    for entry in ("first plan", "re-plan at 5.05 s", "sphere-2 detected"):
+        assert entry in page, entry  # the page's legend
+
+
 def test_replan_starts_where_the_old_reference_was(iv_flight):
     """The new reference continues the old one's state at the switch-over (the output-space
     start fixes the 12-state, eq. 3.29; the direct method's also the jerk, section 5.5)."""
@@ -160,6 +176,7 @@ def test_moved_target_and_moved_shaft(mission_id):
     _safe_and_arrived(summary, log, mission)
 
 
+@pytest.mark.slow  # minutes: the direct method's first plan of iii-retarget and re-plans of both are slow
 @pytest.mark.parametrize("mission_id", ["vii", "iii-retarget"])
 def test_direct_method_missions_of_section_5_5(mission_id):
     mission = missions.load(mission_id)
@@ -167,6 +184,41 @@ def test_direct_method_missions_of_section_5_5(mission_id):
     assert summary["plan"]["method"] == "direct"
     _event_replanned(summary, mission)
     _safe_and_arrived(summary, log, mission)
+
+
+def test_direct_method_replans_around_a_late_sphere(tmp_path):
+    """Section 5.5's re-plan in the default run (vii and iii-retarget are marked slow)."""
+    mission = _write(tmp_path, "direct-late", """
+        description = "direct method to (6,0,0), arrival 8 s; a sphere appears on the way at 2 s"
+        kind = "trajectory"
+        duration_s = 14.0
+        [goal]
+        position = [6.0, 0.0, 0.0]
+        [wind]
+        constant = [0.1, 0.0, 0.0]
+        [planner]
+        method = "direct"
+        w = 0.75
+        arrival_s = 8.0
+        [[obstacles]]
+        kind = "sphere"
+        name = "late"
+        centre = [4.0, 0.0, 0.0]
+        radius = 0.5
+        appears_at_s = 2.0
+        [[events]]
+        t_s = 2.0
+        kind = "obstacle-appears"
+        obstacle = "late"
+        """)
+    summary, log = fly(mission, model="control")
+    assert summary["plan"]["method"] == "direct"
+    _event_replanned(summary, mission)
+    _safe_and_arrived(summary, log, mission)
+    old, new = log.history.flown
+    t = new.start_time  # the direct method continues the old reference to the jerk
+    assert np.allclose(old.plan.reference.flat([t - old.start_time])[:4, :, 0],
+                       new.plan.reference.flat([0.0])[:4, :, 0], atol=1e-6)
 
 
 def test_combined_flights_are_deterministic(iv_flight):
