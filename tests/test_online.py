@@ -316,16 +316,36 @@ def test_an_impossible_new_goal_keeps_the_vehicle_safe_and_says_so(tmp_path, cli
 
 
 # -- MBPC --------------------------------------------------------------------------------------------
-def test_mbpc_climb_resolves_every_tick_and_is_deterministic():
-    mission = missions.load("i-a")
+def test_mbpc_climb_resolves_every_tick():
+    mission = missions.load("i-a")  # Fig. 4.1
     summary, log = fly(mission, controller="mbpc", model="control")
     ticks = summary["replan_log"]
     assert summary["reached_goal"] and summary["controller"] == "mbpc"
     times = np.array([r["t_s"] for r in ticks])
     assert np.allclose(np.diff(times), 0.1) and times[0] == pytest.approx(0.1)
     assert times[-1] <= mission.duration_s - 0.5 + 1e-9  # section 4.1.3: T < 0.5 s flies the last plan
-    again, log2 = fly(mission, controller="mbpc", model="control")
+    assert sum(r["success"] for r in ticks) >= 0.8 * len(ticks)
+
+
+def test_mbpc_is_deterministic_and_its_budget_discards_long_solves(tmp_path):
+    mission = _write(tmp_path, "short-climb", """
+        description = "climb 2 m in 3 s"
+        kind = "trajectory"
+        duration_s = 3.0
+        [goal]
+        position = [0.0, 0.0, -2.0]
+        [wind]
+        constant = [0.1, 0.0, 0.0]
+        """)
+    online = OnlineConfig(budget_evaluations=12)
+    summary, log = fly(mission, controller="mbpc", model="control", online=online)
+    again, log2 = fly(mission, controller="mbpc", model="control", online=online)
     assert np.array_equal(log["x"], log2["x"])
+    assert [r["outcome"] for r in summary["replan_log"]] == [r["outcome"] for r in again["replan_log"]]
+    overruns = [r for r in summary["replan_log"] if r["outcome"].startswith("overrun")]
+    assert overruns and all(r["evaluations"] > 12 for r in overruns)
+    assert all(r["evaluations"] <= 12 for r in summary["replan_log"] if r["success"])
+    assert summary["reached_goal"]
 
 
 def test_mbpc_falls_back_to_the_last_feasible_reference(tmp_path):
@@ -346,19 +366,12 @@ def test_mbpc_falls_back_to_the_last_feasible_reference(tmp_path):
         position = [4.0, 0.0, -3.0]
         """)
     summary, log = fly(mission, controller="mbpc", model="control")
-    after = [r for r in summary["replan_log"] if r["t_s"] >= 2.0]
+    after = [r for r in summary["replan_log"] if r["t_s"] > 2.0 + 1e-9]  # the tick at 2 s still saw the old goal
     assert after and not any(r["success"] for r in after)  # the new goal lies inside the rock
     assert all(r["outcome"] == "kept reference" and "inside rock" in r["message"] for r in after)
     # The flight went on along the last feasible plan, to the old target.
     assert np.linalg.norm(log["x"][-1, :3] - (0.0, 0.0, -3.0)) < 0.25
     assert not summary["collided"]
-
-
-def test_mbpc_evaluation_budget_overruns_keep_the_reference():
-    mission = missions.load("i-a")
-    summary, _ = fly(mission, controller="mbpc", model="control", online=OnlineConfig(budget_evaluations=1))
-    overruns = [r for r in summary["replan_log"] if r["outcome"].startswith("overrun")]
-    assert overruns and summary["reached_goal"]
 
 
 def test_modelled_latency_delays_the_switch_over():
