@@ -106,12 +106,18 @@ def cmd_plan(args) -> int:
 
 
 def cmd_report(args) -> int:
-    if getattr(args, "chapter", 3) == 5:
+    chapter = getattr(args, "chapter", 3)
+    out = Path(args.out) if args.out else Path("out/report")
+    if chapter == 4:  # the full report regenerates docs/reproduction-ch4-online.md; a quick one never does
+        from quad_drake.reports.chapter4_online import write_report
+
+        out = Path(args.out) if args.out else (Path("out/report") if args.quick else None)
+    elif chapter == 5:
         from quad_drake.reports.chapter5 import write_report
     else:
         from quad_drake.reports.chapter3 import write_report
 
-    path = write_report(Path(args.out), quick=args.quick)
+    path = write_report(out, quick=args.quick)
     print(path.read_text())
     print(f"wrote {path} and figures", file=sys.stderr)
     return 0
@@ -239,10 +245,13 @@ def build_parser() -> argparse.ArgumentParser:
     envelope.set_defaults(run=cmd_envelope)
 
     report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients")
-    report.add_argument("--out", default="out/report", help="directory (default out/report)")
-    report.add_argument("--quick", action="store_true", help="fewer bases, repeats and grid points")
-    report.add_argument("--chapter", type=int, choices=[3, 5], default=3,
-                        help="3: output-space planner (default); 5: direct method, Table 5.1, Fig. 5.3-5.22")
+    report.add_argument("--out", default=None,
+                        help="directory (default out/report; chapter 4: the repository's docs/, quick: out/report)")
+    report.add_argument("--quick", action="store_true",
+                        help="fewer bases, repeats and grid points (chapter 4: missions i-a and iv only)")
+    report.add_argument("--chapter", type=int, choices=[3, 4, 5], default=3,
+                        help="3: output-space planner (default); 4: LQR only, MBPC and the combined controller "
+                             "on missions i-a..iii-a and iv-vi; 5: direct method, Table 5.1, Fig. 5.3-5.22")
     report.set_defaults(run=cmd_report)
 
     diagrams = sub.add_parser("diagrams", help="write every builder's block diagram")
