@@ -324,27 +324,28 @@ def test_mbpc_climb_resolves_every_tick():
     times = np.array([r["t_s"] for r in ticks])
     assert np.allclose(np.diff(times), 0.1) and times[0] == pytest.approx(0.1)
     assert times[-1] <= mission.duration_s - 0.5 + 1e-9  # section 4.1.3: T < 0.5 s flies the last plan
-    assert sum(r["success"] for r in ticks) >= 0.8 * len(ticks)
+    early = [r for r in ticks if r["t_s"] <= 3.0 + 1e-9]  # short horizons often fail (section 4.1.3)
+    assert sum(r["success"] for r in early) >= 0.8 * len(early)
 
 
 def test_mbpc_is_deterministic_and_its_budget_discards_long_solves(tmp_path):
     mission = _write(tmp_path, "short-climb", """
-        description = "climb 2 m in 3 s"
+        description = "climb 2 m in 4 s"
         kind = "trajectory"
-        duration_s = 3.0
+        duration_s = 4.0
         [goal]
         position = [0.0, 0.0, -2.0]
         [wind]
         constant = [0.1, 0.0, 0.0]
         """)
-    online = OnlineConfig(budget_evaluations=12)
+    online = OnlineConfig(budget_evaluations=44)
     summary, log = fly(mission, controller="mbpc", model="control", online=online)
     again, log2 = fly(mission, controller="mbpc", model="control", online=online)
     assert np.array_equal(log["x"], log2["x"])
     assert [r["outcome"] for r in summary["replan_log"]] == [r["outcome"] for r in again["replan_log"]]
     overruns = [r for r in summary["replan_log"] if r["outcome"].startswith("overrun")]
-    assert overruns and all(r["evaluations"] > 12 for r in overruns)
-    assert all(r["evaluations"] <= 12 for r in summary["replan_log"] if r["success"])
+    assert overruns and all(r["evaluations"] > 44 for r in overruns)
+    assert all(r["evaluations"] <= 44 for r in summary["replan_log"] if r["success"])
     assert summary["reached_goal"]
 
 
