@@ -190,7 +190,9 @@ class DirectReference:
         """Flat derivatives (5, 4, N) at times ``t``."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         sigma = self.plan.flat(self.virtual(t))
-        sigma[1:, :, t > self.duration] = 0.0
+        # hover after the end; an instant within rounding of t_f (e.g. the optimiser's own node
+        # time, summed by another quadrature) is the end itself
+        sigma[1:, :, t > self.duration * (1.0 + 1e-12) + 1e-12] = 0.0
         return sigma
 
     def states_inputs(self, t):

@@ -22,7 +22,9 @@ derivatives (eq. 5.16–5.18 and the 4th order), and the flat map
   for λ are not required"), at a moving end ``λ = 1, λ′ = λ″ = 0`` (below).
 
 After a solver failure the other parametrisations of ``DirectOptions.escalation`` are tried
-(``λ`` with 4 free coefficients, then ``V``); the message names them.
+(``λ`` with 4 free coefficients, then ``V``) — for a plan with a moving end, path order
+``DirectOptions.moving_order`` (8) first, since a given start jerk leaves an order-7 path only
+τ_f and the final jerk; the message names them.
 
 Boundary states (eq. 5.24–5.31)
 -------------------------------
@@ -54,7 +56,9 @@ for order > 7, the free path coefficients ``a_8..a_M`` of x, y, z.
 Initial guess: the straight line (jerks along it, τ_f and the speed from a cruise estimate or
 the arrival time T), or — when that line crosses an obstacle — the free path variables fitted
 by least squares to a polyline round it (:meth:`DirectMethodPlanner.detour_waypoints`: beside a
-sphere or building, above a shaft's mouth). The goal is moved off an obstacle's surface (a
+sphere or building, above a shaft's mouth). A re-plan also fits the remainder of the plan being
+flown (:meth:`DirectMethodPlanner.guess_from`) and starts from whichever of the two violates the
+optimiser's rows less (obstacle rows first). The goal is moved off an obstacle's surface (a
 shaft's floor) by twice ``obstacle_margin``, inside the goal box.
 
 Costs (eq. 5.49, 5.50, 5.53, or yours)
@@ -181,6 +185,12 @@ class DirectOptions:
 
     order: int = 7
     """Path polynomial order (5, 6, 7 or higher; eq. 5.23 / 5.32–5.39)."""
+    moving_order: int | None = 8
+    """Path order tried first when a plan with a moving end (a re-plan in flight) fails at
+    ``order`` (None: never). A moving end's jerk is given (continuity to the jerk) where a rest
+    end's is free, so at order 7 a re-plan's whole path is fixed by τ_f and the final jerk —
+    often too little to go round an obstacle that has just appeared; order 8 gives back the
+    three free path variables of a rest-to-rest plan of order 7 (docs/decisions.md)."""
     nodes: int = 20
     speed_free: int = 2
     """Free coefficients of the speed polynomial (2: 5th-order V of eq. 5.48 for rest-to-rest)."""
@@ -219,8 +229,8 @@ class DirectOptions:
             raise PlanningError(f"unknown cost {self.cost!r}; known: {', '.join(COSTS)} or a callable")
         if self.speed not in ("V", "lambda"):
             raise PlanningError(f"unknown speed parametrisation {self.speed!r}; known: V, lambda")
-        if self.order < 5:
-            raise PlanningError(f"order must be >= 5 (eq. 5.23), got {self.order}")
+        if self.order < 5 or (self.moving_order is not None and self.moving_order < 5):
+            raise PlanningError(f"order and moving_order must be >= 5 (eq. 5.23), got {self.order}, {self.moving_order}")
         if self.nodes < 4 or self.speed_free < 1:
             raise PlanningError(f"nodes must be >= 4 and speed_free >= 1, got {self.nodes}, {self.speed_free}")
         if self.w is not None and not 0.0 <= self.w <= 1.0:
@@ -241,6 +251,8 @@ class DirectResult(PlanResult):
     speed: str = "lambda"
     """The speed parametrisation of this solution (``variables`` belong to it)."""
     speed_free: int = 2
+    order: int = 7
+    """The path order of this solution."""
 
     @property
     def t_final_eq513(self) -> float:
@@ -393,7 +405,7 @@ class DirectMethodPlanner:
     """
 
     def __init__(self, mission_or_problem, options: DirectOptions = DirectOptions(),
-                 start: Boundary | None = None, end: Boundary | None = None):
+                 start: Boundary | None = None, end: Boundary | None = None, previous=None):
         if isinstance(mission_or_problem, PlanningProblem):
             problem = mission_or_problem
         else:
@@ -407,6 +419,9 @@ class DirectMethodPlanner:
             end = Boundary.rest(clear_goal(problem.goal, problem.obstacles, 2 * options.obstacle_margin),
                                 problem.goal_yaw)
         self.end = end
+        self.previous = previous
+        """``(reference, t)``: the plan being flown and the time on it at this plan's start (a
+        re-plan): :meth:`default_guess` also fits its remainder (:meth:`guess_from`)."""
         self.distance = float(np.linalg.norm(self.end.flat[0, :3] - self.start.flat[0, :3]))
         if not (self.start.moving or self.end.moving) and self.distance < 1e-6:
             raise ZeroSpeedError("start and goal coincide: a rest-to-rest flight of zero length has no "
@@ -448,9 +463,24 @@ class DirectMethodPlanner:
         for sl in (self.i_j0, self.i_jf, self.i_path):
             if sl is not None:
                 self.scale[sl] = 30.0 * d  # s-jerks of a smooth rest-to-rest flight: ~30 × distance
-        # free speed coefficients: V in tens of m/s; λ_s = ds/dt about 1/flight time
-        self.scale[self.i_speed] = 10.0 if o.speed == "V" else 1.0
+        # free speed coefficients: V in tens of m/s; λ_s = ds/dt in units of 1/T when the arrival
+        # time T is given (t_f and the cost then move by O(T), not O(T²), per unit variable);
+        # minimum time starts from the time-scaled guess instead (:meth:`time_scaled`), λ_s in 1/s
+        if o.speed == "V":
+            self.scale[self.i_speed] = 10.0
+        else:
+            self.scale[self.i_speed] = 1.0 / self.expected_time() if self.arrival > 0 else 1.0
         self._program = None
+
+    def expected_time(self, speed: float | None = None) -> float:
+        """The flight time the guesses aim at (s): the arrival time T, else the distance at a
+        cruise ``speed`` (default ``min(2, distance/2)`` m/s) on a smooth rest-to-rest profile,
+        within the time budget."""
+        budget = self.problem.duration
+        if self.arrival > 0:
+            return min(self.arrival, budget)
+        cruise = speed if speed is not None else min(2.0, 0.5 * max(self.distance, 0.5))
+        return min(budget, max(self.distance, 0.5) * 1.875 / cruise)
 
     def tau_f(self, z) -> float:
         return float(z[self.i_tau] * self.scale[self.i_tau]) if self.i_tau is not None else self.distance
@@ -636,10 +666,14 @@ class DirectMethodPlanner:
         vt = ev["Vt"] @ S.Pv.T  # V > 0 (low degree: a few points suffice), |Q| > 0 at the nodes
         q = S.Pq @ ev["Q"]
         qq = sum(jets.square(q[..., j]) for j in range(3))
-        # |P′| > 0 inside, relative to the scale of Q (≈ 16 × distance for a rest-to-rest flight):
-        # a path that folds back on itself would stop there (section 8.4)
+        # |Q| ≥ 0.05 × distance inside (a path that folds back on itself would stop there, section
+        # 8.4), written as the bounded row −|Q|²/(|Q|² + d²) ≤ −t²/(1 + t²) (the same set): the
+        # row |Q|²/d² it replaces reached 10⁴ with Jacobian rows of 10³–10⁴ far from its bound
+        # (|Q| ≈ 16–200 × d), against O(1) for every other row, and SNOPT crawled in steps of
+        # 10⁻³ on mission iii-retarget (docs/decisions.md)
         qs = max(self.distance, 0.1) ** 2
-        for jet in (-vt, -qq / qs):
+        tangent = -jets.div(qq, qq + np.eye(1 + self.n_var)[0][:, None] * qs)
+        for jet in (-vt, tangent):
             vals.append(jet[0])
             jacs.append(jet[1:].T)
         vals.append(ev["t"][:1, -1])
@@ -676,7 +710,8 @@ class DirectMethodPlanner:
             rows = np.repeat((-o.obstacle_margin * ramp)[:, None], c.size, axis=1)
             rows[[0, -1]] = np.inf  # the ends' positions are boundary conditions, not variables
             ub.append(rows.ravel())
-        ub += [np.full(len(S.Pv), -1e-6), np.full(len(S.Pq), -_TANGENT_MIN**2), [self.problem.duration]]
+        ub += [np.full(len(S.Pv), -1e-6), np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)),
+               [self.problem.duration]]
         ub = np.concatenate(ub)
         lb = np.concatenate(lb + [np.full(len(ub) - sum(map(len, lb)), -np.inf)])
         return lb, ub
@@ -748,25 +783,35 @@ class DirectMethodPlanner:
 
     def refine(self, reference, violation: Violation) -> None:
         """A violation between nodes: insert its instant and its interval's neighbours' midpoints
-        as nodes."""
-        s_bad = float(reference.virtual(violation.time)[0])
+        as nodes. A flat-map singularity between nodes (e.g. u1 < 0 while a minimum-time climb
+        brakes) comes without an instant: the last regular point of a fine grid before the first
+        singular one is used (the flat map at the new node is defined, so its rows show SNOPT the
+        way back)."""
+        if violation.time is None or not np.isfinite(violation.time):
+            s_bad = self._first_singular_s(reference.plan)
+        else:
+            s_bad = float(reference.virtual(violation.time)[0])
         i = int(np.clip(np.searchsorted(self.s_nodes, s_bad) - 1, 0, self.nodes - 2))
         lo, hi = max(i - 1, 0), min(i + 2, self.nodes - 1)
         mids = 0.5 * (self.s_nodes[lo:hi] + self.s_nodes[lo + 1:hi + 1])
         self._layout(np.union1d(self.s_nodes, np.append(mids, s_bad)))
 
+    @staticmethod
+    def _first_singular_s(plan, points: int = 4001) -> float:
+        """The s of a fine grid just before the first point where the flat map of ``plan`` is
+        singular (the middle if there is none)."""
+        grid = np.linspace(0.0, 1.0, points)
+        try:
+            flat_to_state_input(plan.flat(grid))
+        except FlatnessSingularityError as err:
+            return float(grid[min(max(err.index - 1, 1), points - 2)])
+        return 0.5
+
     # -- guesses ------------------------------------------------------------------------------
     def initial_guess(self, remaining: float | None = None, speed: float | None = None) -> np.ndarray:
         """Scaled variables: jerks along the flight direction, τ_f and the speed from a cruise
         estimate, or from the ``remaining`` flight time of an earlier plan (:meth:`replan`)."""
-        budget = self.problem.duration
-        if remaining is not None:
-            t_guess = max(remaining, 0.5)
-        elif self.arrival > 0:
-            t_guess = min(self.arrival, budget)
-        else:
-            cruise = speed if speed is not None else min(2.0, 0.5 * max(self.distance, 0.5))
-            t_guess = min(budget, max(self.distance, 0.5) * 1.875 / cruise)
+        t_guess = max(remaining, 0.5) if remaining is not None else self.expected_time(speed)
         zp = self._straight(t_guess)
         # speed: least squares on the free coefficients towards a target profile with the right t_f
         s = np.linspace(0.0, 1.0, 41)
@@ -909,17 +954,32 @@ class DirectMethodPlanner:
     # -- solving ------------------------------------------------------------------------------
     def solve(self, initial_guess=None) -> DirectResult:
         """Solve from ``initial_guess`` (scaled variables; default: the straight line, or round the
-        obstacles it crosses). If SNOPT/IPOPT fails, the speed parametrisations of
-        ``options.escalation`` are tried in turn from their default guesses; the result reports
-        the attempts in its message and the total time."""
-        first = self._solve(initial_guess)
-        if first.success or not self.options.escalation:
+        obstacles it crosses). If SNOPT/IPOPT fails, a plan with a moving end is tried again at
+        ``options.moving_order``, then the speed parametrisations of ``options.escalation`` in turn
+        (at that order), each from its default guesses; the result reports the attempts in its
+        message and the total time."""
+        o = self.options
+        # a plan with a moving end that fails at its order is tried at moving_order first (from
+        # its default guesses); only that order's attempts fall back to other guesses
+        raise_order = ((self.start.moving or self.end.moving) and o.moving_order is not None
+                       and o.moving_order > o.order)
+        order = o.moving_order if raise_order else o.order
+        steps = ([(o.speed, o.speed_free)] if raise_order else []) + list(o.escalation)
+
+        def label(speed, free, at):
+            return f"{speed}/{free}" + (f" order {at}" if at != o.order else "")
+
+        first = self._solve(initial_guess, fallbacks=not raise_order)
+        if first.success or not steps:
             return first
         attempts = [first]
-        for speed, free in self.options.escalation:
-            options = replace(self.options, speed=speed, speed_free=free, escalation=(), w=self.w, arrival=self.arrival)
-            escalated = DirectMethodPlanner(self.problem, options, start=self.start, end=self.end)._solve(None)
-            escalated.attempts = [replace(a, guess=f"{speed}/{free} {a.guess}") for a in escalated.attempts]
+        for speed, free in steps:
+            options = replace(o, speed=speed, speed_free=free, order=order, moving_order=None, escalation=(),
+                              w=self.w, arrival=self.arrival)
+            escalated = DirectMethodPlanner(self.problem, options, start=self.start, end=self.end,
+                                            previous=self.previous)._solve(None)
+            escalated.attempts = [replace(a, guess=f"{label(speed, free, order)} {a.guess}")
+                                  for a in escalated.attempts]
             attempts.append(escalated)
             if escalated.success:
                 break
@@ -930,11 +990,12 @@ class DirectMethodPlanner:
         result.solve_time_s = sum(r.solve_time_s for r in attempts)
         result.evaluations = sum(r.evaluations for r in attempts)
         result.attempts = [a for r in attempts for a in r.attempts]
-        tried = ", ".join(f"{r.speed}/{r.speed_free}" for r in attempts)
-        result.message = f"{result.message} (speed parametrisations tried: {tried}; this one {result.speed}/{result.speed_free})"
+        tried = ", ".join(label(r.speed, r.speed_free, r.order) for r in attempts)
+        result.message = (f"{result.message} (speed parametrisations tried: {tried}; this one "
+                          f"{label(result.speed, result.speed_free, result.order)})")
         return result
 
-    def _solve(self, initial_guess=None) -> DirectResult:
+    def _solve(self, initial_guess=None, fallbacks: bool = True) -> DirectResult:
         o = self.options
         if initial_guess is None:
             z = self.default_guess()
@@ -944,14 +1005,14 @@ class DirectMethodPlanner:
             z = np.asarray(initial_guess, dtype=float)
         if z.shape != (self.n_var,):
             raise PlanningError(f"initial guess must have {self.n_var} variables, got {z.shape}")
-        fallbacks = self._fallbacks(caller_guess=initial_guess is not None)
+        fallbacks = self._fallbacks(caller_guess=initial_guess is not None) if fallbacks else list
         base, z = solve_loop(self, self.problem.constraints, z, fallbacks, o.max_refinements,
                              "default" if initial_guess is None else "caller")
         if not base.success and self.i_j0 is None and self.i_jf is None and not self.S.n_pf and self.detour_waypoints():
             base.message += (f"; order {o.order} between rest ends leaves no free path variable: the path is "
                              "the straight line, which crosses an obstacle (use order >= 7)")
         return DirectResult.extending(base, variables=z, tau_f=self.tau_f(z), s_nodes=self.s_nodes,
-                                      speed=o.speed, speed_free=o.speed_free)
+                                      speed=o.speed, speed_free=o.speed_free, order=o.order)
 
     def detour_waypoints(self) -> list:
         """Waypoints that take the straight start–goal line round the obstacles it crosses: beside
@@ -982,10 +1043,35 @@ class DirectMethodPlanner:
             points.append((k / 100.0, centre + n * (reach + 0.5)))
         return [p for _, p in sorted(points, key=lambda item: item[0])]
 
+    def guess_violation(self, z) -> tuple[float, float]:
+        """How far scaled ``z`` is from feasible, as the optimiser's rows see it (margins
+        included, natural units): ``(worst obstacle row, worst row)``, the first clipped at 0;
+        compared in that order, since SNOPT recovers from an input limit by slowing down but from
+        a path through an obstacle only by moving it across. ``(inf, inf)`` where the flight would
+        stop midway or the flat map is singular."""
+        ev = self._evaluate_flying(z)
+        if ev is None:
+            return (float("inf"), float("inf"))
+        g, _ = self._rows(ev)
+        lb, ub = self._bounds()
+        excess = np.maximum(g - ub, lb - g)
+        n_obstacle = sum(c.size for c in self.obstacles) * len(self.S.s_fine)
+        first = (len(self.bounded) + sum(c.size for c in self.general)) * self.nodes
+        obstacle = excess[first:first + n_obstacle]
+        return (float(max(obstacle.max(initial=0.0), 0.0)), float(excess.max(initial=0.0)))
+
     def default_guess(self) -> np.ndarray:
-        """The straight line, or round the obstacles it crosses (:meth:`detour_waypoints`)."""
+        """The straight line, or round the obstacles it crosses (:meth:`detour_waypoints`); for a
+        re-plan (``previous``), the least violating (:meth:`guess_violation`) of that and the
+        remainder of the plan being flown (:meth:`guess_from`): a plan made for another world (a
+        new obstacle across it, a goal that moved) can be far from any feasible point, and SNOPT
+        then spends hundreds of evaluations on getting back (docs/decisions.md)."""
         waypoints = self.detour_waypoints()
-        return self.guess_through(waypoints) if waypoints else self.initial_guess()
+        cold = self.guess_through(waypoints) if waypoints else self.initial_guess()
+        if self.previous is None:
+            return cold
+        warm = self.guess_from(*self.previous)
+        return min((warm, cold), key=self.guess_violation)  # the warm guess on a tie
 
     def _fallbacks(self, caller_guess: bool):
         """Guesses tried after a solver failure: the default guess (after a caller's guess), the
@@ -1005,7 +1091,8 @@ class DirectMethodPlanner:
         ``state``: a measured 12-element state (:meth:`Boundary.from_state`: level-flight thrust)
         or a :class:`Boundary` (e.g. the flat derivatives of the plan being flown, continuous to
         the jerk). Warm start: ``previous`` (the plan being flown, started at its
-        ``start_time``) is fitted over its remainder (:meth:`guess_from`)."""
+        ``start_time``) is fitted over its remainder (:meth:`guess_from`) and used unless the cold
+        default guess violates the rows less (:meth:`default_guess`)."""
         budget = time_left(t_now, self.problem.duration)
         t_now = float(t_now)
         start = state if isinstance(state, Boundary) else Boundary.from_state(state, rest_speed=self.options.rest_speed)
@@ -1013,11 +1100,9 @@ class DirectMethodPlanner:
         options = replace(self.options, w=self.w, arrival=arrival)
         problem = replace(self.problem, start=self.problem.start if isinstance(state, Boundary) else state,
                           duration=budget)
-        planner = DirectMethodPlanner(problem, options, start=start, end=self.end)
+        warm = None
         if previous is not None and previous.reference is not None:
-            guess = planner.guess_from(previous.reference, t_now - previous.start_time)
-        else:
-            guess = planner.initial_guess(remaining=arrival if arrival > 0 else None)
-        result = planner.solve(guess)
+            warm = (previous.reference, t_now - previous.start_time)
+        result = DirectMethodPlanner(problem, options, start=start, end=self.end, previous=warm).solve()
         result.start_time = t_now
         return result
