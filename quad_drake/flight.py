@@ -262,7 +262,7 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
     if mission.kind not in TRAJECTORY_KINDS:
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
                                       f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
-    planner = FlightPlanner(mission, method, plan_options)
+    planner = FlightPlanner(mission, method, plan_options, rti=online.rti)
     start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
     world = Environment(mission, sensing_range_m=online.sensing_range_m).initial_world(start[:3])
     first = planner.plan(world)

@@ -30,6 +30,9 @@ class OnlineConfig:
     """MBPC: a tick's wall-time budget (s; not reproducible); None: none."""
     min_horizon_s: float = 0.5
     """MBPC: below this much time left the last reference is flown (section 4.1.3, T < 0.5 s)."""
+    rti: bool = False
+    """Re-plan by real-time iteration (``quad_drake.online.rti``: QP steps, SNOPT as fallback);
+    output-space plans only."""
 
     def __post_init__(self):
         if not self.mbpc_period_s > 0:

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from quad_drake.online.rti import RtiPlanner
 from quad_drake.planning.constraints import clear_goal
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
@@ -66,13 +67,17 @@ class FlightPlanner:
 
     ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (chapter 5; None: the mission
     file's); ``options`` are that planner's (default :data:`FLIGHT_PLAN` /
-    :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored).
+    :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored). ``rti=True`` re-plans
+    by real-time iteration (:class:`~quad_drake.online.rti.RtiPlanner`, output-space only).
     """
 
-    def __init__(self, mission, method: str | None = None, options=None):
+    def __init__(self, mission, method: str | None = None, options=None, rti: bool = False):
         method = mission.planner.method if method is None else method
         if method not in PLAN_METHODS:
             raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
+        if rti and method != "output-space":
+            raise UnsupportedMissionError(f"real-time iteration (rti) needs the output-space planner, not {method!r}")
+        self.rti = bool(rti)
         if method == "direct":
             options = options if isinstance(options, DirectOptions) else FLIGHT_DIRECT_PLAN
         else:
@@ -87,6 +92,8 @@ class FlightPlanner:
             problem = flight_problem(self.mission, self.method, world)
             make = DirectMethodPlanner if self.method == "direct" else OutputSpacePlanner
             self._planners = {key: make(problem, self.options)}  # an older world is never planned again
+            if self.rti:
+                self._planners[key] = RtiPlanner(self._planners[key])
         return self._planners[key]
 
     def plan(self, world=None):

@@ -249,6 +249,25 @@ class OutputSpacePlanner:
         grad[:, :3] = B1.T @ dv.T
         return np.array([value]), grad.reshape(1, -1)
 
+    def cost_hessian(self, a) -> np.ndarray:
+        """The exact Hessian (n, n) of eq. 3.48 at coefficients ``a``: positive semi-definite
+        (the cost is a mean of weighted norms of velocity, convex in ``a``); zero in yaw."""
+        opts = self.options
+        B1 = self._quad_velocity / self.evaluator.duration  # (Q, M+1)
+        v = B1 @ a.reshape(self.n_coef, 4)[:, :3]  # (Q, 3)
+        weights = np.asarray(opts.weights)
+        pv = weights * v
+        speed = np.sqrt((pv * v).sum(axis=1) + opts.speed_smoothing**2)
+        # d²/dv² sqrt(vᵀPv + ε²) = P/s - (Pv)(Pv)ᵀ/s³ at each point, weighted by the quadrature
+        w = self._quad_weights / speed
+        hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
+        for j in range(3):
+            for i in range(j, 3):
+                c = -w * pv[:, j] * pv[:, i] / speed**2 + (w * weights[j] if i == j else 0.0)
+                hessian[:, j, :, i] = block = (B1.T * c) @ B1
+                hessian[:, i, :, j] = block.T
+        return hessian.reshape(self.n_coef * 4, self.n_coef * 4)
+
     def _initial_linear_rows(self):
         """Eq. 3.29's rows that are linear in the coefficients: position, velocity, yaw, yaw rate
         and the attitude: (phi0, theta0) fix the thrust direction ``q = (-xdd, ydd, g - zdd)``,
@@ -390,6 +409,15 @@ class OutputSpacePlanner:
 
         With ``previous`` (the plan being flown), the initial guess is its trajectory restarted
         at ``t_now`` (re-expressed exactly in the new time window), i.e. a warm start."""
+        result = self._solve(self.restart(state, t_now, previous))
+        result.start_time = float(t_now)
+        return result
+
+    def restart(self, state, t_now: float, previous: PlanResult | None = None) -> np.ndarray | None:
+        """Pose the re-plan of :meth:`replan` without solving it: the problem starts from the
+        measured ``state`` at ``t_now`` with the time left (the program's start rows and time
+        scaling updated in place); returns the warm start (``previous`` refitted into the new
+        window; None without one). The real-time iteration (``quad_drake.online.rti``) uses it."""
         state = np.asarray(state, dtype=float)
         if state.shape != (12,) or not np.all(np.isfinite(state)):
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
@@ -398,13 +426,10 @@ class OutputSpacePlanner:
         self.evaluator.set_duration(duration)
         A0, b0 = self._initial_linear_rows()
         self._program.linear[0].evaluator().UpdateCoefficients(A0, b0, b0)
-        guess = None
-        if previous is not None:
-            old = previous.reference
-            guess = refit(self.basis, old.coefficients, old.duration, float(t_now) - previous.start_time, duration)
-        result = self._solve(guess)
-        result.start_time = float(t_now)
-        return result
+        if previous is None:
+            return None
+        old = previous.reference
+        return refit(self.basis, old.coefficients, old.duration, float(t_now) - previous.start_time, duration)
 
     # -- feasibility -----------------------------------------------------------------------------
     def _violating_tau(self, reference):
