@@ -67,21 +67,25 @@ REPLAN_FLOOR_FACTOR = 2.5
 
 def relative_to(baseline: str, name: str, check: Callable | None = None) -> Callable:
     """``check`` (or none) extended with ``over_<baseline>`` = median of ``name`` / median of
-    ``baseline``; the baseline joins the check's ``needs``, so it is timed in the same run."""
+    ``baseline`` (and ``p99_over_<baseline>`` = ``name``'s ``p99_s`` / the same median, when
+    ``name`` has one); the baseline joins the check's ``needs``, so it is timed in the same run."""
 
     def ratio_check(results):
         extra, met = check(results) if check is not None else ({}, None)
-        return {**extra, f"over_{baseline}": ratio_to(results, name, baseline)}, met
+        extra = {**extra, f"over_{baseline}": ratio_to(results, name, baseline)}
+        if "p99_s" in results[name]:
+            extra[f"p99_over_{baseline}"] = ratio_to(results, name, baseline, "p99_s")
+        return extra, met
 
     ratio_check.needs = (*getattr(check, "needs", ()), baseline)
     ratio_check.alongside = baseline
     return ratio_check
 
 
-def ratio_to(results, name: str, baseline: str) -> float:
-    """``name``'s median over ``baseline``'s, the baseline as timed alongside ``name`` (interleaved
-    run by run) when it was, else its own median."""
-    return results[name]["median_s"] / results[name].get(f"{baseline}_alongside_s", results[baseline]["median_s"])
+def ratio_to(results, name: str, baseline: str, figure: str = "median_s") -> float:
+    """``name``'s median (or another ``figure`` of it, e.g. ``"p99_s"``) over ``baseline``'s median,
+    the baseline as timed alongside ``name`` (interleaved run by run) when it was, else its own."""
+    return results[name][figure] / results[name].get(f"{baseline}_alongside_s", results[baseline]["median_s"])
 
 
 def load_benchmarks() -> dict[str, Benchmark]:
@@ -100,8 +104,14 @@ def _timed(bench: Benchmark) -> float:
     return time.perf_counter() - start
 
 
+P99_MIN_RUNS = 20
+"""A benchmark with at least this many runs also reports ``p99_s``, the 99th percentile of its
+run times (linear interpolation between order statistics, as numpy's default)."""
+
+
 def time_benchmark(bench: Benchmark, alongside: Benchmark | None = None) -> dict:
-    """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run).
+    """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run), and
+    the 99th percentile ``p99_s`` with at least :data:`P99_MIN_RUNS` runs.
 
     With ``alongside`` (its baseline), each run of ``bench`` follows one run of the baseline and
     the baseline's median over those runs is ``<baseline>_alongside_s``: the ratio of the two
@@ -114,6 +124,8 @@ def time_benchmark(bench: Benchmark, alongside: Benchmark | None = None) -> dict
             beside.append(_timed(alongside))
         times.append(_timed(bench))
     out = {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": len(times)}
+    if len(times) >= P99_MIN_RUNS:
+        out["p99_s"] = statistics.quantiles(times, n=100, method="inclusive")[98]
     if beside:
         out[f"{alongside.name}_alongside_s"] = statistics.median(beside)
     return out

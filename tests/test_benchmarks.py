@@ -70,3 +70,24 @@ def test_a_ratio_uses_the_baseline_timed_alongside(registry):
     assert ratio_to(results, "a", "floor") == pytest.approx(2.0)
     assert all(getattr(registry[n].check, "alongside", None) == SNOPT_FLOOR
                for n in registry if n.startswith(("plan_", "replan_")))
+
+
+def test_p99_is_reported_from_twenty_runs_and_rated_against_the_floor(monkeypatch):
+    import quad_drake.benchmarks as runner
+
+    durations = list(np.random.default_rng(5).exponential(size=100))
+    clock = {"t": 0.0, "i": 0}
+
+    def run(_):
+        clock["t"] += durations[clock["i"] % len(durations)]
+        clock["i"] += 1
+
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: clock["t"])
+    timed = runner.time_benchmark(runner.Benchmark("a", run, repeats=100, warmup=False))
+    assert timed["p99_s"] == pytest.approx(np.percentile(durations, 99))
+    assert timed["median_s"] == pytest.approx(np.median(durations))
+    fewer = runner.time_benchmark(runner.Benchmark("b", run, repeats=runner.P99_MIN_RUNS - 1, warmup=False))
+    assert "p99_s" not in fewer
+    results = {"a": {"median_s": 0.3, "p99_s": 0.9, "floor_alongside_s": 0.15}, "floor": {"median_s": 0.1}}
+    extra, _ = relative_to("floor", "a")(results)
+    assert extra == {"over_floor": pytest.approx(2.0), "p99_over_floor": pytest.approx(6.0)}
