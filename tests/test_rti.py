@@ -50,7 +50,7 @@ def test_rti_ticks_are_feasible_and_start_at_the_measured_state(chain):
     for t, x, result in ticks:
         assert isinstance(result, RtiResult)
         assert result.solver == "daqp" and result.fallback == "" and result.success and result.feasible, result.message
-        assert 1 <= result.qp_steps <= planner.steps
+        assert 1 <= result.qp_steps <= (planner.steps + planner.extra_steps) * (1 + result.refinements)
         assert result.start_time == t and result.reference.duration == pytest.approx(15.0 - t)
         assert [a.guess for a in result.attempts][0] == "rti step 1"
         assert result.evaluations <= 1 + result.qp_steps + result.refinements

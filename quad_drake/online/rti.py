@@ -19,9 +19,10 @@ One tick of :meth:`RtiPlanner.replan`:
    built once (its cost and constraint bindings are updated in place, ``UpdateCoefficients``);
 3. step ``z ← z + d``; repeat up to ``steps`` times, stopping early once the start rows hold
    to ``start_tolerance``, the node rows hold and the step no longer changes the plan (RMS change
-   of the flat outputs below ``step_tolerance``);
-4. require the start rows (to ``start_tolerance``) and the node rows, tightened by the planner's
-   margins (to the dense check's tolerance), then run the planning core's dense check on the
+   of the flat outputs below ``step_tolerance``), and up to ``extra_steps`` more while the rows
+   do not hold yet (a large correction: the linearisation's error is second order in the step);
+4. require the start rows (to ``start_tolerance``) and the node rows within the planner's
+   tightened bounds (to ``row_tolerance``), then run the planning core's dense check on the
    reference; a violation between the nodes refines the nodes, as SNOPT's solve loop does, and
    steps again (at most ``max_refinements`` times). A QP that is infeasible (or fails), a row
    not met, or a dense-check violation left falls back to the planner's own SNOPT
@@ -53,11 +54,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.solvers import DaqpSolver, MathematicalProgram
+from pydrake.solvers import DaqpSolver, MathematicalProgram, SolverOptions
 
 from quad_drake.flatness import FlatnessSingularityError
 from quad_drake.planning.constraints import Violation
-from quad_drake.planning.feasibility import TOLERANCE, dense_check, is_feasible
+from quad_drake.planning.feasibility import dense_check, is_feasible
 from quad_drake.planning.output_space import OutputSpacePlanner, OutputSpaceResult
 from quad_drake.planning.problem import PlanningError
 from quad_drake.planning.result import Attempt, PlanResult
@@ -79,19 +80,22 @@ class RtiResult(OutputSpaceResult):
 class RtiPlanner:
     """Real-time iteration around an :class:`OutputSpacePlanner` (module docstring).
 
-    ``steps``: at most this many QP steps per tick (1–3 is the scheme); ``damping``: the ``μ`` of
-    the proximal term; ``start_tolerance``: how closely the start rows must hold; ``fallback``:
+    ``steps``: QP steps per tick (1–3 is the scheme; ``extra_steps`` more only while the rows do
+    not hold); ``damping``: the ``μ`` of the proximal term; ``start_tolerance``: how closely the
+    start rows must hold; ``row_tolerance``: how far the node rows may exceed their tightened
+    bounds (default 1e-4: a tenth of the smallest margin, 1e-3; the dense check still holds the
+    constraints themselves to 1e-6); ``max_refinements``: node refinements within a tick; ``fallback``:
     re-plan with SNOPT when the iteration fails (else return the failure). ``solve()`` is the
     planner's own (SNOPT initialises). Implements :class:`~quad_drake.planning.solve.Planner`.
     """
 
     def __init__(self, planner: OutputSpacePlanner, steps: int = 3, damping: float = 1e-5,
-                 start_tolerance: float = 1e-6, step_tolerance: float = 1e-4, max_refinements: int = 2,
-                 fallback: bool = True):
+                 start_tolerance: float = 1e-6, row_tolerance: float = 1e-4, step_tolerance: float = 1e-4,
+                 extra_steps: int = 3, max_refinements: int = 2, fallback: bool = True):
         if not isinstance(planner, OutputSpacePlanner):
             raise ValueError(f"real-time iteration needs an output-space planner, got {type(planner).__name__}")
-        if not 1 <= int(steps) <= 10:
-            raise ValueError(f"RTI steps must be between 1 and 10, got {steps!r}")
+        if not 1 <= int(steps) <= 10 or not 0 <= int(extra_steps) <= 10:
+            raise ValueError(f"RTI steps must be 1 to 10 (extra steps 0 to 10), got {steps!r} ({extra_steps!r})")
         if not damping > 0:
             raise ValueError(f"RTI damping must be > 0, got {damping!r}")
         solver = DaqpSolver()
@@ -99,8 +103,13 @@ class RtiPlanner:
             raise ValueError("real-time iteration needs Drake's DaqpSolver, which this pydrake lacks")
         self.planner, self.steps, self.damping = planner, int(steps), float(damping)
         self.start_tolerance, self.step_tolerance, self.fallback = start_tolerance, step_tolerance, fallback
-        self.max_refinements = int(max_refinements)
+        self.extra_steps, self.max_refinements = int(extra_steps), int(max_refinements)
+        self.row_tolerance = float(row_tolerance)
         self._solver = solver
+        self._options = SolverOptions()
+        # DAQP accepts rows violated by up to primal_tol (1e-6 by default); the start rows must
+        # hold to 1e-6 after the step, so the QP's own tolerance is tighter.
+        self._options.SetOption(solver.solver_id(), "primal_tol", 1e-9)
         self._metric = np.kron(_trajectory_metric(planner.basis), np.eye(4))
         self._gram = np.kron(_trajectory_metric(planner.basis, derivatives=0), np.eye(4))
         self._qp = None
@@ -175,12 +184,12 @@ class RtiPlanner:
         point, its evaluation and why the steps failed ("" when they did not)."""
         if value is None:
             return z, value, "the warm start is a flat-map singularity"
-        for _ in range(self.steps):
+        for taken in range(1, self.steps + self.extra_steps + 1):
             built = time.perf_counter()
             qp = self._update_qp(z, value)
             timing["setup_s"] += time.perf_counter() - built
             solved = time.perf_counter()
-            result = self._solver.Solve(qp.prog)
+            result = self._solver.Solve(qp.prog, None, self._options)
             elapsed = time.perf_counter() - solved
             timing["solver_s"] += elapsed
             status = f"{result.get_solution_result().name}, DAQP exitflag {result.get_solver_details().exitflag}"
@@ -193,8 +202,10 @@ class RtiPlanner:
             value = self._evaluate(z, timing)
             if value is None:
                 return z, value, f"step {len(attempts)} reached a flat-map singularity"
-            if self._converged(z, value, d):
-                break
+            start_rows, others = self._row_violation(z, value)
+            if start_rows <= self.start_tolerance and others <= self.row_tolerance:
+                if taken >= self.steps or np.sqrt(d @ self._gram @ d) <= self.step_tolerance:
+                    break  # RMS change of the flat outputs over the horizon (m, rad) below the tolerance
         return z, value, ""
 
     # -- the iteration ---------------------------------------------------------------------------
@@ -244,19 +255,14 @@ class RtiPlanner:
                 others = max(others, float(np.max(out)))
         return start_rows, others
 
-    def _converged(self, z, value, d) -> bool:
-        start_rows, others = self._row_violation(z, value)
-        change = float(np.sqrt(d @ self._gram @ d))  # RMS change of the flat outputs over the horizon (m, rad)
-        return start_rows <= self.start_tolerance and others <= TOLERANCE and change <= self.step_tolerance
-
     def _unmet(self, z, value) -> str:
         """Why the last step's point is not a plan of the program (the start rows, or the node rows
         within their tightened bounds: the dense check alone would not keep the margins), or ""."""
         start_rows, others = self._row_violation(z, value)
         if start_rows > self.start_tolerance:
-            return f"start rows met only to {start_rows:.2g} after {self.steps} QP steps"
-        if others > TOLERANCE:
-            return f"node rows violated by {others:.2g} after {self.steps} QP steps"
+            return f"start rows met only to {start_rows:.2g} after {self.steps + self.extra_steps} QP steps"
+        if others > self.row_tolerance:
+            return f"node rows violated by {others:.2g} after {self.steps + self.extra_steps} QP steps"
         return ""
 
     def _fall_back(self, state, t_now, previous, reason, attempts, spent_s, timing, evaluations,
