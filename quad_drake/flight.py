@@ -316,7 +316,7 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
     if mission.kind not in TRAJECTORY_KINDS:
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
                                       f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
-    planner = FlightPlanner(mission, method, plan_options)
+    planner = FlightPlanner(mission, method, plan_options, rti=online.rti)
     if controller == "mbpc":
         planner.replan_options = tick_options(planner.options, online.tick_iterations)
     start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
