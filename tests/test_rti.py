@@ -45,7 +45,7 @@ def chain():
 
 def test_rti_ticks_are_feasible_and_start_at_the_measured_state(chain):
     flight, world, ticks = chain
-    planner = flight.planner(world)
+    planner = flight.planner(world, in_flight=True)
     assert isinstance(planner, RtiPlanner) and isinstance(planner, Planner)
     for t, x, result in ticks:
         assert isinstance(result, RtiResult)
@@ -100,7 +100,7 @@ def test_without_fallback_a_failed_iteration_is_returned_as_such(chain):
     t, _, previous = ticks[-1]
     x = previous.reference.states_inputs([0.1])[0][0].copy()
     x[:3] = (3.0, 0.0, -0.5)
-    bare = RtiPlanner(flight.planner(world).planner, fallback=False)
+    bare = RtiPlanner(flight.planner(world, in_flight=True).planner, fallback=False)
     result = bare.replan(x, t + 0.1, previous)
     assert not result.feasible and result.reference is None and result.solver == "daqp"
     assert [a.guess for a in result.attempts] == ["rti step 1"]
