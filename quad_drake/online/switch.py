@@ -2,8 +2,8 @@
 
 At each control period it judges the reference being flown against the world known now:
 
-1. **goal** — the reference must end in the current goal box (a moved target, missions v and
-   iii-retarget);
+1. **goal** — the reference must have been planned to the current goal (a moved target,
+   missions v and iii-retarget; a planner may aim a little off a goal that lies on a surface);
 2. **feasibility** — the remaining horizon must clear by ``margin_m`` every obstacle that is
    new or has moved since the reference was planned, on the planning core's dense grid
    (:func:`~quad_drake.planning.feasibility.dense_check`; a new obstacle, iv and vii; a moved
@@ -90,10 +90,8 @@ class UpdateSwitch(LeafSystem):
         each) in ``world`` on ``active``."""
         if active.hover is not None:
             return Decision("holding", f"hovering at {_vec(active.hover[:3])}")
-        end = active.end_position
-        off = np.abs(end - np.asarray(world.goal)) > world.tolerance_m
-        if off.any():
-            return Decision("goal moved", f"reference ends at {_vec(end)}, goal is {_vec(world.goal)}")
+        if active.world is not None and tuple(world.goal) != tuple(active.world.goal):
+            return Decision("goal moved", f"reference ends at {_vec(active.end_position)}, goal is {_vec(world.goal)}")
         feasible, first, text = self._verdict(t, world, active)
         if not feasible:
             return Decision("infeasible", text, threat=first - t <= self.config.threat_horizon_s)
