@@ -49,8 +49,8 @@ def flight_problem(mission, method: str, world=None) -> PlanningProblem:
     :class:`~quad_drake.online.world.World`; None: what is known at t = 0), from its nominal start.
 
     An output-space plan aims at :data:`FLIGHT_GOAL_FRACTION` of the goal box, moved half a box
-    off any obstacle's surface; a direct-method plan ends exactly at the goal (its planner moves
-    the goal off surfaces itself).
+    off any obstacle's surface; a direct-method plan ends exactly at the goal, moved half a box
+    off a surface by :class:`FlightPlanner` (a target on the ground, iii-retarget).
     """
     problem = PlanningProblem.from_mission(mission)
     if world is not None:
@@ -96,7 +96,12 @@ class FlightPlanner:
             options = self.replan_options if in_flight else self.options
             # an older world is never planned again
             self._planners = {k: v for k, v in self._planners.items() if k[0] == key[0]}
-            self._planners[key] = make(problem, options)
+            if self.method == "direct":  # hover inside the goal box, half a box off any surface
+                end = Boundary.rest(clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2),
+                                    problem.goal_yaw)
+                self._planners[key] = DirectMethodPlanner(problem, options, end=end)
+            else:
+                self._planners[key] = make(problem, options)
             if self.rti and in_flight:
                 self._planners[key] = RtiPlanner(self._planners[key])
         return self._planners[key]
