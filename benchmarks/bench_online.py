@@ -3,8 +3,9 @@
 * ``fly_combined_iv``: the combined controller flying mission iv on the full model (first plan
   and diagram built in setup, not timed; the in-flight re-plan after the second sphere's
   detection is timed): ≥ 10× real time. Also its ratio to ``sim_drake_cpp_15s``.
-* ``fly_mbpc_ii_a``: a closed-loop MBPC flight of mission ii-a (10 Hz re-solves, full model):
-  less wall time than the flight lasts. One run (it is long).
+* ``fly_mbpc_ii_a`` / ``fly_mbpc_ii_a_rti``: a closed-loop MBPC flight of mission ii-a (10 Hz
+  re-solves, full model; SNOPT ticks / real-time iteration): less wall time than the flight
+  lasts. One run each (they are long).
 * ``replan_latency_iv``: the detection of iv's second sphere to the new reference — building the
   planner of the new world and re-planning from the reference's state one control period after
   the event, as the trajectory generator does: median ≤ 5× ``snopt_floor``.
@@ -57,19 +58,25 @@ def _fly_combined(built):
     simulate(built, IV.start.state(), IV.duration_s)
 
 
-def mbpc_setup():
-    first = _first_plan(II_A)
-    planner = FlightPlanner(II_A)
-    online = OnlineConfig()
-    planner.replan_options = tick_options(planner.options, online.tick_iterations)
-    config = lqr_config(II_A, reference=first.reference)
-    return build_mbpc_diagram(config, II_A, planner, first, world_at(II_A, 0.0), online)
+def mbpc_setup(rti: bool):
+    def setup():
+        first = _first_plan(II_A)
+        online = OnlineConfig(rti=rti)
+        planner = FlightPlanner(II_A, rti=rti)
+        planner.replan_options = tick_options(planner.options, online.tick_iterations)
+        config = lqr_config(II_A, reference=first.reference)
+        return build_mbpc_diagram(config, II_A, planner, first, world_at(II_A, 0.0), online)
+
+    return setup
 
 
-@benchmark("fly_mbpc_ii_a", setup=mbpc_setup, repeats=1, warmup=False, target="≥ 1× real time",
-           check=realtime("fly_mbpc_ii_a", II_A, 1.0))
 def _fly_mbpc(built):
     simulate(built, II_A.start.state(), II_A.duration_s)
+
+
+for _name, _rti in (("fly_mbpc_ii_a", False), ("fly_mbpc_ii_a_rti", True)):
+    benchmark(_name, setup=mbpc_setup(_rti), repeats=1, warmup=False, target="≥ 1× real time",
+              check=realtime(_name, II_A, 1.0))(_fly_mbpc)
 
 
 def latency_setup():
