@@ -176,7 +176,6 @@ def test_moved_target_and_moved_shaft(mission_id):
     _safe_and_arrived(summary, log, mission)
 
 
-@pytest.mark.slow  # minutes: the direct method's first plan of iii-retarget and re-plans of both are slow
 @pytest.mark.parametrize("mission_id", ["vii", "iii-retarget"])
 def test_direct_method_missions_of_section_5_5(mission_id):
     mission = missions.load(mission_id)
@@ -187,7 +186,7 @@ def test_direct_method_missions_of_section_5_5(mission_id):
 
 
 def test_direct_method_replans_around_a_late_sphere(tmp_path):
-    """Section 5.5's re-plan in the default run (vii and iii-retarget are marked slow)."""
+    """A direct-method re-plan around a sphere (the planner's detour guess), continuous to the jerk."""
     mission = _write(tmp_path, "direct-late", """
         description = "direct method to (6,0,0), arrival 8 s; a sphere appears on the way at 2 s"
         kind = "trajectory"
