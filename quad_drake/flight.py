@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake import plots
-from quad_drake.replay import write_replay
 from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
@@ -36,6 +35,7 @@ from quad_drake.online.world import Environment, true_world
 from quad_drake.planning.constraints import obstacle_constraint
 from quad_drake.planning.direct.planner import DirectOptions
 from quad_drake.planning.output_space import PlannerOptions
+from quad_drake.replay import write_replay
 from quad_drake.simulation import FlightLog, simulate
 from quad_drake.vehicle import get_vehicle
 

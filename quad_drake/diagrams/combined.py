@@ -13,7 +13,11 @@ re-plans from the delayed measured state in the world the environment knows then
 
 from __future__ import annotations
 
-from quad_drake.diagrams.lqr_tracking import LqrConfig, LqrDiagram, build_tracking_diagram
+from quad_drake.diagrams.lqr_tracking import (
+    LqrConfig,
+    LqrDiagram,
+    build_tracking_diagram,
+)
 from quad_drake.online.config import OnlineConfig
 from quad_drake.online.generator import TrajectoryGenerator
 from quad_drake.online.switch import UpdateSwitch

@@ -15,7 +15,11 @@ feasible one when a solve fails or overruns (section 4.1.3).
 from __future__ import annotations
 
 from quad_drake.diagrams.combined import add_environment
-from quad_drake.diagrams.lqr_tracking import LqrConfig, LqrDiagram, build_tracking_diagram
+from quad_drake.diagrams.lqr_tracking import (
+    LqrConfig,
+    LqrDiagram,
+    build_tracking_diagram,
+)
 from quad_drake.online.config import OnlineConfig
 from quad_drake.online.generator import MbpcController
 

@@ -15,7 +15,11 @@ import numpy as np
 
 from quad_drake.online.rti import RtiPlanner
 from quad_drake.planning.constraints import clear_goal
-from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner, DirectOptions
+from quad_drake.planning.direct.planner import (
+    Boundary,
+    DirectMethodPlanner,
+    DirectOptions,
+)
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 from quad_drake.planning.solve import Planner

@@ -25,7 +25,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from quad_drake.planning.feasibility import TOLERANCE, dense_check, dense_samples, worst_per_point
+from quad_drake.planning.feasibility import (
+    TOLERANCE,
+    dense_check,
+    dense_samples,
+    worst_per_point,
+)
 
 
 @dataclass(frozen=True)

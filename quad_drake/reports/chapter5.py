@@ -36,6 +36,7 @@ from quad_drake.planning.direct.planner import (
     DirectResult,
 )
 from quad_drake.plots import plt, save_figure
+from quad_drake.reports.json_values import json_safe
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
 THESIS = {
@@ -529,23 +530,6 @@ STUDIES = (
 
 
 # ---------------------------------------------------------------------------------------------
-def _clean(value):
-    """JSON-safe: numpy to Python, NaN/inf to None."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _clean(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    return value
-
-
 def _n(value, fmt: str = ".3f", unit: str = "") -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "—"
@@ -767,7 +751,7 @@ def write_report(out: Path, quick: bool = False) -> Path:
     bar.close()
     data["runtime_s"] = time.perf_counter() - start
     data["failed_runs"] = None
-    data = _clean(data)
+    data = json_safe(data)
     data["failed_runs"] = _failed_runs(data)
     write_json_atomic(out / "report.json", data)
     (out / "report.md").write_text(_markdown(data))
