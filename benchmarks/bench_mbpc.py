@@ -21,8 +21,7 @@ import numpy as np
 
 from quad_drake import missions
 from quad_drake.benchmarks import SNOPT_FLOOR, benchmark, relative_to
-from quad_drake.online.config import OnlineConfig
-from quad_drake.online.planners import FlightPlanner, tick_options
+from quad_drake.online.planners import mbpc_planner
 from quad_drake.online.world import world_at
 
 MISSION = "ii-a"
@@ -39,14 +38,6 @@ TARGET_P99 = 10.0
 _chains: dict = {}
 
 
-def mbpc_planner(mission, rti: bool) -> FlightPlanner:
-    """The planner of an MBPC flight (``flight.fly(controller="mbpc")``): in-flight solves with
-    the tick's bounded options."""
-    planner = FlightPlanner(mission, rti=rti)
-    planner.replan_options = tick_options(planner.options, OnlineConfig().tick_iterations)
-    return planner
-
-
 class TickChain:
     """The prepared ticks of one planner (``rti``): ``ticks[k] = (t_k, previous, measured)`` and
     the prepared results; :meth:`next` gives the timed runs their inputs in order."""
@@ -54,7 +45,7 @@ class TickChain:
     def __init__(self, rti: bool):
         mission = missions.load(MISSION)
         self.mission, self.rti, self.world = mission, rti, world_at(mission, 0.0)
-        planner = mbpc_planner(mission, rti)
+        planner = mbpc_planner(mission, rti=rti)
         previous = planner.plan(self.world)
         rng = np.random.default_rng(SEED)
         self.ticks, self.prepared = [], []
@@ -68,7 +59,7 @@ class TickChain:
             self.prepared.append(result)
             if result.feasible:  # MBPC flies the last feasible reference
                 previous = result
-        self.timed = mbpc_planner(mission, rti)
+        self.timed = mbpc_planner(mission, rti=rti)
         self.results: dict = {}
         self._next = 0
 
@@ -84,7 +75,7 @@ class TickChain:
     def snopt_verdicts(self) -> list:
         """A plain SNOPT re-plan of every tick's inputs, in order (one planner, as a flight's)."""
         if not hasattr(self, "_snopt"):
-            planner = mbpc_planner(self.mission, False)
+            planner = mbpc_planner(self.mission)
             self._snopt = [planner.replan(self.world, t, previous, measured=x) for t, previous, x in self.ticks]
         return self._snopt
 

@@ -17,7 +17,7 @@ from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.mbpc import build_mbpc_diagram
 from quad_drake.flight import lqr_config
 from quad_drake.online.config import OnlineConfig
-from quad_drake.online.planners import FlightPlanner, tick_options
+from quad_drake.online.planners import FlightPlanner, mbpc_planner
 from quad_drake.online.world import world_at
 from quad_drake.simulation import simulate
 
@@ -62,8 +62,7 @@ def mbpc_setup(rti: bool):
     def setup():
         first = _first_plan(II_A)
         online = OnlineConfig(rti=rti)
-        planner = FlightPlanner(II_A, rti=rti)
-        planner.replan_options = tick_options(planner.options, online.tick_iterations)
+        planner = mbpc_planner(II_A, tick_iterations=online.tick_iterations, rti=rti)
         config = lqr_config(II_A, reference=first.reference)
         return build_mbpc_diagram(config, II_A, planner, first, world_at(II_A, 0.0), online)
 

@@ -66,7 +66,7 @@ def _seconds(text: str, option: str) -> float:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not value >= 0:
+    if not 0 <= value < float("inf"):
         raise SystemExit(_fail(f"{option} must be a time >= 0 s or 'measured', got {text!r}"))
     return value
 

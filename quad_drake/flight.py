@@ -28,8 +28,8 @@ from quad_drake.online.planners import (  # noqa: F401  (the flight API)
     FlightPlanner,
     PlanFailedError,
     UnsupportedMissionError,
+    mbpc_planner,
     plan_reference,
-    tick_options,
 )
 from quad_drake.online.world import Environment, true_world
 from quad_drake.planning.constraints import obstacle_constraint
@@ -139,8 +139,7 @@ def settling_time(t, error, tolerance) -> float | None:
 def obstacle_clearances(mission, positions) -> dict:
     """Smallest exact clearance (m) to each of the mission's obstacles, where they really are
     (every event applied: :func:`~quad_drake.online.world.true_world`), over a flight."""
-    obstacles = true_world(mission).obstacles if mission.goal is not None else mission.obstacles
-    return {o.name: float(obstacle_constraint(o).clearance(positions).min()) for o in obstacles}
+    return {o.name: float(obstacle_constraint(o).clearance(positions).min()) for o in true_world(mission).obstacles}
 
 
 def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller: str = "lqr") -> dict:
@@ -231,7 +230,7 @@ def flown_references(log: FlightLog, samples: int = 400) -> list:
             t = np.array([active.start_time, until])
         else:
             t = active.start_time + np.linspace(0.0, active.plan.reference.duration, samples)
-        x = np.array([active.states_inputs(ti)[0] for ti in t]) if active.plan is None else \
+        x = np.tile(active.hover, (2, 1)) if active.plan is None else \
             active.plan.reference.states_inputs(t - active.start_time)[0]
         label = "first plan" if k == 0 else ("hover hold" if active.plan is None else f"re-plan at {active.start_time:.2f} s")
         out.append((label, t, x, active.took_over, until))
@@ -248,16 +247,17 @@ def goal_positions(mission) -> list:
 def write_flight_replay(path: Path, log: FlightLog, mission, title: str) -> Path:
     """``replay.html`` of a flight: the vehicle, the obstacles as they became known, the goal as it
     moved, every reference and the events (:func:`quad_drake.replay.write_replay`)."""
-    changes = true_world(mission).changes
-    obstacles = [(o, o.appears_at_s, None) for o in true_world(mission).obstacles] if mission.goal else \
-        [(o, 0.0, None) for o in mission.obstacles]
-    goals, times = goal_positions(mission), [0.0] + [e.t_s for e in mission.events if e.position is not None]
-    goal_spans = [(g, t0, t1) for g, t0, t1 in zip(goals, times, times[1:] + [None])]
+    world = true_world(mission)
+    obstacles = [(o, o.appears_at_s, None) for o in world.obstacles]
+    goal_spans = []
+    if mission.goal is not None:
+        times = [0.0] + [e.t_s for e in mission.events if e.position is not None]
+        goal_spans = list(zip(goal_positions(mission), times, times[1:] + [None]))
     if log.history is not None:
         references = [(label, t, x, start) for label, t, x, start, _ in flown_references(log)]
     else:
         references = [("reference", log.t, log["x_ref"], 0.0)]
-    return write_replay(path, log.t, log["x"], obstacles, goal_spans, references, changes, title)
+    return write_replay(path, log.t, log["x"], obstacles, goal_spans, references, world.changes, title)
 
 
 def reference_speed(reference, log: FlightLog):
@@ -316,9 +316,10 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
     if mission.kind not in TRAJECTORY_KINDS:
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
                                       f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
-    planner = FlightPlanner(mission, method, plan_options, rti=online.rti)
     if controller == "mbpc":
-        planner.replan_options = tick_options(planner.options, online.tick_iterations)
+        planner = mbpc_planner(mission, method, plan_options, online.tick_iterations, online.rti)
+    else:
+        planner = FlightPlanner(mission, method, plan_options, rti=online.rti)
     start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
     world = Environment(mission, sensing_range_m=online.sensing_range_m).initial_world(start[:3])
     first = planner.plan(world)

@@ -89,6 +89,11 @@ def test_sensing_range_discovers_obstacles_only_near_the_vehicle():
     assert [o.name for o in env.GetOutputPort("world").Eval(context).obstacles] == ["sphere"]
 
 
+def test_a_replay_of_a_flight_without_a_goal(cli, tmp_path):
+    result = cli("fly", "step-roll", "--model", "control", "--html", "--out", tmp_path)
+    assert result.returncode == 0 and (tmp_path / "replay.html").stat().st_size > 10_000
+
+
 def test_bad_online_settings_are_refused():
     with pytest.raises(ValueError, match="sensing range"):
         Environment(missions.load("iv"), sensing_range_m=0.0)

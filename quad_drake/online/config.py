@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from quad_drake.online.generator import check_latency
 from quad_drake.online.switch import SwitchConfig
 
 CONTROLLERS = ("lqr", "mbpc", "combined")
@@ -39,9 +40,7 @@ class OnlineConfig:
     def __post_init__(self):
         if self.sensing_range_m is not None and not self.sensing_range_m > 0:
             raise ValueError(f"sensing range must be > 0 m, got {self.sensing_range_m!r}")
-        if not (self.latency_s is None or self.latency_s == "measured"
-                or (isinstance(self.latency_s, (int, float)) and self.latency_s >= 0)):
-            raise ValueError(f"latency must be None, a time >= 0 s or 'measured', got {self.latency_s!r}")
+        check_latency(self.latency_s)
         if not self.mbpc_period_s > 0:
             raise ValueError(f"MBPC period must be > 0 s, got {self.mbpc_period_s!r}")
         if self.tick_iterations < 1:

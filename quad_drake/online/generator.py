@@ -97,7 +97,12 @@ class GeneratorState:
         return self
 
 
-LATENCIES = ("none", "measured")
+def check_latency(latency_s) -> None:
+    """Refuse a latency that is not None, a finite time >= 0 s or ``"measured"``."""
+    if latency_s is None or latency_s == "measured":
+        return
+    if isinstance(latency_s, bool) or not isinstance(latency_s, (int, float)) or not 0 <= latency_s < float("inf"):
+        raise ValueError(f"latency must be None, a time >= 0 s or 'measured', got {latency_s!r}")
 
 
 class TrajectoryGenerator(LeafSystem):
@@ -116,8 +121,7 @@ class TrajectoryGenerator(LeafSystem):
         super().__init__()
         if not period_s > 0:
             raise ValueError(f"generator period must be > 0 s, got {period_s!r}")
-        if not (latency_s is None or latency_s == "measured" or (isinstance(latency_s, (int, float)) and latency_s >= 0)):
-            raise ValueError(f"latency must be None, a time >= 0 s or 'measured', got {latency_s!r}")
+        check_latency(latency_s)
         self.planner, self.period_s, self.latency_s, self.retry_s = planner, float(period_s), latency_s, retry_s
         self._x = self.DeclareVectorInputPort("x", 12)
         self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from quad_drake.online.config import OnlineConfig
 from quad_drake.online.rti import RtiPlanner
 from quad_drake.planning.constraints import clear_goal
 from quad_drake.planning.direct.planner import (
@@ -157,6 +158,16 @@ def tick_options(options, iterations: int):
     if not isinstance(options, PlannerOptions):
         return options
     return replace(options, major_iterations=iterations, max_refinements=1, retries=False)
+
+
+def mbpc_planner(mission, method: str | None = None, options=None, tick_iterations: int | None = None,
+                 rti: bool = False) -> FlightPlanner:
+    """The planner of an MBPC flight: the first plan with ``options``, each tick with
+    :func:`tick_options` (None: :attr:`OnlineConfig.tick_iterations` SNOPT major iterations)."""
+    planner = FlightPlanner(mission, method, options, rti=rti)
+    iterations = OnlineConfig.tick_iterations if tick_iterations is None else tick_iterations
+    planner.replan_options = tick_options(planner.options, iterations)
+    return planner
 
 
 def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):

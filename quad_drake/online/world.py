@@ -28,7 +28,8 @@ from quad_drake.planning.constraints import flight_constraints, obstacle_constra
 
 @dataclass(frozen=True)
 class World:
-    """What is known at one instant: the obstacles (mission dataclasses) and the goal.
+    """What is known at one instant: the obstacles (mission dataclasses) and the goal (None for
+    a mission without one, e.g. a regulation step).
 
     ``version`` counts the changes since t = 0, so two worlds of one flight with the same version
     are the same; ``changes`` describes them ``((t_s, text), ...)``. Immutable (shared, never
@@ -36,7 +37,7 @@ class World:
     """
 
     obstacles: tuple
-    goal: tuple[float, float, float]
+    goal: tuple[float, float, float] | None
     tolerance_m: float
     version: int = 0
     changes: tuple = ()
@@ -66,7 +67,7 @@ def _moved(obstacle, top):
 def world_at(mission, t: float, discovered: frozenset = frozenset(), sensing_range_m: float | None = None) -> World:
     """The world known at ``t`` s of ``mission``; ``discovered`` names the obstacles already seen
     (with a ``sensing_range_m``: only those are known)."""
-    goal = tuple(mission.goal.position)
+    goal = tuple(mission.goal.position) if mission.goal is not None else None
     moved_tops, changes = {}, []
     for event in mission.events:
         if event.t_s > t:
@@ -92,7 +93,8 @@ def world_at(mission, t: float, discovered: frozenset = frozenset(), sensing_ran
             seen = obstacle.appears_at_s if sensing_range_m is None else None
             changes.append((seen, f"{obstacle.name} detected"))
     changes = tuple(sorted(changes, key=lambda c: (c[0] is None, c[0] or 0.0)))
-    return World(tuple(obstacles), goal, mission.goal.tolerance_m, version=len(changes), changes=changes)
+    tolerance = mission.goal.tolerance_m if mission.goal is not None else 0.0
+    return World(tuple(obstacles), goal, tolerance, version=len(changes), changes=changes)
 
 
 def true_world(mission) -> World:
