@@ -1,6 +1,6 @@
-"""MBPC ticks of mission ii-a (section 4.1): ``mbpc_step_ii_a`` (SNOPT re-solves, the default) and
-``mbpc_step_ii_a_rti`` (real-time iteration, ``quad_drake.online.rti``), each against
-``snopt_floor`` timed in the same run.
+"""MBPC ticks of mission ii-a (section 4.1): ``mbpc_step_ii_a`` (real-time iteration,
+``quad_drake.online.rti``, the default) and ``mbpc_step_ii_a_snopt`` (SNOPT re-solves,
+``OnlineConfig(rti=False)``), each against ``snopt_floor`` timed in the same run.
 
 Each timed run is ONE tick: :meth:`FlightPlanner.replan` of ii-a (output-space planner,
 ``FLIGHT_PLAN``) from a "measured" state at ``t_k = 0.1 k`` s (k = 1..100), warm-started from the
@@ -11,10 +11,10 @@ position axis and :data:`NOISE_VELOCITY_M_S` per velocity axis. ``setup()`` hand
 inputs to a fresh planner, which replays the chain in order (the warm-up run takes tick 1, which
 is timed again last), so the p99 over the 100 runs is that of 100 distinct ticks.
 
-``mbpc_step_ii_a_rti`` also reports how many of its ticks fell back to SNOPT and, from a plain SNOPT
-re-plan of every one of its inputs (untimed), the fraction of ticks with the same dense-check
-verdict (and the ticks feasible by one only), and the cost gap (RTI over SNOPT, minus one). Its
-target asks, besides the times, that no tick SNOPT plans is lost by RTI.
+``mbpc_step_ii_a`` also reports, from a plain SNOPT re-plan of every one of its inputs (untimed),
+the fraction of ticks with the same dense-check verdict (and the ticks feasible by one only), and
+the cost gap (RTI over SNOPT, minus one). Its target asks, besides the times, that no tick SNOPT
+plans is lost by RTI (MBPC's RTI ticks have no SNOPT fallback: a failed tick flies the last plan).
 """
 
 import numpy as np
@@ -118,23 +118,18 @@ def _met(results, name):
 
 def snopt_check(results):
     extra, _ = _figures(chain(False))
-    return extra, _met(results, "mbpc_step_ii_a")
+    return extra, _met(results, "mbpc_step_ii_a_snopt")
 
 
 def rti_check(results):
     c = chain(True)
     extra, ticks = _figures(c)
     snopt = c.snopt_verdicts()
-    fell_back = [bool(r.fallback) for r in ticks]
     agree = [bool(r.feasible) == bool(s.feasible) for r, s in zip(ticks, snopt)]
-    own = [(not f) == bool(s.feasible) for f, s in zip(fell_back, snopt)]
-    gaps = np.array([r.cost / s.cost - 1.0 for r, s, f in zip(ticks, snopt, fell_back)
-                     if not f and r.feasible and s.feasible])
+    gaps = np.array([r.cost / s.cost - 1.0 for r, s in zip(ticks, snopt) if r.feasible and s.feasible])
     extra.update({
-        "fallbacks": sum(fell_back),
         "qp_steps_median": float(np.median([r.qp_steps for r in ticks])),
         "verdict_agreement": float(np.mean(agree)),
-        "rti_own_verdict_agreement": float(np.mean(own)),
         "snopt_feasible_ticks": sum(bool(s.feasible) for s in snopt),
         "feasible_only_by_snopt": sum(bool(s.feasible) and not r.feasible for r, s in zip(ticks, snopt)),
         "feasible_only_by_rti": sum(bool(r.feasible) and not s.feasible for r, s in zip(ticks, snopt)),
@@ -143,11 +138,11 @@ def rti_check(results):
     })
     # "Same verdicts": RTI never loses a tick that SNOPT plans (a tick that only RTI plans passed
     # the same dense check, so it is reported, not held against it).
-    return extra, _met(results, "mbpc_step_ii_a_rti") and extra["feasible_only_by_snopt"] == 0
+    return extra, _met(results, "mbpc_step_ii_a") and extra["feasible_only_by_snopt"] == 0
 
 
 _TARGET = f"median ≤ {TARGET_MEDIAN:g}×, p99 ≤ {TARGET_P99:g}× snopt_floor"
-benchmark("mbpc_step_ii_a", setup=_setup(False), repeats=TICKS, target=_TARGET,
-          check=relative_to(SNOPT_FLOOR, "mbpc_step_ii_a", snopt_check))(_run)
-benchmark("mbpc_step_ii_a_rti", setup=_setup(True), repeats=TICKS, target=_TARGET + ", same verdicts",
-          check=relative_to(SNOPT_FLOOR, "mbpc_step_ii_a_rti", rti_check))(_run)
+benchmark("mbpc_step_ii_a", setup=_setup(True), repeats=TICKS, target=_TARGET + ", same verdicts as SNOPT",
+          check=relative_to(SNOPT_FLOOR, "mbpc_step_ii_a", rti_check))(_run)
+benchmark("mbpc_step_ii_a_snopt", setup=_setup(False), repeats=TICKS, target=_TARGET,
+          check=relative_to(SNOPT_FLOOR, "mbpc_step_ii_a_snopt", snopt_check))(_run)

@@ -3,12 +3,13 @@
 * ``fly_combined_iv``: the combined controller flying mission iv on the full model (first plan
   and diagram built in setup, not timed; the in-flight re-plan after the second sphere's
   detection is timed): ≥ 10× real time. Also its ratio to ``sim_drake_cpp_15s``.
-* ``fly_mbpc_ii_a`` / ``fly_mbpc_ii_a_rti``: a closed-loop MBPC flight of mission ii-a (10 Hz
-  re-solves, full model; SNOPT ticks / real-time iteration): less wall time than the flight
-  lasts. One run each (they are long).
+* ``fly_mbpc_ii_a`` / ``fly_mbpc_ii_a_snopt``: a closed-loop MBPC flight of mission ii-a (10 Hz
+  re-solves, full model; real-time iteration ticks, the default / SNOPT ticks): less wall time
+  than the flight lasts. One run each (the SNOPT flight is long).
 * ``replan_latency_iv``: the detection of iv's second sphere to the new reference — building the
   planner of the new world and re-planning from the reference's state one control period after
-  the event, as the trajectory generator does: median ≤ 5× ``snopt_floor``.
+  the event, as the trajectory generator does (real-time iteration, SNOPT as its fallback):
+  median ≤ 5× ``snopt_floor``. ``replan_latency_iv_snopt``: the same by SNOPT, beside it.
 """
 
 from quad_drake import missions
@@ -73,24 +74,33 @@ def _fly_mbpc(built):
     simulate(built, II_A.start.state(), II_A.duration_s)
 
 
-for _name, _rti in (("fly_mbpc_ii_a", False), ("fly_mbpc_ii_a_rti", True)):
+for _name, _rti in (("fly_mbpc_ii_a", True), ("fly_mbpc_ii_a_snopt", False)):
     benchmark(_name, setup=mbpc_setup(_rti), repeats=1, warmup=False, target="≥ 1× real time",
               check=realtime(_name, II_A, 1.0))(_fly_mbpc)
 
 
-def latency_setup():
-    first = _first_plan(IV)
-    return FlightPlanner(IV), world_at(IV, DETECTED_AT_S), first
+def latency_setup(rti: bool):
+    def setup():
+        first = _first_plan(IV)
+        return FlightPlanner(IV, rti=rti), world_at(IV, DETECTED_AT_S), first
+
+    return setup
 
 
-def latency_check(results):
-    ratio = results["replan_latency_iv"]["median_s"] / results["replan_latency_iv"][f"{SNOPT_FLOOR}_alongside_s"]
-    return {}, ratio <= 5.0
+def latency_check(name):
+    def check(results):
+        ratio = results[name]["median_s"] / results[name][f"{SNOPT_FLOOR}_alongside_s"]
+        return {}, ratio <= 5.0
+
+    return check
 
 
-@benchmark("replan_latency_iv", setup=latency_setup, repeats=5, target="≤ 5× snopt_floor",
-           check=relative_to(SNOPT_FLOOR, "replan_latency_iv", latency_check))
 def _latency(state):
     planner, world, first = state
     result = planner.replan(world, DETECTED_AT_S, first, warm=False)
     assert result.feasible
+
+
+for _name, _rti in (("replan_latency_iv", True), ("replan_latency_iv_snopt", False)):
+    benchmark(_name, setup=latency_setup(_rti), repeats=9, target="≤ 5× snopt_floor",
+              check=relative_to(SNOPT_FLOOR, _name, latency_check(_name)))(_latency)

@@ -43,7 +43,8 @@ def cmd_fly(args) -> int:
     overrides = flight.FlightOverrides(weights=args.weights)
     latency = args.latency if args.latency in (None, "measured") else _seconds(args.latency, "--latency")
     try:
-        online = OnlineConfig(latency_s=latency, sensing_range_m=args.sensing_range, rti=args.rti)
+        choices = {} if args.rti is None else {"rti": args.rti}
+        online = OnlineConfig(latency_s=latency, sensing_range_m=args.sensing_range, **choices)
     except ValueError as err:
         return _fail(str(err))
     try:
@@ -191,9 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="model each re-plan's computation time as latency: seconds, or 'measured'")
     fly.add_argument("--sensing-range", type=float, default=None,
                      help="obstacles are known only within this distance (m) of the vehicle")
-    fly.add_argument("--rti", action="store_true",
-                     help="re-plan in flight by real-time iteration (QP steps with DAQP, SNOPT as fallback; "
-                          "output-space plans)")
+    fly.add_argument("--rti", action=argparse.BooleanOptionalAction, default=None,
+                     help="re-plan output-space flights by real-time iteration (QP steps with DAQP; the "
+                          "default) or, with --no-rti, by SNOPT")
     fly.add_argument("--html", action="store_true", help="also write replay.html, a 3-D replay (Meshcat)")
     fly.add_argument("--model", choices=["control", "full"], default=None,
                      help="plant (default: the mission's, normally full)")

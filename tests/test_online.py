@@ -342,15 +342,16 @@ def test_mbpc_is_deterministic_and_its_budget_discards_long_solves(tmp_path):
         [wind]
         constant = [0.1, 0.0, 0.0]
         """)
-    online = OnlineConfig(budget_evaluations=44)
-    summary, log = fly(mission, controller="mbpc", model="control", online=online)
-    again, log2 = fly(mission, controller="mbpc", model="control", online=online)
-    assert np.array_equal(log["x"], log2["x"])
-    assert [r["outcome"] for r in summary["replan_log"]] == [r["outcome"] for r in again["replan_log"]]
-    overruns = [r for r in summary["replan_log"] if r["outcome"].startswith("overrun")]
-    assert overruns and all(r["evaluations"] > 44 for r in overruns)
-    assert all(r["evaluations"] <= 44 for r in summary["replan_log"] if r["success"])
-    assert summary["reached_goal"]
+    for online in (OnlineConfig(budget_evaluations=5), OnlineConfig(rti=False, budget_evaluations=44)):
+        budget = online.budget_evaluations  # RTI ticks take 1 + steps + refinements, SNOPT's dozens
+        summary, log = fly(mission, controller="mbpc", model="control", online=online)
+        again, log2 = fly(mission, controller="mbpc", model="control", online=online)
+        assert np.array_equal(log["x"], log2["x"])
+        assert [r["outcome"] for r in summary["replan_log"]] == [r["outcome"] for r in again["replan_log"]]
+        overruns = [r for r in summary["replan_log"] if r["outcome"].startswith("overrun")]
+        assert overruns and all(r["evaluations"] > budget for r in overruns)
+        assert all(r["evaluations"] <= budget for r in summary["replan_log"] if r["success"])
+        assert summary["reached_goal"]
 
 
 def test_mbpc_falls_back_to_the_last_feasible_reference(tmp_path):

@@ -7,10 +7,12 @@ import pytest
 
 from quad_drake.missions import load
 from quad_drake.online.config import OnlineConfig
-from quad_drake.online.planners import FlightPlanner, UnsupportedMissionError
+from quad_drake.online.planners import FlightPlanner, mbpc_planner
 from quad_drake.online.rti import RtiPlanner, RtiResult
 from quad_drake.online.world import world_at
+from quad_drake.planning.direct.planner import DirectMethodPlanner
 from quad_drake.planning.feasibility import dense_check, is_feasible
+from quad_drake.planning.output_space import OutputSpacePlanner
 from quad_drake.planning.solve import Planner
 
 TICKS = 4
@@ -84,15 +86,18 @@ def test_an_infeasible_linearisation_falls_back_to_snopt(chain):
     assert not result.feasible  # no plan starts inside an obstacle
 
 
-def test_rti_needs_the_output_space_planner():
+def test_rti_is_the_default_for_output_space_re_plans_only():
     mission = load("ii-a")
-    with pytest.raises(ValueError, match="output-space"):
-        FlightPlanner(mission, "direct", rti=True)
-    with pytest.raises(UnsupportedMissionError):
-        FlightPlanner(mission, "direct", rti=True)
+    world = world_at(mission, 0.0)
+    assert OnlineConfig().rti and not OnlineConfig(rti=False).rti
+    assert isinstance(FlightPlanner(mission).planner(world, in_flight=True), RtiPlanner)
+    assert isinstance(FlightPlanner(mission).planner(world), OutputSpacePlanner)  # SNOPT initialises
+    assert isinstance(FlightPlanner(mission, rti=False).planner(world, in_flight=True), OutputSpacePlanner)
+    assert isinstance(FlightPlanner(mission, "direct").planner(world, in_flight=True), DirectMethodPlanner)
+    assert FlightPlanner(mission).planner(world, in_flight=True).fallback
+    assert not mbpc_planner(mission).planner(world, in_flight=True).fallback  # a failed tick flies the last plan
     with pytest.raises(ValueError, match="output-space"):
         RtiPlanner(object())
-    assert OnlineConfig(rti=True).rti and not OnlineConfig().rti
 
 
 def test_without_fallback_a_failed_iteration_is_returned_as_such(chain):

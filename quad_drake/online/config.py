@@ -33,9 +33,11 @@ class OnlineConfig:
     """MBPC: a tick's wall-time budget (s; not reproducible); None: none."""
     min_horizon_s: float = 0.5
     """MBPC: below this much time left the last reference is flown (section 4.1.3, T < 0.5 s)."""
-    rti: bool = False
-    """Re-plan by real-time iteration (``quad_drake.online.rti``: QP steps, SNOPT as fallback);
-    output-space plans only."""
+    rti: bool = True
+    """Output-space re-plans by real-time iteration (``quad_drake.online.rti``, DAQP QP steps;
+    docs/decisions.md, "On-line control"): MBPC's ticks without a SNOPT fallback (a failed tick
+    flies the last feasible reference), the combined controller's re-plans with SNOPT as the
+    fallback. False: every re-plan by SNOPT. Direct-method re-plans are SNOPT's either way."""
 
     def __post_init__(self):
         if self.sensing_range_m is not None and not self.sensing_range_m > 0:

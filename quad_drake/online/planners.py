@@ -22,7 +22,7 @@ from quad_drake.planning.direct.planner import (
     DirectOptions,
 )
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
-from quad_drake.planning.problem import PlanningProblem
+from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.solve import Planner
 
 PLAN_METHODS = ("output-space", "direct")
@@ -63,8 +63,19 @@ def flight_problem(mission, method: str, world=None) -> PlanningProblem:
                           constraints=world.constraints(problem.vehicle.limits))
     if method == "output-space":
         problem = replace(problem, tolerance=problem.tolerance * FLIGHT_GOAL_FRACTION,
-                          goal=clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2))
+                          goal=reachable_goal(problem.goal, problem.obstacles, problem.tolerance / 2))
     return problem
+
+
+def reachable_goal(goal, obstacles, margin: float) -> np.ndarray:
+    """``goal`` moved ``margin`` off any obstacle's surface (:func:`clear_goal`); a
+    :class:`PlanningError` when it is still inside one (no plan can end there)."""
+    goal = clear_goal(goal, obstacles, margin)
+    for obstacle in obstacles:
+        if float(obstacle.clearance(goal[None, :])[0]) < 0.0:
+            at = ", ".join(f"{float(c):g}" for c in goal)
+            raise PlanningError(f"the goal ({at}) lies inside {obstacle.name}")
+    return goal
 
 
 class FlightPlanner:
@@ -73,17 +84,18 @@ class FlightPlanner:
     ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (chapter 5; None: the mission
     file's); ``options`` are that planner's (default :data:`FLIGHT_PLAN` /
     :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored). ``replan_options``
-    (default ``options``) are used in flight, e.g. :func:`tick_options` for MBPC. ``rti=True``
-    re-plans by real-time iteration (:class:`~quad_drake.online.rti.RtiPlanner`, output-space only).
+    (default ``options``) are used in flight, e.g. :func:`tick_options` for MBPC. ``rti``
+    re-plans output-space flights by real-time iteration
+    (:class:`~quad_drake.online.rti.RtiPlanner`; the direct method's re-plans are SNOPT's), whose
+    failures SNOPT solves again if ``snopt_fallback``.
     """
 
-    def __init__(self, mission, method: str | None = None, options=None, replan_options=None, rti: bool = False):
+    def __init__(self, mission, method: str | None = None, options=None, replan_options=None,
+                 rti: bool = OnlineConfig.rti, snopt_fallback: bool = True):
         method = mission.planner.method if method is None else method
         if method not in PLAN_METHODS:
             raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
-        if rti and method != "output-space":
-            raise UnsupportedMissionError(f"real-time iteration (rti) needs the output-space planner, not {method!r}")
-        self.rti = bool(rti)
+        self.rti, self.snopt_fallback = bool(rti) and method == "output-space", bool(snopt_fallback)
         if method == "direct":
             options = options if isinstance(options, DirectOptions) else FLIGHT_DIRECT_PLAN
         else:
@@ -102,13 +114,13 @@ class FlightPlanner:
             # an older world is never planned again
             self._planners = {k: v for k, v in self._planners.items() if k[0] == key[0]}
             if self.method == "direct":  # hover inside the goal box, half a box off any surface
-                end = Boundary.rest(clear_goal(problem.goal, problem.obstacles, problem.tolerance / 2),
+                end = Boundary.rest(reachable_goal(problem.goal, problem.obstacles, problem.tolerance / 2),
                                     problem.goal_yaw)
                 self._planners[key] = DirectMethodPlanner(problem, options, end=end)
             else:
                 self._planners[key] = make(problem, options)
             if self.rti and in_flight:
-                self._planners[key] = RtiPlanner(self._planners[key])
+                self._planners[key] = RtiPlanner(self._planners[key], fallback=self.snopt_fallback)
         return self._planners[key]
 
     def plan(self, world=None):
@@ -161,10 +173,12 @@ def tick_options(options, iterations: int):
 
 
 def mbpc_planner(mission, method: str | None = None, options=None, tick_iterations: int | None = None,
-                 rti: bool = False) -> FlightPlanner:
-    """The planner of an MBPC flight: the first plan with ``options``, each tick with
-    :func:`tick_options` (None: :attr:`OnlineConfig.tick_iterations` SNOPT major iterations)."""
-    planner = FlightPlanner(mission, method, options, rti=rti)
+                 rti: bool = OnlineConfig.rti) -> FlightPlanner:
+    """The planner of an MBPC flight: the first plan with ``options`` (SNOPT's), each tick by
+    real-time iteration without a SNOPT fallback (``rti``; a failed tick flies the last feasible
+    reference) or by SNOPT with :func:`tick_options` (None: :attr:`OnlineConfig.tick_iterations`
+    major iterations)."""
+    planner = FlightPlanner(mission, method, options, rti=rti, snopt_fallback=False)
     iterations = OnlineConfig.tick_iterations if tick_iterations is None else tick_iterations
     planner.replan_options = tick_options(planner.options, iterations)
     return planner

@@ -169,7 +169,7 @@ class RtiPlanner:
         steps, evaluations = len(attempts), self._evaluations
         if reason:
             return self._fall_back(state, t_now, previous, reason, attempts,
-                                   time.perf_counter() - start, timing, evaluations, refinements)
+                                   time.perf_counter() - start, timing, evaluations, refinements, z)
         return RtiResult(
             success=True, feasible=True, reference=reference, cost=float(value[0]),
             solve_time_s=time.perf_counter() - start, evaluations=evaluations,
@@ -266,13 +266,16 @@ class RtiPlanner:
         return ""
 
     def _fall_back(self, state, t_now, previous, reason, attempts, spent_s, timing, evaluations,
-                   refinements=0) -> RtiResult:
-        """The planner's SNOPT re-plan, its result marked with why the iteration did not do."""
+                   refinements=0, z=None) -> RtiResult:
+        """The planner's SNOPT re-plan, its result marked with why the iteration did not do
+        (without :attr:`fallback`: the failure, with the worst constraint where it stopped)."""
         steps = len(attempts)
         if not self.fallback:
+            worst = self._worst_at(z)
+            where = f"; worst constraint {_describe(worst)}" if worst.constraint and not is_feasible(worst) else ""
             return RtiResult(
                 success=False, feasible=False, reference=None, cost=float("nan"), solve_time_s=spent_s,
-                evaluations=evaluations, message=f"real-time iteration failed: {reason}", worst=Violation(np.inf, None, None, None), solver="daqp",
+                evaluations=evaluations, message=f"real-time iteration failed: {reason}{where}", worst=worst, solver="daqp",
                 status=attempts[-1].status if attempts else "not solved", nodes=self.nodes,
                 refinements=refinements, attempts=list(attempts), timing=timing, start_time=float(t_now),
                 basis=self.planner.options.basis, fallback=reason, qp_steps=steps,
@@ -288,6 +291,16 @@ class RtiPlanner:
             timing={key: result.timing.get(key, 0.0) + timing.get(key, 0.0) for key in result.timing},
         )
         return RtiResult(**fields, fallback=reason, qp_steps=steps)
+
+
+    def _worst_at(self, z) -> Violation:
+        """The dense check's worst constraint of the plan at coefficients ``z`` (none: unknown)."""
+        if z is not None:
+            try:
+                return dense_check(self.planner.reference_of(z), self.planner.problem.constraints)
+            except (PlanningError, FlatnessSingularityError):
+                pass
+        return Violation(np.inf, None, None, None)
 
 
 class _Qp:
