@@ -17,8 +17,8 @@ from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.diagrams.mbpc import build_mbpc_diagram
-from quad_drake.dynamics.control_model import STATE_NAMES
 from quad_drake.missions import load as load_mission
+from quad_drake.names import STATE_NAMES
 from quad_drake.online.config import CONTROLLERS, OnlineConfig
 from quad_drake.online.planners import (  # noqa: F401  (the flight API)
     FLIGHT_DIRECT_PLAN,

@@ -78,37 +78,40 @@ Every problem raises :class:`MissionError` with a one-line message
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
-import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
-from typing import Any, Callable, NoReturn, Union
+from typing import Callable, NoReturn, Union
 
 import numpy as np
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
+from quad_drake.names import LINKS, MODELS, PLAN_METHODS, STATE_NAMES, WEIGHT_SETS
+from quad_drake.schema import (
+    KeyPath,
+    Table,
+    closed,
+    fmt,
+    load_toml,
+    positive,
+    read,
+    setting,
+    symmetric,
+)
+from quad_drake.systems.wind_spec import ZERO3, Vec3, WindSpec
+from quad_drake.vehicle import VEHICLES as _VEHICLE_REGISTRY
 
 MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
 """The repository's ``missions/`` folder: one ``<id>.toml`` per mission."""
 
 KINDS = ("hover", "regulation", "trajectory", "retarget", "rendezvous")
-VEHICLES = ("draganflyer-v", "x-pro")
-WEIGHTS = ("thesis", "identity")
-LINKS = ("fixed", "bluetooth")
-MODELS = ("control", "full")
-METHODS = ("output-space", "direct")
+VEHICLES = tuple(_VEHICLE_REGISTRY)
+WEIGHTS = WEIGHT_SETS
+METHODS = PLAN_METHODS
 EVENT_KINDS = ("obstacle-appears", "target-moves", "shaft-moves")
-STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
-"""State names in the order of eq. 2.12 (docs/conventions.md)."""
 _ANGULAR_STATES = frozenset(STATE_NAMES[6:])
-
-Vec3 = tuple[float, float, float]
-
 
 # --------------------------------------------------------------------------------------------
 # Errors
@@ -134,21 +137,47 @@ class MissionError(ValueError):
 
 
 # --------------------------------------------------------------------------------------------
-# The mission as data
+# Bounds: what a mission may ask, physically (docs/decisions.md, "Inputs are data")
+
+DURATION = closed(1.0, 600.0, "s")
+"""A flight lasts 1 s to 10 min: the thesis's longest is 60 s (rendezvous); the planners' grids
+and the simulation grow with it, so a longer one is refused rather than run for hours."""
+TIME = closed(0.0, 600.0, "s")
+POSITION = symmetric(1000.0, "m")
+SPEED = symmetric(20.0, "m/s")
+ANGLE = symmetric(180.0, "deg")
+RATE = symmetric(720.0, "deg/s")
+DELAY = closed(0.0, 1.0, "s")
+SIZE = positive(100.0, "m")
+"""Obstacle radii, half-widths and depths."""
+MAX_OBSTACLES = 50
+MAX_EVENTS = 50
+MAX_SETPOINT_STEPS = 100
+MAX_VEHICLES = 1000
+
+
+def _radians(values):
+    """Degrees to radians, for a number or a tuple of numbers."""
+    if isinstance(values, tuple):
+        return tuple(math.radians(v) for v in values)
+    return math.radians(values)
+
+
+# --------------------------------------------------------------------------------------------
+# The mission as data: each field's type, default, unit and bounds, declared once (schema.py)
 
 
 @dataclass(frozen=True)
 class StartState:
     """Initial state of the vehicle (order and units of docs/conventions.md); default: hover at the origin."""
 
-    position: Vec3 = (0.0, 0.0, 0.0)
-    """(x, y, z) in m, earth axes, z down."""
-    velocity: Vec3 = (0.0, 0.0, 0.0)
-    """(xd, yd, zd) in m/s."""
-    attitude: Vec3 = (0.0, 0.0, 0.0)
-    """(phi, theta, psi) in rad (degrees in the file, key ``attitude_deg``)."""
-    rates: Vec3 = (0.0, 0.0, 0.0)
-    """(phid, thetad, psid) in rad/s (deg/s in the file, key ``rates_deg_s``)."""
+    position: Vec3 = setting(ZERO3, kind="vector", length=3, range=POSITION,
+                             doc="(x, y, z), earth axes, z down")
+    velocity: Vec3 = setting(ZERO3, kind="vector", length=3, range=SPEED, doc="(xd, yd, zd)")
+    attitude: Vec3 = setting(ZERO3, kind="vector", length=3, range=ANGLE, key="attitude_deg", convert=_radians,
+                             doc="(phi, theta, psi), written in degrees, stored in rad")
+    rates: Vec3 = setting(ZERO3, kind="vector", length=3, range=RATE, key="rates_deg_s", convert=_radians,
+                          doc="(phid, thetad, psid), written in deg/s, stored in rad/s")
 
     def state(self) -> np.ndarray:
         """The 12-state vector [x, y, z, xd, yd, zd, phi, theta, psi, phid, thetad, psid]."""
@@ -159,47 +188,34 @@ class StartState:
 class Goal:
     """Destination: hover at ``position`` with heading ``yaw``."""
 
-    position: Vec3
-    """(x, y, z) in m, z down (altitude 5 m is z = -5)."""
-    yaw: float = 0.0
-    """Heading psi at arrival in rad (degrees in the file, key ``yaw_deg``)."""
-    tolerance_m: float = 0.25
-    """Half-width of the terminal box around ``position`` in m (eq. 3.42)."""
+    position: Vec3 = setting(kind="vector", length=3, range=POSITION, doc="(x, y, z), z down (5 m up is z = -5)")
+    yaw: float = setting(0.0, kind="number", range=symmetric(360.0, "deg"), key="yaw_deg", convert=_radians,
+                         doc="heading psi at arrival, written in degrees, stored in rad")
+    tolerance_m: float = setting(0.25, kind="number", range=positive(10.0, "m"),
+                                 doc="half-width of the terminal box around the position (eq. 3.42)")
 
 
 @dataclass(frozen=True)
-class WindSpec:
-    """Wind as kinematic drift (section 3.1.1; docs/conventions.md): constant vector plus Gaussian gusts."""
+class MissionWind(WindSpec):
+    """A mission's ``[wind]``: a :class:`~quad_drake.systems.wind_spec.WindSpec`, optionally
+    calm in the mineshaft."""
 
-    constant: Vec3 = (0.0, 0.0, 0.0)
-    """Steady wind velocity in m/s, earth axes (a positive z component blows downward)."""
-    gust_variance: Vec3 = (0.0, 0.0, 0.0)
-    """Variance of the gust on each axis in (m/s)^2 (the thesis's "variance of 0.01 m/s")."""
-    gust_mean: Vec3 = (0.0, 0.0, 0.0)
-    """Mean of the gust on each axis in m/s (non-zero only in the X-Pro hover demo)."""
-    gust_period_s: float = 0.05
-    """Each gust sample is held this long, in s (20 Hz, chapter 7's sample rate)."""
-    calm_below_ground_in_shaft: bool = False
-    """No wind inside the mineshaft below ground level (mission iii)."""
-
-    @property
-    def calm(self) -> bool:
-        """Whether there is no wind at all."""
-        return not any(self.constant) and not any(self.gust_variance) and not any(self.gust_mean)
+    calm_below_ground_in_shaft: bool = setting(False, kind="flag",
+                                               doc="no wind inside the mineshaft below ground level (mission iii)")
 
 
 @dataclass(frozen=True)
 class ControlSpec:
-    """How the mission is flown."""
+    """How the mission is flown (also :class:`~quad_drake.diagrams.lqr_tracking.LqrConfig`'s defaults)."""
 
-    weights: str = "identity"
-    """LQR weights: ``"thesis"`` (eq. 4.8–4.10) or ``"identity"`` (Q = I12, R = I4, 4.2.3)."""
-    delay_s: float = 0.1
-    """Delay between state measurement and control action in s (section 4.2.3)."""
-    link: str = "fixed"
-    """Measurement link: ``"fixed"`` delay or ``"bluetooth"`` (50 ± 5 ms latency, chapter 7)."""
-    model: str = "full"
-    """Plant: ``"control"`` model (eq. 2.31) or ``"full"`` model (Appendix A)."""
+    weights: str = setting("identity", kind="choice", choices=WEIGHT_SETS,
+                           doc="LQR weights: thesis (eq. 4.8–4.10) or identity (Q = I12, R = I4, section 4.2.3)")
+    delay_s: float = setting(0.1, kind="number", range=DELAY,
+                             doc="delay between state measurement and control action (section 4.2.3)")
+    link: str = setting("fixed", kind="choice", choices=LINKS,
+                        doc="measurement link: a fixed delay, or bluetooth (50 ± 5 ms latency, chapter 7)")
+    model: str = setting("full", kind="choice", choices=MODELS,
+                         doc="plant: the control model (eq. 2.31) or the full model (Appendix A)")
 
 
 @dataclass(frozen=True)
@@ -210,26 +226,29 @@ class PlannerSpec:
     minimises eq. 5.49, ``(1 - w)·(mean weighted speed) + w·(t_f - T)^2`` with ``T = arrival_s``.
     """
 
-    method: str = "output-space"
-    """``"output-space"`` or ``"direct"``."""
-    w: float = 1.0
-    """Weight of the arrival-time term of eq. 5.49, in [0, 1] (direct method only)."""
-    arrival_s: float = 0.0
-    """Desired arrival time T of eq. 5.49 in s; 0 means minimum time. For the output-space
-    method it is the mission's ``duration_s``; for rendezvous it is per step."""
+    method: str = setting("output-space", kind="choice", choices=PLAN_METHODS,
+                          doc="output-space (chapter 3) or direct (chapter 5)")
+    w: float = setting(1.0, kind="number", range=closed(0.0, 1.0),
+                       doc="direct only: weight of the arrival-time term of eq. 5.49")
+    arrival_s: float | None = setting(None, kind="number", range=TIME,
+                                      doc="direct only: desired arrival time T of eq. 5.49, 0 = minimum time")
+    """After loading, always a number: the mission's ``duration_s`` unless the file gives it (for
+    the output-space method it is ``duration_s``; for rendezvous it is per step)."""
+
+
+_NAME = dict(kind="line", max_length=60, doc="unique name (default `<kind>-<n>`)")
+_APPEARS = dict(kind="number", range=TIME,
+                doc="time it is detected, 0: known from the start (> 0 needs an obstacle-appears event)")
 
 
 @dataclass(frozen=True)
 class Sphere:
     """Spherical obstacle, ``radius - |p - centre| <= 0`` outside (eq. 3.39)."""
 
-    name: str
-    centre: Vec3
-    """(X, Y, Z) in m."""
-    radius: float
-    """R_s in m (> 0)."""
-    appears_at_s: float = 0.0
-    """Time it is detected, s (0: known from the start)."""
+    name: str = setting(**_NAME)
+    centre: Vec3 = setting(kind="vector", length=3, range=POSITION, doc="(X, Y, Z)")
+    radius: float = setting(kind="number", range=SIZE, doc="R_s")
+    appears_at_s: float = setting(0.0, **_APPEARS)
     kind = "sphere"
 
 
@@ -243,20 +262,16 @@ class Building:
     (so a square of half-width R has ``w_x = w_y = 1``). ``R`` defaults to ``max(a_x, a_y)``.
     """
 
-    name: str
-    centre: tuple[float, float]
-    """(X, Y) of the footprint centre in m."""
-    half_width: tuple[float, float]
-    """(a_x, a_y): half-widths of the footprint along north and east, m (> 0)."""
-    exponent: int = 12
-    """N of eq. 3.40 (the thesis uses 12)."""
-    radius: float | None = None
-    """R_s of eq. 3.41 in m; None in the constructor means ``max(half_width)``."""
-    appears_at_s: float = 0.0
-    """Time it is detected, s (0: known from the start)."""
-    w_x: float = field(init=False)
+    name: str = setting(**_NAME)
+    centre: tuple[float, float] = setting(kind="vector", length=2, range=POSITION, doc="(X, Y) of the footprint centre")
+    half_width: tuple[float, float] = setting(kind="vector", length=2, range=SIZE,
+                                              doc="(a_x, a_y): half-widths of the footprint along north and east")
+    exponent: int = setting(12, kind="integer", range=closed(2, 32), doc="N of eq. 3.40 (the thesis uses 12)")
+    radius: float | None = setting(None, kind="number", range=SIZE, doc="R_s of eq. 3.41 (default max(half_width))")
+    appears_at_s: float = setting(0.0, **_APPEARS)
+    w_x: float = dataclasses.field(init=False)
     """Weight w_x of eq. 3.41 (dimensionless)."""
-    w_y: float = field(init=False)
+    w_y: float = dataclasses.field(init=False)
     """Weight w_y of eq. 3.41 (dimensionless)."""
     kind = "building"
 
@@ -271,15 +286,12 @@ class Building:
 class Mineshaft:
     """Vertical cylinder the vehicle must stay inside below ground level (mission iii)."""
 
-    name: str
-    top: Vec3
-    """Centre of the opening at ground level (x, y, z) in m; ground is at ``top[2]``."""
-    radius: float = 2.0
-    """Shaft radius in m (> 0)."""
-    depth: float = 5.0
-    """Depth below the top in m (> 0); the bottom is ``top + (0, 0, depth)`` (z down)."""
-    appears_at_s: float = 0.0
-    """Time it is detected, s (0: known from the start)."""
+    name: str = setting(**_NAME)
+    top: Vec3 = setting(kind="vector", length=3, range=POSITION,
+                        doc="centre of the opening at ground level; ground is at its z")
+    radius: float = setting(2.0, kind="number", range=SIZE, doc="shaft radius")
+    depth: float = setting(5.0, kind="number", range=SIZE, doc="depth below the top (the floor is at top z + depth)")
+    appears_at_s: float = setting(0.0, **_APPEARS)
     kind = "mineshaft"
 
     @property
@@ -303,28 +315,23 @@ class Event:
     ``position`` (by default the old goal moved with the shaft).
     """
 
-    t_s: float
-    """Time of the change, s, within [0, duration_s]."""
-    kind: str
-    """One of ``EVENT_KINDS``."""
-    obstacle: str | None = None
-    """Name of the obstacle concerned (obstacle-appears, shaft-moves)."""
-    position: Vec3 | None = None
-    """New destination in m (target-moves; shaft-moves when the mission has a goal)."""
-    top: Vec3 | None = None
-    """New top of the mineshaft in m (shaft-moves)."""
+    t_s: float = setting(kind="number", range=TIME, doc="time of the change, within the flight")
+    kind: str = setting(kind="choice", choices=EVENT_KINDS, doc="what changes")
+    obstacle: str | None = setting(None, kind="line", max_length=60,
+                                   doc="the obstacle concerned (obstacle-appears; shaft-moves: default the only shaft)")
+    position: Vec3 | None = setting(None, kind="vector", length=3, range=POSITION,
+                                    doc="new destination (target-moves; shaft-moves: default the goal moved with the shaft)")
+    top: Vec3 | None = setting(None, kind="vector", length=3, range=POSITION, doc="new top of the mineshaft (shaft-moves)")
 
 
 @dataclass(frozen=True)
 class SetpointStep:
     """A step change in one component of the regulation reference (section 4.2.3)."""
 
-    t_s: float
-    """Time of the step, s."""
-    state: str
-    """State name, one of ``STATE_NAMES``."""
-    value: float
-    """New reference value, SI units: m, m/s, rad, rad/s (degrees, deg/s in the file)."""
+    t_s: float = setting(kind="number", range=TIME, doc="time of the step, within the flight")
+    state: str = setting(kind="choice", choices=STATE_NAMES, doc="state name (eq. 2.12's order)")
+    value: float = setting(kind="number", range=symmetric(1000.0),
+                           doc="new reference value: m, m/s; deg (deg/s) for an angle (rate), stored in rad (rad/s)")
 
     @property
     def index(self) -> int:
@@ -336,37 +343,32 @@ class SetpointStep:
 class RendezvousSpec:
     """Multiple-vehicle rendezvous by the circumcentre law (chapter 6, section 6.2)."""
 
-    positions: tuple[Vec3, ...]
-    """Initial position of each vehicle (m), one row per vehicle (Tables 6.1, 6.3, 6.7)."""
-    steps: int
-    """Number of circumcentre steps to run."""
-    visibility_m: float = 20.0
-    """Radius of each vehicle's visibility sphere, m."""
-    step_s: float = 10.0
-    """Time allowed for each step, s."""
-    min_separation_m: float = 2.0
-    """Direct-consequence distance: hover while another vehicle is this close on the path, m."""
+    positions: tuple[Vec3, ...] = setting(kind="matrix", length=3, rows=(2, MAX_VEHICLES), range=POSITION,
+                                          doc="initial position of each vehicle, one row per vehicle (Tables 6.1, 6.3, 6.7)")
+    steps: int = setting(kind="integer", range=closed(1, 1000), doc="number of circumcentre steps to run")
+    visibility_m: float = setting(20.0, kind="number", range=positive(1000.0, "m"),
+                                  doc="radius of each vehicle's visibility sphere")
+    step_s: float = setting(10.0, kind="number", range=positive(600.0, "s"), doc="time allowed for each step")
+    min_separation_m: float = setting(2.0, kind="number", range=SIZE,
+                                      doc="direct-consequence distance: hover while another vehicle is this close on the path")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Mission:
     """One mission file, validated. Units: SI, angles in rad, earth axes with z down."""
 
     id: str
     """Mission id: the file's stem, e.g. ``"i-a"``."""
-    description: str
-    """One-line description."""
-    kind: str
-    """``"hover"`` (regulate to the goal), ``"regulation"`` (set-point steps), ``"trajectory"``
-    (plan and track to the goal), ``"retarget"`` (a trajectory whose destination moves) or
-    ``"rendezvous"`` (several vehicles)."""
-    vehicle: str
-    """Vehicle name in :mod:`quad_drake.vehicle`: ``"draganflyer-v"`` or ``"x-pro"``."""
-    duration_s: float
-    """Flight (arrival) time T in s; for the direct method the longest flight accepted."""
+    description: str = setting(kind="line", doc="one-line description")
+    kind: str = setting(kind="choice", choices=KINDS,
+                        doc="hover (regulate to the goal), regulation (set-point steps), trajectory (plan and "
+                            "track to the goal), retarget (a trajectory whose destination moves), rendezvous")
+    vehicle: str = setting("draganflyer-v", kind="choice", choices=VEHICLES, doc="vehicle (quad_drake.vehicle)")
+    duration_s: float = setting(kind="number", range=DURATION,
+                                doc="flight (arrival) time T; for the direct method the longest flight accepted")
     start: StartState
     goal: Goal | None
-    wind: WindSpec
+    wind: MissionWind
     control: ControlSpec
     obstacles: tuple[Obstacle, ...]
     events: tuple[Event, ...]
@@ -398,9 +400,8 @@ class Mission:
         shaft = self.mineshaft
         if self.wind.calm_below_ground_in_shaft and shaft is not None:
             calm = CalmShaft(shaft.top[0], shaft.top[1], shaft.radius, ground_z=shaft.top[2])
-        return WindConfig(constant=self.wind.constant, gust_variance=self.wind.gust_variance,
-                          gust_mean=self.wind.gust_mean, gust_period_s=self.wind.gust_period_s,
-                          calm=calm)
+        spec = {f.name: getattr(self.wind, f.name) for f in fields(WindSpec)}
+        return WindConfig(**spec, calm=calm)
 
     def summary(self) -> str:
         """One line: id, kind, vehicle, time, destination and the description."""
@@ -410,17 +411,13 @@ class Mission:
             where = f"{len(self.rendezvous.positions)} vehicles"
         else:
             where = "at " + _fmt_vec(self.start.position)
-        duration = f"{_fmt_num(self.duration_s)} s"
+        duration = f"{fmt(self.duration_s)} s"
         return (f"{self.id:<13} {self.kind:<10} {self.vehicle:<13} {duration:>5}  {where:<18} "
                 f"{self.description}")
 
 
-def _fmt_num(value: float) -> str:
-    return f"{value:g}"
-
-
 def _fmt_vec(values) -> str:
-    return "(" + ", ".join(_fmt_num(v) for v in values) + ")"
+    return "(" + ", ".join(fmt(v) for v in values) + ")"
 
 
 # --------------------------------------------------------------------------------------------
@@ -430,22 +427,17 @@ def _fmt_vec(values) -> str:
 def load(name_or_path: str | os.PathLike) -> Mission:
     """Load and validate a mission: an id (a file stem in ``MISSIONS_DIR``) or a path to a file.
 
-    Raises :class:`MissionError` (one line) for an unknown id, an unreadable or malformed file.
+    Raises :class:`MissionError` (one line) for an unknown id, an unreadable, oversized, too
+    deeply nested or malformed file, and any value outside its bounds.
     """
     path = _resolve(name_or_path)
     display = _display(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(display, "<file>", f"cannot read: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        message, line = _split_toml_message(str(exc))
-        raise MissionError(display, "<toml>", f"syntax error: {message}", line) from None
-    reader = _Context(display, text)
-    _reject_non_finite(reader, data, ())
-    return _build_mission(_Table(reader, data, ()), path)
+
+    def error(field: str, problem: str, line: int | None) -> MissionError:
+        return MissionError(display, field, problem, line)
+
+    data, document = load_toml(path, display, error)
+    return _build_mission(Table(document, data), path)
 
 
 def list_missions() -> list[Mission]:
@@ -485,369 +477,34 @@ def _display(path: Path) -> str:
         return str(path)
 
 
-def _split_toml_message(message: str) -> tuple[str, int | None]:
-    match = re.search(r"\s*\(at line (\d+), column (\d+)\)", message)
-    if match is None:
-        return message, None
-    return f"{message[:match.start()]} at column {match.group(2)}", int(match.group(1))
-
-
 # --------------------------------------------------------------------------------------------
-# Typed reading of TOML tables
+# Reading a mission: the settings above, plus what relates one field to another
 
-_REQUIRED = object()
-_KeyPath = tuple[Union[str, int], ...]
-
-
-def _path_str(path: _KeyPath) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
-    return out
-
-
-def _toml_type(value: Any) -> str:
-    names = {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-             dict: "table"}
-    return names.get(type(value), "date/time")
-
-
-def _show(value: Any) -> str:
-    text = str(value).lower() if isinstance(value, bool) else repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-class _Context:
-    """The file being read: its display name and text (to find lines for messages)."""
-
-    def __init__(self, display: str, text: str):
-        self.display = display
-        self.lines = text.splitlines()
-
-    def error(self, path: _KeyPath, problem: str) -> MissionError:
-        return MissionError(self.display, _path_str(path) or "<root>", problem, self.line_of(path))
-
-    def line_of(self, path: _KeyPath) -> int | None:
-        """Best-effort line of ``path``: the key's line, else its table's header line."""
-        best, best_len = None, 0
-        prefix: _KeyPath = ()
-        counts: dict[tuple, int] = {}
-        for number, raw in enumerate(self.lines, start=1):
-            if m := re.match(r"\s*\[\[\s*([\w\-. ]+?)\s*\]\]", raw):
-                name = tuple(s.strip() for s in m.group(1).split("."))
-                counts[name] = counts.get(name, -1) + 1
-                prefix = (*name, counts[name])
-                candidates = [prefix, name]
-            elif m := re.match(r"\s*\[\s*([\w\-. ]+?)\s*\]", raw):
-                prefix = tuple(s.strip() for s in m.group(1).split("."))
-                candidates = [prefix]
-            elif m := re.match(r"\s*([\w\-]+(?:\s*\.\s*[\w\-]+)*)\s*=", raw):
-                candidates = [(*prefix, *(s.strip() for s in m.group(1).split(".")))]
-            else:
-                continue
-            for candidate in candidates:
-                n = len(candidate)
-                if n > best_len and tuple(path[:n]) == candidate:
-                    best, best_len = number, n
-        return best
-
-
-def _reject_non_finite(context: _Context, value: Any, path: _KeyPath) -> None:
-    """TOML allows ``nan`` and ``inf``: no mission field may hold them."""
-    if isinstance(value, float) and not math.isfinite(value):
-        raise context.error(path, f"{value} is not a finite number")
-    if isinstance(value, dict):
-        for key, item in value.items():
-            _reject_non_finite(context, item, (*path, key))
-    elif isinstance(value, list):
-        for index, item in enumerate(value):
-            _reject_non_finite(context, item, (*path, index))
-
-
-class _Table:
-    """A TOML table being read, with its path for messages."""
-
-    def __init__(self, context: _Context, data: dict, path: _KeyPath):
-        self.context, self.data, self.path = context, data, path
-
-    def fail(self, key: str | int | None, problem: str) -> NoReturn:
-        raise self.context.error(self.path if key is None else (*self.path, key), problem)
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def table(self, key: str) -> _Table | None:
-        """The sub-table ``key``, or None when absent."""
-        if key not in self.data:
-            return None
-        value = self.data[key]
-        if not isinstance(value, dict):
-            self.fail(key, f"expected a table, got {_toml_type(value)}")
-        return _Table(self.context, value, (*self.path, key))
-
-    def tables(self, key: str) -> list[_Table]:
-        """The array of tables ``key`` (``[[key]]``), empty when absent."""
-        value = self.data.get(key, [])
-        if not isinstance(value, list):
-            self.fail(key, f"expected an array of tables ([[{key}]]), got {_toml_type(value)}")
-        out = []
-        for index, item in enumerate(value):
-            if not isinstance(item, dict):
-                self.fail(key, f"item {index} should be a table, got {_toml_type(item)}")
-            out.append(_Table(self.context, item, (*self.path, key, index)))
-        return out
-
-    def check_keys(self, allowed, where: str = "") -> None:
-        """Reject keys outside ``allowed``, naming them and the allowed ones."""
-        for key in self.data:
-            if key not in allowed:
-                close = difflib.get_close_matches(key, list(allowed), n=1)
-                hint = f"did you mean {close[0]!r}? " if close else ""
-                self.fail(key, f"unknown key {key!r}{where}; {hint}allowed: {', '.join(allowed)}")
-
-
-# Field readers: ``reader(table, key) -> value``; they see a value that is present.
-
-Reader = Callable[[_Table, str], Any]
-
-
-def _number(*, gt: float | None = None, ge: float | None = None, le: float | None = None) -> Reader:
-    """A finite number (integers accepted) with optional bounds."""
-
-    def read(table: _Table, key: str) -> float:
-        value = table.data[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            table.fail(key, f"expected a number, got {_toml_type(value)} {_show(value)}")
-        value = float(value)
-        if gt is not None and not value > gt:
-            table.fail(key, f"must be > {_fmt_num(gt)}, got {_fmt_num(value)}")
-        if ge is not None and not value >= ge:
-            table.fail(key, f"must be >= {_fmt_num(ge)}, got {_fmt_num(value)}")
-        if le is not None and not value <= le:
-            table.fail(key, f"must be <= {_fmt_num(le)}, got {_fmt_num(value)}")
-        return value
-
-    return read
-
-
-def _integer(*, ge: int) -> Reader:
-    def read(table: _Table, key: str) -> int:
-        value = table.data[key]
-        if isinstance(value, bool) or not isinstance(value, int):
-            table.fail(key, f"expected an integer, got {_toml_type(value)} {_show(value)}")
-        if value < ge:
-            table.fail(key, f"must be >= {ge}, got {value}")
-        return value
-
-    return read
-
-
-def _vector(n: int, *, ge: float | None = None, gt: float | None = None) -> Reader:
-    """An array of ``n`` numbers, as a tuple of floats."""
-    element = _number(ge=ge, gt=gt)
-
-    def read(table: _Table, key: str) -> tuple[float, ...]:
-        value = table.data[key]
-        if not isinstance(value, list):
-            table.fail(key, f"expected an array of {n} numbers, "
-                            f"got {_toml_type(value)} {_show(value)}")
-        if len(value) != n:
-            table.fail(key, f"expected {n} numbers, got {len(value)}")
-        items = _Table(table.context, dict(enumerate(value)), (*table.path, key))
-        return tuple(element(items, i) for i in range(n))
-
-    return read
-
-
-def _matrix(cols: int, *, min_rows: int) -> Reader:
-    """An array of at least ``min_rows`` arrays of ``cols`` numbers."""
-    row = _vector(cols)
-
-    def read(table: _Table, key: str) -> tuple[tuple[float, ...], ...]:
-        value = table.data[key]
-        if not isinstance(value, list):
-            table.fail(key, f"expected an array of rows, got {_toml_type(value)}")
-        if len(value) < min_rows:
-            table.fail(key, f"expected at least {min_rows} rows, got {len(value)}")
-        rows = _Table(table.context, dict(enumerate(value)), (*table.path, key))
-        return tuple(row(rows, i) for i in range(len(value)))
-
-    return read
-
-
-def _choice(*options: str) -> Reader:
-    def read(table: _Table, key: str) -> str:
-        value = _text(table, key)
-        if value not in options:
-            table.fail(key, f"unknown value {value!r}; allowed: {', '.join(options)}")
-        return value
-
-    return read
-
-
-def _text(table: _Table, key: str) -> str:
-    value = table.data[key]
-    if not isinstance(value, str):
-        table.fail(key, f"expected a string, got {_toml_type(value)} {_show(value)}")
-    return value
-
-
-def _line(table: _Table, key: str) -> str:
-    value = _text(table, key).strip()
-    if not value or "\n" in value:
-        table.fail(key, "must be one non-empty line")
-    return value
-
-
-def _flag(table: _Table, key: str) -> bool:
-    value = table.data[key]
-    if not isinstance(value, bool):
-        table.fail(key, f"expected true or false, got {_toml_type(value)} {_show(value)}")
-    return value
-
-
-def _radians(values):
-    """Degrees to radians, for a number or a tuple of numbers."""
-    if isinstance(values, tuple):
-        return tuple(math.radians(v) for v in values)
-    return math.radians(values)
-
-
-@dataclass(frozen=True)
-class _Field:
-    """How one key of a table is read: reader, default (``_REQUIRED``), attribute, conversion."""
-
-    key: str
-    read: Reader
-    default: Any = _REQUIRED
-    attr: str | None = None
-    convert: Callable[[Any], Any] | None = None
-
-
-def _read_fields(table: _Table | None, fields: tuple[_Field, ...], *, extra=(),
-                 where: str = "") -> dict[str, Any]:
-    """Read ``fields`` from ``table`` (None: all defaults), rejecting any other key."""
-    if table is None:
-        table = _Table(_Context("", ""), {}, ())
-    table.check_keys([f.key for f in fields] + list(extra), where)
-    out = {}
-    for f in fields:
-        if table.has(f.key):
-            value = f.read(table, f.key)
-        elif f.default is _REQUIRED:
-            table.fail(f.key, "missing required field")
-        else:
-            value = f.default
-        out[f.attr or f.key] = f.convert(value) if f.convert and value is not None else value
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# The schema, section by section
-
-_ZERO3 = (0.0, 0.0, 0.0)
-_TIME = _number(ge=0.0)
-
-_ROOT_FIELDS = (
-    _Field("description", _line),
-    _Field("kind", _choice(*KINDS)),
-    _Field("vehicle", _choice(*VEHICLES), "draganflyer-v"),
-    _Field("duration_s", _number(gt=0.0)),
-)
 _SECTIONS = ("start", "goal", "wind", "control", "planner", "obstacles", "events",
              "setpoint_steps", "rendezvous")
-
-_START_FIELDS = (
-    _Field("position", _vector(3), _ZERO3),
-    _Field("velocity", _vector(3), _ZERO3),
-    _Field("attitude_deg", _vector(3), _ZERO3, attr="attitude", convert=_radians),
-    _Field("rates_deg_s", _vector(3), _ZERO3, attr="rates", convert=_radians),
-)
-_GOAL_FIELDS = (
-    _Field("position", _vector(3)),
-    _Field("yaw_deg", _number(), 0.0, attr="yaw", convert=_radians),
-    _Field("tolerance_m", _number(gt=0.0), 0.25),
-)
-_WIND_FIELDS = (
-    _Field("constant", _vector(3), _ZERO3),
-    _Field("gust_variance", _vector(3, ge=0.0), _ZERO3),
-    _Field("gust_mean", _vector(3), _ZERO3),
-    _Field("gust_period_s", _number(gt=0.0), 0.05),
-    _Field("calm_below_ground_in_shaft", _flag, False),
-)
-_CONTROL_FIELDS = (
-    _Field("weights", _choice(*WEIGHTS), "identity"),
-    _Field("delay_s", _number(ge=0.0), 0.1),
-    _Field("link", _choice(*LINKS), "fixed"),
-    _Field("model", _choice(*MODELS), "full"),
-)
-_PLANNER_FIELDS = (
-    _Field("method", _choice(*METHODS), "output-space"),
-    _Field("w", _number(ge=0.0, le=1.0), 1.0),
-    _Field("arrival_s", _number(ge=0.0), None),
-)
-_RENDEZVOUS_FIELDS = (
-    _Field("positions", _matrix(3, min_rows=2)),
-    _Field("steps", _integer(ge=1)),
-    _Field("visibility_m", _number(gt=0.0), 20.0),
-    _Field("step_s", _number(gt=0.0), 10.0),
-    _Field("min_separation_m", _number(gt=0.0), 2.0),
-)
-_SETPOINT_FIELDS = (
-    _Field("t_s", _TIME),
-    _Field("state", _choice(*STATE_NAMES)),
-    _Field("value", _number()),
-)
-
-_OBSTACLE_COMMON = (
-    _Field("kind", _text),
-    _Field("name", _line, None),
-    _Field("appears_at_s", _TIME, None),
-)
-_OBSTACLE_KINDS: dict[str, tuple[type, tuple[_Field, ...]]] = {
-    "sphere": (Sphere, (
-        _Field("centre", _vector(3)),
-        _Field("radius", _number(gt=0.0)),
-    )),
-    "building": (Building, (
-        _Field("centre", _vector(2)),
-        _Field("half_width", _vector(2, gt=0.0)),
-        _Field("exponent", _integer(ge=2), 12),
-        _Field("radius", _number(gt=0.0), None),
-    )),
-    "mineshaft": (Mineshaft, (
-        _Field("top", _vector(3)),
-        _Field("radius", _number(gt=0.0), 2.0),
-        _Field("depth", _number(gt=0.0), 5.0),
-    )),
-}
-
-_EVENT_COMMON = (_Field("t_s", _TIME), _Field("kind", _choice(*EVENT_KINDS)))
-_EVENT_KINDS: dict[str, tuple[_Field, ...]] = {
-    "obstacle-appears": (_Field("obstacle", _line),),
-    "target-moves": (_Field("position", _vector(3)),),
-    "shaft-moves": (_Field("top", _vector(3)), _Field("obstacle", _line, None),
-                    _Field("position", _vector(3), None)),
+_OBSTACLE_KINDS: dict[str, type] = {"sphere": Sphere, "building": Building, "mineshaft": Mineshaft}
+_EVENT_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    # kind: (the fields it may hold besides t_s and kind, those it must give)
+    "obstacle-appears": (("obstacle",), ("obstacle",)),
+    "target-moves": (("position",), ("position",)),
+    "shaft-moves": (("top", "obstacle", "position"), ("top",)),
 }
 
 
-def _build_mission(root: _Table, path: Path) -> Mission:
-    head = _read_fields(root, _ROOT_FIELDS, extra=_SECTIONS)
+def _build_mission(root: Table, path: Path) -> Mission:
+    head = read(root, Mission, extra=_SECTIONS)
     duration = head["duration_s"]
     goal_table = root.table("goal")
-    goal = Goal(**_read_fields(goal_table, _GOAL_FIELDS)) if goal_table is not None else None
+    goal = Goal(**read(goal_table, Goal)) if goal_table is not None else None
     obstacles = _read_obstacles(root)
     events, obstacles = _read_events(root, duration, obstacles, goal)
     mission = Mission(
         id=path.stem,
-        description=head["description"],
-        kind=head["kind"],
-        vehicle=head["vehicle"],
-        duration_s=duration,
-        start=StartState(**_read_fields(root.table("start"), _START_FIELDS)),
+        **head,
+        start=StartState(**read(root.table("start"), StartState)),
         goal=goal,
-        wind=WindSpec(**_read_fields(root.table("wind"), _WIND_FIELDS)),
-        control=ControlSpec(**_read_fields(root.table("control"), _CONTROL_FIELDS)),
+        wind=MissionWind(**read(root.table("wind"), MissionWind)),
+        control=ControlSpec(**read(root.table("control"), ControlSpec)),
         obstacles=obstacles,
         events=events,
         setpoint_steps=_read_setpoint_steps(root, duration),
@@ -859,50 +516,53 @@ def _build_mission(root: _Table, path: Path) -> Mission:
     return mission
 
 
-def _read_obstacles(root: _Table) -> tuple[Obstacle, ...]:
+def _kind(table: Table, kinds) -> str:
+    """A table's required ``kind``, one of ``kinds``."""
+    if not table.has("kind"):
+        table.fail("kind", f"missing required field (one of {', '.join(kinds)})")
+    kind = table.data["kind"]
+    if kind not in kinds:
+        shown = repr(kind) if isinstance(kind, str) else f"{kind!r} (not a string)"
+        table.fail("kind", f"unknown value {shown}; allowed: {', '.join(kinds)}")
+    return kind
+
+
+def _read_obstacles(root: Table) -> tuple[Obstacle, ...]:
     obstacles: list[Obstacle] = []
     names: set[str] = set()
-    for index, table in enumerate(root.tables("obstacles")):
-        if not table.has("kind"):
-            table.fail("kind", f"missing required field (one of {', '.join(_OBSTACLE_KINDS)})")
-        kind = _choice(*_OBSTACLE_KINDS)(table, "kind")
-        cls, fields = _OBSTACLE_KINDS[kind]
-        values = _read_fields(table, _OBSTACLE_COMMON + fields, where=f" for a {kind}")
-        values.pop("kind")
-        values["name"] = values["name"] or f"{kind}-{index + 1}"
-        values["appears_at_s"] = values["appears_at_s"] or 0.0
+    for index, table in enumerate(root.tables("obstacles", MAX_OBSTACLES)):
+        kind = _kind(table, _OBSTACLE_KINDS)
+        values = read(table, _OBSTACLE_KINDS[kind], defaults={"name": f"{kind}-{index + 1}"}, extra=("kind",),
+                      where=f" for a {kind}")
         if values["name"] in names:
             table.fail("name", f"duplicate obstacle name {values['name']!r}")
         names.add(values["name"])
-        obstacles.append(cls(**values))
+        obstacles.append(_OBSTACLE_KINDS[kind](**values))
     return tuple(obstacles)
 
 
-def _read_events(root: _Table, duration: float, obstacles: tuple[Obstacle, ...],
+def _read_events(root: Table, duration: float, obstacles: tuple[Obstacle, ...],
                  goal: Goal | None) -> tuple[tuple[Event, ...], tuple[Obstacle, ...]]:
     """Read ``[[events]]``; return them with the obstacles' ``appears_at_s`` set from them."""
     scene = _Scene({o.name: o for o in obstacles}, goal)
     events: list[Event] = []
-    for table in root.tables("events"):
-        if not table.has("kind"):
-            table.fail("kind", f"missing required field (one of {', '.join(EVENT_KINDS)})")
-        kind = _choice(*EVENT_KINDS)(table, "kind")
-        values = _read_fields(table, _EVENT_COMMON + _EVENT_KINDS[kind], where=f" for {kind}")
+    for table in root.tables("events", MAX_EVENTS):
+        kind = _kind(table, EVENT_KINDS)
+        allowed, required = _EVENT_FIELDS[kind]
+        values = read(table, Event, only=("t_s", "kind", *allowed), required=required, where=f" for {kind}")
         t = values["t_s"]
         if t > duration:
-            table.fail("t_s", f"{_fmt_num(t)} s is after the end of the flight "
-                              f"({_fmt_num(duration)} s)")
+            table.fail("t_s", f"{fmt(t)} s is after the end of the flight ({fmt(duration)} s)")
         if events and t <= events[-1].t_s:
-            table.fail("t_s", f"{_fmt_num(t)} s is not after the previous event "
-                              f"({_fmt_num(events[-1].t_s)} s); events must be in increasing time")
+            table.fail("t_s", f"{fmt(t)} s is not after the previous event "
+                              f"({fmt(events[-1].t_s)} s); events must be in increasing time")
         _EVENT_CHECKS[kind](table, values, scene)
         events.append(Event(**values))
     for index, obstacle in enumerate(obstacles):
         if obstacle.appears_at_s > 0 and obstacle.name not in scene.appears:
-            raise root.context.error(
-                ("obstacles", index, "appears_at_s"),
-                f"{obstacle.name!r} appears at {_fmt_num(obstacle.appears_at_s)} s but no "
-                "obstacle-appears event names it; add one")
+            raise root.document.error(("obstacles", index, "appears_at_s"),
+                                      f"{obstacle.name!r} appears at {fmt(obstacle.appears_at_s)} s but no "
+                                      "obstacle-appears event names it; add one")
     obstacles = tuple(replace(o, appears_at_s=scene.appears.get(o.name, o.appears_at_s))
                       for o in obstacles)
     return tuple(events), obstacles
@@ -914,9 +574,9 @@ class _Scene:
 
     obstacles: dict[str, Obstacle]
     goal: Goal | None
-    appears: dict[str, float] = field(default_factory=dict)
+    appears: dict[str, float] = dataclasses.field(default_factory=dict)
 
-    def named(self, table: _Table, name: str, *types: type) -> Obstacle:
+    def named(self, table: Table, name: str, *types: type) -> Obstacle:
         """The obstacle ``name`` of one of ``types``, else an error at ``table.obstacle``."""
         if name not in self.obstacles:
             known = ", ".join(self.obstacles) or "none"
@@ -927,23 +587,22 @@ class _Scene:
         return obstacle
 
 
-def _check_obstacle_appears(table: _Table, values: dict, scene: _Scene) -> None:
+def _check_obstacle_appears(table: Table, values: dict, scene: _Scene) -> None:
     obstacle, t = scene.named(table, values["obstacle"]), values["t_s"]
     if obstacle.name in scene.appears:
-        table.fail("obstacle", f"{obstacle.name!r} already appears at "
-                               f"{_fmt_num(scene.appears[obstacle.name])} s")
+        table.fail("obstacle", f"{obstacle.name!r} already appears at {fmt(scene.appears[obstacle.name])} s")
     if obstacle.appears_at_s not in (0.0, t):
-        table.fail("t_s", f"{_fmt_num(t)} s disagrees with obstacle {obstacle.name!r}'s "
-                          f"appears_at_s = {_fmt_num(obstacle.appears_at_s)} s")
+        table.fail("t_s", f"{fmt(t)} s disagrees with obstacle {obstacle.name!r}'s "
+                          f"appears_at_s = {fmt(obstacle.appears_at_s)} s")
     scene.appears[obstacle.name] = t
 
 
-def _check_target_moves(table: _Table, values: dict, scene: _Scene) -> None:
+def _check_target_moves(table: Table, values: dict, scene: _Scene) -> None:
     if scene.goal is None:
         table.fail("kind", "target-moves needs a [goal] to move")
 
 
-def _check_shaft_moves(table: _Table, values: dict, scene: _Scene) -> None:
+def _check_shaft_moves(table: Table, values: dict, scene: _Scene) -> None:
     """Default the shaft to the only one, and the new goal to the old one moved with the shaft."""
     if values["obstacle"] is None:
         shafts = [o.name for o in scene.obstacles.values() if isinstance(o, Mineshaft)]
@@ -956,41 +615,38 @@ def _check_shaft_moves(table: _Table, values: dict, scene: _Scene) -> None:
         values["position"] = tuple(float(v) for v in np.add(scene.goal.position, shift))
 
 
-_EVENT_CHECKS: dict[str, Callable[[_Table, dict, _Scene], None]] = {
+_EVENT_CHECKS: dict[str, Callable[[Table, dict, _Scene], None]] = {
     "obstacle-appears": _check_obstacle_appears,
     "target-moves": _check_target_moves,
     "shaft-moves": _check_shaft_moves,
 }
 
 
-def _read_setpoint_steps(root: _Table, duration: float) -> tuple[SetpointStep, ...]:
+def _read_setpoint_steps(root: Table, duration: float) -> tuple[SetpointStep, ...]:
     steps: list[SetpointStep] = []
-    for table in root.tables("setpoint_steps"):
-        values = _read_fields(table, _SETPOINT_FIELDS)
+    for table in root.tables("setpoint_steps", MAX_SETPOINT_STEPS):
+        values = read(table, SetpointStep)
         if values["t_s"] > duration:
-            table.fail("t_s", f"{_fmt_num(values['t_s'])} s is after the end of the flight "
-                              f"({_fmt_num(duration)} s)")
+            table.fail("t_s", f"{fmt(values['t_s'])} s is after the end of the flight ({fmt(duration)} s)")
         if steps and values["t_s"] < steps[-1].t_s:
-            table.fail("t_s", f"{_fmt_num(values['t_s'])} s is before the previous step "
-                              f"({_fmt_num(steps[-1].t_s)} s)")
+            table.fail("t_s", f"{fmt(values['t_s'])} s is before the previous step ({fmt(steps[-1].t_s)} s)")
         if values["state"] in _ANGULAR_STATES:
             values["value"] = math.radians(values["value"])
         steps.append(SetpointStep(**values))
     return tuple(steps)
 
 
-def _read_rendezvous(table: _Table | None) -> RendezvousSpec | None:
+def _read_rendezvous(table: Table | None) -> RendezvousSpec | None:
     if table is None:
         return None
-    spec = RendezvousSpec(**_read_fields(table, _RENDEZVOUS_FIELDS))
+    spec = RendezvousSpec(**read(table, RendezvousSpec))
     if spec.min_separation_m >= spec.visibility_m:
-        table.fail("min_separation_m",
-                   f"must be below visibility_m ({_fmt_num(spec.visibility_m)} m)")
+        table.fail("min_separation_m", f"must be below visibility_m ({fmt(spec.visibility_m)} m)")
     return spec
 
 
-def _read_planner(table: _Table | None, duration: float) -> PlannerSpec:
-    values = _read_fields(table, _PLANNER_FIELDS)
+def _read_planner(table: Table | None, duration: float) -> PlannerSpec:
+    values = read(table, PlannerSpec)
     if values["method"] == "output-space":
         for key in ("w", "arrival_s"):
             if table is not None and table.has(key):
@@ -999,18 +655,17 @@ def _read_planner(table: _Table | None, duration: float) -> PlannerSpec:
     elif values["arrival_s"] is None:
         values["arrival_s"] = duration
     elif values["arrival_s"] > duration:
-        table.fail("arrival_s", f"{_fmt_num(values['arrival_s'])} s exceeds duration_s "
-                                f"({_fmt_num(duration)} s)")
+        table.fail("arrival_s", f"{fmt(values['arrival_s'])} s exceeds duration_s ({fmt(duration)} s)")
     return PlannerSpec(**values)
 
 
 _NEEDS_GOAL = ("hover", "trajectory", "retarget")
 
 
-def _check_mission(root: _Table, m: Mission) -> None:
+def _check_mission(root: Table, m: Mission) -> None:
     """Cross-field rules: what each kind needs and forbids."""
-    def fail(path: _KeyPath, problem: str) -> NoReturn:
-        raise root.context.error(path, problem)
+    def fail(path: KeyPath, problem: str) -> NoReturn:
+        raise root.document.error(path, problem)
 
     if m.kind in _NEEDS_GOAL and m.goal is None:
         fail(("goal",), f"missing [goal] table, required for kind {m.kind!r}")
@@ -1020,12 +675,12 @@ def _check_mission(root: _Table, m: Mission) -> None:
         if m.goal is not None:
             fail(("goal",), "not used by kind 'rendezvous' (each step's goal is the circumcentre)")
         if m.planner.arrival_s > m.rendezvous.step_s:
-            fail(("planner", "arrival_s"), f"{_fmt_num(m.planner.arrival_s)} s is longer than a "
-                                           f"rendezvous step ({_fmt_num(m.rendezvous.step_s)} s)")
+            fail(("planner", "arrival_s"), f"{fmt(m.planner.arrival_s)} s is longer than a "
+                                           f"rendezvous step ({fmt(m.rendezvous.step_s)} s)")
         needed = m.rendezvous.steps * m.rendezvous.step_s
         if m.duration_s < needed:
-            fail(("duration_s",), f"{_fmt_num(m.duration_s)} s is shorter than steps x step_s "
-                                  f"= {_fmt_num(needed)} s")
+            fail(("duration_s",), f"{fmt(m.duration_s)} s is shorter than steps x step_s "
+                                  f"= {fmt(needed)} s")
     elif m.rendezvous is not None:
         fail(("rendezvous",), f"only allowed for kind 'rendezvous', not {m.kind!r}")
     if m.kind == "regulation" and not m.setpoint_steps:

@@ -31,6 +31,8 @@ from pydrake.trajectories import PiecewisePolynomial
 from quad_drake.dynamics.control_model import ControlModel
 from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
+from quad_drake.missions import ControlSpec
+from quad_drake.names import LINKS, MODELS
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
 from quad_drake.systems.lqr import LqrTracker, lqr_gain
 from quad_drake.systems.reference_source import ReferenceSource
@@ -38,13 +40,11 @@ from quad_drake.systems.sensors import SensorConfig, SensorModel
 from quad_drake.systems.wind import WindConfig, WindSource
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
-MODELS = ("control", "full")
-LINKS = ("fixed", "bluetooth")
-
 
 @dataclass(frozen=True)
 class LqrConfig:
-    """Everything an LQR flight needs; defaults are the thesis's small-vehicle hover."""
+    """Everything an LQR flight needs; defaults are the small vehicle's hover, controlled as a
+    mission file's ``[control]`` defaults say."""
 
     vehicle: Vehicle = DRAGANFLYER_V
     """The controller's model of the vehicle: LQR gain, mixer and planned feed-forward."""
@@ -53,18 +53,19 @@ class LqrConfig:
     reference: object = None
     """A planned :class:`~quad_drake.planning.reference.Reference` to track; ``None`` flies
     ``setpoints`` instead."""
-    model: str = "full"
+    model: str = ControlSpec.model
     """Plant: ``"control"`` (eq. 2.31) or ``"full"`` (Appendix A, flown through the mixer)."""
-    weights: str = "thesis"
-    """LQR weight set (``"thesis"``: eq. 4.8–4.10, ``"identity"``: Q = I, R = I)."""
+    weights: str = ControlSpec.weights
+    """LQR weight set (``"thesis"``: eq. 4.8–4.10, ``"identity"``: Q = I, R = I); the default is
+    a mission file's."""
     setpoints: tuple[tuple[float, tuple[float, ...]], ...] = ((0.0, (0.0,) * 12),)
     """Piecewise-constant reference: ``(t_s, x_ref)`` pairs, times increasing (s, state of docs/conventions.md)."""
     wind: WindConfig = WindConfig()
     seed: int = 0
     """Seed of every random source (gusts, sensor noise, link jitter)."""
-    delay_s: float = 0.1
+    delay_s: float = ControlSpec.delay_s
     """Measurement-to-control delay (s), section 4.2.3; a whole number of control periods."""
-    link: str = "fixed"
+    link: str = ControlSpec.link
     """``"fixed"``: a pure delay of ``delay_s``; ``"bluetooth"``: chapter 7's 50 ± 5 ms downlink."""
     control_period_s: float = 0.05
     """Sampling period of the measured state, the controller and the loggers (s): the 20 Hz

@@ -9,9 +9,9 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics.ports import declare_state_outputs
+from quad_drake.names import STATE_NAMES
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
-STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
 """State order of eq. 2.12 (docs/conventions.md)."""
 INPUT_NAMES = ("u1", "u2", "u3", "u4")
 """Control-input order of eq. 2.26: thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd (rad/s^2)."""

@@ -21,7 +21,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from quad_drake.flatness import FlatnessSingularityError
 from quad_drake.online.switch import KEEP, Decision
-from quad_drake.planning.problem import PlanningError
+from quad_drake.planning.problem import PlanFailedError, PlanningError
 from quad_drake.vehicle import G
 
 
@@ -192,7 +192,7 @@ class TrajectoryGenerator(LeafSystem):
         try:
             result = self.planner.replan(world, t, active.plan, measured=measured,
                                          warm=decision.reason != "infeasible")
-        except (PlanningError, FlatnessSingularityError) as err:
+        except (PlanningError, PlanFailedError, FlatnessSingularityError) as err:
             return None, time.perf_counter() - started, f"not posed: {err}"
         return result, time.perf_counter() - started, result.message
 

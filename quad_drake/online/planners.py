@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from quad_drake.names import PLAN_METHODS
 from quad_drake.online.config import OnlineConfig
 from quad_drake.online.rti import RtiPlanner
 from quad_drake.planning.constraints import clear_goal
@@ -22,10 +23,8 @@ from quad_drake.planning.direct.planner import (
     DirectOptions,
 )
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
-from quad_drake.planning.problem import PlanningError, PlanningProblem
+from quad_drake.planning.problem import PlanFailedError, PlanningProblem
 from quad_drake.planning.solve import Planner
-
-PLAN_METHODS = ("output-space", "direct")
 
 FLIGHT_PLAN = PlannerOptions(order=9, terminal_rest=True, obstacle_margin=0.25)
 """Plans made to be flown arrive hovering (order 9: 5th order leaves no freedom once
@@ -43,10 +42,6 @@ itself, 25 cm from obstacles for the same reason as :data:`FLIGHT_PLAN`."""
 
 class UnsupportedMissionError(ValueError):
     """The mission needs a capability that this command does not provide."""
-
-
-class PlanFailedError(RuntimeError):
-    """No feasible reference could be planned, so there is nothing to fly."""
 
 
 def flight_problem(mission, method: str, world=None) -> PlanningProblem:
@@ -69,12 +64,12 @@ def flight_problem(mission, method: str, world=None) -> PlanningProblem:
 
 def reachable_goal(goal, obstacles, margin: float) -> np.ndarray:
     """``goal`` moved ``margin`` off any obstacle's surface (:func:`clear_goal`); a
-    :class:`PlanningError` when it is still inside one (no plan can end there)."""
+    :class:`PlanFailedError` when it is still inside one (no plan can end there)."""
     goal = clear_goal(goal, obstacles, margin)
     for obstacle in obstacles:
         if float(obstacle.clearance(goal[None, :])[0]) < 0.0:
             at = ", ".join(f"{float(c):g}" for c in goal)
-            raise PlanningError(f"the goal ({at}) lies inside {obstacle.name}")
+            raise PlanFailedError(f"the goal ({at}) lies inside {obstacle.name}")
     return goal
 
 

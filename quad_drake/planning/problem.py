@@ -6,12 +6,20 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from quad_drake.planning.constraints import ObstacleConstraint, StabilityDisk, mission_constraints
+from quad_drake.planning.constraints import (
+    ObstacleConstraint,
+    StabilityDisk,
+    mission_constraints,
+)
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle, get_vehicle
 
 
 class PlanningError(ValueError):
     """A planning problem or option that cannot be posed (bad input, not infeasibility)."""
+
+
+class PlanFailedError(RuntimeError):
+    """No feasible reference could be planned, so there is nothing to fly."""
 
 
 @dataclass(frozen=True)

@@ -453,9 +453,13 @@ def _markdown(data: dict) -> str:
            for m in data["mission_info"]], "",
          (f"Setup: {_models(data['models'])} for every flight, seed 0, "
           f"{weights} LQR weights, {delays} measurement delay, output-space plans (`flight.FLIGHT_PLAN`). "
-          "MBPC: a solve every tick of at most "
-          f"{online['tick_iterations']} SNOPT major iterations, warm-started, the last reference flown in the last "
-          f"{online['min_horizon_s']:g} s (section 4.1.3). Combined: the update switch's defaults "
+          + ("MBPC: each tick a real-time iteration (up to 3 QP steps by DAQP from the last plan, dense-checked; "
+             "a failed tick flies the last feasible reference), "
+             if online["rti"] else
+             f"MBPC: each tick a SNOPT solve of at most {online['tick_iterations']} major iterations, ")
+          + f"warm-started, the last reference flown in the last {online['min_horizon_s']:g} s (section 4.1.3). "
+          "Combined: re-plans " + ("by real-time iteration, SNOPT as its fallback; " if online["rti"] else "by SNOPT; ")
+          + f"the update switch's defaults "
           f"(clearance margin {online['switch']['margin_m']:g} m, drift {online['switch']['drift_m']:g} m). "
           "Solves are instantaneous in simulated time (no modelled latency); their wall times are measured on "
           f"this machine and counted as computation. {data['mode'].capitalize()} mode: {len(rows)} flights, "
@@ -525,7 +529,7 @@ def write_report(out: Path | None = None, quick: bool = False, progress: bool = 
         "mode": "quick" if quick else "full", "models": models, "missions": list(mission_ids),
         "controllers": list(CONTROLLERS), "runtime_s": time.perf_counter() - start,
         "online": {"mbpc_period_s": online.mbpc_period_s, "tick_iterations": online.tick_iterations,
-                   "min_horizon_s": online.min_horizon_s, "latency_s": online.latency_s,
+                   "min_horizon_s": online.min_horizon_s, "latency_s": online.latency_s, "rti": online.rti,
                    "switch": {"margin_m": online.switch.margin_m, "drift_m": online.switch.drift_m,
                               "threat_horizon_s": online.switch.threat_horizon_s, "retry_s": online.switch.retry_s}},
         "mission_info": [_mission_info(m) for m in mission_ids],

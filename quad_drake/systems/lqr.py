@@ -8,6 +8,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics.linear import hover_linearization
+from quad_drake.names import WEIGHT_SETS
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
 THESIS_Q = np.diag([1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-3, 1e-3, 1e-3, 1e-5, 1e-5, 1e-5])
@@ -19,7 +20,9 @@ WEIGHTS = {
     "thesis": (THESIS_Q, THESIS_R),
     "identity": (np.eye(12), np.eye(4)),
 }
-"""Named LQR weight sets ``(Q, R)`` on the control model's own states and inputs (docs/decisions.md, LQR)."""
+"""Named LQR weight sets ``(Q, R)`` on the control model's own states and inputs (docs/decisions.md,
+LQR); their names are :data:`quad_drake.names.WEIGHT_SETS`."""
+assert tuple(WEIGHTS) == WEIGHT_SETS
 
 
 def weight_matrices(weights: str) -> tuple[np.ndarray, np.ndarray]:

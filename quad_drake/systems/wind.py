@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from quad_drake.systems.wind_spec import WindSpec
+
 
 @dataclass(frozen=True)
 class CalmShaft:
@@ -32,34 +34,12 @@ class CalmShaft:
 
 
 @dataclass(frozen=True)
-class WindConfig:
-    """Wind of a mission: ``constant + gust`` with ``gust ~ N(mean, variance)`` per earth axis."""
+class WindConfig(WindSpec):
+    """Wind of a flight: a :class:`~quad_drake.systems.wind_spec.WindSpec` (constant, gusts),
+    optionally calm inside a region."""
 
-    constant: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Steady wind velocity (m/s, earth axes)."""
-    gust_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Variance of each gust sample ((m/s)^2; the thesis calls it "variance of 0.01 m/s")."""
-    gust_mean: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Mean of the gusts (m/s); zero except in the X-Pro hover demo (section 4.2.3)."""
-    gust_period_s: float = 0.05
-    """Each gust sample is held for this long (s): the 20 Hz rate of chapter 7's instrumentation."""
     calm: CalmShaft | None = None
     """Optional region without wind."""
-
-    def __post_init__(self):
-        for name in ("constant", "gust_variance", "gust_mean"):
-            value = np.asarray(getattr(self, name), dtype=float)
-            if value.shape != (3,) or not np.all(np.isfinite(value)):
-                raise ValueError(f"wind {name} must be 3 finite numbers, got {getattr(self, name)!r}")
-        if np.any(np.asarray(self.gust_variance) < 0):
-            raise ValueError(f"wind gust_variance must be >= 0, got {self.gust_variance!r}")
-        if not self.gust_period_s > 0:
-            raise ValueError(f"wind gust_period_s must be > 0, got {self.gust_period_s!r}")
-
-    @property
-    def gusty(self) -> bool:
-        """Whether any gust component is non-zero."""
-        return bool(np.any(np.asarray(self.gust_variance) > 0) or np.any(np.asarray(self.gust_mean) != 0))
 
 
 class WindSource(LeafSystem):

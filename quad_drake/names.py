@@ -1,0 +1,13 @@
+"""Names every layer shares, defined once: the state order, plant models, measurement links,
+LQR weight sets and planning methods (docs/conventions.md, docs/decisions.md)."""
+
+STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
+"""State names in the order of eq. 2.12 (docs/conventions.md)."""
+MODELS = ("control", "full")
+"""Plants: the control model (eq. 2.31) and the full model (Appendix A)."""
+LINKS = ("fixed", "bluetooth")
+"""Measurement links: a fixed delay, or chapter 7's Bluetooth downlink."""
+WEIGHT_SETS = ("thesis", "identity")
+"""LQR weight sets: eq. 4.8–4.10, and Q = I12, R = I4 (section 4.2.3)."""
+PLAN_METHODS = ("output-space", "direct")
+"""Planners: the output-space method (chapter 3) and Taranenko's direct method (chapter 5)."""
