@@ -12,6 +12,20 @@ import os
 import sys
 from pathlib import Path
 
+from quad_drake.limits import (
+    ARRIVAL_WEIGHT,
+    DIRECT_ORDER,
+    GRID,
+    LATENCY,
+    NODES,
+    ORDER,
+    SAMPLES,
+    SEED,
+    SENSING_RANGE,
+    TIME,
+)
+from quad_drake.schema import cli_type
+
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures are files; no display needed
 
 
@@ -26,8 +40,11 @@ def _fail(message: str) -> int:
 
 
 def cmd_missions(args) -> int:
-    from quad_drake.missions import list_missions
+    from quad_drake.missions import list_missions, reference_markdown
 
+    if args.reference:
+        print(reference_markdown())
+        return 0
     for mission in list_missions():
         print(mission.summary())
     return 0
@@ -67,32 +84,37 @@ def _seconds(text: str, option: str) -> float:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not 0 <= value < float("inf"):
-        raise SystemExit(_fail(f"{option} must be a time >= 0 s or 'measured', got {text!r}"))
+    if LATENCY.problem(value):
+        raise SystemExit(_fail(f"{option} must be a time {LATENCY} or 'measured', got {text!r}"))
     return value
 
 
 def cmd_plan(args) -> int:
     from quad_drake import missions
     from quad_drake.atomic import write_json_atomic
-    from quad_drake.reports.plan_files import plan_json, write_plan_figures
     from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
     from quad_drake.planning.problem import PlanningProblem
+    from quad_drake.reports.plan_files import plan_json, write_plan_figures
 
-    if args.samples < 2:
-        return _fail(f"plan: --samples must be >= 2, got {args.samples}")
     mission = missions.load(args.mission)
     problem = PlanningProblem.from_mission(mission, stability_disk=args.stability_disk)
     if args.method == "direct":  # chapter 5
-        from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
+        from quad_drake.planning.direct.planner import (
+            DirectMethodPlanner,
+            DirectOptions,
+        )
 
-        direct = DirectOptions(order=7 if args.order is None else args.order,
-                               nodes=20 if args.nodes is None else args.nodes, solver=args.solver,
+        if args.order is not None and DIRECT_ORDER.problem(args.order):
+            return _fail(f"plan: --order of the direct method {DIRECT_ORDER.problem(args.order)}")
+        direct = DirectOptions(order=DirectOptions.order if args.order is None else args.order,
+                               nodes=DirectOptions.nodes if args.nodes is None else args.nodes, solver=args.solver,
                                cost=args.cost, w=args.w, arrival=args.arrival, speed=args.speed)
         result = DirectMethodPlanner(problem, direct).solve()
     else:
-        options = PlannerOptions(basis=args.basis, solver=args.solver, order=5 if args.order is None else args.order,
-                                 nodes=12 if args.nodes is None else args.nodes, stability_disk=args.stability_disk)
+        options = PlannerOptions(basis=args.basis, solver=args.solver,
+                                 order=PlannerOptions.order if args.order is None else args.order,
+                                 nodes=PlannerOptions.nodes if args.nodes is None else args.nodes,
+                                 stability_disk=args.stability_disk)
         result = OutputSpacePlanner(problem, options).solve()
     data = plan_json(mission.id, args.method, result, args.samples)
     if args.json:
@@ -181,7 +203,10 @@ def cmd_bench(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="quad-drake", description="Quadrotor autonomy (Cowling's thesis) on Drake")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    sub.add_parser("missions", help="list missions with one-line descriptions").set_defaults(run=cmd_missions)
+    missions = sub.add_parser("missions", help="list missions with one-line descriptions")
+    missions.add_argument("--reference", action="store_true",
+                          help="print instead the mission-file reference (docs/mission-files.md)")
+    missions.set_defaults(run=cmd_missions)
 
     fly = sub.add_parser("fly", help="fly a mission: LQR along one plan, MBPC, or the combined controller")
     fly.add_argument("mission", help="mission id (see 'quad-drake missions') or path to a mission file")
@@ -189,16 +214,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="lqr: one plan, tracked; mbpc: re-solved at 10 Hz; combined: re-planned when the "
                           "update switch says so (default: combined for a mission with events, else lqr)")
     fly.add_argument("--latency", default=None,
-                     help="model each re-plan's computation time as latency: seconds, or 'measured'")
-    fly.add_argument("--sensing-range", type=float, default=None,
-                     help="obstacles are known only within this distance (m) of the vehicle")
+                     help=f"model each re-plan's computation time as latency: seconds ({LATENCY}), or 'measured'")
+    fly.add_argument("--sensing-range", type=cli_type(SENSING_RANGE), default=None,
+                     help=f"obstacles are known only within this distance of the vehicle ({SENSING_RANGE})")
     fly.add_argument("--rti", action=argparse.BooleanOptionalAction, default=None,
                      help="re-plan output-space flights by real-time iteration (QP steps with DAQP; the "
                           "default) or, with --no-rti, by SNOPT")
     fly.add_argument("--html", action="store_true", help="also write replay.html, a 3-D replay (Meshcat)")
     fly.add_argument("--model", choices=["control", "full"], default=None,
                      help="plant (default: the mission's, normally full)")
-    fly.add_argument("--seed", type=int, default=0, help="seed of gusts, sensor noise and link jitter")
+    fly.add_argument("--seed", type=cli_type(SEED, integer=True), default=0,
+                     help=f"seed of gusts, sensor noise and link jitter ({SEED})")
     fly.add_argument("--weights", choices=["thesis", "identity"], default=None,
                      help="LQR weights (default: the mission's)")
     fly.add_argument("--method", choices=["mission", "output-space", "direct"], default="mission",
@@ -211,17 +237,21 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("--method", choices=["output-space", "direct"], default="output-space")
     plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default="laguerre")
     plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
-    plan.add_argument("--order", type=int, default=None, help="polynomial order M (default 5; direct: 7)")
-    plan.add_argument("--nodes", type=int, default=None, help="optimisation nodes (default 12; direct: 20)")
+    plan.add_argument("--order", type=cli_type(ORDER, integer=True), default=None,
+                      help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the planner's)")
+    plan.add_argument("--nodes", type=cli_type(NODES, integer=True), default=None,
+                      help=f"optimisation nodes, {NODES} (default: the planner's)")
     plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default="distance",
                       help="direct method: eq. 5.49 (default), 5.50 (minimum fuel) or 5.53 (radial speed)")
-    plan.add_argument("--w", type=float, default=None, help="direct method: w of eq. 5.49 (default: the mission's)")
-    plan.add_argument("--arrival", type=float, default=None,
-                      help="direct method: T of eq. 5.49 in s, 0 = minimum time (default: the mission's)")
+    plan.add_argument("--w", type=cli_type(ARRIVAL_WEIGHT), default=None,
+                      help=f"direct method: w of eq. 5.49, {ARRIVAL_WEIGHT} (default: the mission's)")
+    plan.add_argument("--arrival", type=cli_type(TIME), default=None,
+                      help=f"direct method: T of eq. 5.49, {TIME}, 0 = minimum time (default: the mission's)")
     plan.add_argument("--speed", choices=["lambda", "V"], default="lambda",
                       help="direct method: polynomial in λ = dτ/dt (default) or the speed V of eq. 5.48")
     plan.add_argument("--stability-disk", action="store_true", help="add eq. 4.13's tilt disk")
-    plan.add_argument("--samples", type=int, default=501, help="points in the JSON samples (default 501)")
+    plan.add_argument("--samples", type=cli_type(SAMPLES, integer=True), default=501,
+                      help=f"points in the JSON samples, {SAMPLES} (default 501)")
     plan.add_argument("--json", help="write the plan JSON here")
     plan.add_argument("--out", help="figure directory (default out/plan-<mission>)")
     plan.set_defaults(run=cmd_plan)
@@ -243,7 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     envelope = sub.add_parser("envelope", help="linearised stability envelope (section 4.2.2) and its nonlinear check")
     envelope.add_argument("--weights", choices=["thesis", "identity"], default="thesis")
-    envelope.add_argument("--grid", type=int, default=61, help="points per angle axis (default 61)")
+    envelope.add_argument("--grid", type=cli_type(GRID, integer=True), default=61,
+                          help=f"points per angle axis, {GRID} (default 61)")
     envelope.add_argument("--json", help="write the report as JSON here")
     envelope.add_argument("--out", default="out/envelope", help="figure directory (default out/envelope)")
     envelope.set_defaults(run=cmd_envelope)

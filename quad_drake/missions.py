@@ -11,66 +11,18 @@ seconds. Angles are written in **degrees** in the files (keys ending ``_deg``, `
 ``value`` of a step in an angle or rate) and stored in radians. Field paths in error messages use
 0-based indices: ``obstacles[1].radius`` is the radius of the second ``[[obstacles]]`` table.
 
-Schema (at the top level only ``description``, ``kind`` and ``duration_s`` are required; inside a
-table, the keys without a default below are)::
+Every field, with its type, unit, default and bounds, is in ``docs/mission-files.md``, generated
+from the dataclasses below (``quad-drake missions --reference``). A small one::
 
-    description = "Vertical climb of 5 m in 7 s"   # one line
-    kind = "trajectory"          # hover | regulation | trajectory | retarget | rendezvous
-    vehicle = "draganflyer-v"    # draganflyer-v | x-pro
-    duration_s = 7.0             # flight (arrival) time T, s; the time budget for the direct method
-
-    [start]                      # defaults: hover at the origin
-    position = [0, 0, 0]         # m
-    velocity = [0, 0, 0]         # m/s
-    attitude_deg = [0, 0, 0]     # phi, theta, psi, deg
-    rates_deg_s = [0, 0, 0]      # phid, thetad, psid, deg/s
-
+    description = "Around a 1 m sphere at (3,0,0) to (6,0,0) in 15 s"
+    kind = "trajectory"
+    duration_s = 15.0
     [goal]
-    position = [0, 0, -5]        # m (5 m up)
-    yaw_deg = 0.0
-    tolerance_m = 0.25           # terminal box half-width, eq. 3.42
-
-    [wind]
-    constant = [0.1, 0, 0]       # m/s
-    gust_variance = [0, 0, 0]    # (m/s)^2
-    gust_mean = [0, 0, 0]        # m/s
-    gust_period_s = 0.05
-    calm_below_ground_in_shaft = false
-
-    [control]
-    weights = "identity"         # identity (default) | thesis
-    delay_s = 0.1                # measurement-to-control latency, s
-    link = "fixed"               # fixed | bluetooth
-    model = "full"               # control | full
-
-    [planner]                    # default: output-space, flying in exactly duration_s
-    method = "direct"            # output-space | direct
-    w = 1.0                      # direct only: weight of eq. 5.49, in [0, 1]
-    arrival_s = 7.0              # direct only: T of eq. 5.49, 0 = minimum time (default duration_s)
-
-    [[obstacles]]                # kind sphere: centre (3), radius
-    kind = "sphere"              # building: centre (x, y), half_width (2), exponent, radius
-    name = "ball"                # mineshaft: top (3), radius, depth; name default "<kind>-<n>"
+    position = [6, 0, 0]
+    [[obstacles]]
+    kind = "sphere"
     centre = [3, 0, 0]
     radius = 1.0
-    appears_at_s = 0.0           # > 0: detected during the flight (needs an obstacle-appears event)
-
-    [[events]]                   # obstacle-appears: obstacle
-    t_s = 5.0                    # target-moves: position
-    kind = "obstacle-appears"    # shaft-moves: top [, obstacle] [, position = new goal]
-    obstacle = "ball"
-
-    [[setpoint_steps]]           # kind regulation only
-    t_s = 1.0
-    state = "phi"                # x y z xd yd zd phi theta psi phid thetad psid
-    value = 10.0                 # deg (deg/s) for angles (rates), SI otherwise
-
-    [rendezvous]                 # kind rendezvous only
-    positions = [[10, 10, -10], [10, 10, 10]]   # m, one row per vehicle
-    visibility_m = 20.0
-    step_s = 10.0
-    min_separation_m = 2.0
-    steps = 5
 
 Every problem raises :class:`MissionError` with a one-line message
 ``"<file>: <field path>: <what is wrong> (line N)"``.
@@ -88,17 +40,38 @@ from typing import Callable, NoReturn, Union
 
 import numpy as np
 
+from quad_drake.limits import (
+    ANGLE,
+    ARRIVAL_WEIGHT,
+    DELAY,
+    DURATION,
+    HEADING,
+    MAX_EVENTS,
+    MAX_OBSTACLES,
+    MAX_SETPOINT_STEPS,
+    MAX_VEHICLES,
+    POSITION,
+    RATE,
+    RENDEZVOUS_STEPS,
+    SETPOINT_VALUE,
+    SIZE,
+    SPEED,
+    STEP_TIME,
+    SUPERELLIPSE_EXPONENT,
+    TIME,
+    TOLERANCE,
+    VISIBILITY,
+)
 from quad_drake.names import LINKS, MODELS, PLAN_METHODS, STATE_NAMES, WEIGHT_SETS
 from quad_drake.schema import (
     KeyPath,
     Table,
-    closed,
     fmt,
     load_toml,
-    positive,
     read,
     setting,
-    symmetric,
+    show,
+    toml_type,
 )
 from quad_drake.systems.wind_spec import ZERO3, Vec3, WindSpec
 from quad_drake.vehicle import VEHICLES as _VEHICLE_REGISTRY
@@ -137,23 +110,8 @@ class MissionError(ValueError):
 
 
 # --------------------------------------------------------------------------------------------
-# Bounds: what a mission may ask, physically (docs/decisions.md, "Inputs are data")
-
-DURATION = closed(1.0, 600.0, "s")
-"""A flight lasts 1 s to 10 min: the thesis's longest is 60 s (rendezvous); the planners' grids
-and the simulation grow with it, so a longer one is refused rather than run for hours."""
-TIME = closed(0.0, 600.0, "s")
-POSITION = symmetric(1000.0, "m")
-SPEED = symmetric(20.0, "m/s")
-ANGLE = symmetric(180.0, "deg")
-RATE = symmetric(720.0, "deg/s")
-DELAY = closed(0.0, 1.0, "s")
-SIZE = positive(100.0, "m")
-"""Obstacle radii, half-widths and depths."""
-MAX_OBSTACLES = 50
-MAX_EVENTS = 50
-MAX_SETPOINT_STEPS = 100
-MAX_VEHICLES = 1000
+# The mission as data: each field's type, default, unit and bounds (quad_drake.limits), declared
+# once (quad_drake.schema)
 
 
 def _radians(values):
@@ -161,10 +119,6 @@ def _radians(values):
     if isinstance(values, tuple):
         return tuple(math.radians(v) for v in values)
     return math.radians(values)
-
-
-# --------------------------------------------------------------------------------------------
-# The mission as data: each field's type, default, unit and bounds, declared once (schema.py)
 
 
 @dataclass(frozen=True)
@@ -189,9 +143,9 @@ class Goal:
     """Destination: hover at ``position`` with heading ``yaw``."""
 
     position: Vec3 = setting(kind="vector", length=3, range=POSITION, doc="(x, y, z), z down (5 m up is z = -5)")
-    yaw: float = setting(0.0, kind="number", range=symmetric(360.0, "deg"), key="yaw_deg", convert=_radians,
+    yaw: float = setting(0.0, kind="number", range=HEADING, key="yaw_deg", convert=_radians,
                          doc="heading psi at arrival, written in degrees, stored in rad")
-    tolerance_m: float = setting(0.25, kind="number", range=positive(10.0, "m"),
+    tolerance_m: float = setting(0.25, kind="number", range=TOLERANCE,
                                  doc="half-width of the terminal box around the position (eq. 3.42)")
 
 
@@ -228,7 +182,7 @@ class PlannerSpec:
 
     method: str = setting("output-space", kind="choice", choices=PLAN_METHODS,
                           doc="output-space (chapter 3) or direct (chapter 5)")
-    w: float = setting(1.0, kind="number", range=closed(0.0, 1.0),
+    w: float = setting(1.0, kind="number", range=ARRIVAL_WEIGHT,
                        doc="direct only: weight of the arrival-time term of eq. 5.49")
     arrival_s: float | None = setting(None, kind="number", range=TIME,
                                       doc="direct only: desired arrival time T of eq. 5.49, 0 = minimum time")
@@ -266,7 +220,7 @@ class Building:
     centre: tuple[float, float] = setting(kind="vector", length=2, range=POSITION, doc="(X, Y) of the footprint centre")
     half_width: tuple[float, float] = setting(kind="vector", length=2, range=SIZE,
                                               doc="(a_x, a_y): half-widths of the footprint along north and east")
-    exponent: int = setting(12, kind="integer", range=closed(2, 32), doc="N of eq. 3.40 (the thesis uses 12)")
+    exponent: int = setting(12, kind="integer", range=SUPERELLIPSE_EXPONENT, doc="N of eq. 3.40 (the thesis uses 12)")
     radius: float | None = setting(None, kind="number", range=SIZE, doc="R_s of eq. 3.41 (default max(half_width))")
     appears_at_s: float = setting(0.0, **_APPEARS)
     w_x: float = dataclasses.field(init=False)
@@ -330,7 +284,7 @@ class SetpointStep:
 
     t_s: float = setting(kind="number", range=TIME, doc="time of the step, within the flight")
     state: str = setting(kind="choice", choices=STATE_NAMES, doc="state name (eq. 2.12's order)")
-    value: float = setting(kind="number", range=symmetric(1000.0),
+    value: float = setting(kind="number", range=SETPOINT_VALUE,
                            doc="new reference value: m, m/s; deg (deg/s) for an angle (rate), stored in rad (rad/s)")
 
     @property
@@ -345,10 +299,10 @@ class RendezvousSpec:
 
     positions: tuple[Vec3, ...] = setting(kind="matrix", length=3, rows=(2, MAX_VEHICLES), range=POSITION,
                                           doc="initial position of each vehicle, one row per vehicle (Tables 6.1, 6.3, 6.7)")
-    steps: int = setting(kind="integer", range=closed(1, 1000), doc="number of circumcentre steps to run")
-    visibility_m: float = setting(20.0, kind="number", range=positive(1000.0, "m"),
+    steps: int = setting(kind="integer", range=RENDEZVOUS_STEPS, doc="number of circumcentre steps to run")
+    visibility_m: float = setting(20.0, kind="number", range=VISIBILITY,
                                   doc="radius of each vehicle's visibility sphere")
-    step_s: float = setting(10.0, kind="number", range=positive(600.0, "s"), doc="time allowed for each step")
+    step_s: float = setting(10.0, kind="number", range=STEP_TIME, doc="time allowed for each step")
     min_separation_m: float = setting(2.0, kind="number", range=SIZE,
                                       doc="direct-consequence distance: hover while another vehicle is this close on the path")
 
@@ -521,9 +475,10 @@ def _kind(table: Table, kinds) -> str:
     if not table.has("kind"):
         table.fail("kind", f"missing required field (one of {', '.join(kinds)})")
     kind = table.data["kind"]
+    if not isinstance(kind, str):
+        table.fail("kind", f"expected a string, got {toml_type(kind)} {show(kind)}")
     if kind not in kinds:
-        shown = repr(kind) if isinstance(kind, str) else f"{kind!r} (not a string)"
-        table.fail("kind", f"unknown value {shown}; allowed: {', '.join(kinds)}")
+        table.fail("kind", f"unknown value {show(kind)}; allowed: {', '.join(kinds)}")
     return kind
 
 
@@ -691,3 +646,49 @@ def _check_mission(root: Table, m: Mission) -> None:
         fail(("events",), "kind 'retarget' needs a target-moves event")
     if m.wind.calm_below_ground_in_shaft and m.mineshaft is None:
         fail(("wind", "calm_below_ground_in_shaft"), "true but the mission has no mineshaft")
+
+
+# --------------------------------------------------------------------------------------------
+# The reference, generated from the declarations (docs/mission-files.md)
+
+_REFERENCE_SECTIONS = (
+    ("top level", Mission, "Required: `description`, `kind`, `duration_s`.", None),
+    ("[start]", StartState, "Default: hover at the origin.", None),
+    ("[goal]", Goal, "Required for kinds hover, trajectory and retarget; not allowed for rendezvous.", None),
+    ("[wind]", MissionWind, "Default: no wind.", None),
+    ("[control]", ControlSpec, "", None),
+    ("[planner]", PlannerSpec, "`w` and `arrival_s` only with `method = \"direct\"`.",
+     {"arrival_s": "duration_s"}),
+    ('[[obstacles]] kind = "sphere"', Sphere, f"At most {MAX_OBSTACLES} obstacles, names unique.", None),
+    ('[[obstacles]] kind = "building"', Building, "An infinitely tall superellipse column (eq. 3.40–3.41).", None),
+    ('[[obstacles]] kind = "mineshaft"', Mineshaft, "A vertical cylinder below ground (mission iii).", None),
+    ("[[events]]", Event, f"At most {MAX_EVENTS}, in strictly increasing time. obstacle-appears: `obstacle`; "
+     "target-moves: `position`; shaft-moves: `top` [, `obstacle`] [, `position`].", None),
+    ("[[setpoint_steps]]", SetpointStep, f"Kind regulation only; at most {MAX_SETPOINT_STEPS}, in "
+     "non-decreasing time.", None),
+    ("[rendezvous]", RendezvousSpec, "Kind rendezvous only; `min_separation_m` below `visibility_m`, "
+     "`steps × step_s` within `duration_s`.", None),
+)
+
+
+def reference_markdown() -> str:
+    """``docs/mission-files.md``: every field of a mission file with its type, unit, default,
+    bounds and meaning, generated from the declarations above (so it cannot drift from them)."""
+    from quad_drake.schema import MAX_FILE_BYTES, MAX_NESTING, field_rows
+
+    lines = [
+        "# Mission files (generated by `quad-drake missions --reference`; do not edit)", "",
+        "A mission is a TOML file (`missions/<id>.toml`, or any path); its id is the file's stem. "
+        "Earth axes, x north, y east, **z down**; metres, seconds; angles in degrees in the file "
+        "(stored in radians). Unknown keys, values outside their bounds, NaN and infinities are "
+        "refused with one line naming the file, the field path (0-based indices) and the line. "
+        f"A file larger than {MAX_FILE_BYTES} bytes or nested more than {MAX_NESTING} levels deep "
+        "is refused before it is parsed. The bounds are in `quad_drake/limits.py`.", "",
+    ]
+    for title, cls, note, defaults in _REFERENCE_SECTIONS:
+        lines += [f"## {title}", ""] + ([note, ""] if note else [])
+        lines += ["| key | type | unit | default | bounds | meaning |", "|---|---|---|---|---|---|"]
+        lines += [f"| `{key}` | {kind} | {unit} | {default} | {bounds} | {doc} |"
+                  for key, kind, unit, default, bounds, doc in field_rows(cls, defaults)]
+        lines.append("")
+    return "\n".join(lines)

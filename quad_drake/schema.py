@@ -37,8 +37,11 @@ KeyPath = tuple[Union[str, int], ...]
 
 
 def fmt(value: float) -> str:
-    """A number as people write it: ``6``, ``0.25``, ``1e+06`` (never a numpy repr)."""
-    return f"{float(value):g}"
+    """A number as people write it: ``6``, ``0.25``, ``4294967295``, ``1e+20`` (never a numpy repr)."""
+    value = float(value)
+    if value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    return f"{value:g}"
 
 
 @dataclass(frozen=True)

@@ -308,7 +308,7 @@ def test_plan_cli_direct_method_writes_the_json_contract(tmp_path, cli):
     assert data["worst_violation"] <= 1e-6 and data["tau_f"] > 0
     assert (tmp_path / "fig" / "speed.png").exists()
     refused = cli("plan", "ii-b", "--method", "direct", "--w", "1.5")
-    assert refused.returncode == 2 and "Traceback" not in refused.stderr and "w must be" in refused.stderr
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr and "--w: must be in [0, 1]" in refused.stderr
 
 
 def test_time_scaled_guess_flies_the_path_at_the_limits():

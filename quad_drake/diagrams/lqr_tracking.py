@@ -31,6 +31,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from quad_drake.dynamics.control_model import ControlModel
 from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
+from quad_drake.limits import SEED
 from quad_drake.missions import ControlSpec
 from quad_drake.names import LINKS, MODELS
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
@@ -78,6 +79,8 @@ class LqrConfig:
             raise ValueError(f"unknown model {self.model!r}; known: {', '.join(MODELS)}")
         if self.link not in LINKS:
             raise ValueError(f"unknown link {self.link!r}; known: {', '.join(LINKS)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or SEED.problem(self.seed):
+            raise ValueError(f"seed must be an integer {SEED}, got {self.seed!r}")
         times = [t for t, _ in self.setpoints]
         if not times or any(b < a for a, b in zip(times, times[1:])):
             raise ValueError(f"setpoint times must be non-empty and non-decreasing, got {times}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from quad_drake.limits import SENSING_RANGE
 from quad_drake.online.generator import check_latency
 from quad_drake.online.switch import SwitchConfig
 
@@ -40,8 +41,8 @@ class OnlineConfig:
     fallback. False: every re-plan by SNOPT. Direct-method re-plans are SNOPT's either way."""
 
     def __post_init__(self):
-        if self.sensing_range_m is not None and not self.sensing_range_m > 0:
-            raise ValueError(f"sensing range must be > 0 m, got {self.sensing_range_m!r}")
+        if self.sensing_range_m is not None and SENSING_RANGE.problem(self.sensing_range_m):
+            raise ValueError(f"sensing range {SENSING_RANGE.problem(self.sensing_range_m)}")
         check_latency(self.latency_s)
         if not self.mbpc_period_s > 0:
             raise ValueError(f"MBPC period must be > 0 s, got {self.mbpc_period_s!r}")

@@ -20,6 +20,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from quad_drake.flatness import FlatnessSingularityError
+from quad_drake.limits import LATENCY
 from quad_drake.online.switch import KEEP, Decision
 from quad_drake.planning.problem import PlanFailedError, PlanningError
 from quad_drake.vehicle import G
@@ -98,11 +99,12 @@ class GeneratorState:
 
 
 def check_latency(latency_s) -> None:
-    """Refuse a latency that is not None, a finite time >= 0 s or ``"measured"``."""
+    """Refuse a latency that is not None, a time within :data:`~quad_drake.limits.LATENCY` or
+    ``"measured"``."""
     if latency_s is None or latency_s == "measured":
         return
-    if isinstance(latency_s, bool) or not isinstance(latency_s, (int, float)) or not 0 <= latency_s < float("inf"):
-        raise ValueError(f"latency must be None, a time >= 0 s or 'measured', got {latency_s!r}")
+    if isinstance(latency_s, bool) or not isinstance(latency_s, (int, float)) or LATENCY.problem(latency_s):
+        raise ValueError(f"latency must be None, a time {LATENCY} or 'measured', got {latency_s!r}")
 
 
 class TrajectoryGenerator(LeafSystem):

@@ -28,11 +28,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian
+from quad_drake.limits import NODES, ORDER
 from quad_drake.planning.bases import make_basis, refit
 from quad_drake.planning.constraints import Violation, clear_goal, split_constraints
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, worst_per_point
-from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.problem import PlanningError, PlanningProblem
+from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.reference import Reference
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.solve import solve_loop, time_left
@@ -82,8 +83,9 @@ class PlannerOptions:
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise PlanningError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
-        if self.nodes < 4:
-            raise PlanningError(f"nodes must be >= 4, got {self.nodes}")
+        for name, bounds in (("order", ORDER), ("nodes", NODES)):
+            if bounds.problem(getattr(self, name)):
+                raise PlanningError(f"{name} {bounds.problem(getattr(self, name))}")
         if self.max_refinements < 0:
             raise PlanningError("max_refinements must be >= 0")
         try:

@@ -6,15 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from quad_drake.schema import Range, closed, setting, symmetric
+from quad_drake.limits import GUST_PERIOD, GUST_VARIANCE, WIND
+from quad_drake.schema import setting
 
 Vec3 = tuple[float, float, float]
 ZERO3 = (0.0, 0.0, 0.0)
-
-WIND = symmetric(30.0, "m/s")
-"""Wind and gust means: up to a gale (the thesis's strongest is 2 m/s, the X-Pro's rating 11)."""
-GUST_VARIANCE = closed(0.0, 25.0, "(m/s)^2")
-GUST_PERIOD = Range(0.001, 10.0, unit="s")
 
 
 @dataclass(frozen=True)

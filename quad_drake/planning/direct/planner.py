@@ -108,10 +108,25 @@ from quad_drake.flatness import (
     flat_to_state_input_jacobian,
     state_input_to_flat,
 )
-from quad_drake.planning.constraints import SphereObstacle, Violation, clear_goal, split_constraints
+from quad_drake.limits import ARRIVAL_WEIGHT, DIRECT_ORDER, NODES, TIME
+from quad_drake.planning.constraints import (
+    SphereObstacle,
+    Violation,
+    clear_goal,
+    split_constraints,
+)
 from quad_drake.planning.direct import jets
-from quad_drake.planning.direct.boundary import basis_weight, boundary_coefficients, n_conditions
-from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan, gauss_points
+from quad_drake.planning.direct.boundary import (
+    basis_weight,
+    boundary_coefficients,
+    n_conditions,
+)
+from quad_drake.planning.direct.plan import (
+    GL_W,
+    DirectReference,
+    VirtualPlan,
+    gauss_points,
+)
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.result import PlanResult
@@ -229,14 +244,14 @@ class DirectOptions:
             raise PlanningError(f"unknown cost {self.cost!r}; known: {', '.join(COSTS)} or a callable")
         if self.speed not in ("V", "lambda"):
             raise PlanningError(f"unknown speed parametrisation {self.speed!r}; known: V, lambda")
-        if self.order < 5 or (self.moving_order is not None and self.moving_order < 5):
-            raise PlanningError(f"order and moving_order must be >= 5 (eq. 5.23), got {self.order}, {self.moving_order}")
-        if self.nodes < 4 or self.speed_free < 1:
-            raise PlanningError(f"nodes must be >= 4 and speed_free >= 1, got {self.nodes}, {self.speed_free}")
-        if self.w is not None and not 0.0 <= self.w <= 1.0:
-            raise PlanningError(f"w must be in [0, 1], got {self.w}")
-        if self.arrival is not None and not (np.isfinite(self.arrival) and self.arrival >= 0):
-            raise PlanningError(f"arrival T must be >= 0 s, got {self.arrival}")
+        for name, bounds in (("order", DIRECT_ORDER), ("moving_order", DIRECT_ORDER), ("nodes", NODES),
+                             ("w", ARRIVAL_WEIGHT), ("arrival", TIME)):
+            value = getattr(self, name)
+            if value is not None and bounds.problem(value):
+                raise PlanningError(f"{name} {bounds.problem(value)} (eq. 5.23 needs order >= 5)"
+                                    if name.endswith("order") else f"{name} {bounds.problem(value)}")
+        if self.speed_free < 1:
+            raise PlanningError(f"speed_free must be >= 1, got {self.speed_free}")
 
 
 @dataclass

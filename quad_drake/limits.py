@@ -1,0 +1,61 @@
+"""Every bound on what a user may ask, in one place (docs/decisions.md, "Inputs are data"):
+mission-file fields, CLI options and the Python API's options check against these, and
+``docs/mission-files.md`` and each ``--help`` state them. Each is wide enough for anything the
+thesis or a researcher flies, and narrow enough that no accepted input runs for hours or
+exhausts memory."""
+
+from quad_drake.schema import Range, closed, positive, symmetric
+
+# -- time and space ------------------------------------------------------------------------------
+DURATION = closed(1.0, 600.0, "s")
+"""A flight lasts 1 s to 10 min: the thesis's longest is 60 s (rendezvous); the planners' grids
+and the simulation grow with it, so a longer one is refused rather than run for hours."""
+TIME = closed(0.0, 600.0, "s")
+"""Event, step and arrival times (within a flight)."""
+POSITION = symmetric(1000.0, "m")
+SPEED = symmetric(20.0, "m/s")
+ANGLE = symmetric(180.0, "deg")
+RATE = symmetric(720.0, "deg/s")
+HEADING = symmetric(360.0, "deg")
+SIZE = positive(100.0, "m")
+"""Obstacle radii, half-widths and depths; the rendezvous separation."""
+TOLERANCE = positive(10.0, "m")
+DELAY = closed(0.0, 1.0, "s")
+"""Measurement-to-control delay (the thesis's is 0.1 s)."""
+
+# -- wind ----------------------------------------------------------------------------------------
+WIND = symmetric(30.0, "m/s")
+"""Wind and gust means: up to a gale (the thesis's strongest is 2 m/s, the X-Pro's rating 11)."""
+GUST_VARIANCE = closed(0.0, 25.0, "(m/s)^2")
+GUST_PERIOD = Range(0.001, 10.0, unit="s")
+
+# -- counts in a mission file --------------------------------------------------------------------
+MAX_OBSTACLES = 50
+MAX_EVENTS = 50
+MAX_SETPOINT_STEPS = 100
+MAX_VEHICLES = 1000
+RENDEZVOUS_STEPS = closed(1, 1000)
+VISIBILITY = positive(1000.0, "m")
+STEP_TIME = positive(600.0, "s")
+SUPERELLIPSE_EXPONENT = closed(2, 32)
+SETPOINT_VALUE = symmetric(1000.0)
+"""A set-point step's new value: m, m/s, deg or deg/s."""
+
+# -- options -------------------------------------------------------------------------------------
+SEED = closed(0, 2**32 - 1)
+"""Seeds of numpy's ``default_rng`` (and so of every random source)."""
+ORDER = closed(1, 20)
+"""Polynomial order M of an output-space basis (the thesis's is 5; FLIGHT_PLAN's 9)."""
+DIRECT_ORDER = closed(5, 20)
+"""Polynomial order of the direct method's path (eq. 5.23 needs 5; the default is 7)."""
+NODES = closed(4, 200)
+"""Optimisation nodes a plan may be asked for (refinement may add more)."""
+SAMPLES = closed(2, 100_000)
+"""Points of a plan's written samples."""
+GRID = closed(3, 401)
+"""Points per angle axis of the stability envelope (Fig. 4.5 uses 61)."""
+LATENCY = closed(0.0, 10.0, "s")
+"""A re-plan's modelled computation time."""
+SENSING_RANGE = positive(1000.0, "m")
+ARRIVAL_WEIGHT = closed(0.0, 1.0)
+"""w of eq. 5.49."""

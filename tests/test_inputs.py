@@ -1,0 +1,225 @@
+"""Inputs are data (issue 11, docs/decisions.md "Inputs are data"): one declared schema per file
+type, bounds on every field and option, limits checked before parsing, and a property-based
+test that mutates the repository's own mission files: every mutation either loads or is refused
+with one line naming the file (exit 2 from the command), never a traceback."""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import strategies as st
+
+from quad_drake import limits, missions
+from quad_drake.missions import MISSIONS_DIR, MissionError, load, reference_markdown
+from quad_drake.schema import MAX_FILE_BYTES, MAX_NESTING, Range, nesting_depth
+
+REPO = Path(__file__).resolve().parent.parent
+SOURCES = sorted(MISSIONS_DIR.glob("*.toml"))
+
+
+def write(tmp_path, text: str, name: str = "m.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+BASE = 'description = "d"\nkind = "trajectory"\nduration_s = 10.0\n[goal]\nposition = [1.0, 0.0, -1.0]\n'
+
+
+def test_the_mission_file_reference_is_generated_from_the_schema():
+    assert (REPO / "docs" / "mission-files.md").read_text() == reference_markdown() + "\n"
+
+
+def test_the_reference_states_every_field_with_its_bounds():
+    text = reference_markdown()
+    for cls in (missions.StartState, missions.Goal, missions.MissionWind, missions.ControlSpec,
+                missions.PlannerSpec, missions.Sphere, missions.Building, missions.Mineshaft, missions.Event,
+                missions.SetpointStep, missions.RendezvousSpec):
+        for f in missions.fields(cls):
+            if "setting" in f.metadata:
+                key = f.metadata["setting"].key or f.name
+                assert f"| `{key}` |" in text, (cls.__name__, key)
+    assert "| `duration_s` | number | s | required | [1, 600] |" in text
+
+
+@pytest.mark.parametrize("text, field, problem", [
+    (BASE.replace("10.0", "1e6"), "duration_s", "must be in [1, 600] s, got 1000000"),
+    (BASE.replace("10.0", "1e-6"), "duration_s", "must be in [1, 600] s, got 1e-06"),
+    (BASE.replace("[1.0, 0.0, -1.0]", "[1e308, 0.0, -1.0]"), "goal.position[0]", "got 1e+308"),
+    (BASE + "[[obstacles]]\nkind = 'sphere'\ncentre = [3, 0, 0]\nradius = 1e308\n", "obstacles[0].radius",
+     "must be in (0, 100] m"),
+    (BASE + "[wind]\nconstant = [6e2, 0, 0]\n", "wind.constant[0]", "[-30, 30] m/s"),
+    (BASE + "[wind]\ngust_variance = [0, 0, 1e9]\n", "wind.gust_variance[2]", "[0, 25] (m/s)^2"),
+    (BASE + "[control]\ndelay_s = 5\n", "control.delay_s", "[0, 1] s"),
+    (BASE.replace('kind = "trajectory"', "kind = 3"), "kind", "expected a string"),
+])
+def test_values_beyond_their_bounds_are_refused_with_plain_numbers(tmp_path, text, field, problem):
+    with pytest.raises(MissionError) as info:
+        load(write(tmp_path, text))
+    message = str(info.value)
+    assert f": {field}: " in message and problem in message, message
+    assert "np.float64" not in message and "\n" not in message
+
+
+def test_counts_are_bounded(tmp_path):
+    spheres = "".join(f"[[obstacles]]\nkind = 'sphere'\ncentre = [{10 + 3 * k}, 0, 0]\nradius = 1\n"
+                      for k in range(limits.MAX_OBSTACLES + 1))
+    with pytest.raises(MissionError, match=rf"obstacles: at most {limits.MAX_OBSTACLES} "):
+        load(write(tmp_path, BASE + spheres))
+
+
+@pytest.mark.parametrize("opening, closing", [("[", "]"), ("{a = ", "}")])
+def test_deep_nesting_is_refused_before_parsing(tmp_path, opening, closing):
+    depth = 5000  # tomllib would recurse past Python's limit
+    text = BASE + "x = " + opening * depth + "1" + closing * depth + "\n"
+    with pytest.raises(MissionError) as info:
+        load(write(tmp_path, text))
+    assert f"nested {depth} levels deep; at most {MAX_NESTING}" in str(info.value)
+
+
+def test_nesting_depth_ignores_brackets_in_strings_and_comments():
+    text = 'a = "[[[[[[[[[[[[" # {{{{{{{{{{{{{{\nb = \'\'\'[[[[[[[[[[[[\n[[[[\'\'\'\nc = [[1], [2]]\n'
+    assert nesting_depth(text) == (2, 4)
+
+
+def test_big_files_and_binary_garbage_are_refused(tmp_path):
+    big = write(tmp_path, BASE + "# " + "x" * MAX_FILE_BYTES + "\n", "big.toml")
+    with pytest.raises(MissionError, match="bytes; at most"):
+        load(big)
+    garbage = tmp_path / "garbage.toml"
+    garbage.write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(MissionError, match="not a text file"):
+        load(garbage)
+
+
+def test_a_range_reads_as_its_bounds():
+    assert str(limits.DURATION) == "in [1, 600] s"
+    assert str(Range(0.0, 1.0, lo_open=True)) == "in (0, 1]"
+    assert limits.SEED.problem(-1) == "must be in [0, 4294967295], got -1"
+    assert limits.POSITION.problem(math.nan) == "must be a finite number, got nan"
+    assert limits.DURATION.problem(600.0) is None and limits.DURATION.problem(600.5)
+
+
+@pytest.mark.parametrize("args, problem", [
+    (("plan", "i-a", "--order", "1000"), "--order: must be in [1, 20], got 1000"),
+    (("plan", "i-a", "--method", "direct", "--order", "1000"), "--order: must be in [1, 20], got 1000"),
+    (("plan", "i-a", "--samples", "10000000"), "--samples: must be in [2, 100000]"),
+    (("plan", "i-a", "--nodes", "3"), "--nodes: must be in [4, 200], got 3"),
+    (("plan", "i-a", "--w", "nan"), "--w: expected a finite number"),
+    (("fly", "i-a", "--seed", "-1"), "--seed: must be in [0, 4294967295], got -1"),
+    (("fly", "i-a", "--sensing-range", "0"), "--sensing-range: must be in (0, 1000] m, got 0"),
+    (("fly", "i-a", "--latency", "1e9"), "--latency must be a time in [0, 10] s or 'measured'"),
+    (("envelope", "--grid", "0"), "--grid: must be in [3, 401], got 0"),
+    (("envelope", "--grid", "-1"), "--grid: must be in [3, 401], got -1"),
+])
+def test_cli_options_are_bounded(cli, args, problem):
+    result = cli(*args)
+    assert result.returncode == 2 and problem in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command, option, bounds", [
+    ("plan", "--order", limits.ORDER), ("plan", "--nodes", limits.NODES), ("plan", "--samples", limits.SAMPLES),
+    ("fly", "--seed", limits.SEED), ("envelope", "--grid", limits.GRID),
+])
+def test_cli_help_states_each_bound(cli, command, option, bounds):
+    text = " ".join(cli(command, "--help").stdout.split())
+    assert re.search(re.escape(option) + r" \w+ [^-]*" + re.escape(str(bounds)), text), text
+
+
+# -- property-based: mutated real mission files ----------------------------------------------------
+
+def _leaves(data, path=()):
+    """Every (path, value) leaf of a TOML document."""
+    if isinstance(data, dict):
+        for key, value in data.items():
+            yield from _leaves(value, (*path, key))
+    elif isinstance(data, list) and data and isinstance(data[0], (dict, list)):
+        for index, value in enumerate(data):
+            yield from _leaves(value, (*path, index))
+    else:
+        yield path, data
+
+
+def _set(data, path, value):
+    for part in path[:-1]:
+        data = data[part]
+    if value is _DELETE:
+        del data[path[-1]]
+    else:
+        data[path[-1]] = value
+
+
+_DELETE = object()
+REPLACEMENTS = st.one_of(
+    st.just(_DELETE), st.none(), st.booleans(), st.integers(), st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, -1, 1e-6, 1e6, 1e308, -1e308, 2**63 - 1]), st.text(max_size=30),
+    st.lists(st.floats(), max_size=5), st.lists(st.integers(), max_size=5),
+    st.dictionaries(st.text(max_size=5), st.integers(), max_size=3),
+)
+
+
+def _toml(value) -> str:
+    """A value as TOML (None, which TOML lacks, becomes an empty inline table)."""
+    if value is None:
+        return "{}"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float):
+        return "nan" if math.isnan(value) else ("inf" if value == math.inf else "-inf" if value == -math.inf
+                                                 else repr(value))
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').encode("unicode_escape").decode() + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml(str(k))} = {_toml(v)}" for k, v in value.items()) + "}"
+    return str(value)
+
+
+def _document(data, prefix="") -> str:
+    """``data`` as a TOML document (tables and arrays of tables as headers)."""
+    plain = [f"{_toml(k)} = {_toml(v)}" for k, v in data.items()
+             if not isinstance(v, dict) and not (isinstance(v, list) and v and all(isinstance(i, dict) for i in v))]
+    out = ["\n".join(plain)]
+    for key, value in data.items():
+        name = f"{prefix}{_toml(key)}"
+        if isinstance(value, dict):
+            out.append(f"[{name}]\n" + _document(value, name + "."))
+        elif isinstance(value, list) and value and all(isinstance(i, dict) for i in value):
+            out += [f"[[{name}]]\n" + _document(item, name + ".") for item in value]
+    return "\n".join(out) + "\n"
+
+
+@seed(20261216)
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(source=st.sampled_from(SOURCES), data=st.data())
+def test_mutated_mission_files_load_or_fail_with_one_line(tmp_path, source, data):
+    document = tomllib.loads(source.read_text())
+    leaves = list(_leaves(document))
+    for _ in range(data.draw(st.integers(1, 3))):
+        path, _value = data.draw(st.sampled_from(leaves))
+        try:
+            _set(document, path, data.draw(REPLACEMENTS))
+        except (KeyError, IndexError, TypeError):
+            pass  # a deletion removed its parent's sibling already
+    if data.draw(st.booleans()):  # duplicate a table of an array of tables
+        arrays = [k for k, v in document.items() if isinstance(v, list) and v and isinstance(v[0], dict)]
+        if arrays:
+            key = data.draw(st.sampled_from(arrays))
+            document[key].append(dict(document[key][0]))
+    path = write(tmp_path, _document(document), source.name)
+    try:
+        mission = load(path)
+    except MissionError as err:
+        message = str(err)
+        assert "\n" not in message and message.split(": ")[0].endswith(source.name), message
+        assert "np.float64" not in message and "Traceback" not in message
+    else:
+        assert limits.DURATION.problem(mission.duration_s) is None
+        assert all(limits.POSITION.problem(v) is None for v in mission.start.position)
