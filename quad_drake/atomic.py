@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import tempfile
@@ -27,6 +28,29 @@ def write_atomic(path, write) -> Path:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    return path
+
+
+def check_writable(path) -> Path:
+    """Make sure :func:`write_atomic` can write ``path``, before the work that makes it starts.
+
+    Refuses an existing directory and a parent that is a file, makes the missing parent folders
+    (as the write would) and creates and removes a temporary file there; an :class:`OSError`
+    names the offending path (``filename``) and the reason (``strerror``).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory, not a file", str(path))
+    existing = next(parent for parent in path.parents if parent.exists())
+    if not existing.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, f"is a file, so {path} cannot be made", str(existing))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as err:
+        raise type(err)(err.errno, f"cannot write here ({err.strerror})", str(path.parent)) from None
+    os.close(fd)
+    os.unlink(tmp)
     return path
 
 

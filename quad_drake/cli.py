@@ -12,6 +12,13 @@ import os
 import sys
 from pathlib import Path
 
+from quad_drake.analysis.sweep_limits import (
+    MAX_RUNS,
+    MAX_WORKERS,
+    REGISTERED_FUNCTIONS,
+    SCHEDULER_ADDRESS,
+)
+
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures are files; no display needed
 
 
@@ -128,7 +135,8 @@ def cmd_sweep(args) -> int:
     from quad_drake.analysis.sweep import main_sweep
 
     backend = "dask" if args.dask or args.scheduler else "process"
-    return main_sweep(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, backend=backend)
+    return main_sweep(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, backend=backend,
+                      allow_callable=args.allow_callable)
 
 
 def cmd_robustness(args) -> int:
@@ -227,11 +235,17 @@ def build_parser() -> argparse.ArgumentParser:
     plan.set_defaults(run=cmd_plan)
 
     sweep = sub.add_parser("sweep", help="run a sweep spec (robustness studies) on local processes or Dask")
-    sweep.add_argument("spec", help="sweep spec (TOML), e.g. sweeps/wind_x.toml")
-    sweep.add_argument("--workers", type=int, default=None, help="worker processes (default: CPU count)")
-    sweep.add_argument("--scheduler", help="Dask scheduler address, e.g. tcp://host:8786")
-    sweep.add_argument("--dask", action="store_true", help="use a local Dask cluster instead of a process pool")
-    sweep.add_argument("--out", required=True, help="result table (Parquet)")
+    sweep.add_argument("spec", help=f"sweep spec (TOML), e.g. sweeps/wind_x.toml; at most {MAX_RUNS} runs")
+    sweep.add_argument("--workers", type=int, default=None,
+                       help=f"worker processes, 1..{MAX_WORKERS} (default: CPU count)")
+    sweep.add_argument("--scheduler", help=f"Dask scheduler address, {SCHEDULER_ADDRESS}")
+    sweep.add_argument("--dask", action="store_true",
+                       help="use a local Dask cluster (every server on 127.0.0.1) instead of a process pool")
+    sweep.add_argument("--allow-callable", action="store_true",
+                       help=f"let the spec's function be one not registered (registered: "
+                            f"{', '.join(REGISTERED_FUNCTIONS)}); it is imported and run, so only for a "
+                            "spec you trust, and it is named in the table's metadata")
+    sweep.add_argument("--out", required=True, help="result table (Parquet), checked writable before the first run")
     sweep.set_defaults(run=cmd_sweep)
 
     robust = sub.add_parser("robustness", help="section 4.2.4's robustness studies (sweeps with plots and tables)")

@@ -4,7 +4,7 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
 (a full-factorial grid, seeded random draws, or both, replicated over flight seeds)::
 
     # sweep.toml
-    function = "quad_drake.flight:sweep_flight"   # default; any importable "module:function"
+    function = "quad_drake.flight:sweep_flight"   # the default, and the one registered function
 
     [fixed]                  # passed to every run
     mission = "ii-b"
@@ -28,6 +28,13 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
 Allowed top-level keys: ``function``, ``description`` (free text), ``[fixed]``, ``[grid]``,
 ``[random]``, ``[seeds]``; values are numbers, strings or booleans (one type per parameter).
 
+A spec is data, so it may name only a registered function
+(:data:`~quad_drake.analysis.sweep_limits.REGISTERED_FUNCTIONS`); any other ``"module:function"``
+(or callable) is refused before its module is imported, unless the caller passes
+``allow_callable=True`` (``quad-drake sweep --allow-callable``). A sweep has at most
+:data:`~quad_drake.analysis.sweep_limits.MAX_RUNS` runs (grid points × random draws × seeds),
+checked before anything is drawn (docs/decisions.md, Sweeps).
+
 Runs are ordered grid point (``itertools.product`` of the ``[grid]`` lists, in the order the keys
 are written), then random draw, then seed (innermost); they are numbered ``run = 0, 1, ...``.
 Random parameters are drawn in the order they are written, each as one vector of ``runs``
@@ -41,7 +48,9 @@ required parameters must be given, and a name may appear in only one of ``[fixed
 
 :func:`run_sweep` runs the design and returns one row per run (sorted by ``run``): ``run``, the
 parameters, ``ok``, ``error`` (``"Type: message"``, empty when ok), the function's returned
-metrics and ``elapsed_s`` (time of the call, measured in the worker). Both back-ends are one
+metrics and ``elapsed_s`` (time of the call, measured in the worker); the table's ``attrs``
+(kept in its Parquet file) are ``function`` (``"module:function"``) and ``allowed_callable``
+(True when it is not registered and ran by ``allow_callable``). Both back-ends are one
 :class:`concurrent.futures.Executor` path: every run is submitted, results are gathered with
 ``as_completed`` (with a ``tqdm`` progress bar), a run that raises becomes an error row, and the
 unfinished runs of a dead worker are re-run (by a fresh pool once, or by the Dask scheduler);
@@ -55,20 +64,22 @@ runs lost again become error rows:
   imports the function once, and per-process caches (e.g. the plan of ``sweep_flight``) are
   made once per worker. A dead worker breaks the pool (``BrokenProcessPool``): its unfinished
   runs are re-submitted to a fresh pool.
-* ``backend="dask"`` or ``scheduler="tcp://host:port"`` (or a :class:`distributed.Client`): the
-  client's executor (``Client.get_executor(retries=2, pure=False)``). Without a scheduler a
-  ``LocalCluster`` of ``workers`` single-threaded worker processes is started for the sweep, all
-  on loopback (the dashboard too, on a free port). The scheduler itself re-runs the tasks of a
-  dead worker on the others; a task that keeps killing workers fails with ``KilledWorker``
-  (after ``distributed.scheduler.allowed-failures`` deaths) and is not re-submitted again.
+* ``backend="dask"`` or ``scheduler="tcp://host:port"`` (or ``"host:port"``, or a
+  :class:`distributed.Client`): the client's executor (``Client.get_executor(retries=2,
+  pure=False)``). Without a scheduler a ``LocalCluster`` of ``workers`` single-threaded worker
+  processes is started for the sweep, every server (scheduler, workers, nannies, dashboards) on
+  127.0.0.1 at a free port. The scheduler itself re-runs the tasks of a dead worker on the
+  others; a task that keeps killing workers fails with ``KilledWorker`` (after
+  ``distributed.scheduler.allowed-failures`` deaths) and is not re-submitted again.
 
 The function runs inside the worker (it is imported there by its ``"module:function"`` path,
 and builds its own Drake diagram there). A run that raises becomes an error row, never a lost
 row. Seeded functions give identical tables on every backend (except ``elapsed_s`` and the
 function's own timings such as ``wall_time_s``).
 
-:func:`main_sweep` is the ``quad-drake sweep`` command; :func:`write_parquet_atomic` writes the
-table without ever leaving a partial file.
+:func:`main_sweep` is the ``quad-drake sweep`` command (it checks its options and that the output
+file can be written before the first run); :func:`write_parquet_atomic` writes the table without
+ever leaving a partial file.
 """
 
 from __future__ import annotations
@@ -86,7 +97,18 @@ from typing import Any
 
 import numpy as np
 
-from quad_drake.atomic import write_atomic
+from quad_drake.analysis.sweep_limits import (
+    DEFAULT_FUNCTION,
+    MAX_RUNS,
+    REGISTERED_FUNCTIONS,
+    SweepSpecError,
+    check_function,
+    check_scheduler,
+    check_workers,
+    function_name,
+    is_int,
+)
+from quad_drake.atomic import check_writable, write_atomic
 
 try:  # Python >= 3.11
     import tomllib
@@ -105,22 +127,26 @@ __all__ = [
     "resolve_function",
 ]
 
-DEFAULT_FUNCTION = "quad_drake.flight:sweep_flight"
 RESERVED = ("run", "ok", "error", "elapsed_s")
 DISTRIBUTIONS = ("uniform", "normal", "choice")
 BACKENDS = ("process", "dask")
 _TOP_KEYS = ("function", "description", "fixed", "grid", "random", "seeds")
 
 
-class SweepSpecError(ValueError):
-    """A sweep spec is malformed; the message is one line naming the offending field."""
-
-
 # --------------------------------------------------------------------------- spec and design
 
 
-def resolve_function(path: str | Callable) -> Callable:
-    """The callable named by ``"package.module:function"`` (a callable is returned as is)."""
+def resolve_function(path: str | Callable, allow_callable: bool = False) -> Callable:
+    """The callable named by ``"package.module:function"`` (a callable is returned as is).
+
+    Refused before any import unless registered or ``allow_callable``
+    (:func:`~quad_drake.analysis.sweep_limits.check_function`).
+    """
+    check_function(path, allow_callable)
+    return _import_function(path)
+
+
+def _import_function(path: str | Callable) -> Callable:
     if callable(path):
         return path
     if not isinstance(path, str) or path.count(":") != 1 or not all(path.split(":")):
@@ -140,7 +166,7 @@ def resolve_function(path: str | Callable) -> Callable:
     return obj
 
 
-def load_spec(path: str | os.PathLike) -> dict:
+def load_spec(path: str | os.PathLike, allow_callable: bool = False) -> dict:
     """Parse and validate a sweep spec TOML file (see the module docstring)."""
     path = Path(path)
     try:
@@ -150,10 +176,10 @@ def load_spec(path: str | os.PathLike) -> dict:
         raise SweepSpecError(f"{path}: cannot read spec ({exc.strerror or exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepSpecError(f"{path}: invalid TOML ({_one_line(exc)})") from None
-    return validate_spec(raw)
+    return validate_spec(raw, allow_callable)
 
 
-def validate_spec(raw: Mapping) -> dict:
+def validate_spec(raw: Mapping, allow_callable: bool = False) -> dict:
     """Check a parsed spec and return it normalised (defaults filled in; idempotent)."""
     if not isinstance(raw, Mapping):
         raise SweepSpecError(f"spec: expected a table, got {_type_name(raw)}")
@@ -163,6 +189,7 @@ def validate_spec(raw: Mapping) -> dict:
     function = raw.get("function", DEFAULT_FUNCTION)
     if not isinstance(function, str) and not callable(function):  # a callable: programmatic use only
         raise SweepSpecError(f"function: expected a string 'module:function', got {_type_name(function)}")
+    check_function(function, allow_callable)  # before anything is imported
     spec: dict[str, Any] = {"function": function}
     if "description" in raw:
         if not isinstance(raw["description"], str):
@@ -206,10 +233,10 @@ def validate_spec(raw: Mapping) -> dict:
         runs = random.get("runs")
         if runs is None:
             raise SweepSpecError("random.runs: missing (number of random draws)")
-        if not _is_int(runs) or runs < 1:
-            raise SweepSpecError(f"random.runs: expected an integer >= 1, got {runs!r}")
+        if not is_int(runs) or not 1 <= runs <= MAX_RUNS:
+            raise SweepSpecError(f"random.runs: expected an integer 1..{MAX_RUNS}, got {runs!r}")
         seed = random.get("seed", 0)
-        if not _is_int(seed) or seed < 0:
+        if not is_int(seed) or seed < 0:
             raise SweepSpecError(f"random.seed: expected an integer >= 0, got {seed!r}")
         dists = {}
         for name, dist in random.items():
@@ -252,23 +279,24 @@ def validate_spec(raw: Mapping) -> dict:
         count, start = seeds.get("count"), seeds.get("start", 0)
         if count is None:
             raise SweepSpecError("seeds.count: missing (number of flight seeds per design point)")
-        if not _is_int(count) or count < 1:
-            raise SweepSpecError(f"seeds.count: expected an integer >= 1, got {count!r}")
-        if not _is_int(start) or start < 0:
+        if not is_int(count) or not 1 <= count <= MAX_RUNS:
+            raise SweepSpecError(f"seeds.count: expected an integer 1..{MAX_RUNS}, got {count!r}")
+        if not is_int(start) or start < 0:
             raise SweepSpecError(f"seeds.start: expected an integer >= 0, got {start!r}")
         if "seed" in owner:
             raise SweepSpecError(f"seeds: parameter 'seed' is also set in [{owner['seed']}]")
         owner["seed"] = "seeds"
         spec["seeds"] = {"count": int(count), "start": int(start)}
 
-    name = function if isinstance(function, str) else getattr(function, "__qualname__", repr(function))
-    _check_signature(resolve_function(function), name, owner)
+    _check_size(spec)
+    _check_signature(resolve_function(function, allow_callable), function_name(function), owner)
     return spec
 
 
-def design(spec: Mapping | str | os.PathLike) -> list[dict]:
+def design(spec: Mapping | str | os.PathLike, allow_callable: bool = False) -> list[dict]:
     """The runs of a spec (parsed dict or TOML path): ``[{"run": 0, **params}, ...]``."""
-    spec = load_spec(spec) if isinstance(spec, (str, os.PathLike)) else validate_spec(spec)
+    spec = (load_spec(spec, allow_callable) if isinstance(spec, (str, os.PathLike))
+            else validate_spec(spec, allow_callable))
     grid = spec.get("grid", {})
     grid_points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] if grid else [{}]
     random_points: list[dict] = [{}]
@@ -303,7 +331,7 @@ def _execute(function: str | Callable, params: dict) -> dict:
     """Run one design point (inside the worker); never raises for an error of the function."""
     start = time.perf_counter()
     try:
-        callable_ = resolve_function(function)  # the import (first run in a worker) is not timed
+        callable_ = _import_function(function)  # checked by run_sweep; the import is not timed
         start = time.perf_counter()
         metrics = _as_metrics(callable_(**params))
         return {"ok": True, "error": "", "metrics": metrics, "elapsed_s": time.perf_counter() - start}
@@ -317,35 +345,39 @@ def _error_result(message: str) -> dict:
 
 def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, workers: int | None = None,
               scheduler: Any = None, progress: bool = True, function: str | Callable | None = None,
-              backend: str = "process", mp_context: str | None = None):
+              backend: str = "process", mp_context: str | None = None, allow_callable: bool = False):
     """Run every design point and return the results as a :class:`pandas.DataFrame`.
 
     ``spec_or_runs`` is a spec (parsed dict or TOML path) or a list of runs from :func:`design`
     (dicts with ``run`` and the parameters). ``function`` overrides the spec's function (needed
-    for a run list made for another function; default :data:`DEFAULT_FUNCTION`); ``mp_context``
-    (``"forkserver"`` or ``"spawn"``) is the local pool's start method. See the module docstring
-    for the backends, failure handling and the table's columns.
+    for a run list made for another function; default :data:`DEFAULT_FUNCTION`);
+    ``allow_callable`` lets it be one that is not registered; ``mp_context`` (``"forkserver"`` or
+    ``"spawn"``) is the local pool's start method. See the module docstring for the backends,
+    failure handling and the table's columns.
     """
     import pandas as pd
     from tqdm import tqdm
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-    if workers is not None and (not _is_int(workers) or workers < 1):
-        raise ValueError(f"workers: expected an integer >= 1, got {workers!r}")
+    if workers is not None:
+        check_workers(workers)
+    if isinstance(scheduler, str):
+        check_scheduler(scheduler)
     if mp_context is not None:
         _pool_context(mp_context)  # refuses "fork"
     if isinstance(spec_or_runs, (str, os.PathLike, Mapping)):
-        spec = load_spec(spec_or_runs) if not isinstance(spec_or_runs, Mapping) else dict(spec_or_runs)
+        spec = (load_spec(spec_or_runs, allow_callable) if not isinstance(spec_or_runs, Mapping)
+                else dict(spec_or_runs))
         if function is not None:
             spec["function"] = function
-        spec = validate_spec(spec)  # imports the function here: a bad one fails before any worker starts
-        runs = design(spec)
+        spec = validate_spec(spec, allow_callable)  # imports the function: a bad one fails before any worker starts
+        runs = design(spec, allow_callable)
         function = spec["function"]
     else:
         runs = _normalise_runs(spec_or_runs)
         function = DEFAULT_FUNCTION if function is None else function
-        resolve_function(function)  # fail early
+        resolve_function(function, allow_callable)  # fail early
 
     results: dict[int, dict] = {}
     with tqdm(total=len(runs), desc="sweep", unit="run", file=sys.stderr, disable=not progress) as bar:
@@ -359,7 +391,10 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
                 _tick(bar, results[run["run"]])
         else:
             _run_local(function, runs, workers or os.cpu_count() or 1, mp_context, results, bar)
-    return _frame(pd, runs, results)
+    df = _frame(pd, runs, results)
+    name = function_name(function)
+    df.attrs.update(function=name, allowed_callable=name not in REGISTERED_FUNCTIONS)
+    return df
 
 
 def _pool_context(mp_context: str | None = None):
@@ -392,13 +427,12 @@ def _run_local(function, runs, workers, mp_context, results, bar) -> None:
 
 def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
     """Dask distributed through its concurrent.futures executor (``Client.get_executor``)."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     cluster = client = None
     try:
-        if scheduler is None:  # loopback only; the dashboard (if any) on a free loopback port
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address="127.0.0.1:0")
+        if scheduler is None:
+            cluster = _local_cluster(workers or os.cpu_count() or 1)
             client = Client(cluster, set_as_default=False)
         elif isinstance(scheduler, Client):
             client = scheduler
@@ -412,6 +446,15 @@ def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _local_cluster(workers: int):
+    """The sweep's own Dask cluster: ``workers`` single-threaded processes, every server (scheduler,
+    workers, nannies, dashboards) on 127.0.0.1 at free ports (docs/decisions.md, Sweeps)."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address="127.0.0.1:0")
 
 
 def _run_executor(function, runs, results, bar, open_executor, lost: tuple[type[BaseException], ...]) -> None:
@@ -492,24 +535,34 @@ def write_parquet_atomic(df, path: str | os.PathLike) -> Path:
 
 
 def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, scheduler: str | None = None,
-               out: str | os.PathLike = "sweep.parquet", backend: str = "process") -> int:
+               out: str | os.PathLike = "sweep.parquet", backend: str = "process",
+               allow_callable: bool = False) -> int:
     """``quad-drake sweep``: run a spec, write the table, print a one-line summary.
 
     Returns 0 when every run is ok, 1 when some runs failed (the file still has every row),
-    2 for a bad spec or an unreachable scheduler (one-line message on stderr, nothing written).
+    2 for a bad option or spec, an output file that cannot be written (all found before the first
+    run) or an unreachable scheduler (one-line message on stderr, nothing written).
     """
     try:
-        spec = load_spec(spec_path)
         if backend not in BACKENDS:
             raise SweepSpecError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-        if workers is not None and (not _is_int(workers) or workers < 1):
-            raise SweepSpecError(f"workers: expected an integer >= 1, got {workers!r}")
+        if workers is not None:
+            check_workers(workers)
+        if scheduler is not None:
+            check_scheduler(scheduler)
+        spec = load_spec(spec_path, allow_callable)
     except SweepSpecError as exc:
         print(f"quad-drake sweep: {exc}", file=sys.stderr)
         return 2
+    try:
+        check_writable(out)
+    except OSError as exc:
+        print(f"quad-drake sweep: out: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return 2
     start = time.perf_counter()
     try:
-        df = run_sweep(spec, workers=workers, scheduler=scheduler, progress=True, backend=backend)
+        df = run_sweep(spec, workers=workers, scheduler=scheduler, progress=True, backend=backend,
+                       allow_callable=allow_callable)
     except OSError as exc:  # e.g. no scheduler at that address
         print(f"quad-drake sweep: {_one_line(exc)}", file=sys.stderr)
         return 2
@@ -520,7 +573,7 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
     where = (f"dask scheduler {scheduler}" if scheduler is not None
              else f"dask LocalCluster ({n_workers} workers)" if backend == "dask"
              else "in-process" if n_workers == 1 else f"process pool ({n_workers} workers)")
-    print(f"sweep: {len(df)} runs of {spec['function']}, {len(df) - failed} ok, {failed} failed, "
+    print(f"sweep: {len(df)} runs of {df.attrs['function']}, {len(df) - failed} ok, {failed} failed, "
           f"{elapsed:.1f} s on {where} -> {path}")
     return 1 if failed else 0
 
@@ -550,6 +603,17 @@ def _check_signature(function: Callable, name: str, owner: Mapping[str, str]) ->
             raise SweepSpecError(f"fixed.{n}: missing required parameter {n!r} of {name}")
 
 
+def _check_size(spec: Mapping) -> None:
+    """At most MAX_RUNS runs, counted from the spec before anything is drawn or allocated."""
+    factors = {"grid points": math.prod(len(values) for values in spec["grid"].values()) if "grid" in spec else 1,
+               "random draws": spec["random"]["runs"] if "random" in spec else 1,
+               "seeds": spec["seeds"]["count"] if "seeds" in spec else 1}
+    runs = math.prod(factors.values())
+    if runs > MAX_RUNS:
+        terms = " x ".join(f"{n} {what}" for what, n in factors.items() if n > 1)
+        raise SweepSpecError(f"spec: {terms} = {runs} runs, more than the limit of {MAX_RUNS}")
+
+
 def _table(raw: Mapping, key: str) -> Mapping:
     value = raw.get(key, {})
     if not isinstance(value, Mapping):
@@ -568,10 +632,6 @@ def _check_one_kind(field: str, values: list) -> None:
                     for v in values})
     if len(kinds) > 1:
         raise SweepSpecError(f"{field}: mixed value types ({' and '.join(kinds)})")
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
 def _is_number(value: Any) -> bool:
@@ -609,7 +669,7 @@ def _normalise_runs(runs: Sequence[Mapping]) -> list[dict]:
             raise ValueError(f"runs[{position}]: expected a dict of parameters, got {type(run).__name__}")
         run = dict(run)
         run.setdefault("run", position)
-        if not _is_int(run["run"]) or run["run"] in seen:
+        if not is_int(run["run"]) or run["run"] in seen:
             raise ValueError(f"runs[{position}].run: expected a unique integer, got {run['run']!r}")
         seen.add(run["run"])
         out.append(run)
