@@ -57,5 +57,10 @@ GRID = closed(3, 401)
 LATENCY = closed(0.0, 10.0, "s")
 """A re-plan's modelled computation time."""
 SENSING_RANGE = positive(1000.0, "m")
+WORKERS = closed(1, 256)
+"""Worker processes of a sweep (``--workers``)."""
+MAX_RUNS = 100_000
+"""Most runs in one sweep: grid points × random draws × seeds (and each of ``random.runs``,
+``seeds.count`` alone), checked before anything is drawn."""
 ARRIVAL_WEIGHT = closed(0.0, 1.0)
 """w of eq. 5.49."""

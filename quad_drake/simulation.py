@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-
 DIVERGENCE_LIMIT = 1e4
 """A state component beyond this (m, m/s, rad) means the flight diverged."""
 

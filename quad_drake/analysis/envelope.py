@@ -39,7 +39,7 @@ from scipy.optimize import minimize_scalar
 
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
-from quad_drake.plots import save_figure, plt
+from quad_drake.plots import plt, save_figure
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 

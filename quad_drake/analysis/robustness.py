@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake.analysis.sweep import design, run_sweep, write_parquet_atomic
-from quad_drake.plots import save_figure, plt
+from quad_drake.plots import plt, save_figure
 
 SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
 STUDIES = {

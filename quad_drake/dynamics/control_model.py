@@ -9,7 +9,6 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics.ports import declare_state_outputs
-from quad_drake.names import STATE_NAMES
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 """State order of eq. 2.12 (docs/conventions.md)."""

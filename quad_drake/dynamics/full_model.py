@@ -15,8 +15,8 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
-from quad_drake.dynamics.powerplant import rotor_speed, rotor_thrust, rotor_torque
 from quad_drake.dynamics.ports import declare_state_outputs
+from quad_drake.dynamics.powerplant import rotor_speed, rotor_thrust, rotor_torque
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 

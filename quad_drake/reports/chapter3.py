@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake import missions
+from quad_drake.atomic import write_json_atomic
 from quad_drake.planning import gradients
 from quad_drake.planning.bases import BASES, condition_table, conditioning
-from quad_drake.atomic import write_json_atomic
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
-from quad_drake.plots import save_figure, plt
+from quad_drake.plots import plt, save_figure
 
 MISSIONS = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
 THESIS_ITERATIONS = {  # Table 3.1 (fmincon iterations): columns vertical (i), obstacle (ii), well (iii)
