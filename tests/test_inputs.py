@@ -223,3 +223,28 @@ def test_mutated_mission_files_load_or_fail_with_one_line(tmp_path, source, data
     else:
         assert limits.DURATION.problem(mission.duration_s) is None
         assert all(limits.POSITION.problem(v) is None for v in mission.start.position)
+
+
+SPECS = sorted((REPO / "sweeps").glob("*.toml"))
+
+
+@seed(20261217)
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(source=st.sampled_from(SPECS), data=st.data())
+def test_mutated_sweep_specs_load_or_fail_with_one_line(tmp_path, source, data):
+    from quad_drake.analysis.sweep import SweepSpecError, load_spec
+
+    document = tomllib.loads(source.read_text())
+    leaves = list(_leaves(document))
+    for _ in range(data.draw(st.integers(1, 3))):
+        path, _value = data.draw(st.sampled_from(leaves))
+        try:
+            _set(document, path, data.draw(REPLACEMENTS))
+        except (KeyError, IndexError, TypeError):
+            pass
+    path = write(tmp_path, _document(document), source.name)
+    try:
+        load_spec(path)
+    except SweepSpecError as err:
+        message = str(err)
+        assert "\n" not in message and "Traceback" not in message and "np.float64" not in message, message

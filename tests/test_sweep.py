@@ -137,7 +137,7 @@ def test_bad_spec_raises_one_line_naming_the_field(spec, field):
 def test_bad_toml_is_a_spec_error(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text("[grid\nx = [1]\n")
-    with pytest.raises(SweepSpecError, match="invalid TOML"):
+    with pytest.raises(SweepSpecError, match="syntax error.*line 1"):
         load_spec(path)
     with pytest.raises(SweepSpecError, match="cannot read"):
         load_spec(tmp_path / "missing.toml")
@@ -383,8 +383,8 @@ def test_an_allowed_callable_runs_and_is_named_in_the_tables_metadata(tmp_path, 
 
 @pytest.mark.parametrize("spec, message", [
     ({"random": {"runs": 10**12, "dx": {"uniform": [0, 1]}}},
-     f"random.runs: expected an integer 1..{MAX_RUNS}, got 1000000000000"),
-    ({"seeds": {"count": 10**12}}, f"seeds.count: expected an integer 1..{MAX_RUNS}, got 1000000000000"),
+     f"random.runs: must be in [1, {MAX_RUNS}], got 1000000000000"),
+    ({"seeds": {"count": 10**12}}, f"seeds.count: must be in [1, {MAX_RUNS}], got 1000000000000"),
     ({"grid": {"wind_x": [0.0] * 1000}, "random": {"runs": 10, "dx": {"uniform": [0, 1]}}, "seeds": {"count": 11}},
      f"spec: 1000 grid points x 10 random draws x 11 seeds = 110000 runs, more than the limit of {MAX_RUNS}"),
     ({"grid": {"wind_x": [0.0] * 1000, "wind_y": [0.0] * 1000, "dx": [0.0] * 1000}},
@@ -410,7 +410,7 @@ def test_a_huge_random_count_exits_2_at_once_from_the_command(tmp_path, cli, mon
     spec = tmp_path / "spec.toml"
     spec.write_text('[fixed]\nmission = "ii-b"\n[random]\nruns = 1000000000000\ndx = {uniform = [0, 1]}\n')
     err = one_line(cli("sweep", spec, "--out", tmp_path / "out.parquet"))
-    assert err == f"quad-drake sweep: random.runs: expected an integer 1..{MAX_RUNS}, got 1000000000000"
+    assert err.endswith(f"random.runs: must be in [1, {MAX_RUNS}], got 1000000000000 (line 4)"), err
 
 
 @pytest.mark.parametrize("option, field", [

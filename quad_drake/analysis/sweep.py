@@ -92,6 +92,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -108,12 +109,8 @@ from quad_drake.analysis.sweep_limits import (
     is_int,
 )
 from quad_drake.atomic import check_writable, write_atomic
-from quad_drake.limits import MAX_RUNS
-
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from quad_drake.limits import MAX_RUNS, SEED
+from quad_drake.schema import Document, Range, Table, closed, load_toml, read, setting
 
 __all__ = [
     "DEFAULT_FUNCTION",
@@ -130,7 +127,38 @@ __all__ = [
 RESERVED = ("run", "ok", "error", "elapsed_s")
 DISTRIBUTIONS = ("uniform", "normal", "choice")
 BACKENDS = ("process", "dask")
-_TOP_KEYS = ("function", "description", "fixed", "grid", "random", "seeds")
+_SECTIONS = ("fixed", "grid", "random", "seeds")
+
+
+@dataclass(frozen=True)
+class SpecHead:
+    """A spec's top-level fields (its sections are read apart: their keys are parameter names)."""
+
+    function: str = setting(DEFAULT_FUNCTION, kind="line", doc="'module:function' of a registered sweep function")
+    description: str | None = setting(None, kind="line", max_length=1000, doc="free text")
+
+
+@dataclass(frozen=True)
+class Draws:
+    """``[random]``'s own fields (its other keys are the parameters' distributions)."""
+
+    runs: int = setting(kind="integer", range=closed(1, MAX_RUNS), doc="number of random draws")
+    seed: int = setting(0, kind="integer", range=SEED, doc="seed of numpy's default_rng for the draws")
+
+
+@dataclass(frozen=True)
+class Seeds:
+    """``[seeds]``: every design point flown with ``seed = start, ..., start + count - 1``."""
+
+    count: int = setting(kind="integer", range=closed(1, MAX_RUNS), doc="number of flight seeds per design point")
+    start: int = setting(0, kind="integer", range=Range(0, SEED.hi - MAX_RUNS), doc="first flight seed")
+
+
+def _spec_table(raw: Mapping, document: Document | None) -> Table:
+    """``raw`` as a schema table whose errors are one-line :class:`SweepSpecError` (naming the
+    file and line when ``document`` is the file's)."""
+    document = document or Document("", lambda field, problem, line: SweepSpecError(f"{field}: {problem}"))
+    return Table(document, dict(raw))
 
 
 # --------------------------------------------------------------------------- spec and design
@@ -169,32 +197,27 @@ def _import_function(path: str | Callable) -> Callable:
 def load_spec(path: str | os.PathLike, allow_callable: bool = False) -> dict:
     """Parse and validate a sweep spec TOML file (see the module docstring)."""
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            raw = tomllib.load(handle)
-    except OSError as exc:
-        raise SweepSpecError(f"{path}: cannot read spec ({exc.strerror or exc})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepSpecError(f"{path}: invalid TOML ({_one_line(exc)})") from None
-    return validate_spec(raw, allow_callable)
+
+    def error(field: str, problem: str, line: int | None) -> SweepSpecError:
+        return SweepSpecError(f"{path}: {field}: {problem}" + (f" (line {line})" if line else ""))
+
+    raw, document = load_toml(path, str(path), error)  # size and nesting bounded before parsing
+    return validate_spec(raw, allow_callable, document)
 
 
-def validate_spec(raw: Mapping, allow_callable: bool = False) -> dict:
-    """Check a parsed spec and return it normalised (defaults filled in; idempotent)."""
+def validate_spec(raw: Mapping, allow_callable: bool = False, document: Document | None = None) -> dict:
+    """Check a parsed spec and return it normalised (defaults filled in; idempotent); ``document``
+    (the file's, from :func:`load_spec`) adds the file and line to messages of declared fields."""
     if not isinstance(raw, Mapping):
         raise SweepSpecError(f"spec: expected a table, got {_type_name(raw)}")
-    for key in raw:
-        if key not in _TOP_KEYS:
-            raise SweepSpecError(f"{key}: unknown key (allowed: {', '.join(_TOP_KEYS)})")
     function = raw.get("function", DEFAULT_FUNCTION)
-    if not isinstance(function, str) and not callable(function):  # a callable: programmatic use only
-        raise SweepSpecError(f"function: expected a string 'module:function', got {_type_name(function)}")
+    table = _spec_table({k: v for k, v in raw.items() if k != "function" or not callable(v)}, document)
+    head = read(table, SpecHead, extra=_SECTIONS)
+    function = function if callable(function) else head["function"]  # a callable: programmatic use only
     check_function(function, allow_callable)  # before anything is imported
     spec: dict[str, Any] = {"function": function}
-    if "description" in raw:
-        if not isinstance(raw["description"], str):
-            raise SweepSpecError(f"description: expected a string, got {_type_name(raw['description'])}")
-        spec["description"] = raw["description"]
+    if head["description"] is not None:
+        spec["description"] = head["description"]
 
     owner: dict[str, str] = {}  # parameter -> the section that sets it
 
@@ -230,14 +253,8 @@ def validate_spec(raw: Mapping, allow_callable: bool = False) -> dict:
 
     if "random" in raw:
         random = _table(raw, "random")
-        runs = random.get("runs")
-        if runs is None:
-            raise SweepSpecError("random.runs: missing (number of random draws)")
-        if not is_int(runs) or not 1 <= runs <= MAX_RUNS:
-            raise SweepSpecError(f"random.runs: expected an integer 1..{MAX_RUNS}, got {runs!r}")
-        seed = random.get("seed", 0)
-        if not is_int(seed) or seed < 0:
-            raise SweepSpecError(f"random.seed: expected an integer >= 0, got {seed!r}")
+        draws = read(table.table("random"), Draws, extra=tuple(k for k in random if k not in ("runs", "seed")))
+        runs, seed = draws["runs"], draws["seed"]
         dists = {}
         for name, dist in random.items():
             if name in ("runs", "seed"):
@@ -272,17 +289,8 @@ def validate_spec(raw: Mapping, allow_callable: bool = False) -> dict:
         spec["random"] = {"runs": int(runs), "seed": int(seed), **dists}
 
     if "seeds" in raw:
-        seeds = _table(raw, "seeds")
-        for key in seeds:
-            if key not in ("count", "start"):
-                raise SweepSpecError(f"seeds.{key}: unknown key (allowed: count, start)")
-        count, start = seeds.get("count"), seeds.get("start", 0)
-        if count is None:
-            raise SweepSpecError("seeds.count: missing (number of flight seeds per design point)")
-        if not is_int(count) or not 1 <= count <= MAX_RUNS:
-            raise SweepSpecError(f"seeds.count: expected an integer 1..{MAX_RUNS}, got {count!r}")
-        if not is_int(start) or start < 0:
-            raise SweepSpecError(f"seeds.start: expected an integer >= 0, got {start!r}")
+        seeds = read(table.table("seeds"), Seeds)
+        count, start = seeds["count"], seeds["start"]
         if "seed" in owner:
             raise SweepSpecError(f"seeds: parameter 'seed' is also set in [{owner['seed']}]")
         owner["seed"] = "seeds"
