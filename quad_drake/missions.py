@@ -67,6 +67,7 @@ from quad_drake.schema import (
     KeyPath,
     Table,
     fmt,
+    fmt_vector,
     load_toml,
     read,
     setting,
@@ -360,18 +361,14 @@ class Mission:
     def summary(self) -> str:
         """One line: id, kind, vehicle, time, destination and the description."""
         if self.goal is not None:
-            where = "to " + _fmt_vec(self.goal.position)
+            where = "to " + fmt_vector(self.goal.position)
         elif self.rendezvous is not None:
             where = f"{len(self.rendezvous.positions)} vehicles"
         else:
-            where = "at " + _fmt_vec(self.start.position)
+            where = "at " + fmt_vector(self.start.position)
         duration = f"{fmt(self.duration_s)} s"
         return (f"{self.id:<13} {self.kind:<10} {self.vehicle:<13} {duration:>5}  {where:<18} "
                 f"{self.description}")
-
-
-def _fmt_vec(values) -> str:
-    return "(" + ", ".join(fmt(v) for v in values) + ")"
 
 
 # --------------------------------------------------------------------------------------------

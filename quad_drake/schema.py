@@ -44,6 +44,11 @@ def fmt(value: float) -> str:
     return f"{value:g}"
 
 
+def fmt_vector(values) -> str:
+    """``(6, 0, -2.5)``: numbers as :func:`fmt` writes them."""
+    return "(" + ", ".join(fmt(v) for v in values) + ")"
+
+
 @dataclass(frozen=True)
 class Range:
     """A closed or open numeric interval, with its unit for messages and documentation."""

@@ -25,6 +25,7 @@ from quad_drake.planning.direct.planner import (
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanFailedError, PlanningProblem
 from quad_drake.planning.solve import Planner
+from quad_drake.schema import fmt_vector
 
 FLIGHT_PLAN = PlannerOptions(order=9, terminal_rest=True, obstacle_margin=0.25)
 """Plans made to be flown arrive hovering (order 9: 5th order leaves no freedom once
@@ -68,8 +69,7 @@ def reachable_goal(goal, obstacles, margin: float) -> np.ndarray:
     goal = clear_goal(goal, obstacles, margin)
     for obstacle in obstacles:
         if float(obstacle.clearance(goal[None, :])[0]) < 0.0:
-            at = ", ".join(f"{float(c):g}" for c in goal)
-            raise PlanFailedError(f"the goal ({at}) lies inside {obstacle.name}")
+            raise PlanFailedError(f"the goal {fmt_vector(goal)} lies inside {obstacle.name}")
     return goal
 
 

@@ -37,6 +37,7 @@ from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSetting
 from quad_drake.planning.reference import Reference
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.solve import solve_loop, time_left
+from quad_drake.schema import fmt, fmt_vector
 from quad_drake.vehicle import G
 
 
@@ -481,7 +482,7 @@ class OutputSpacePlanner:
         for obstacle in self.problem.obstacles:
             clearance = float(obstacle.clearance(self.problem.goal[None, :])[0])
             if clearance < -half_diagonal:
-                return f"goal {tuple(self.problem.goal)} ± {self.problem.tolerance} m lies inside {obstacle.name}"
+                return f"goal {fmt_vector(self.problem.goal)} ± {fmt(self.problem.tolerance)} m lies inside {obstacle.name}"
         return None
 
     def _failure(self, message) -> OutputSpaceResult:
