@@ -248,3 +248,31 @@ def test_mutated_sweep_specs_load_or_fail_with_one_line(tmp_path, source, data):
     except SweepSpecError as err:
         message = str(err)
         assert "\n" not in message and "Traceback" not in message and "np.float64" not in message, message
+
+
+LONGEST = ('description = "the longest flight accepted"\nkind = "trajectory"\nduration_s = 600.0\n'
+           '[goal]\nposition = [100.0, 0.0, -5.0]\n')
+
+
+@pytest.mark.parametrize("options", [
+    ("--nodes", "200", "--samples", "100000"),
+    ("--method", "direct", "--order", "20", "--nodes", "200"),
+])
+def test_the_largest_accepted_plans_fit_in_4_gb(tmp_path, options):
+    """The bounds, not the operating system, stop a long mission: the longest flight with the
+    largest options plans within a 4 GB address-space limit (docs/decisions.md, "Inputs are data")."""
+    import resource
+    import subprocess
+    import sys
+
+    mission = write(tmp_path, LONGEST, "longest.toml")
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    done = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", str(mission), *options,
+                           "--out", str(tmp_path / "fig")], preexec_fn=limit, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode in (0, 1), done.stderr[-2000:]
+    assert "Traceback" not in done.stderr and "MemoryError" not in done.stderr
+    assert "longest: " in done.stdout
