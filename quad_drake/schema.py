@@ -396,7 +396,21 @@ def load_toml(path: Path, display: str, make_error: Callable[[str, str, int | No
     except tomllib.TOMLDecodeError as exc:
         message, at = _split_toml_message(str(exc))
         fail("<toml>", f"syntax error: {message}", at)
+    depth = data_depth(data)  # dotted keys and table headers nest without brackets
+    if depth > MAX_NESTING:
+        fail("<toml>", f"nested {depth} levels deep; at most {MAX_NESTING}")
     return data, Document(text, make_error)
+
+
+def data_depth(data) -> int:
+    """How deeply tables and arrays nest in parsed ``data`` (iteratively: no recursion limit)."""
+    deepest, stack = 0, [(data, 0)]
+    while stack:
+        value, depth = stack.pop()
+        if isinstance(value, (dict, list)):
+            deepest = max(deepest, depth + 1)
+            stack.extend((v, depth + 1) for v in (value.values() if isinstance(value, dict) else value))
+    return deepest
 
 
 def nesting_depth(text: str) -> tuple[int, int | None]:

@@ -82,6 +82,13 @@ def test_deep_nesting_is_refused_before_parsing(tmp_path, opening, closing):
     assert f"nested {depth} levels deep; at most {MAX_NESTING}" in str(info.value)
 
 
+@pytest.mark.parametrize("deep", ["x" + ".a" * 5000 + " = 1\n", "[x" + ".a" * 5000 + "]\n"])
+def test_deep_dotted_keys_and_table_headers_are_refused(tmp_path, deep):
+    with pytest.raises(MissionError) as info:
+        load(write(tmp_path, BASE + deep))
+    assert f"levels deep; at most {MAX_NESTING}" in str(info.value) and "\n" not in str(info.value)
+
+
 def test_nesting_depth_ignores_brackets_in_strings_and_comments():
     text = 'a = "[[[[[[[[[[[[" # {{{{{{{{{{{{{{\nb = \'\'\'[[[[[[[[[[[[\n[[[[\'\'\'\nc = [[1], [2]]\n'
     assert nesting_depth(text) == (2, 4)
