@@ -191,7 +191,7 @@ class PlannerSpec:
     the output-space method it is ``duration_s``; for rendezvous it is per step)."""
 
 
-_NAME = dict(kind="line", max_length=60, doc="unique name (default `<kind>-<n>`)")
+_NAME = dict(kind="line", max_length=60, doc="unique name (a file may leave it out: `<kind>-<n>`, n from 1)")
 _APPEARS = dict(kind="number", range=TIME,
                 doc="time it is detected, 0: known from the start (> 0 needs an obstacle-appears event)")
 
@@ -648,6 +648,7 @@ def _check_mission(root: Table, m: Mission) -> None:
 # --------------------------------------------------------------------------------------------
 # The reference, generated from the declarations (docs/mission-files.md)
 
+_UNNAMED = {"name": "`<kind>-<n>`"}
 _REFERENCE_SECTIONS = (
     ("top level", Mission, "Required: `description`, `kind`, `duration_s`.", None),
     ("[start]", StartState, "Default: hover at the origin.", None),
@@ -656,9 +657,10 @@ _REFERENCE_SECTIONS = (
     ("[control]", ControlSpec, "", None),
     ("[planner]", PlannerSpec, "`w` and `arrival_s` only with `method = \"direct\"`.",
      {"arrival_s": "duration_s"}),
-    ('[[obstacles]] kind = "sphere"', Sphere, f"At most {MAX_OBSTACLES} obstacles, names unique.", None),
-    ('[[obstacles]] kind = "building"', Building, "An infinitely tall superellipse column (eq. 3.40–3.41).", None),
-    ('[[obstacles]] kind = "mineshaft"', Mineshaft, "A vertical cylinder below ground (mission iii).", None),
+    ('[[obstacles]] kind = "sphere"', Sphere, f"At most {MAX_OBSTACLES} obstacles, names unique.", _UNNAMED),
+    ('[[obstacles]] kind = "building"', Building, "An infinitely tall superellipse column (eq. 3.40–3.41).",
+     _UNNAMED),
+    ('[[obstacles]] kind = "mineshaft"', Mineshaft, "A vertical cylinder below ground (mission iii).", _UNNAMED),
     ("[[events]]", Event, f"At most {MAX_EVENTS}, in strictly increasing time. obstacle-appears: `obstacle`; "
      "target-moves: `position`; shaft-moves: `top` [, `obstacle`] [, `position`].", None),
     ("[[setpoint_steps]]", SetpointStep, f"Kind regulation only; at most {MAX_SETPOINT_STEPS}, in "

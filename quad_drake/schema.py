@@ -262,7 +262,7 @@ def read(table: Table | None, cls, *, only: tuple[str, ...] | None = None, requi
     defaults = defaults or {}
     chosen = [(f, s) for f, s in settings(cls) if only is None or f.name in only]
     if table is None:
-        table = Table(Document("", lambda *a: ValueError(a)), {}, ())
+        table = Table(Document("", lambda field, problem, line: ValueError(f"{field}: {problem}")), {}, ())
     table.check_keys([file_key(f, s) for f, s in chosen] + list(extra), where)
     out = {}
     for f, s in chosen:
