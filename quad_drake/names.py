@@ -3,6 +3,8 @@ LQR weight sets and planning methods (docs/conventions.md, docs/decisions.md).""
 
 STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
 """State names in the order of eq. 2.12 (docs/conventions.md)."""
+INPUT_NAMES = ("u1", "u2", "u3", "u4")
+"""Control-input order of eq. 2.26: thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd (rad/s^2)."""
 MODELS = ("control", "full")
 """Plants: the control model (eq. 2.31) and the full model (Appendix A)."""
 LINKS = ("fixed", "bluetooth")

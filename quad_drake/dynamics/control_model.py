@@ -11,10 +11,6 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from quad_drake.dynamics.ports import declare_state_outputs
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
-"""State order of eq. 2.12 (docs/conventions.md)."""
-INPUT_NAMES = ("u1", "u2", "u3", "u4")
-"""Control-input order of eq. 2.26: thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd (rad/s^2)."""
-
 
 def control_model_derivatives(x, u, wind, g=G):
     """Right-hand side of eq. 2.31 with wind as kinematic drift (docs/conventions.md, Wind).
