@@ -203,10 +203,9 @@ def _document(data, prefix="") -> str:
     return "\n".join(out) + "\n"
 
 
-@seed(20261216)
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(source=st.sampled_from(SOURCES), data=st.data())
-def test_mutated_mission_files_load_or_fail_with_one_line(tmp_path, source, data):
+def _mutated(source: Path, data) -> dict:
+    """``source``'s document with one to three leaves replaced or deleted, and perhaps a table of
+    an array of tables duplicated (hypothesis draws which)."""
     document = tomllib.loads(source.read_text())
     leaves = list(_leaves(document))
     for _ in range(data.draw(st.integers(1, 3))):
@@ -215,12 +214,18 @@ def test_mutated_mission_files_load_or_fail_with_one_line(tmp_path, source, data
             _set(document, path, data.draw(REPLACEMENTS))
         except (KeyError, IndexError, TypeError):
             pass  # a deletion removed its parent's sibling already
-    if data.draw(st.booleans()):  # duplicate a table of an array of tables
-        arrays = [k for k, v in document.items() if isinstance(v, list) and v and isinstance(v[0], dict)]
-        if arrays:
-            key = data.draw(st.sampled_from(arrays))
-            document[key].append(dict(document[key][0]))
-    path = write(tmp_path, _document(document), source.name)
+    arrays = [k for k, v in document.items() if isinstance(v, list) and v and isinstance(v[0], dict)]
+    if arrays and data.draw(st.booleans()):
+        key = data.draw(st.sampled_from(arrays))
+        document[key].append(dict(document[key][0]))
+    return document
+
+
+@seed(20261216)
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(source=st.sampled_from(SOURCES), data=st.data())
+def test_mutated_mission_files_load_or_fail_with_one_line(tmp_path, source, data):
+    path = write(tmp_path, _document(_mutated(source, data)), source.name)
     try:
         mission = load(path)
     except MissionError as err:
@@ -241,15 +246,7 @@ SPECS = sorted((REPO / "sweeps").glob("*.toml"))
 def test_mutated_sweep_specs_load_or_fail_with_one_line(tmp_path, source, data):
     from quad_drake.analysis.sweep import SweepSpecError, load_spec
 
-    document = tomllib.loads(source.read_text())
-    leaves = list(_leaves(document))
-    for _ in range(data.draw(st.integers(1, 3))):
-        path, _value = data.draw(st.sampled_from(leaves))
-        try:
-            _set(document, path, data.draw(REPLACEMENTS))
-        except (KeyError, IndexError, TypeError):
-            pass
-    path = write(tmp_path, _document(document), source.name)
+    path = write(tmp_path, _document(_mutated(source, data)), source.name)
     try:
         load_spec(path)
     except SweepSpecError as err:
