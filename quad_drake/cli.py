@@ -1,18 +1,36 @@
-"""The ``quad-drake`` command (docs/architecture.md, Contracts).
+"""The ``quad-drake`` command (docs/architecture.md, Contracts; docs/decisions.md, Failure
+contract and outputs).
 
-Exit codes: 0 success; 1 a run that completed but failed its goal; 2 bad input (one line, no
-traceback).
+Exit codes: 0 success; 1 a run that completed but failed its goal, or an unexpected error (one
+line naming it and where its traceback was written); 2 bad input (one line, no traceback);
+130 interrupted (Ctrl-C); 143 terminated (SIGTERM). :func:`main` is the one place that turns
+exceptions into these.
 """
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import json
 import os
+import signal
 import sys
+import tempfile
+import threading
+import time
+import traceback
+from contextlib import contextmanager
 from pathlib import Path
 
+from quad_drake.atomic import check_writable, signals_deferred
+
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures are files; no display needed
+
+INTERRUPTED, TERMINATED = 130, 143
+"""Exit codes after SIGINT and SIGTERM: 128 + the signal's number, as a shell reports them."""
+BAD_INPUT = (("quad_drake.missions", "MissionError"), ("quad_drake.online.planners", "UnsupportedMissionError"),
+             ("quad_drake.planning.problem", "PlanningError"), ("quad_drake.atomic", "OutputPathError"))
+"""The errors that mean bad input (exit 2), by module and name."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -20,9 +38,20 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(_fail(f"{self.prog}: {message}"))
 
 
-def _fail(message: str) -> int:
+def _fail(message: str, code: int = 2) -> int:
     print(f"quad-drake: {message}" if not message.startswith("quad-drake") else message, file=sys.stderr)
-    return 2
+    return code
+
+
+def _output_dir(args, path) -> Path:
+    """``path``, checked writable before the work starts; an unexpected error's error.log goes there."""
+    args.output_dir = check_writable(path, directory=True)
+    return args.output_dir
+
+
+def _output_file(path) -> Path | None:
+    """``path`` (None stays None), checked writable before the work starts."""
+    return None if path is None else check_writable(path, directory=False)
 
 
 def cmd_missions(args) -> int:
@@ -39,7 +68,7 @@ def cmd_fly(args) -> int:
     from quad_drake.simulation import FlightDivergedError
 
     mission = missions.load(args.mission)
-    out = Path(args.out) if args.out else Path("out") / mission.id
+    out = _output_dir(args, Path(args.out) if args.out else Path("out") / mission.id)
     overrides = flight.FlightOverrides(weights=args.weights)
     latency = args.latency if args.latency in (None, "measured") else _seconds(args.latency, "--latency")
     try:
@@ -82,6 +111,8 @@ def cmd_plan(args) -> int:
     if args.samples < 2:
         return _fail(f"plan: --samples must be >= 2, got {args.samples}")
     mission = missions.load(args.mission)
+    json_path = _output_file(args.json)
+    out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"plan-{mission.id}")
     problem = PlanningProblem.from_mission(mission, stability_disk=args.stability_disk)
     if args.method == "direct":  # chapter 5
         from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
@@ -95,14 +126,13 @@ def cmd_plan(args) -> int:
                                  nodes=12 if args.nodes is None else args.nodes, stability_disk=args.stability_disk)
         result = OutputSpacePlanner(problem, options).solve()
     data = plan_json(mission.id, args.method, result, args.samples)
-    if args.json:
-        write_json_atomic(Path(args.json), data)
-    out = Path(args.out) if args.out else Path("out") / f"plan-{mission.id}"
-    write_plan_figures(out, mission.id, problem, result, args.samples, args.method)
+    if json_path is not None:
+        write_json_atomic(json_path, data)
+    figures = write_plan_figures(out, mission.id, problem, result, args.samples, args.method)
     verdict = "feasible" if result.success else "INFEASIBLE"
     t_final = "none" if data["t_final"] is None else f"{data['t_final']:.3f} s"
     print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {t_final}, "
-          f"{1e3 * result.solve_time_s:.1f} ms; figures in {out}")
+          f"{1e3 * result.solve_time_s:.1f} ms; " + (f"figures in {out}" if figures else "no figures (no states)"))
     return 0 if result.success else 1
 
 
@@ -117,7 +147,8 @@ def cmd_report(args) -> int:
         from quad_drake.reports.chapter5 import write_report
     else:
         from quad_drake.reports.chapter3 import write_report
-
+    if out is not None:  # None: the repository's docs/
+        _output_dir(args, out)
     path = write_report(out, quick=args.quick)
     print(path.read_text())
     print(f"wrote {path} and figures", file=sys.stderr)
@@ -128,6 +159,7 @@ def cmd_sweep(args) -> int:
     from quad_drake.analysis.sweep import main_sweep
 
     backend = "dask" if args.dask or args.scheduler else "process"
+    _output_file(args.out)
     return main_sweep(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, backend=backend)
 
 
@@ -138,6 +170,7 @@ def cmd_robustness(args) -> int:
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
         return _fail(f"robustness: unknown study {', '.join(unknown)}; known: {', '.join(STUDIES)}")
+    _output_dir(args, Path(args.out))
     failed = 0
     for name in names:
         result = write_study(name, Path(args.out), workers=args.workers, quick=args.quick)
@@ -150,11 +183,12 @@ def cmd_envelope(args) -> int:
     from quad_drake.analysis.envelope import envelope_report
     from quad_drake.atomic import write_json_atomic
 
-    out = Path(args.out)
+    json_path = _output_file(args.json)
+    out = _output_dir(args, Path(args.out))
     out.mkdir(parents=True, exist_ok=True)
     report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid)
-    if args.json:
-        write_json_atomic(Path(args.json), report)
+    if json_path is not None:
+        write_json_atomic(json_path, report)
     print(f"weights {args.weights}: r_s = {report['r_s_deg']} deg")
     print(report["comparison_text"])
     print(f"figures: {', '.join(report['figures'])}", file=sys.stderr)
@@ -164,7 +198,8 @@ def cmd_envelope(args) -> int:
 def cmd_diagrams(args) -> int:
     from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
 
-    written, rendered = write_diagrams(Path(args.out) if args.out else DIAGRAMS_DIR)
+    out = _output_dir(args, Path(args.out)) if args.out else check_writable(DIAGRAMS_DIR, directory=True)
+    written, rendered = write_diagrams(out)
     for path in written:
         print(path)
     if not rendered:
@@ -175,7 +210,7 @@ def cmd_diagrams(args) -> int:
 def cmd_bench(args) -> int:
     from quad_drake.benchmarks import run_benchmarks
 
-    return run_benchmarks(args.names, json_path=args.json)
+    return run_benchmarks(args.names, json_path=_output_file(args.json))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -269,23 +304,124 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    from quad_drake.flight import UnsupportedMissionError
-    from quad_drake.missions import MissionError
-    from quad_drake.planning.problem import PlanningError
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM while a command runs. Not KeyboardInterrupt itself: CPython ends the
+    process by SIGINT, whatever its exit code, once that exact class has crossed embedded Python
+    (as in Drake's solver callbacks), even if it was caught."""
 
-    args = build_parser().parse_args(argv)
+
+@contextmanager
+def _interrupts_raised(received: list):
+    """While the command runs, SIGINT and SIGTERM (unless ignored) raise :class:`Interrupted`
+    where the program is, so its ``finally:`` clean-ups run, and are appended to ``received``.
+    Code that swallows the exception cannot lose the interrupt: a finaliser's (which Python would
+    print as "Exception ignored") is not printed, and if the command is still running a second
+    later the interrupt is raised once more (compiled code can clear it unseen)."""
+    over = threading.Event()
+
+    def again(signum):
+        if not over.is_set():
+            _thread.interrupt_main(signum)
+
+    def handler(signum, frame):
+        received.append(signum)
+        if len(received) == 1:
+            timer = threading.Timer(1.0, again, (signum,))
+            timer.daemon = True
+            timer.start()
+        raise Interrupted
+
+    def hook(unraisable):
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            previous_hook(unraisable)
+
+    previous_hook = sys.unraisablehook
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)
+                if signal.getsignal(s) is not signal.SIG_IGN}
+    sys.unraisablehook = hook
     try:
-        return args.run(args)
-    except (MissionError, UnsupportedMissionError, PlanningError) as err:
-        return _fail(str(err))
-    except OSError as err:  # e.g. an --out directory that cannot be written
-        return _fail(f"{err.filename or ''}: {err.strerror or err}")
-    except KeyboardInterrupt:
-        return _fail("interrupted")
-    except BrokenPipeError:  # e.g. `quad-drake missions | head`
-        sys.stderr.close()
+        yield
+    finally:
+        over.set()
+        sys.unraisablehook = previous_hook
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+def _import_drake() -> None:
+    """Import all of Drake with SIGINT and SIGTERM held (under a second): interrupted inside
+    its initialisation, Drake prints a traceback itself before raising ImportError."""
+    with signals_deferred():
+        import pydrake.all  # noqa: F401
+
+
+def main(argv=None) -> int:
+    """Run one command and turn however it ends into the exit contract (module docstring)."""
+    args, received = None, []
+    try:
+        with _interrupts_raised(received):
+            args = build_parser().parse_args(argv)
+            if args.run is not cmd_missions:
+                _import_drake()
+            code = args.run(args)
+            sys.stdout.flush()  # a closed pipe shows here, not at exit
+        return code
+    except BrokenPipeError:  # `quad-drake missions | head -1`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
         return 0
+    except KeyboardInterrupt:
+        return _interrupted(received)
+    except Exception as err:  # noqa: BLE001 - the contract: one line, never a traceback
+        if received:  # the interrupt, re-raised as another error by Drake (a solver's callback, an import)
+            return _interrupted(received)
+        return _failure(err, args, sys.argv[1:] if argv is None else argv)
+
+
+def _interrupted(received: list) -> int:
+    if received and received[0] == signal.SIGTERM:
+        return _fail("terminated", TERMINATED)
+    return _fail("interrupted", INTERRUPTED)
+
+
+def _failure(err: Exception, args, argv) -> int:
+    """Bad input (exit 2) or an unexpected error (exit 1, its traceback in a file)."""
+    if _is_bad_input(err):
+        return _fail(str(err))
+    if isinstance(err, OSError):  # e.g. an output directory that stopped being writable
+        return _fail(f"{err.filename or ''}: {err.strerror or err}")
+    text = f"quad-drake {' '.join(map(str, argv))}\n{time.strftime('%Y-%m-%d %H:%M:%S %z')}\n\n{traceback.format_exc()}"
+    path = _write_error_log(text, getattr(args, "output_dir", None))
+    message = " ".join(str(err).split())
+    message = message if len(message) <= 300 else message[:300] + " ..."
+    where = f"full traceback in {path}" if path else "no traceback written: no writable file"
+    return _fail(f"internal error: {type(err).__name__}: {message} ({where})", 1)
+
+
+def _is_bad_input(err: Exception) -> bool:
+    """``err`` is one of :data:`BAD_INPUT`. Only modules already imported are consulted: an error
+    cannot come from a module never loaded, and reporting one must not import Drake."""
+    return any(isinstance(err, getattr(sys.modules[module], name))
+               for module, name in BAD_INPUT if module in sys.modules)
+
+
+def _write_error_log(text: str, directory) -> Path | None:
+    """``directory/error.log``, or where that cannot be written (or there is no directory) a new
+    ``quad-drake-error-*.log`` in the temp dir; None if neither can be written."""
+    if directory is not None:
+        try:
+            path = Path(directory) / "error.log"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+            return path
+        except OSError:
+            pass
+    try:
+        fd, name = tempfile.mkstemp(prefix="quad-drake-error-", suffix=".log", text=True)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        return Path(name)
+    except OSError:
+        return None
 
 
 if __name__ == "__main__":

@@ -133,9 +133,12 @@ def _thrust_geometry(s: np.ndarray, g: float, tol: float, pitch_beyond_90: bool 
     q[2] += g
     qd = _SIGN[:, None] * s[3, :3]
     qdd = _SIGN[:, None] * s[4, :3]
-    D = q[0] * q[0] + q[2] * q[2]  # h^2
+    with np.errstate(over="ignore"):  # accelerations past ~1e154 m/s^2 (a failed plan's): refused below
+        D = q[0] * q[0] + q[2] * q[2]  # h^2
+        U = D + q[1] * q[1]  # u1^2
+    if U.dtype != object:  # AutoDiffXd overflows without a warning, into the checks below
+        _check_finite([U], "flat map: u1^2 = |(xdd, ydd, g - zdd)|^2 overflows")
     h = np.sqrt(D)
-    U = D + q[1] * q[1]  # u1^2
     u1 = np.sqrt(U)
     _raise_first(
         [

@@ -1,7 +1,8 @@
 """Flying a mission: mission file → diagram → simulation → summary, log and figures.
 
 The flight output contract is docs/architecture.md's (Contracts): ``summary.json``, ``log.npz`` and PNG figures
-in one directory, each written atomically (a temporary file renamed into place).
+in one directory, written as a set: into a temporary directory that then replaces the old one
+(:func:`quad_drake.atomic.replaced_directory`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,13 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake import plots
-from quad_drake.atomic import write_atomic, write_json_atomic
+from quad_drake.atomic import (
+    OutputPathError,
+    check_writable,
+    replaced_directory,
+    write_atomic,
+    write_json_atomic,
+)
 from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.diagrams.mbpc import build_mbpc_diagram
@@ -43,6 +50,9 @@ SETPOINT_KINDS = ("hover", "regulation")
 """Mission kinds flown to set-points (section 4.2.3)."""
 TRAJECTORY_KINDS = ("trajectory", "retarget")
 """Mission kinds flown along a plan (section 4.2.3's missions i–iii; later events are ignored)."""
+FLIGHT_FILES = ("summary.json", "log.npz", "replay.html", "error.log", "*.png", ".*.tmp")
+"""What a flight's output directory may hold (patterns): its outputs, a failed run's error.log
+and temporary files left by a killed run. Anything else stops :func:`write_flight` replacing it."""
 
 
 @dataclass(frozen=True)
@@ -179,12 +189,33 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
     return summary
 
 
+def check_flight_dir(out) -> Path:
+    """``out`` if a flight can be written there: writable, and new or holding only a previous
+    flight's files (:data:`FLIGHT_FILES`), since :func:`write_flight` replaces it as a whole."""
+    out = check_writable(out, directory=True)
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir()
+                         if p.is_dir() or not any(p.match(pattern) for pattern in FLIGHT_FILES))
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+            raise OutputPathError(f"{out}: holds files that are not a flight's outputs ({shown}); a flight "
+                                  "replaces its directory as a whole, so give a new or empty one")
+    return out
+
+
 def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission=None,
                  html: bool = False) -> list[Path]:
     """Write summary.json, log.npz and the figures (with ``html``, also ``replay.html``, a 3-D
-    replay) into ``out``; returns the figure paths."""
-    out.mkdir(parents=True, exist_ok=True)
+    replay) into a temporary directory that then replaces ``out`` (:func:`check_flight_dir`);
+    returns the figure paths."""
+    out = check_flight_dir(out)
+    with replaced_directory(out) as tmp:
+        figures = _write_flight_files(tmp, summary, log, config, mission, html)
+    return [out / path.name for path in figures]
 
+
+def _write_flight_files(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission,
+                        html: bool) -> list[Path]:
     def write_npz(tmp):
         with open(tmp, "wb") as f:
             np.savez_compressed(f, **log.to_npz_dict())
@@ -283,9 +314,12 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
 
     ``method`` chooses the planner (None: the mission file's); ``online`` configures the outer
     loop; ``html`` also writes ``replay.html`` (a 3-D replay) into ``out``. Returns ``(summary, log)``; raises :class:`PlanFailedError` when no first plan is
-    feasible. A re-plan that fails in flight is not an error: the summary's ``outcome`` says what
-    the vehicle did.
+    feasible, and :class:`~quad_drake.atomic.OutputPathError` before any work when ``out``
+    cannot take a flight (:func:`check_flight_dir`). A re-plan that fails in flight is not an
+    error: the summary's ``outcome`` says what the vehicle did.
     """
+    if out is not None:
+        check_flight_dir(out)
     controller = default_controller(mission) if controller is None else controller
     if controller not in CONTROLLERS:
         raise UnsupportedMissionError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")

@@ -430,10 +430,12 @@ def _fmt_vec(values) -> str:
 def load(name_or_path: str | os.PathLike) -> Mission:
     """Load and validate a mission: an id (a file stem in ``MISSIONS_DIR``) or a path to a file.
 
-    Raises :class:`MissionError` (one line) for an unknown id, an unreadable or malformed file.
+    Raises :class:`MissionError` (one line) for an unknown id, a file name that is not an id
+    (:func:`_check_id`), an unreadable or malformed file.
     """
     path = _resolve(name_or_path)
     display = _display(path)
+    _check_id(path, display)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -476,6 +478,17 @@ def _resolve(name_or_path: str | os.PathLike) -> Path:
         raise MissionError(text, "<mission>", f"unknown mission {text!r}; {hint}"
                            f"known ({len(known)}): {shown}")
     return path
+
+
+_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def _check_id(path: Path, display: str) -> None:
+    """A mission's id is its file stem, and names its output folder (``out/<id>``): letters,
+    digits, ``.``, ``_`` and ``-``, starting with a letter or digit, so no id escapes the folder."""
+    if not _ID.fullmatch(path.stem):
+        raise MissionError(display, "<file>", f"the file name gives the mission id {path.stem!r}, which is not "
+                           "an id: use letters, digits, '.', '_' and '-', starting with a letter or digit")
 
 
 def _display(path: Path) -> str:
