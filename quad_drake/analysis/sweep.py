@@ -108,7 +108,7 @@ from quad_drake.analysis.sweep_limits import (
     function_name,
     is_int,
 )
-from quad_drake.atomic import check_writable, write_atomic
+from quad_drake.atomic import OutputPathError, check_writable, write_atomic
 from quad_drake.limits import MAX_RUNS, SEED
 from quad_drake.schema import Document, Range, Table, closed, load_toml, read, setting
 
@@ -563,9 +563,9 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
         print(f"quad-drake sweep: {exc}", file=sys.stderr)
         return 2
     try:
-        check_writable(out)
-    except OSError as exc:
-        print(f"quad-drake sweep: out: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        check_writable(out, directory=False)
+    except OutputPathError as exc:
+        print(f"quad-drake sweep: out: {exc}", file=sys.stderr)
         return 2
     start = time.perf_counter()
     try:
