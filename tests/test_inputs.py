@@ -280,3 +280,26 @@ def test_the_largest_accepted_plans_fit_in_4_gb(tmp_path, options):
     assert done.returncode in (0, 1), done.stderr[-2000:]
     assert "Traceback" not in done.stderr and "MemoryError" not in done.stderr
     assert "longest: " in done.stdout
+
+
+@seed(20261218)
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(source=st.sampled_from(SOURCES), data=st.data())
+def test_mission_files_with_corrupted_bytes_load_or_fail_with_one_line(tmp_path, source, data):
+    raw = bytearray(source.read_bytes())
+    for _ in range(data.draw(st.integers(1, 4))):
+        at = data.draw(st.integers(0, len(raw)))
+        edit = data.draw(st.sampled_from(["insert", "replace", "delete"]))
+        chunk = data.draw(st.binary(min_size=1, max_size=8))
+        if edit == "insert":
+            raw[at:at] = chunk
+        elif edit == "replace":
+            raw[at:at + len(chunk)] = chunk
+        else:
+            del raw[at:at + len(chunk)]
+    path = tmp_path / source.name
+    path.write_bytes(bytes(raw))
+    try:
+        load(path)
+    except MissionError as err:
+        assert "\n" not in str(err) and str(err).split(": ")[0].endswith(source.name), str(err)
