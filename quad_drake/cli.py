@@ -187,7 +187,7 @@ def cmd_sweep(args) -> int:
     from quad_drake.analysis.sweep import main_sweep
 
     backend = "dask" if args.dask or args.scheduler else "process"
-    _output_file(args.out)
+    # main_sweep checks --out before the first run
     return main_sweep(args.spec, workers=args.workers, scheduler=args.scheduler, out=args.out, backend=backend,
                       allow_callable=args.allow_callable)
 
