@@ -39,7 +39,7 @@ warm start where the linearisation holds. Leaving out the obstacles' curvature i
 convex obstacle (mission ii's sphere): its row is minus the distance to a convex set, concave in
 the coefficients, so its linearisation is an upper bound and a step that satisfies it stays clear (the price: steps along a curved active obstacle
 are short, the iteration approaches SNOPT's optimum linearly). ``μ = 1e-5`` was chosen on the
-``mbpc_step_ii_a_rti`` chain (100 ticks): 1e-3 and 1e-2 crawl (cost 3e-4 and 2e-3 above SNOPT's,
+``mbpc_step_ii_a`` chain (100 ticks): 1e-3 and 1e-2 crawl (cost 3e-4 and 2e-3 above SNOPT's,
 median) and fell back once; 1e-4, 1e-5 and 1e-6 reach 8e-5, 2e-5 and 6e-6, and 1e-6 met one
 infeasible QP (SNOPT found no plan there either). ``M`` is measured in the trajectory, not the coefficients, so ``μ`` does not
 depend on the basis or its scaling. A BFGS matrix carried from tick to tick was not chosen: it
