@@ -215,11 +215,12 @@ def cmd_envelope(args) -> int:
     json_path = _output_file(args.json)
     out = _output_dir(args, Path(args.out))
     out.mkdir(parents=True, exist_ok=True)
-    report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid)
+    report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid, nonlinear=args.nonlinear)
     if json_path is not None:
         write_json_atomic(json_path, report)
-    print(f"weights {args.weights}: r_s = {report['r_s_deg']} deg")
-    print(report["comparison_text"])
+    print(f"weights {args.weights}: r_s = {report['r_s_deg']} deg ({' and '.join(report['checks'])} checks)")
+    if args.nonlinear:
+        print(report["comparison_text"])
     print(f"figures: {', '.join(report['figures'])}", file=sys.stderr)
     return 0
 
@@ -324,6 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     envelope.add_argument("--weights", choices=["thesis", "identity"], default="thesis")
     envelope.add_argument("--grid", type=cli_type(GRID, integer=True), default=61,
                           help=f"points per angle axis, {GRID} (default 61)")
+    envelope.add_argument("--nonlinear", action="store_true",
+                          help="also fly the nonlinear ring check and compare (minutes for the thesis weights)")
     envelope.add_argument("--json", help="write the report as JSON here")
     envelope.add_argument("--out", default="out/envelope", help="figure directory (default out/envelope)")
     envelope.set_defaults(run=cmd_envelope)

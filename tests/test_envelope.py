@@ -132,9 +132,13 @@ def test_nonlinear_small_ring_recovers_for_identity_weights(results):
 def test_plot_and_report(results, tmp_path):
     path = plot_envelope(results["thesis"], tmp_path / "fig.png")
     assert path.exists() and path.stat().st_size > 1000
+    linear = envelope_report("identity", tmp_path / "lin" / "id", n=N_TEST)
+    assert linear["checks"] == ["linear"] and "nonlinear" not in linear and len(linear["figures"]) == 1
     report = envelope_report("identity", tmp_path / "sub" / "id", n=N_TEST, radii_deg=(10, 60),
-                             directions=2, duration=10.0)  # fmt: skip
+                             directions=2, duration=10.0, nonlinear=True)  # fmt: skip
     json.dumps(report)
+    assert report["checks"] == ["linear", "nonlinear"] and len(report["figures"]) == 2
+    assert report["r_s_deg"] == linear["r_s_deg"]
     assert set(report["r_s_deg"]) == set(READINGS)
     assert [row["radius_deg"] for row in report["comparison"]] == [10.0, 60.0]
     for figure in report["figures"]:

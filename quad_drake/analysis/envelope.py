@@ -629,30 +629,34 @@ def envelope_report(
     duration: float | None = None,
     model: str = "control",
     delay_s: float = 0.0,
+    nonlinear: bool = False,
 ) -> dict:
-    """Envelope, disk fits, nonlinear ring check and the comparison; writes two PNGs.
+    """The linearised envelope and its disk fits (eq. 4.12–4.13, both readings; Fig. 4.5–4.6,
+    ``<path_prefix>_envelope.png``) and, with ``nonlinear``, the nonlinear ring check and the
+    comparison (``<path_prefix>_nonlinear.png``, :func:`plot_nonlinear`).
 
-    Figures: ``<path_prefix>_envelope.png`` (Fig. 4.5–4.6, :func:`plot_envelope`) and
-    ``<path_prefix>_nonlinear.png`` (:func:`plot_nonlinear`). ``duration=None`` uses
-    :data:`DEFAULT_DURATION_S` for the weight set (20 s otherwise). Returns a JSON-ready dict
-    (non-finite numbers become ``None``) with ``r_s_deg`` for both readings, the ring table
-    (``nonlinear``), the comparison (``comparison``, ``differences``) and the figure paths.
+    ``duration=None`` uses :data:`DEFAULT_DURATION_S` for the weight set (20 s otherwise).
+    Returns a JSON-ready dict (non-finite numbers become ``None``) with ``checks`` (the checks
+    that ran: ``["linear"]`` or ``["linear", "nonlinear"]``), ``r_s_deg`` for both readings, the
+    figure paths and, with ``nonlinear``, the ring table (``nonlinear``) and the comparison
+    (``comparison``, ``differences``, ``comparison_text``).
     """
+    result = envelope(weights, vehicle=vehicle, n=n)
+    prefix = str(path_prefix)
+    figures = [str(plot_envelope(result, f"{prefix}_envelope.png", rows=None))]
+    summary = {"checks": ["linear"], **result.to_dict(), "figures": figures}
+    if not nonlinear:
+        return _json_safe(summary)
     if duration is None:
         duration = DEFAULT_DURATION_S.get(weights, 20.0)
-    result = envelope(weights, vehicle=vehicle, n=n)
     rows = nonlinear_check(weights, radii_deg=radii_deg, directions=directions, duration=duration,
                            model=model, delay_s=delay_s, vehicle=vehicle)  # fmt: skip
     table = compare(result, rows, "worst")
-    prefix = str(path_prefix)
-    figures = [
-        str(plot_envelope(result, f"{prefix}_envelope.png", rows=None)),
-        str(plot_nonlinear(result, rows, f"{prefix}_nonlinear.png")),
-    ]
-    summary = result.to_dict()
+    figures.append(str(plot_nonlinear(result, rows, f"{prefix}_nonlinear.png")))
     differences = [{"radius_deg": row["radius_deg"], **d} for row in table for d in row["differences"]]
     report = {
         **summary,
+        "checks": ["linear", "nonlinear"],
         "nonlinear": {
             "model": model, "delay_s": delay_s, "duration_s": duration, "directions": directions,
             "rings": [{k: v for k, v in row.items() if k != "runs_detail"} for row in rows],
