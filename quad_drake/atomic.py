@@ -4,6 +4,7 @@ directory for a set of files, renamed into place; docs/decisions.md, Failure con
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -11,6 +12,8 @@ import tempfile
 import threading
 from contextlib import contextmanager
 from pathlib import Path
+
+import numpy as np
 
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -83,6 +86,23 @@ def write_atomic(path, write) -> Path:
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def json_safe(value):
+    """JSON-safe: numpy to Python, NaN/inf to None (recursively through dicts, lists, tuples)."""
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (np.bool_, bool)):
+        return bool(value)
+    if isinstance(value, (np.integer, int)):
+        return int(value)
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 def write_json_atomic(path, data, indent: int | None = None) -> Path:

@@ -141,8 +141,6 @@ def cmd_plan(args) -> int:
             DirectOptions,
         )
 
-        if args.order is not None and DIRECT_ORDER.problem(args.order):
-            return _fail(f"plan: --order of the direct method {DIRECT_ORDER.problem(args.order)}")
         direct = DirectOptions(order=DirectOptions.order if args.order is None else args.order,
                                nodes=DirectOptions.nodes if args.nodes is None else args.nodes, solver=args.solver,
                                cost=args.cost, w=args.w, arrival=args.arrival, speed=args.speed)

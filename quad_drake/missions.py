@@ -66,14 +66,13 @@ from quad_drake.limits import (
 from quad_drake.names import LINKS, MODELS, PLAN_METHODS, STATE_NAMES, WEIGHT_SETS
 from quad_drake.schema import (
     KeyPath,
+    Setting,
     Table,
     fmt,
     fmt_vector,
     load_toml,
     read,
     setting,
-    show,
-    toml_type,
 )
 from quad_drake.systems.wind_spec import ZERO3, Vec3, WindSpec
 from quad_drake.vehicle import VEHICLES as _VEHICLE_REGISTRY
@@ -83,8 +82,6 @@ MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
 
 KINDS = ("hover", "regulation", "trajectory", "retarget", "rendezvous")
 VEHICLES = tuple(_VEHICLE_REGISTRY)
-WEIGHTS = WEIGHT_SETS
-METHODS = PLAN_METHODS
 EVENT_KINDS = ("obstacle-appears", "target-moves", "shaft-moves")
 _ANGULAR_STATES = frozenset(STATE_NAMES[6:])
 
@@ -482,15 +479,10 @@ def _build_mission(root: Table, path: Path) -> Mission:
 
 
 def _kind(table: Table, kinds) -> str:
-    """A table's required ``kind``, one of ``kinds``."""
+    """A table's required ``kind``, one of ``kinds`` (read as a declared choice)."""
     if not table.has("kind"):
         table.fail("kind", f"missing required field (one of {', '.join(kinds)})")
-    kind = table.data["kind"]
-    if not isinstance(kind, str):
-        table.fail("kind", f"expected a string, got {toml_type(kind)} {show(kind)}")
-    if kind not in kinds:
-        table.fail("kind", f"unknown value {show(kind)}; allowed: {', '.join(kinds)}")
-    return kind
+    return Setting("choice", "", choices=tuple(kinds)).read(table, "kind")
 
 
 def _read_obstacles(root: Table) -> tuple[Obstacle, ...]:

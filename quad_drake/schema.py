@@ -69,6 +69,12 @@ class Range:
             return f"must be {self}, got {fmt(value)}"
         return None
 
+    def require(self, value: float, name: str, error: type[Exception] = ValueError) -> None:
+        """Raise ``error("<name> must be …, got …")`` when ``value`` is outside."""
+        problem = self.problem(value)
+        if problem:
+            raise error(f"{name} {problem}")
+
     def __str__(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
         if self.lo is not None and self.hi is not None:

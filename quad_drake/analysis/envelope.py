@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from quad_drake.atomic import json_safe
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
 from quad_drake.plots import plt, save_figure
@@ -604,21 +605,6 @@ DEFAULT_DURATION_S = {"identity": 20.0, "thesis": 600.0}
 near −0.04 1/s (gains ~1e-7 on position), so it needs minutes, not 20 s, to come back."""
 
 
-def _json_safe(value):
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
-
-
 def envelope_report(
     weights: str = "thesis",
     path_prefix="envelope",
@@ -646,7 +632,7 @@ def envelope_report(
     figures = [str(plot_envelope(result, f"{prefix}_envelope.png", rows=None))]
     summary = {"checks": ["linear"], **result.to_dict(), "figures": figures}
     if not nonlinear:
-        return _json_safe(summary)
+        return json_safe(summary)
     if duration is None:
         duration = DEFAULT_DURATION_S.get(weights, 20.0)
     rows = nonlinear_check(weights, radii_deg=radii_deg, directions=directions, duration=duration,
@@ -667,4 +653,4 @@ def envelope_report(
         "comparison_text": format_comparison(table, result.disks["worst"].r_s_deg),
         "figures": figures,
     }
-    return _json_safe(report)
+    return json_safe(report)

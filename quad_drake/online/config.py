@@ -41,8 +41,8 @@ class OnlineConfig:
     fallback. False: every re-plan by SNOPT. Direct-method re-plans are SNOPT's either way."""
 
     def __post_init__(self):
-        if self.sensing_range_m is not None and SENSING_RANGE.problem(self.sensing_range_m):
-            raise ValueError(f"sensing range {SENSING_RANGE.problem(self.sensing_range_m)}")
+        if self.sensing_range_m is not None:
+            SENSING_RANGE.require(self.sensing_range_m, "sensing range")
         check_latency(self.latency_s)
         if not self.mbpc_period_s > 0:
             raise ValueError(f"MBPC period must be > 0 s, got {self.mbpc_period_s!r}")

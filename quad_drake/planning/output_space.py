@@ -84,9 +84,8 @@ class PlannerOptions:
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise PlanningError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
-        for name, bounds in (("order", ORDER), ("nodes", NODES)):
-            if bounds.problem(getattr(self, name)):
-                raise PlanningError(f"{name} {bounds.problem(getattr(self, name))}")
+        ORDER.require(self.order, "order", PlanningError)
+        NODES.require(self.nodes, "nodes", PlanningError)
         if self.max_refinements < 0:
             raise PlanningError("max_refinements must be >= 0")
         try:

@@ -44,12 +44,11 @@ import numpy as np
 from tqdm import tqdm
 
 from quad_drake import flight, missions, plots
-from quad_drake.atomic import write_atomic, write_json_atomic
+from quad_drake.atomic import json_safe, write_atomic, write_json_atomic
 from quad_drake.online.config import CONTROLLERS, OnlineConfig
 from quad_drake.online.world import true_world
 from quad_drake.planning.constraints import obstacle_constraint
 from quad_drake.plots import plt, save_figure
-from quad_drake.reports.json_values import json_safe
 from quad_drake.simulation import FlightDivergedError
 from quad_drake.vehicle import G
 

@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from quad_drake import missions
-from quad_drake.atomic import write_json_atomic
+from quad_drake.atomic import json_safe, write_json_atomic
 from quad_drake.planning.constraints import min_clearance
 from quad_drake.planning.direct.planner import (
     DirectMethodPlanner,
@@ -36,7 +36,6 @@ from quad_drake.planning.direct.planner import (
     DirectResult,
 )
 from quad_drake.plots import plt, save_figure
-from quad_drake.reports.json_values import json_safe
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
 THESIS = {

@@ -32,12 +32,8 @@ class WindSpec:
             if len(value) != 3:
                 raise ValueError(f"wind {name} must be 3 numbers, got {value!r}")
             for v in value:
-                problem = bounds.problem(float(v))
-                if problem:
-                    raise ValueError(f"wind {name}: {problem}")
-        problem = GUST_PERIOD.problem(float(self.gust_period_s))
-        if problem:
-            raise ValueError(f"wind gust_period_s: {problem}")
+                bounds.require(float(v), f"wind {name}:")
+        GUST_PERIOD.require(float(self.gust_period_s), "wind gust_period_s:")
 
     @property
     def windless(self) -> bool:

@@ -245,11 +245,9 @@ class DirectOptions:
         if self.speed not in ("V", "lambda"):
             raise PlanningError(f"unknown speed parametrisation {self.speed!r}; known: V, lambda")
         for name, bounds in (("order", DIRECT_ORDER), ("moving_order", DIRECT_ORDER), ("nodes", NODES),
-                             ("w", ARRIVAL_WEIGHT), ("arrival", TIME)):
-            value = getattr(self, name)
-            if value is not None and bounds.problem(value):
-                raise PlanningError(f"{name} {bounds.problem(value)} (eq. 5.23 needs order >= 5)"
-                                    if name.endswith("order") else f"{name} {bounds.problem(value)}")
+                             ("w", ARRIVAL_WEIGHT), ("arrival", TIME)):  # eq. 5.23 needs order >= 5
+            if getattr(self, name) is not None:
+                bounds.require(getattr(self, name), name, PlanningError)
         if self.speed_free < 1:
             raise PlanningError(f"speed_free must be >= 1, got {self.speed_free}")
 
