@@ -1,7 +1,8 @@
 """Issue 4's tracking and sweep targets.
 
 * ``fly_lqr_full_ii_b``: the LQR flight of mission ii-b on the full model with wind, 0.1 s delay
-  and sensors (plan and diagram built in setup, not timed): ≥ 20× real time.
+  and sensors (plan and diagram built in setup, not timed), compiled form: ≥ 100× real time
+  (issue 12; it was ≥ 20× for issue 4).
 * ``sweep_200_1worker`` / ``sweep_200_2workers``: a 200-run robustness sweep (mission ii-b,
   steady wind along x × gust seeds) on 1 and 2 local worker processes: 2 workers ≥ 1.7× faster.
 """
@@ -22,10 +23,14 @@ def tracking_setup():
 
 def realtime_check(results):
     median = results["fly_lqr_full_ii_b"]["median_s"]
-    return {"realtime_factor": MISSION.duration_s / median}, MISSION.duration_s / median >= 20.0
+    return {"realtime_factor": MISSION.duration_s / median,
+            "ratio_to_drake_cpp": median / results["sim_drake_cpp_15s"]["median_s"]}, MISSION.duration_s / median >= 100.0
 
 
-@benchmark("fly_lqr_full_ii_b", setup=tracking_setup, repeats=5, target="≥ 20× real time", check=realtime_check)
+realtime_check.needs = ("sim_drake_cpp_15s",)
+
+
+@benchmark("fly_lqr_full_ii_b", setup=tracking_setup, repeats=5, target="≥ 100× real time", check=realtime_check)
 def _fly(built):
     simulate(built, MISSION.start.state(), MISSION.duration_s)
 

@@ -1,4 +1,4 @@
-"""Names every layer shares, defined once: the state order, plant models, measurement links,
+"""Names every layer shares, defined once: the state order, plant models and forms, measurement links,
 LQR weight sets and planning methods (docs/conventions.md, docs/decisions.md)."""
 
 STATE_NAMES = ("x", "y", "z", "xd", "yd", "zd", "phi", "theta", "psi", "phid", "thetad", "psid")
@@ -7,6 +7,9 @@ INPUT_NAMES = ("u1", "u2", "u3", "u4")
 """Control-input order of eq. 2.26: thrust/mass (m/s^2), phi_dd, theta_dd, psi_dd (rad/s^2)."""
 MODELS = ("control", "full")
 """Plants: the control model (eq. 2.31) and the full model (Appendix A)."""
+FORMS = ("compiled", "python")
+"""Forms of the loop's equations: evaluated by Drake's C++ (the default) or the readable Python
+``LeafSystem``s (docs/decisions.md, Compiled forms)."""
 LINKS = ("fixed", "bluetooth")
 """Measurement links: a fixed delay, or chapter 7's Bluetooth downlink."""
 WEIGHT_SETS = ("thesis", "identity")

@@ -73,6 +73,10 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         signals[name] = log.data().T.copy()
         if log.num_samples() != len(t) or not np.array_equal(log.sample_times(), t):
             sample_times[name] = log.sample_times().copy()
+    for name, (times, values) in built.sensor_readings(context).items():
+        signals[name] = values
+        if len(times) != len(t) or not np.array_equal(times, t):
+            sample_times[name] = times
     x = signals["x"]
     if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_LIMIT:
         bad = int(np.argmax(~np.isfinite(x).all(axis=1) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=1)))

@@ -40,14 +40,17 @@ def _cheap_reference():
     return Reference(make_basis("monomial"), coefficients, 5.0)
 
 
+@pytest.mark.parametrize("form", ["compiled", "python"])
 @pytest.mark.parametrize("model", ["control", "full"])
 @pytest.mark.parametrize("link", ["fixed", "bluetooth"])
-def test_every_quad_drake_system_names_all_its_ports(model, link):
+def test_every_quad_drake_system_names_all_its_ports(model, link, form):
     """No Drake default names (``u0``, ``y1``): systems read their inputs by named port handles."""
-    built = build_lqr_diagram(LqrConfig(model=model, link=link, reference=_cheap_reference()))
+    built = build_lqr_diagram(LqrConfig(model=model, link=link, reference=_cheap_reference(), form=form))
     ours = [s for s in built.diagram.GetSystems() if type(s).__module__.startswith("quad_drake")]
     scalar = [c for s in ours for c in (s.ToAutoDiffXdMaybe(), s.ToSymbolicMaybe()) if c is not None]
-    assert {"plant", "lqr", "wind", "sensors", "reference"} <= {s.get_name() for s in ours}
+    # The compiled form logs what the sensors read and evaluates them after the flight.
+    sensors = {"sensors"} if form == "python" else set()
+    assert {"plant", "lqr", "wind", "reference"} | sensors <= {s.get_name() for s in ours}
     for system in ours + scalar:
         ports = [system.get_input_port(i) for i in range(system.num_input_ports())]
         ports += [system.get_output_port(i) for i in range(system.num_output_ports())]

@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    TrajectorySource,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 from quad_drake import flight, missions
@@ -95,13 +99,14 @@ def fly_as_simulate_did(built, x0, duration_s):
     """The start ``simulate`` used to assemble from the builder's parts (before
     ``set_initial_state``): x loggers' data by name."""
     from quad_drake.systems.latency import fill_delay
+    from quad_drake.systems.noise import seed_noise
 
     simulator = Simulator(built.diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-4)
     simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
     context = simulator.get_mutable_context()
-    state = full_state_from_control(x0) if built.config.model == "full" else x0
-    built.plant.GetMyMutableContextFromRoot(context).SetContinuousState(state)
+    seed_noise(built.diagram, context)
+    built.plant.set_state(built.plant.GetMyMutableContextFromRoot(context), x0)
     if built.config.link == "fixed":
         fill_delay(built.delay, built.delay.GetMyMutableContextFromRoot(context), x0)
     for hold, source in built.holds:
@@ -134,6 +139,6 @@ def test_built_diagram_sets_its_own_initial_state_and_flies_as_before(model, lin
 
     log = simulate(build_lqr_diagram(config), x0, 2.0)
     before = fly_as_simulate_did(build_lqr_diagram(config), x0, 2.0)
-    assert set(before) == set(log.signals)
+    assert set(before) | {"gyro", "accel", "altitude", "altitude_valid"} == set(log.signals)
     for name, data in before.items():
         np.testing.assert_array_equal(log[name], data, err_msg=name)

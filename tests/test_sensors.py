@@ -9,10 +9,15 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    TrajectorySource,
+)
 from pydrake.trajectories import PiecewisePolynomial
 
 from quad_drake.dynamics.kinematics import body_rates_zxy
+from quad_drake.systems.noise import seed_noise
 from quad_drake.systems.sensors import SensorConfig, SensorModel, quantise
 from quad_drake.vehicle import G
 
@@ -47,6 +52,7 @@ def run(config=SensorConfig(), seed=0, x=HOVER, force=(0.0, 0.0, -G), rotors=(15
     loggers = {n: LogVectorOutput(model.GetOutputPort(n), builder, publish_period) for n in names}
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    seed_noise(diagram, simulator.get_mutable_context())  # Drake's noise is seeded per context
     context = model.GetMyContextFromRoot(simulator.get_context())
     rows = {n: [] for n in names}
     for k in range(round(t_end / T)):

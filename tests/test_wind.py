@@ -2,14 +2,16 @@
 
 import numpy as np
 import pytest
-from pydrake.systems.primitives import Linearize
+from loops import closed_loop_diagram
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Linearize, VectorLogSink
 
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.full_model import full_state_from_control
 from quad_drake.simulation import simulate
+from quad_drake.systems.noise import seed_noise
 from quad_drake.systems.wind import CalmShaft, WindConfig, WindSource
-
-from loops import closed_loop_diagram
 
 STEADY = (0.3, -0.2, 0.1)
 
@@ -47,16 +49,33 @@ def test_wind_pushes_the_vehicle_before_the_loop_reacts():
     assert log["x"][i, 0] == pytest.approx(0.1, abs=0.01)
 
 
+def gusts(config, seed, count):
+    """The first ``count`` gust samples of a seeded WindSource, minus the steady wind (m/s)."""
+    builder = DiagramBuilder()
+    source = builder.AddSystem(WindSource(config, seed=seed))
+    position = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
+    builder.Connect(position.get_output_port(), source.GetInputPort("position"))
+    # Half a period after each redraw, so the log never depends on event order at k T.
+    logger = builder.AddSystem(VectorLogSink(3, config.gust_period_s))
+    builder.Connect(source.GetOutputPort("wind"), logger.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    seed_noise(diagram, simulator.get_mutable_context())
+    simulator.AdvanceTo((count + 0.5) * config.gust_period_s)
+    data = logger.FindLog(simulator.get_context()).data().T[1 : count + 1]
+    return data - np.asarray(config.constant)
+
+
 def test_gusts_have_the_stated_variance_and_are_reproducible():
     config = WindConfig(constant=(0.1, 0, 0), gust_variance=(0.01, 0.04, 0.0))
-    source = WindSource(config, seed=5)
-    samples = np.array([source.gust_sample(k) for k in range(4000)])
+    samples = gusts(config, 5, 4000)
+    assert len(np.unique(samples[:, 0])) == 4000  # a fresh draw every gust period
     np.testing.assert_allclose(samples.var(axis=0), [0.01, 0.04, 0.0], rtol=0.1, atol=1e-12)
     np.testing.assert_allclose(samples.mean(axis=0), 0.0, atol=0.01)
-    again = WindSource(config, seed=5)
-    np.testing.assert_array_equal(samples[:50], [again.gust_sample(k) for k in range(50)])
-    other = WindSource(config, seed=6)
-    assert not np.allclose(samples[:50], [other.gust_sample(k) for k in range(50)])
+    lag = np.corrcoef(samples[1:, 0], samples[:-1, 0])[0, 1]
+    assert abs(lag) < 0.05  # independent samples
+    np.testing.assert_array_equal(samples[:50], gusts(config, 5, 50))
+    assert not np.allclose(samples[:50], gusts(config, 6, 50))
 
 
 def test_same_seed_same_log_different_seed_different_log():

@@ -28,16 +28,29 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from quad_drake.dynamics.compiled import (
+    CompiledControlModel,
+    CompiledFullModel,
+    CompiledMixer,
+)
 from quad_drake.dynamics.control_model import ControlModel
 from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
 from quad_drake.limits import SEED
 from quad_drake.missions import ControlSpec
-from quad_drake.names import LINKS, MODELS
+from quad_drake.names import FORMS, LINKS, MODELS
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
-from quad_drake.systems.lqr import LqrTracker, lqr_gain
-from quad_drake.systems.reference_source import ReferenceSource
-from quad_drake.systems.sensors import SensorConfig, SensorModel
+from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
+from quad_drake.systems.noise import seed_noise
+from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
+from quad_drake.systems.sensors import (
+    SENSOR_OUTPUTS,
+    SensorConfig,
+    SensorModel,
+    SensorSteps,
+    readings_from_samples,
+    sensor_noise,
+)
 from quad_drake.systems.wind import WindConfig, WindSource
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
@@ -56,6 +69,10 @@ class LqrConfig:
     ``setpoints`` instead."""
     model: str = ControlSpec.model
     """Plant: ``"control"`` (eq. 2.31) or ``"full"`` (Appendix A, flown through the mixer)."""
+    form: str = FORMS[0]
+    """``"compiled"``: plant, mixer, LQR and a planned reference evaluated by Drake's C++
+    (:mod:`quad_drake.dynamics.compiled`); ``"python"``: the readable LeafSystems. Both fly the
+    same flight (to rounding)."""
     weights: str = ControlSpec.weights
     """LQR weight set (``"thesis"``: eq. 4.8–4.10, ``"identity"``: Q = I, R = I); the default is
     a mission file's."""
@@ -77,6 +94,8 @@ class LqrConfig:
     def __post_init__(self):
         if self.model not in MODELS:
             raise ValueError(f"unknown model {self.model!r}; known: {', '.join(MODELS)}")
+        if self.form not in FORMS:
+            raise ValueError(f"unknown form {self.form!r}; known: {', '.join(FORMS)}")
         if self.link not in LINKS:
             raise ValueError(f"unknown link {self.link!r}; known: {', '.join(LINKS)}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or SEED.problem(self.seed):
@@ -103,6 +122,22 @@ class LqrDiagram:
     its source's value."""
     parts: dict = field(default_factory=dict)
     """The reference side's systems by name (an on-line diagram's generator, switch, environment)."""
+    sensor_logs: dict = field(default_factory=dict)
+    """The compiled form's loggers of the sensors' inputs (:data:`~quad_drake.systems.sensors.SENSOR_INPUTS`)
+    at their sample instants; :meth:`sensor_readings` turns them into readings."""
+
+    def sensor_readings(self, context) -> dict:
+        """The compiled form's sensor readings after a flight in the root ``context``, as the
+        Python form's loggers record them: ``{name: (sample_times, values)}`` for each of
+        :data:`~quad_drake.systems.sensors.SENSOR_OUTPUTS` (empty without sensors or in the
+        Python form, whose loggers hold them)."""
+        if not self.sensor_logs:
+            return {}
+        logs = {name: logger.FindLog(context) for name, logger in self.sensor_logs.items()}
+        samples = {name: log.data().T for name, log in logs.items()}
+        steps = SensorSteps(self.config.sensors, self.config.seed)
+        times = logs["x"].sample_times().copy()
+        return {name: (times, values) for name, values in readings_from_samples(steps, samples).items()}
 
     def history(self, context):
         """The on-line generator's record (a :class:`~quad_drake.online.generator.GeneratorState`)
@@ -116,11 +151,13 @@ class LqrDiagram:
         The vehicle was at rest in still air before t = 0, when the wind starts (section 3.1.1's
         "initial disturbance"), so ``x0``'s velocity is air-relative. A fixed delay line starts
         filled with ``x0`` (the vehicle has been sitting there); the Bluetooth link samples its
-        input at t = 0 itself. The reference holds start at their sources' current values.
+        input at t = 0 itself. The reference holds start at their sources' current values, and
+        every noise source (gusts, sensors) draws its random state from the seed.
         """
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (12,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
+        seed_noise(self.diagram, context)
         self.plant.set_state(self.plant.GetMyMutableContextFromRoot(context), x0)
         if self.config.link == "fixed":
             self.delay.set_state(self.delay.GetMyMutableContextFromRoot(context), x0)
@@ -145,7 +182,9 @@ def build_lqr_diagram(config: LqrConfig = LqrConfig()) -> LqrDiagram:
 
     def references(builder, plant, measured):
         if config.reference is not None:
-            generator = builder.AddNamedSystem("reference", ReferenceSource(config.reference))
+            source = (SampledReferenceSource(config.reference, config.control_period_s)
+                      if config.form == "compiled" else ReferenceSource(config.reference))  # fmt: skip
+            generator = builder.AddNamedSystem("reference", source)
             return {name: generator.GetOutputPort(name) for name in ("x_ref", "u_ref")}, {}
         return {
             "x_ref": builder.AddNamedSystem("x_ref", _reference_source(config.setpoints)).get_output_port(),
@@ -163,10 +202,11 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str) -> 
     vehicle = config.vehicle
     flown = config.plant_vehicle or vehicle
     builder = DiagramBuilder()
+    compiled = config.form == "compiled"
     if config.model == "full":
-        plant = builder.AddNamedSystem("plant", FullModel(vehicle=flown))
+        plant = builder.AddNamedSystem("plant", (CompiledFullModel if compiled else FullModel)(vehicle=flown))
     else:
-        plant = builder.AddNamedSystem("plant", ControlModel(vehicle=flown))
+        plant = builder.AddNamedSystem("plant", (CompiledControlModel if compiled else ControlModel)(vehicle=flown))
     wind = builder.AddNamedSystem("wind", WindSource(config.wind, seed=config.seed))
     builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
     builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
@@ -181,7 +221,8 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str) -> 
     measured = delay.get_output_port(0)
 
     period = config.control_period_s
-    tracker = builder.AddNamedSystem("lqr", LqrTracker(K=lqr_gain(vehicle, config.weights)))
+    gain = lqr_gain(vehicle, config.weights)
+    tracker = builder.AddNamedSystem("lqr", CompiledLqrTracker(gain) if compiled else LqrTracker(K=gain))
     builder.Connect(measured, tracker.GetInputPort("x"))
     # The controller is digital: it samples its references at its own rate, like the state.
     holds = []
@@ -201,7 +242,7 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str) -> 
         "wind": LogVectorOutput(wind.GetOutputPort("wind"), builder, period),
     }
     if config.model == "full":
-        mixer = builder.AddNamedSystem("mixer", Mixer(vehicle=vehicle))
+        mixer = builder.AddNamedSystem("mixer", (CompiledMixer if compiled else Mixer)(vehicle=vehicle))
         builder.Connect(tracker.GetOutputPort("u"), mixer.GetInputPort("u"))
         builder.Connect(measured, mixer.GetInputPort("x"))
         builder.Connect(mixer.GetOutputPort("voltages"), plant.GetInputPort("voltages"))
@@ -215,17 +256,26 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str) -> 
             "hover_rotor_speeds", ConstantVectorSource(np.full(4, hover_speed))
         ).get_output_port()
 
+    sensor_logs = {}
     if config.sensors is not None:
-        sensors = builder.AddNamedSystem("sensors", SensorModel(config.sensors, seed=config.seed))
-        builder.Connect(plant.GetOutputPort("x"), sensors.GetInputPort("x"))
-        builder.Connect(plant.GetOutputPort("specific_force"), sensors.GetInputPort("specific_force"))
-        builder.Connect(rotor_speeds, sensors.GetInputPort("rotor_speeds"))
         sample = config.sensors.sample_period_s
-        for name in ("gyro", "accel", "altitude", "altitude_valid"):
-            loggers[name] = LogVectorOutput(sensors.GetOutputPort(name), builder, sample)
+        inputs = {"x": plant.GetOutputPort("x"), "specific_force": plant.GetOutputPort("specific_force"),
+                  "rotor_speeds": rotor_speeds}  # fmt: skip
+        if compiled:
+            # The sensors close no loop: log what they read at each sample, evaluate them after.
+            inputs["normals"], inputs["uniform"] = sensor_noise(builder, config.sensors, config.seed)
+            for name, port in inputs.items():
+                sensor_logs[name] = LogVectorOutput(port, builder, sample)
+                sensor_logs[name].set_name(f"log_sensor_{name}")
+        else:
+            sensors = builder.AddNamedSystem("sensors", SensorModel(config.sensors, seed=config.seed))
+            for name, port in inputs.items():
+                builder.Connect(port, sensors.GetInputPort(name))
+            for name in SENSOR_OUTPUTS:
+                loggers[name] = LogVectorOutput(sensors.GetOutputPort(name), builder, sample)
 
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name(diagram_name)
-    return LqrDiagram(diagram, plant, delay, loggers, config, holds, parts)
+    return LqrDiagram(diagram, plant, delay, loggers, config, holds, parts, sensor_logs)

@@ -30,6 +30,16 @@ def control_model_derivatives(x, u, wind, g=G):
     ]  # fmt: skip
 
 
+def control_internal_state(x, wind=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The control model's internal state (air-relative velocity) for an eq. 2.12 state ``x``
+    (ground velocity) flown in ``wind``."""
+    x = np.array(x, dtype=float)
+    if x.shape != (12,):
+        raise ValueError(f"a state has 12 components, got shape {x.shape}")
+    x[3:6] = x[3:6] - np.asarray(wind)
+    return x
+
+
 @TemplateSystem.define("ControlModel_")
 def ControlModel_(T):
     class Impl(LeafSystem_[T]):
@@ -62,11 +72,7 @@ def ControlModel_(T):
 
         def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
             """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``."""
-            x = np.array(x, dtype=float)
-            if x.shape != (12,):
-                raise ValueError(f"a state has 12 components, got shape {x.shape}")
-            x[3:6] = x[3:6] - np.asarray(wind)
-            context.SetContinuousState(x)
+            context.SetContinuousState(control_internal_state(x, wind))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()

@@ -64,6 +64,14 @@ def full_model_derivatives(vehicle, s, voltages, wind, g=G):
     return [xd, yd, zd, ud, vd, wd, phid, thetad, psid, pd, qd, rd]
 
 
+def rotor_signals(vehicle, voltages):
+    """Rotor thrusts (4, N), rotor speeds (4, rad/s) and the specific force (3, body axes, m/s^2:
+    ``[0, 0, -sum(T_i) / m]``, what an ideal accelerometer reads) at rotor ``voltages``."""
+    thrusts = [rotor_thrust(vehicle, v) for v in voltages]
+    total = thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3]
+    return thrusts, [rotor_speed(vehicle, v) for v in voltages], [0.0 * total, 0.0 * total, -total / vehicle.mass]
+
+
 def control_state_from_full(s, wind):
     """The state (docs/conventions.md: control-model Euler set, ground velocity) from the full model's state."""
     dcm = kin.dcm_xyz(s[6], s[7], s[8])
@@ -137,18 +145,17 @@ def FullModel_(T):
         def _calc_position(self, context, output):
             output.SetFromVector(self._state(context)[:3])
 
+        def _rotor_signals(self, context):
+            return rotor_signals(self.vehicle, self._voltages.Eval(context))
+
         def _calc_thrusts(self, context, output):
-            volts = self._voltages.Eval(context)
-            output.SetFromVector([rotor_thrust(self.vehicle, v) for v in volts])
+            output.SetFromVector(self._rotor_signals(context)[0])
 
         def _calc_speeds(self, context, output):
-            volts = self._voltages.Eval(context)
-            output.SetFromVector([rotor_speed(self.vehicle, v) for v in volts])
+            output.SetFromVector(self._rotor_signals(context)[1])
 
         def _calc_specific_force(self, context, output):
-            volts = self._voltages.Eval(context)
-            total = sum(rotor_thrust(self.vehicle, v) for v in volts)
-            output.SetFromVector([0.0 * total, 0.0 * total, -total / self.vehicle.mass])
+            output.SetFromVector(self._rotor_signals(context)[2])
 
     return Impl
 

@@ -5,34 +5,42 @@ This is what connects a controller designed on the control model (eq. 2.31) to t
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
 from quad_drake.dynamics.powerplant import torque_per_thrust
+from quad_drake.dynamics.scalar import clip, outside, sqrt_positive
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
 
-def actuator_outputs(vehicle, u, x):
-    """Actuator outputs ``(m u1, L, M, N)`` (N, N m) for control inputs ``u`` at state ``x``.
-
-    Body accelerations from eq. 2.30 (corrected: its left side is ``[u2~/Ix, u3~/Iy, u4~/Iz]``),
-    moments from Euler's equations eq. 2.6–2.8 *including* the ``omega × I omega`` terms that the
-    thesis drops in eq. 2.9–2.11 (they are exact and cost nothing here).
-    """
+def body_motion(u, x):
+    """Body rates ``(p, q, r)`` and angular accelerations ``(pd, qd, rd)`` that control inputs ``u``
+    ask for at state ``x``: eq. 2.29 and eq. 2.30 (corrected: its left side is
+    ``[u2~/Ix, u3~/Iy, u4~/Iz]``)."""
     phi, psi = x[6], x[8]
     phid, thetad, psid = x[9], x[10], x[11]
-    p, q, r = kin.body_rates_zxy(phi, psi, phid, thetad, psid)
-    pd, qd, rd = kin.body_accels_zxy(phi, psi, phid, thetad, psid, u[1], u[2], u[3])
+    return (*kin.body_rates_zxy(phi, psi, phid, thetad, psid),
+            *kin.body_accels_zxy(phi, psi, phid, thetad, psid, u[1], u[2], u[3]))  # fmt: skip
+
+
+def body_moments(vehicle, u1, p, q, r, pd, qd, rd):
+    """Actuator outputs ``(m u1, L, M, N)`` (N, N m) for a body motion (:func:`body_motion`):
+    Euler's equations eq. 2.6–2.8 *including* the ``omega × I omega`` terms that the thesis drops
+    in eq. 2.9–2.11 (they are exact and cost nothing here)."""
     ix, iy, iz = vehicle.inertia
     return (
-        vehicle.mass * u[0],
+        vehicle.mass * u1,
         ix * pd + q * r * (iz - iy),
         iy * qd + r * p * (ix - iz),
         iz * rd + p * q * (iy - ix),
     )
+
+
+def actuator_outputs(vehicle, u, x):
+    """Actuator outputs ``(m u1, L, M, N)`` (N, N m) for control inputs ``u`` at state ``x``."""
+    return body_moments(vehicle, u[0], *body_motion(u, x))
 
 
 def rotor_thrust_demands(vehicle, total, roll, pitch, yaw):
@@ -44,6 +52,30 @@ def rotor_thrust_demands(vehicle, total, roll, pitch, yaw):
         (total - 2.0 * roll / arm + yaw / ct) / 4.0,
         (total + 2.0 * roll / arm + yaw / ct) / 4.0,
     )
+
+
+def mixer_demands(vehicle, u, x):
+    """Rotor thrust demands (N) for control inputs ``u`` at state ``x``, before saturation."""
+    return rotor_thrust_demands(vehicle, *actuator_outputs(vehicle, u, x))
+
+
+def voltages_and_flags(vehicle, u1, motion):
+    """:func:`rotor_voltages` then :func:`saturation_flags` (8) for thrust/mass ``u1`` and the body
+    ``motion`` of :func:`body_motion`."""
+    demands = rotor_thrust_demands(vehicle, *body_moments(vehicle, u1, *motion))
+    return [*rotor_voltages(vehicle, demands), *saturation_flags(vehicle, demands)]
+
+
+def rotor_voltages(vehicle, demands):
+    """Voltages (V) for rotor thrust ``demands``: each saturated to ``[0, max_rotor_thrust]``, then
+    ``v = sqrt(tau / k)`` (eq. 2.36, A.1)."""
+    top, k = vehicle.max_rotor_thrust, vehicle.thrust_per_volt_sq
+    return [sqrt_positive(clip(tau, 0.0, top) / k) for tau in demands]
+
+
+def saturation_flags(vehicle, demands):
+    """1.0 for each rotor whose thrust demand lies outside ``[0, max_rotor_thrust]``, else 0.0."""
+    return [outside(tau, 0.0, vehicle.max_rotor_thrust) for tau in demands]
 
 
 @TemplateSystem.define("Mixer_", T_list=[float, AutoDiffXd])
@@ -69,21 +101,13 @@ def Mixer_(T):
             Impl._construct(self, converter=converter, vehicle=other.vehicle)
 
         def _demands(self, context):
-            u = self._u.Eval(context)
-            x = self._x.Eval(context)
-            return rotor_thrust_demands(self.vehicle, *actuator_outputs(self.vehicle, u, x))
+            return mixer_demands(self.vehicle, self._u.Eval(context), self._x.Eval(context))
 
         def _calc_voltages(self, context, output):
-            top, k = self.vehicle.max_rotor_thrust, self.vehicle.thrust_per_volt_sq
-            volts = []
-            for tau in self._demands(context):
-                tau = top + 0.0 * tau if tau > top else (0.0 * tau if tau < 0.0 else tau)
-                volts.append(np.sqrt(tau / k) if tau > 0.0 else 0.0 * tau)
-            output.SetFromVector(volts)
+            output.SetFromVector(rotor_voltages(self.vehicle, self._demands(context)))
 
         def _calc_saturated(self, context, output):
-            top = self.vehicle.max_rotor_thrust
-            output.SetFromVector([1.0 if (tau > top or tau < 0.0) else 0.0 for tau in self._demands(context)])
+            output.SetFromVector(saturation_flags(self.vehicle, self._demands(context)))
 
     return Impl
 

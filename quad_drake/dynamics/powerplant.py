@@ -3,29 +3,25 @@
 Thrust ``tau = k v^2`` (eq. A.1), rotor speed ``Omega = c v`` (a linear fit of Fig. A.2, which the
 thesis does not print; linear because thrust ∝ Omega^2 and ∝ v^2), torque by blade-element theory
 (eq. 2.45–2.47). Negative voltages give no thrust (the motors do not reverse).
-Functions accept floats or Drake scalars.
+Functions accept floats or Drake scalars (AutoDiffXd, symbolic: :mod:`quad_drake.dynamics.scalar`).
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 
-import numpy as np
-
-
-def _positive(v):
-    return v if v > 0 else 0.0 * v
+from quad_drake.dynamics.scalar import positive, sqrt_positive
 
 
 def rotor_thrust(vehicle, voltage):
     """Thrust of one rotor (N) at ``voltage`` (V), eq. A.1."""
-    v = _positive(voltage)
+    v = positive(voltage)
     return vehicle.thrust_per_volt_sq * v * v
 
 
 def rotor_speed(vehicle, voltage):
     """Speed of one rotor (rad/s) at ``voltage`` (V)."""
-    return vehicle.speed_per_volt * _positive(voltage)
+    return vehicle.speed_per_volt * positive(voltage)
 
 
 def rotor_torque(vehicle, thrust, speed, climb_speed):
@@ -36,7 +32,7 @@ def rotor_torque(vehicle, thrust, speed, climb_speed):
     ``T / Omega`` is taken as ``(k / c^2) Omega`` so the torque is smooth and zero at rest.
     """
     rho = vehicle.air_density
-    induced = np.sqrt(thrust / (2.0 * rho * vehicle.disk_area)) if thrust > 0 else 0.0 * thrust
+    induced = sqrt_positive(thrust / (2.0 * rho * vehicle.disk_area))
     thrust_per_speed = vehicle.thrust_per_volt_sq / vehicle.speed_per_volt**2 * speed
     profile = (
         0.125 * rho * vehicle.blades * vehicle.blade_chord * vehicle.rotor_radius**4

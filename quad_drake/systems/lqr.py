@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.controllers import LinearQuadraticRegulator
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import MatrixGain, Multiplexer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics.linear import hover_linearization
@@ -76,3 +77,23 @@ def LqrTracker_(T):
 
 LqrTracker = LqrTracker_[None]
 """Default (double) instantiation of :func:`LqrTracker_`."""
+
+
+class CompiledLqrTracker(Diagram):
+    """:class:`LqrTracker` in C++: one ``MatrixGain`` ``[-K, K, I]`` on the stacked inputs
+    ``[x; x_ref; u_ref]`` (eq. 4.7). Same ports: inputs ``x``, ``x_ref``, ``u_ref``; output ``u``."""
+
+    def __init__(self, K):
+        super().__init__()
+        self.K = np.array(K, dtype=float)
+        if self.K.shape != (4, 12):
+            raise ValueError(f"K must be 4×12, got {self.K.shape}")
+        builder = DiagramBuilder()
+        stack = builder.AddNamedSystem("stack_x_x_ref_u_ref", Multiplexer([12, 12, 4]))
+        gain = builder.AddNamedSystem("feedback", MatrixGain(np.hstack([-self.K, self.K, np.eye(4)])))
+        builder.Connect(stack.get_output_port(0), gain.get_input_port(0))
+        for i, name in enumerate(("x", "x_ref", "u_ref")):
+            builder.ExportInput(stack.get_input_port(i), name)
+        builder.ExportOutput(gain.get_output_port(0), "u")
+        builder.BuildInto(self)
+        self.set_name("compiled_lqr")

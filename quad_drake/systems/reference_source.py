@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import (
+    BasicVector,
+    Diagram,
+    DiagramBuilder,
+    LeafSystem,
+    ValueProducer,
+)
+from pydrake.systems.primitives import Demultiplexer, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 
 class ReferenceSource(LeafSystem):
@@ -40,3 +48,34 @@ class ReferenceSource(LeafSystem):
 
     def _calc_u_ref(self, context, output):
         output.SetFromVector(self._flat.Eval(context).value()[12:])
+
+
+class SampledReferenceSource(Diagram):
+    """:class:`ReferenceSource` for a controller sampling every ``period_s``, in C++: a
+    ``TrajectorySource`` of the piecewise-linear interpolant through the flat map's values at the
+    sample times ``k period_s`` (evaluated once, vectorised), then the final hover. At the sample
+    times — the only times a sampling controller reads — it equals :class:`ReferenceSource` to
+    rounding. Outputs ``x_ref`` (12) and ``u_ref`` (4)."""
+
+    def __init__(self, reference, period_s: float):
+        super().__init__()
+        self.reference = reference
+        count = int(np.ceil(reference.duration / period_s)) + 2  # through the first hover sample
+        times = period_s * np.arange(count)
+        x, u = reference.states_inputs(times)
+        values = np.hstack([x, u]).T
+        # Past the last sample the reference hovers: a flat segment to far beyond any flight.
+        times = np.append(times, times[-1] + HOVER_HORIZON_S)
+        values = np.hstack([values, values[:, -1:]])
+        builder = DiagramBuilder()
+        source = builder.AddNamedSystem("samples", TrajectorySource(PiecewisePolynomial.FirstOrderHold(times, values)))
+        split = builder.AddNamedSystem("split", Demultiplexer([12, 4]))
+        builder.Connect(source.get_output_port(0), split.get_input_port(0))
+        builder.ExportOutput(split.get_output_port(0), "x_ref")
+        builder.ExportOutput(split.get_output_port(1), "u_ref")
+        builder.BuildInto(self)
+        self.set_name("sampled_reference")
+
+
+HOVER_HORIZON_S = 1e6
+"""How long after its last sample a :class:`SampledReferenceSource` keeps hovering (s)."""

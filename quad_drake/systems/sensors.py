@@ -25,12 +25,13 @@ Then each channel is clipped to its range and quantised to 12 bits (noise first,
 then quantisation). The filters start in steady state at the first sample (the vehicle is assumed
 to have been at rest before t = 0).
 
-Randomness: sample k's draws come from ``np.random.default_rng([seed, k, 1])`` and the
+Randomness: each sample's six standard normals and the ranger's uniform draw come from two
+Drake ``RandomSource``s (:class:`~quad_drake.systems.noise.SeededNoise`, streams
+``SENSOR_NORMAL`` and ``SENSOR_UNIFORM`` of the seed) redrawn at the sample rate, and the
 once-per-instance draws (accelerometer scale errors, EM phases) from ``default_rng([seed, 0, 3])``,
-so a seed fixes every output however often or in whatever order simulations are run. The
-non-zero last entry is a stream tag: NumPy's ``SeedSequence`` ignores trailing zeros (``[s, 0]``
-seeds like ``[s]``), so a tag last keeps these streams apart from ``WindSource``'s ``[seed, k]``
-and ``BluetoothLink``'s ``[seed, k, 2]`` when one seed is shared.
+so a seed fixes every output however often or in whatever order simulations are run. (The tag
+comes last because NumPy's ``SeedSequence`` ignores trailing zeros.) :class:`SensorModel` is the
+Diagram of the sampler (:class:`SensorSampler`) and its two noise sources.
 
 Drake semantics worth knowing: the outputs are state, so they have no direct feedthrough; a
 system that samples them at the same instant ``t_k`` reads the reading of ``t_{k-1}`` (Drake
@@ -43,9 +44,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from quad_drake.dynamics.kinematics import body_rates_zxy, dcm_zxy
+from quad_drake.systems.noise import SENSOR_NORMAL, SENSOR_UNIFORM, SeededNoise
 from quad_drake.vehicle import G
 
 
@@ -146,24 +149,21 @@ def quantise(value, low, high, bits):
     return low + code * step
 
 
-class SensorModel(LeafSystem):
-    """Gyros, accelerometer and ultrasonic ranger of section 7.2.1, sampled at 20 Hz.
+class SensorSteps:
+    """The sampler's arithmetic, one sample at a time, free of Drake: what :class:`SensorSampler`
+    does at each sample instant, and what :func:`readings_from_samples` does after a flight.
 
-    Inputs: ``x`` (12, the state of docs/conventions.md), ``specific_force`` (3, body axes, m/s^2: an ideal
-    accelerometer's reading), ``rotor_speeds`` (4, rad/s; their mean sets the EM frequency).
-    Outputs (piecewise constant, changing only at the sample instants ``k T``):
-    ``gyro`` (3, body rates p, q, r, rad/s), ``accel`` (3, body axes, m/s^2), ``altitude``
-    (1, m, ranger reading; the last valid reading while invalid, 0 before any) and
-    ``altitude_valid`` (1, 1.0 or 0.0: 0.0 out of range or tilted beyond 45 deg).
-    See the module doc for the filter discretisation and the seeding.
+    A sample's inputs are the state ``x`` (12), the ideal ``specific_force`` (3), the
+    ``rotor_speeds`` (4), six standard ``normals`` and one ``uniform`` draw in [0, 1).
+    Its result is ``(readings, altitude, valid, memory)``: the six quantised gyro and accelerometer
+    readings, the ranger's held reading and validity, and the filter memory (19) the next sample
+    starts from.
     """
 
     def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
-        super().__init__()
         self.config = c = config
-        self.seed = int(seed)
         T = c.sample_period_s
-        once = np.random.default_rng([self.seed, 0, 3])
+        once = np.random.default_rng([int(seed), 0, 3])
         self.accel_scale = 1.0 + once.uniform(-c.accel_scale_error, c.accel_scale_error, 3)
         """Per-axis accelerometer scale factors (-), drawn once from the seed."""
         self.em_phase = once.uniform(0.0, 2 * np.pi, 6)
@@ -179,93 +179,186 @@ class SensorModel(LeafSystem):
             self._b_prev, self._b_now = 1.0 - self._a - beta, beta
         accel_std = np.asarray(c.accel_noise_density_g) * G * np.sqrt(np.pi / 2 * c.accel_cutoff_hz)
         self._std = np.concatenate([np.full(3, c.gyro_noise_std), accel_std])
+        self._noise_gain = np.sqrt(1 - self._a**2) * self._std
         self._em_amplitude = np.repeat([c.em_gyro_amplitude, c.em_accel_amplitude], 3)
         self._high = np.repeat([c.gyro_range, c.accel_range_g * G], 3)
+        self._tilt_limit = math.cos(c.altitude_max_tilt) - 1e-12
 
-        self._x = self.DeclareVectorInputPort("x", 12)
-        self._specific_force = self.DeclareVectorInputPort("specific_force", 3)
-        self._rotor_speeds = self.DeclareVectorInputPort("rotor_speeds", 4)
-        self._readings = self.DeclareDiscreteState(6)
-        self._altitude = self.DeclareDiscreteState(2)  # [reading held, valid flag]
-        # Filter memory: previous ideal input (6), filtered signal (6), filtered noise (6), EM phase.
-        self._memory = self.DeclareDiscreteState(19)
-        self.DeclareVectorOutputPort("gyro", 3, self._output(self._readings, 0, 3),
-                                     prerequisites_of_calc={self.xd_ticket()})  # fmt: skip
-        self.DeclareVectorOutputPort("accel", 3, self._output(self._readings, 3, 6),
-                                     prerequisites_of_calc={self.xd_ticket()})  # fmt: skip
-        self.DeclareVectorOutputPort("altitude", 1, self._output(self._altitude, 0, 1),
-                                     prerequisites_of_calc={self.xd_ticket()})  # fmt: skip
-        self.DeclareVectorOutputPort("altitude_valid", 1, self._output(self._altitude, 1, 2),
-                                     prerequisites_of_calc={self.xd_ticket()})  # fmt: skip
-        self.DeclareInitializationDiscreteUpdateEvent(self._first_sample)
-        self.DeclarePeriodicDiscreteUpdateEvent(T, T, self._next_sample)
+    def first(self, x, specific_force, rotor_speeds, normals, uniform):
+        """Sample 0: the filters in steady state at the current input."""
+        u = self._ideal(x, specific_force)
+        return self._finish(u, u, self._std * normals, 0.0, x, rotor_speeds, uniform, held=0.0)
 
-    # -- outputs ---------------------------------------------------------------------------------
-    @staticmethod
-    def _output(group, start, stop):
-        def calc(context, output):
-            output.SetFromVector(context.get_discrete_state(group).value()[start:stop])
+    def next(self, memory, held, x, specific_force, rotor_speeds, normals, uniform):
+        """Sample k >= 1 from the previous sample's ``memory`` and held altitude: the exact
+        discrete filters advanced by one period."""
+        u = self._ideal(x, specific_force)
+        y = self._a * memory[6:12] + self._b_prev * memory[0:6] + self._b_now * u
+        n = self._a * memory[12:18] + self._noise_gain * normals
+        omega = _mean_speed(rotor_speeds)
+        phase = math.fmod(memory[18] + omega * self.config.sample_period_s, 2 * np.pi)
+        return self._finish(u, y, n, phase, x, rotor_speeds, uniform, held)
 
-        return calc
-
-    # -- the sampler -----------------------------------------------------------------------------
-    def _ideal(self, context):
+    def _ideal(self, x, specific_force):
         """Ideal analogue inputs of the six channels: true body rates and scaled specific force."""
-        x = self._x.Eval(context)
-        rates = body_rates_zxy(float(x[6]), float(x[8]), float(x[9]), float(x[10]), float(x[11]))
-        force = self.accel_scale * self._specific_force.Eval(context)
-        return np.concatenate([rates, force]), x
+        u = np.empty(6)
+        u[:3] = body_rates_zxy(float(x[6]), float(x[8]), float(x[9]), float(x[10]), float(x[11]))
+        u[3:] = self.accel_scale * specific_force
+        return u
 
     def _em(self, omega, phase):
         """Filtered EM sinusoid at the sample instant: exact steady-state gain and lag."""
         ratio = omega / (2 * np.pi) / self._cutoff
         return self._em_amplitude / np.sqrt(1 + ratio**2) * np.sin(phase + self.em_phase - np.arctan(ratio))
 
-    def _first_sample(self, context, discrete_state):
-        """Sample 0 (initialization event): filters in steady state at the current input."""
-        u, x = self._ideal(context)
-        normals, uniform = self._draws(context)
-        self._write(context, discrete_state, u, u, self._std * normals, 0.0, x, uniform, held=0.0)
-
-    def _next_sample(self, context, discrete_state):
-        """Sample k >= 1 (periodic event): advance the exact discrete filters by one period."""
-        memory = context.get_discrete_state(self._memory).value()
-        u_prev, y_prev, n_prev, phase_prev = memory[0:6], memory[6:12], memory[12:18], memory[18]
-        u, x = self._ideal(context)
-        normals, uniform = self._draws(context)
-        y = self._a * y_prev + self._b_prev * u_prev + self._b_now * u
-        n = self._a * n_prev + np.sqrt(1 - self._a**2) * self._std * normals
-        phase = math.fmod(phase_prev + self._omega(context) * self.config.sample_period_s, 2 * np.pi)
-        held = context.get_discrete_state(self._altitude).value()[0]
-        self._write(context, discrete_state, u, y, n, phase, x, uniform, held)
-
-    def _omega(self, context):
-        return float(np.mean(np.abs(self._rotor_speeds.Eval(context))))
-
-    def _draws(self, context):
-        """Sample k's standard normals (6) and uniform altitude error in [-1, 1]."""
-        k = int(round(context.get_time() * self.config.sample_rate_hz))
-        rng = np.random.default_rng([self.seed, k, 1])
-        return rng.standard_normal(6), rng.uniform(-1.0, 1.0)
-
-    def _write(self, context, discrete_state, u, y, n, phase, x, uniform, held):
-        """Store sample k: filtered signal + noise + EM, clipped and quantised; the ranger."""
+    def _finish(self, u, y, n, phase, x, rotor_speeds, uniform, held):
+        """Filtered signal + noise + EM, clipped and quantised; the ranger (its uniform error in
+        [-1, 1] times the accuracy)."""
         c = self.config
-        readings = quantise(y + n + self._em(self._omega(context), phase), -self._high, self._high, c.adc_bits)
-        altitude, valid = self._range(x, uniform * c.altitude_accuracy)
-        discrete_state.set_value(self._readings, readings)
-        discrete_state.set_value(self._altitude, [altitude if valid else held, float(valid)])
-        discrete_state.set_value(self._memory, np.concatenate([u, y, n, [phase]]))
+        readings = quantise(y + n + self._em(_mean_speed(rotor_speeds), phase), -self._high, self._high, c.adc_bits)
+        altitude, valid = self._range(x, (2.0 * float(uniform) - 1.0) * c.altitude_accuracy)
+        return readings, (altitude if valid else held), float(valid), np.concatenate([u, y, n, [phase]])
 
     def _range(self, x, error):
         """Ranger reading (m) and validity: slant range along body z to flat ground (7.2.1)."""
         c = self.config
         cos_tilt = dcm_zxy(float(x[6]), float(x[7]), float(x[8]))[2, 2]
         height = c.ground_z - x[2]
-        if cos_tilt < math.cos(c.altitude_max_tilt) - 1e-12:
+        if cos_tilt < self._tilt_limit:
             return 0.0, False
         slant = height / cos_tilt
         if not c.altitude_min <= slant <= c.altitude_max:
             return 0.0, False
         reading = (slant * cos_tilt if c.tilt_compensation else slant) + error
         return float(quantise(reading, 0.0, c.altitude_max, c.adc_bits)), True
+
+
+def _mean_speed(rotor_speeds) -> float:
+    """Mean absolute rotor speed (rad/s): the EM frequency."""
+    return (abs(rotor_speeds[0]) + abs(rotor_speeds[1]) + abs(rotor_speeds[2]) + abs(rotor_speeds[3])) / 4.0
+
+
+SENSOR_INPUTS = ("x", "specific_force", "rotor_speeds", "normals", "uniform")
+"""What a sample reads, in :class:`SensorSteps`'s argument order."""
+SENSOR_OUTPUTS = ("gyro", "accel", "altitude", "altitude_valid")
+"""The sensor readings, as ports of :class:`SensorModel` and signals of a flight log."""
+
+
+def readings_from_samples(steps: SensorSteps, samples: dict) -> dict:
+    """The readings a :class:`SensorModel` logger records, from its inputs logged at the sample
+    instants (``samples[name]``: one row per instant ``k T``, k = 0, 1, …, for each of
+    :data:`SENSOR_INPUTS`).
+
+    Logged at ``k T`` (Drake publishes before the updates at ``k T``), sample ``k - 1``'s reading
+    shows (zeros at 0, before any sample); this returns that series, one row per input row.
+    The noise a sample uses is the draw made at its own instant (see :class:`SensorSampler`),
+    which a logger records one instant later.
+    """
+    rows = len(samples["x"])
+    out = {name: np.zeros((rows, 3 if name in ("gyro", "accel") else 1)) for name in SENSOR_OUTPUTS}
+    memory = held = None
+    for k in range(rows - 1):
+        inputs = [samples[name][k + 1 if name in ("normals", "uniform") else k] for name in SENSOR_INPUTS]
+        inputs[-1] = inputs[-1][0]
+        if k == 0:
+            readings, held, valid, memory = steps.first(*inputs)
+        else:
+            readings, held, valid, memory = steps.next(memory, held, *inputs)
+        out["gyro"][k + 1], out["accel"][k + 1] = readings[:3], readings[3:]
+        out["altitude"][k + 1, 0], out["altitude_valid"][k + 1, 0] = held, valid
+    return out
+
+
+def sensor_noise(builder, config: SensorConfig, seed: int):
+    """Add the sensors' two seeded noise sources to ``builder``; returns their output ports
+    ``(normals, uniform)`` (streams ``SENSOR_NORMAL`` and ``SENSOR_UNIFORM`` of ``seed``)."""
+    period = config.sample_period_s
+    normals = builder.AddNamedSystem(
+        "sensor_normal_noise", SeededNoise(RandomDistribution.kGaussian, 6, period, seed, SENSOR_NORMAL))
+    uniform = builder.AddNamedSystem(
+        "sensor_uniform_noise", SeededNoise(RandomDistribution.kUniform, 1, period, seed, SENSOR_UNIFORM))
+    return normals.get_output_port(0), uniform.get_output_port(0)
+
+
+class SensorModel(Diagram):
+    """Gyros, accelerometer and ultrasonic ranger of section 7.2.1, sampled at 20 Hz: the
+    :class:`SensorSampler` fed by its seeded noise (module doc). Ports as the sampler's, without
+    its noise inputs; ``accel_scale`` and ``em_phase`` are the sampler's."""
+
+    def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
+        super().__init__()
+        self.config, self.seed = config, int(seed)
+        builder = DiagramBuilder()
+        sampler = builder.AddNamedSystem("sampler", SensorSampler(config, seed))
+        self.accel_scale, self.em_phase = sampler.steps.accel_scale, sampler.steps.em_phase
+        normals, uniform = sensor_noise(builder, config, seed)
+        builder.Connect(normals, sampler.GetInputPort("normals"))
+        builder.Connect(uniform, sampler.GetInputPort("uniform"))
+        for name in SENSOR_INPUTS[:3]:
+            builder.ExportInput(sampler.GetInputPort(name), name)
+        for name in SENSOR_OUTPUTS:
+            builder.ExportOutput(sampler.GetOutputPort(name), name)
+        builder.BuildInto(self)
+        self.set_name("sensors")
+
+
+class SensorSampler(LeafSystem):
+    """Gyros, accelerometer and ultrasonic ranger of section 7.2.1, sampled at 20 Hz
+    (:class:`SensorSteps` at each sample instant).
+
+    Inputs: ``x`` (12, the state of docs/conventions.md), ``specific_force`` (3, body axes, m/s^2: an ideal
+    accelerometer's reading), ``rotor_speeds`` (4, rad/s; their mean sets the EM frequency).
+    Outputs (piecewise constant, changing only at the sample instants ``k T``):
+    ``gyro`` (3, body rates p, q, r, rad/s), ``accel`` (3, body axes, m/s^2), ``altitude``
+    (1, m, ranger reading; the last valid reading while invalid, 0 before any) and
+    ``altitude_valid`` (1, 1.0 or 0.0: 0.0 out of range or tilted beyond 45 deg).
+    Noise inputs: ``normals`` (6, standard normal) and ``uniform`` (1, in [0, 1)), read at each
+    sample instant. From Drake ``RandomSource``s redrawn at the same instants, a sample uses the
+    draw made at its own instant (Drake applies a source's unrestricted update before the
+    discrete updates of that instant).
+
+    Sample k is taken by a periodic event at ``k T`` from k = 0 (at the same instants as every
+    other sampled system, so none of them is read before or after it by a rounding of the event
+    time), and reads its inputs as they are after any initialization events.
+    See the module doc for the filter discretisation and the seeding.
+    """
+
+    def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
+        super().__init__()
+        self.config = config
+        self.steps = SensorSteps(config, seed)
+        self._inputs = [self.DeclareVectorInputPort(name, size)
+                        for name, size in zip(SENSOR_INPUTS, (12, 3, 4, 6, 1))]  # fmt: skip
+        self._gyro = self.DeclareDiscreteState(3)
+        self._accel = self.DeclareDiscreteState(3)
+        self._altitude = self.DeclareDiscreteState(1)  # the reading held while invalid
+        self._valid = self.DeclareDiscreteState(1)
+        # Filter memory: previous ideal input (6), filtered signal (6), filtered noise (6), EM phase.
+        self._memory = self.DeclareDiscreteState(19)
+        self._taken = self.DeclareDiscreteState(1)  # samples taken so far
+        for name, group in zip(SENSOR_OUTPUTS, (self._gyro, self._accel, self._altitude, self._valid)):
+            self.DeclareStateOutputPort(name, group)
+        self.DeclarePeriodicDiscreteUpdateEvent(config.sample_period_s, 0.0, self._sample)
+
+    def _read(self, context):
+        values = [port.Eval(context) for port in self._inputs]
+        values[-1] = values[-1][0]
+        return values
+
+    def _sample(self, context, discrete_state):
+        """Sample k (periodic event at ``k T``)."""
+        taken = context.get_discrete_state(self._taken).value()[0]
+        if taken == 0:
+            self._write(discrete_state, *self.steps.first(*self._read(context)))
+        else:
+            memory = context.get_discrete_state(self._memory).value()
+            held = context.get_discrete_state(self._altitude).value()[0]
+            self._write(discrete_state, *self.steps.next(memory, held, *self._read(context)))
+        discrete_state.set_value(self._taken, [taken + 1])
+
+    def _write(self, discrete_state, readings, altitude, valid, memory):
+        discrete_state.set_value(self._gyro, readings[:3])
+        discrete_state.set_value(self._accel, readings[3:])
+        discrete_state.set_value(self._altitude, [altitude])
+        discrete_state.set_value(self._valid, [valid])
+        discrete_state.set_value(self._memory, memory)

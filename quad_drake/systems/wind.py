@@ -5,8 +5,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common import RandomDistribution
+from pydrake.symbolic import MakeVectorVariable, if_then_else, logical_and
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    PassThrough,
+    SymbolicVectorSystem,
+)
 
+from quad_drake.systems.noise import GUST, SeededNoise
 from quad_drake.systems.wind_spec import WindSpec
 
 
@@ -42,41 +53,55 @@ class WindConfig(WindSpec):
     """Optional region without wind."""
 
 
-class WindSource(LeafSystem):
-    """Wind velocity at the vehicle (docs/conventions.md, Wind).
+class WindSource(Diagram):
+    """Wind velocity at the vehicle (docs/conventions.md, Wind), built from Drake primitives.
 
-    Input ``position`` (3, m); output ``wind`` (3, m/s). The gust is discrete state, redrawn every
-    ``gust_period_s`` by a periodic event; sample k is drawn from ``default_rng([seed, k])`` so the
-    same seed gives the same wind however often a simulation is rerun.
+    Input ``position`` (3, m); output ``wind`` (3, m/s) = ``constant + mean + std * n_k`` with
+    ``n_k`` a :class:`~quad_drake.systems.noise.SeededNoise` standard normal vector redrawn every
+    ``gust_period_s`` (stream :data:`~quad_drake.systems.noise.GUST` of ``seed``; seeded by
+    :func:`~quad_drake.systems.noise.seed_noise`). Inside a calm region the output is zero: a
+    ``SymbolicVectorSystem`` of the position (with the one constant state of
+    :mod:`quad_drake.dynamics.compiled`'s workaround). Without one the wind ignores the position.
     """
 
     def __init__(self, config: WindConfig = WindConfig(), seed: int = 0):
         super().__init__()
         self.config = config
         self.seed = int(seed)
-        self._constant = np.asarray(config.constant, dtype=float)
-        self._std = np.sqrt(np.asarray(config.gust_variance, dtype=float))
-        self._mean = np.asarray(config.gust_mean, dtype=float)
-        self._gust = self.DeclareDiscreteState(3)
-        self._position = self.DeclareVectorInputPort("position", 3)
-        # Without a calm region the wind ignores position; saying so lets Drake cache it per step.
-        needs = {self.all_sources_ticket()} if config.calm else {self.xd_ticket()}
-        self.DeclareVectorOutputPort("wind", 3, self._calc_wind, prerequisites_of_calc=needs)
+        builder = DiagramBuilder()
+        steady = np.asarray(config.constant, dtype=float)
         if config.gusty:
-            self.DeclareInitializationDiscreteUpdateEvent(self._draw)
-            self.DeclarePeriodicDiscreteUpdateEvent(config.gust_period_s, 0.0, self._draw)
+            steady = steady + np.asarray(config.gust_mean, dtype=float)
+            noise = builder.AddNamedSystem(
+                "gust_noise", SeededNoise(RandomDistribution.kGaussian, 3, config.gust_period_s, seed, GUST)
+            )
+            scale = builder.AddNamedSystem("gust_std", MatrixGain(np.diag(np.sqrt(config.gust_variance))))
+            builder.Connect(noise.get_output_port(0), scale.get_input_port(0))
+            total = builder.AddNamedSystem("add_steady", Adder(2, 3))
+            builder.Connect(scale.get_output_port(0), total.get_input_port(0))
+            steady_source = builder.AddNamedSystem("steady", ConstantVectorSource(steady))
+            builder.Connect(steady_source.get_output_port(0), total.get_input_port(1))
+            ambient = total.get_output_port(0)
+        else:
+            ambient = builder.AddNamedSystem("steady", ConstantVectorSource(steady)).get_output_port(0)
+        if config.calm is None:
+            builder.ExportInput(builder.AddNamedSystem("position_unused", PassThrough(3)).get_input_port(), "position")
+            builder.ExportOutput(ambient, "wind")
+        else:
+            calm = builder.AddNamedSystem("calm", _calm_mask(config.calm))
+            stack = builder.AddNamedSystem("stack_position_wind", Multiplexer([3, 3]))
+            builder.ExportInput(stack.get_input_port(0), "position")
+            builder.Connect(ambient, stack.get_input_port(1))
+            builder.Connect(stack.get_output_port(0), calm.get_input_port(0))
+            builder.ExportOutput(calm.get_output_port(0), "wind")
+        builder.BuildInto(self)
+        self.set_name("wind")
 
-    def gust_sample(self, k: int) -> np.ndarray:
-        """The k-th gust sample (m/s)."""
-        return self._mean + self._std * np.random.default_rng([self.seed, k]).standard_normal(3)
 
-    def _draw(self, context, discrete_state):
-        k = int(round(context.get_time() / self.config.gust_period_s))
-        discrete_state.set_value(self._gust, self.gust_sample(k))
-
-    def _calc_wind(self, context, output):
-        calm = self.config.calm
-        if calm is not None and calm.contains(self._position.Eval(context)):
-            output.SetFromVector(np.zeros(3))
-            return
-        output.SetFromVector(self._constant + context.get_discrete_state(self._gust).value())
+def _calm_mask(calm: CalmShaft) -> SymbolicVectorSystem:
+    """``[position; wind] -> wind``, zero inside ``calm`` (the condition of :meth:`CalmShaft.contains`)."""
+    p, w, z = MakeVectorVariable(3, "p"), MakeVectorVariable(3, "w"), MakeVectorVariable(1, "z")
+    dx, dy = p[0] - calm.x, p[1] - calm.y
+    inside = logical_and(p[2] > calm.ground_z, dx * dx + dy * dy <= calm.radius**2)
+    return SymbolicVectorSystem(state=z, input=np.concatenate([p, w]), dynamics=[0.0 * z[0]],
+                                output=[if_then_else(inside, 0.0, wi) for wi in w])  # fmt: skip

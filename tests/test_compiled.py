@@ -1,0 +1,206 @@
+"""Compiled forms (quad_drake.dynamics.compiled, the C++ loop) against the readable Python LeafSystems:
+derivatives, outputs, flights and linearisations on random cases, both vehicles, both models, with
+and without wind."""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+from pydrake.symbolic import Evaluate
+from pydrake.systems.primitives import FirstOrderTaylorApproximation
+
+from quad_drake import missions
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
+from quad_drake.dynamics import ControlModel, FullModel, Mixer
+from quad_drake.dynamics.compiled import (
+    CompiledControlModel,
+    CompiledFullModel,
+    CompiledMixer,
+)
+from quad_drake.flight import plan_reference
+from quad_drake.simulation import simulate
+from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
+from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
+from quad_drake.systems.wind import WindConfig
+from quad_drake.vehicle import DRAGANFLYER_V, XPRO
+
+VEHICLES = [DRAGANFLYER_V, XPRO]
+II_B = missions.load("ii-b")
+
+
+@pytest.fixture(scope="module")
+def planned_ii_b():
+    """Mission ii-b's output-space plan (section 3.5)."""
+    return plan_reference(II_B)
+
+PLANTS = {
+    "control": (CompiledControlModel, ControlModel, "u"),
+    "full": (CompiledFullModel, FullModel, "voltages"),
+}
+OUTPUTS = {
+    "control": ("x", "position", "specific_force"),
+    "full": ("x", "position", "rotor_thrusts", "rotor_speeds", "specific_force"),
+}
+
+
+def random_case(rng, model, vehicle, windy):
+    """A random state (angles within ±60°, so both Euler sets are regular) and input."""
+    x = np.concatenate([rng.normal(0, 3, 3), rng.normal(0, 2, 3), rng.uniform(-1.0, 1.0, 3), rng.normal(0, 1, 3)])
+    if model == "control":
+        u = np.array([rng.uniform(2, 15), *rng.normal(0, 1, 3)])
+    else:  # around hover, one rotor sometimes off or negative (no reverse thrust)
+        u = vehicle.hover_voltage * rng.uniform(0.3, 1.4, 4)
+        u[rng.integers(4)] *= rng.choice([1.0, 0.0, -0.5])
+    wind = rng.normal(0, 2, 3) if windy else np.zeros(3)
+    return x, u, wind
+
+
+def evaluate(plant, x, u_port, u, wind, outputs):
+    context = plant.CreateDefaultContext()
+    plant.set_state(context, x, wind)
+    plant.GetInputPort(u_port).FixValue(context, u)
+    plant.GetInputPort("wind").FixValue(context, wind)
+    derivatives = plant.EvalTimeDerivatives(context).CopyToVector()[:12]  # the vehicle's own states
+    return derivatives, {name: plant.GetOutputPort(name).Eval(context) for name in outputs}
+
+
+@pytest.mark.parametrize("windy", [False, True])
+@pytest.mark.parametrize("vehicle", VEHICLES, ids=lambda v: v.name)
+@pytest.mark.parametrize("model", ["control", "full"])
+def test_compiled_plant_gives_the_python_derivatives_and_outputs(model, vehicle, windy):
+    compiled_type, python_type, u_port = PLANTS[model]
+    compiled, python = compiled_type(vehicle=vehicle), python_type(vehicle=vehicle)
+    rng = np.random.default_rng([7, len(model), windy])
+    for _ in range(25):
+        x, u, wind = random_case(rng, model, vehicle, windy)
+        fast = evaluate(compiled, x, u_port, u, wind, OUTPUTS[model])
+        slow = evaluate(python, x, u_port, u, wind, OUTPUTS[model])
+        np.testing.assert_allclose(fast[0], slow[0], rtol=1e-12, atol=1e-12 * np.max(np.abs(slow[0])))
+        for name in OUTPUTS[model]:
+            np.testing.assert_allclose(fast[1][name], slow[1][name], rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+@pytest.mark.parametrize("vehicle", VEHICLES, ids=lambda v: v.name)
+def test_compiled_mixer_gives_the_python_voltages_and_saturation_flags(vehicle):
+    compiled, python = CompiledMixer(vehicle=vehicle), Mixer(vehicle=vehicle)
+    rng = np.random.default_rng(3)
+    saturated = 0
+    for _ in range(60):
+        u = np.array([rng.uniform(0, 25), *rng.normal(0, 3, 3)])
+        x = np.concatenate([rng.normal(0, 1, 6), rng.uniform(-1, 1, 3), rng.normal(0, 2, 3)])
+        results = []
+        for mixer in (compiled, python):
+            context = mixer.CreateDefaultContext()
+            mixer.GetInputPort("u").FixValue(context, u)
+            mixer.GetInputPort("x").FixValue(context, x)
+            results.append([mixer.GetOutputPort(name).Eval(context) for name in ("voltages", "saturated")])
+        np.testing.assert_allclose(results[0][0], results[1][0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(results[0][1], results[1][1])
+        saturated += results[1][1].any()
+    assert 5 < saturated < 55  # the random cases cover clipped and unclipped demands
+
+
+def test_compiled_position_has_no_feedthrough_and_x_depends_on_the_wind():
+    for plant in (CompiledControlModel(), CompiledFullModel()):
+        wind = plant.GetInputPort("wind").get_index()
+        assert not plant.HasDirectFeedthrough(wind, plant.GetOutputPort("position").get_index())
+        assert plant.HasDirectFeedthrough(wind, plant.GetOutputPort("x").get_index())
+
+
+@pytest.mark.parametrize("model", ["control", "full"])
+def test_compiled_plant_linearises_autodiffs_and_converts_to_symbolic(model):
+    compiled_type, python_type, u_port = PLANTS[model]
+    rng = np.random.default_rng(11)
+    x, u, wind = random_case(rng, model, DRAGANFLYER_V, windy=True)
+    if model == "full":  # every rotor on: max(v, 0) has no derivative at v = 0 exactly (NaN in Drake)
+        u = DRAGANFLYER_V.hover_voltage * rng.uniform(0.5, 1.3, 4)
+    # Linearisation (AutoDiff through the whole Diagram) of the dynamics against the Python form's.
+    blocks = []
+    for plant in (compiled_type(), python_type()):
+        context = plant.CreateDefaultContext()
+        plant.set_state(context, x, wind)
+        plant.GetInputPort(u_port).FixValue(context, u)
+        plant.GetInputPort("wind").FixValue(context, wind)
+        lin = FirstOrderTaylorApproximation(plant, context, input_port_index=plant.GetInputPort(u_port).get_index(),
+                                            output_port_index=plant.GetOutputPort("x").get_index())
+        blocks.append((np.asarray(lin.A())[:12, :12], np.asarray(lin.B())[:12], np.asarray(lin.D())))
+    for fast, slow in zip(*blocks):
+        np.testing.assert_allclose(fast, slow, rtol=1e-9, atol=1e-9)
+    # AutoDiffXd and symbolic conversions of the compiled Diagram evaluate the same derivatives.
+    plant = compiled_type()
+    expected = evaluate(plant, x, u_port, u, wind, ())[0]
+    ad = plant.ToAutoDiffXd()
+    context = ad.CreateDefaultContext()
+    double_context = plant.CreateDefaultContext()
+    plant.set_state(double_context, x, wind)
+    state = double_context.get_continuous_state_vector().CopyToVector()
+    context.SetContinuousState(InitializeAutoDiff(state))
+    for name, value in ((u_port, u), ("wind", wind)):  # constants: zero gradients
+        ad.GetInputPort(name).FixValue(context, [AutoDiffXd(v, np.zeros(state.size)) for v in value])
+    values = ad.EvalTimeDerivatives(context).CopyToVector()
+    np.testing.assert_allclose([v.value() for v in values[:12]], expected, rtol=1e-12, atol=1e-12)
+    jacobian = ExtractGradient(values)[:12, :12]
+    np.testing.assert_allclose(jacobian, blocks[0][0], rtol=1e-9, atol=1e-9)
+    symbolic = plant.ToSymbolic()
+    context = symbolic.CreateDefaultContext()
+    context.SetContinuousState(state)
+    symbolic.GetInputPort(u_port).FixValue(context, u)
+    symbolic.GetInputPort("wind").FixValue(context, wind)
+    values = Evaluate(symbolic.EvalTimeDerivatives(context).CopyToVector()[:12].reshape(-1, 1)).ravel()
+    np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_compiled_lqr_tracker_gives_the_python_control():
+    K = lqr_gain(weights="thesis")
+    rng = np.random.default_rng(5)
+    x, x_ref, u_ref = rng.normal(size=12), rng.normal(size=12), rng.normal(size=4)
+    outputs = []
+    for tracker in (CompiledLqrTracker(K), LqrTracker(K=K)):
+        context = tracker.CreateDefaultContext()
+        for name, value in (("x", x), ("x_ref", x_ref), ("u_ref", u_ref)):
+            tracker.GetInputPort(name).FixValue(context, value)
+        outputs.append(tracker.GetOutputPort("u").Eval(context))
+    np.testing.assert_allclose(outputs[0], outputs[1], rtol=1e-12, atol=1e-12)
+
+
+def test_sampled_reference_equals_the_flat_map_at_every_sample(planned_ii_b):
+    reference = planned_ii_b.reference
+    period = 0.05
+    sampled, exact = SampledReferenceSource(reference, period), ReferenceSource(reference)
+    contexts = sampled.CreateDefaultContext(), exact.CreateDefaultContext()
+    for t in period * np.arange(int(reference.duration / period) + 40):  # into the final hover
+        values = []
+        for source, context in zip((sampled, exact), contexts):
+            context.SetTime(t)
+            values.append(np.concatenate([source.GetOutputPort(n).Eval(context) for n in ("x_ref", "u_ref")]))
+        np.testing.assert_allclose(values[0], values[1], rtol=1e-12, atol=1e-12)
+
+
+WINDS = {"calm": WindConfig(), "gusty": WindConfig(constant=(0.3, -0.2, 0.1), gust_variance=(0.02, 0.02, 0.01))}
+
+
+@pytest.mark.parametrize("wind", sorted(WINDS))
+@pytest.mark.parametrize("model", ["control", "full"])
+def test_compiled_and_python_loops_fly_the_same_flight(model, wind):
+    x0 = np.array([1.0, -0.5, -1.0, 0.2, 0, 0, 0.1, -0.1, 0.3, 0, 0, 0])
+    logs = [simulate(build_lqr_diagram(LqrConfig(model=model, weights="identity", wind=WINDS[wind], seed=4,
+                                                 form=form)), x0, 6.0)
+            for form in ("compiled", "python")]  # fmt: skip
+    fast, slow = logs
+    assert set(fast.signals) == set(slow.signals)
+    np.testing.assert_allclose(fast["x"][:, :3], slow["x"][:, :3], atol=1e-9)
+    np.testing.assert_allclose(fast["x"], slow["x"], atol=1e-9)
+    for name in ("gyro", "accel", "altitude", "altitude_valid", "wind"):
+        np.testing.assert_array_equal(fast[name], slow[name], err_msg=name)
+
+
+def test_compiled_and_python_forms_track_a_plan_the_same(planned_ii_b):
+    logs = [simulate(build_lqr_diagram(LqrConfig(model="full", reference=planned_ii_b.reference, form=form,
+                                                 wind=WINDS["gusty"], seed=2)), II_B.start.state(), 4.0)
+            for form in ("compiled", "python")]  # fmt: skip
+    np.testing.assert_allclose(logs[0]["x"], logs[1]["x"], atol=1e-9)
+    np.testing.assert_allclose(logs[0]["x_ref"], logs[1]["x_ref"], atol=1e-12)
+
+
+def test_form_is_checked():
+    with pytest.raises(ValueError, match="unknown form 'fortran'; known: compiled, python"):
+        LqrConfig(form="fortran")
