@@ -13,8 +13,10 @@ _HOMES = {
     "quad_drake.vehicle": ("Vehicle", "ControlLimits", "DRAGANFLYER_V", "XPRO", "G", "get_vehicle"),
     "quad_drake.dynamics": ("ControlModel", "FullModel", "Mixer", "Linearization", "linearize",
                             "hover_linearization"),
+    "quad_drake.dynamics.compiled": ("CompiledControlModel", "CompiledFullModel", "CompiledMixer"),
     "quad_drake.flatness": ("flat_to_state_input", "state_input_to_flat"),
-    "quad_drake.systems.lqr": ("LqrTracker", "lqr_gain"),
+    "quad_drake.systems.lqr": ("LqrTracker", "CompiledLqrTracker", "lqr_gain"),
+    "quad_drake.systems.noise": ("seed_noise",),
     "quad_drake.systems.wind": ("WindConfig", "WindSource"),
     "quad_drake.systems.latency": ("measurement_delay", "BluetoothLink"),
     "quad_drake.systems.sensors": ("SensorConfig", "SensorModel"),
@@ -35,6 +37,7 @@ _HOMES = {
     "quad_drake.diagrams.combined": ("build_combined_diagram",),
     "quad_drake.diagrams.mbpc": ("build_mbpc_diagram",),
     "quad_drake.simulation": ("simulate", "FlightLog", "FlightDivergedError"),
+    "quad_drake.timing": ("flight_breakdown",),
     "quad_drake.flight": ("fly",),
 }
 _HOME_OF = {name: module for module, names in _HOMES.items() for name in names}

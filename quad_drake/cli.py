@@ -42,6 +42,7 @@ from quad_drake.limits import (
     TIME,
     WORKERS,
 )
+from quad_drake.names import FORMS
 from quad_drake.schema import cli_type
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures are files; no display needed
@@ -92,7 +93,7 @@ def cmd_fly(args) -> int:
 
     mission = missions.load(args.mission)
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / mission.id)
-    overrides = flight.FlightOverrides(weights=args.weights)
+    overrides = flight.FlightOverrides(weights=args.weights, form=args.form)
     latency = args.latency if args.latency in (None, "measured") else _seconds(args.latency, "--latency")
     try:
         choices = {} if args.rti is None else {"rti": args.rti}
@@ -264,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--html", action="store_true", help="also write replay.html, a 3-D replay (Meshcat)")
     fly.add_argument("--model", choices=["control", "full"], default=None,
                      help="plant (default: the mission's, normally full)")
+    fly.add_argument("--form", choices=FORMS, default=FORMS[0],
+                     help="evaluate the loop in Drake's C++ (compiled, the default) or in the readable "
+                          "Python systems (python); both fly the same flight")
     fly.add_argument("--seed", type=cli_type(SEED, integer=True), default=0,
                      help=f"seed of gusts, sensor noise and link jitter ({SEED})")
     fly.add_argument("--weights", choices=["thesis", "identity"], default=None,

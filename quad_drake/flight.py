@@ -25,7 +25,7 @@ from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.diagrams.mbpc import build_mbpc_diagram
 from quad_drake.missions import load as load_mission
-from quad_drake.names import STATE_NAMES
+from quad_drake.names import FORMS, STATE_NAMES
 from quad_drake.online.config import CONTROLLERS, OnlineConfig
 from quad_drake.online.planners import (  # noqa: F401  (the flight API)
     FLIGHT_DIRECT_PLAN,
@@ -72,6 +72,8 @@ class FlightOverrides:
     """LQR weight set instead of the mission's."""
     delay_s: float | None = None
     """Measurement delay instead of the mission's."""
+    form: str = FORMS[0]
+    """The loop's form: Drake-compiled (the default) or the readable Python systems (:data:`~quad_drake.names.FORMS`)."""
 
 
 def hover_state(mission) -> np.ndarray:
@@ -133,6 +135,7 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
         seed=seed,
         delay_s=mission.control.delay_s if overrides.delay_s is None else overrides.delay_s,
         link=mission.control.link,
+        form=overrides.form,
     )
 
 
@@ -167,6 +170,7 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
         "mission": mission.id,
         "controller": controller,
         "model": config.model,
+        "form": config.form,
         "vehicle": (config.plant_vehicle or config.vehicle).name,
         "weights": config.weights,
         "seed": seed,

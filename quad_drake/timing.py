@@ -35,7 +35,12 @@ def _leaves(system, path=""):
 
 
 def _per_call_us(evaluate, context) -> float:
-    """Median µs of ``evaluate()`` with ``context``'s time nudged each call (invalidating caches)."""
+    """Median µs of ``evaluate()`` with ``context``'s time nudged each call (invalidating caches),
+    less the cost of the nudge and the Python loop themselves."""
+    return max(_loop_us(evaluate, context) - _loop_us(lambda: None, context), 0.0)
+
+
+def _loop_us(evaluate, context) -> float:
     batches = []
     t0 = context.get_time()
     for _ in range(3):
@@ -48,13 +53,22 @@ def _per_call_us(evaluate, context) -> float:
     return 1e6 * float(np.median(batches))
 
 
+def _calls_python(leaf) -> bool:
+    """Whether ``leaf`` is a LeafSystem written in Python (a Python subclass of a C++ system, such
+    as :class:`~quad_drake.systems.noise.SeededNoise`, still runs in C++)."""
+    return any(base is LeafSystem or base.__name__.startswith("LeafSystem_")
+               for klass in type(leaf).__mro__ if not klass.__module__.startswith("pydrake")
+               for base in klass.__bases__)  # fmt: skip
+
+
 def system_costs(diagram, root_context) -> list[dict]:
     """Each leaf's cost per evaluation (µs) at ``root_context``: its time derivatives (if it has
     continuous states) and every output, with its inputs fixed at their values there."""
     rows = []
     for name, leaf in _leaves(diagram):
         own = leaf.GetMyContextFromRoot(root_context)
-        context = own.Clone()
+        context = leaf.CreateDefaultContext()
+        context.SetTimeStateAndParametersFrom(own)
         for i in range(leaf.num_input_ports()):
             port = leaf.get_input_port(i)
             if port.HasValue(own):
@@ -66,9 +80,7 @@ def system_costs(diagram, root_context) -> list[dict]:
             for j in range(leaf.num_output_ports()):
                 leaf.get_output_port(j).Eval(context)
 
-        python = isinstance(leaf, LeafSystem) and type(leaf).__module__ != "pydrake.systems.framework" and \
-            not type(leaf).__module__.startswith("pydrake")
-        rows.append({"system": name, "kind": "Python" if python else "C++",
+        rows.append({"system": name, "kind": "Python" if _calls_python(leaf) else "C++",
                      "us_per_evaluation": round(_per_call_us(evaluate, context), 2)})  # fmt: skip
     return sorted(rows, key=lambda row: -row["us_per_evaluation"])
 

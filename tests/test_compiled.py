@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
 from pydrake.symbolic import Evaluate
-from pydrake.systems.primitives import FirstOrderTaylorApproximation
+from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
 from quad_drake import missions
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
-from quad_drake.dynamics import ControlModel, FullModel, Mixer
+from quad_drake.dynamics import ControlModel, FullModel, Mixer, hover_linearization
 from quad_drake.dynamics.compiled import (
     CompiledControlModel,
     CompiledFullModel,
@@ -21,7 +21,7 @@ from quad_drake.simulation import simulate
 from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
 from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
 from quad_drake.systems.wind import WindConfig
-from quad_drake.vehicle import DRAGANFLYER_V, XPRO
+from quad_drake.vehicle import DRAGANFLYER_V, XPRO, G
 
 VEHICLES = [DRAGANFLYER_V, XPRO]
 II_B = missions.load("ii-b")
@@ -149,6 +149,19 @@ def test_compiled_plant_linearises_autodiffs_and_converts_to_symbolic(model):
     np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-12)
 
 
+def test_drake_linearize_of_the_compiled_control_model_at_hover_is_eq_2_42():
+    plant = CompiledControlModel()
+    context = plant.CreateDefaultContext()
+    plant.set_state(context, np.zeros(12))
+    plant.GetInputPort("u").FixValue(context, [G, 0.0, 0.0, 0.0])
+    plant.GetInputPort("wind").FixValue(context, np.zeros(3))
+    lin = Linearize(plant, context, input_port_index=plant.GetInputPort("u").get_index(),
+                    output_port_index=plant.GetOutputPort("x").get_index())
+    hover = hover_linearization()
+    np.testing.assert_allclose(np.asarray(lin.A()), hover.A, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(lin.B()), hover.B, atol=1e-12)
+
+
 def test_compiled_lqr_tracker_gives_the_python_control():
     K = lqr_gain(weights="thesis")
     rng = np.random.default_rng(5)
@@ -178,12 +191,13 @@ def test_sampled_reference_equals_the_flat_map_at_every_sample(planned_ii_b):
 WINDS = {"calm": WindConfig(), "gusty": WindConfig(constant=(0.3, -0.2, 0.1), gust_variance=(0.02, 0.02, 0.01))}
 
 
+@pytest.mark.parametrize("vehicle", VEHICLES, ids=lambda v: v.name)
 @pytest.mark.parametrize("wind", sorted(WINDS))
 @pytest.mark.parametrize("model", ["control", "full"])
-def test_compiled_and_python_loops_fly_the_same_flight(model, wind):
+def test_compiled_and_python_loops_fly_the_same_flight(model, wind, vehicle):
     x0 = np.array([1.0, -0.5, -1.0, 0.2, 0, 0, 0.1, -0.1, 0.3, 0, 0, 0])
-    logs = [simulate(build_lqr_diagram(LqrConfig(model=model, weights="identity", wind=WINDS[wind], seed=4,
-                                                 form=form)), x0, 6.0)
+    logs = [simulate(build_lqr_diagram(LqrConfig(vehicle=vehicle, model=model, weights="identity",
+                                                 wind=WINDS[wind], seed=4, form=form)), x0, 4.0)
             for form in ("compiled", "python")]  # fmt: skip
     fast, slow = logs
     assert set(fast.signals) == set(slow.signals)

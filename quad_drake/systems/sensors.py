@@ -145,7 +145,8 @@ def quantise(value, low, high, bits):
     zero is representable on a symmetric range and the top reading is ``high - step``.
     """
     step = (high - low) / 2**bits
-    code = np.clip(np.round((np.clip(value, low, high) - low) / step), 0, 2**bits - 1)
+    clipped = np.minimum(np.maximum(value, low), high)  # np.clip's arithmetic, without its overhead
+    code = np.minimum(np.maximum(np.round((clipped - low) / step), 0), 2**bits - 1)
     return low + code * step
 
 
