@@ -91,6 +91,7 @@ import math
 import os
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -364,7 +365,6 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
     failure handling and the table's columns.
     """
     import pandas as pd
-    from tqdm import tqdm
 
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -388,7 +388,7 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
         resolve_function(function, allow_callable)  # fail early
 
     results: dict[int, dict] = {}
-    with tqdm(total=len(runs), desc="sweep", unit="run", file=sys.stderr, disable=not progress) as bar:
+    with _Progress(len(runs), progress) as bar:
         if not runs:
             pass
         elif scheduler is not None or backend == "dask":
@@ -396,13 +396,44 @@ def run_sweep(spec_or_runs: Mapping | Sequence[Mapping] | str | os.PathLike, wor
         elif (workers or os.cpu_count() or 1) == 1:
             for run in runs:
                 results[run["run"]] = _execute(function, _params(run))
-                _tick(bar, results[run["run"]])
+                bar.done(results[run["run"]])
         else:
             _run_local(function, runs, workers or os.cpu_count() or 1, mp_context, results, bar)
     df = _frame(pd, runs, results)
     name = function_name(function)
     df.attrs.update(function=name, allowed_callable=name not in REGISTERED_FUNCTIONS)
     return df
+
+
+class _Progress:
+    """The sweep's progress bar on stderr: runs done of all, their rate (runs per second: flights
+    per second for the flight function), and how many failed or were re-submitted."""
+
+    def __init__(self, total: int, enabled: bool):
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, desc="sweep", unit="run", file=sys.stderr, disable=not enabled)
+        self.failed = self.resubmitted = 0
+        self._show()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.bar.close()
+
+    def done(self, result: Mapping) -> None:
+        self.failed += not result["ok"]
+        self._show()
+        self.bar.update(1)
+
+    def lost(self) -> None:
+        self.resubmitted += 1
+        self._show()
+
+    def _show(self) -> None:
+        text = f"{self.failed} failed" + (f", {self.resubmitted} re-submitted" if self.resubmitted else "")
+        self.bar.set_postfix_str(text, refresh=False)
 
 
 def _pool_context(mp_context: str | None = None):
@@ -423,19 +454,25 @@ def _pool_context(mp_context: str | None = None):
 
 
 def _run_local(function, runs, workers, mp_context, results, bar) -> None:
-    """A local ProcessPoolExecutor (a fresh one for each attempt: a broken pool cannot be reused)."""
+    """A local ProcessPoolExecutor with one run in flight per worker (a fresh pool after a worker
+    died: a broken pool cannot be reused)."""
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
     context = _pool_context(mp_context)
-    _run_executor(function, runs, results, bar,
-                  lambda n: ProcessPoolExecutor(max_workers=min(workers, n), mp_context=context),
-                  lost=(BrokenProcessPool,))
+    slots = min(workers, len(runs))
+    _run_executor(function, runs, results, bar, lambda: ProcessPoolExecutor(max_workers=slots, mp_context=context),
+                  lost=(BrokenProcessPool,), slots=slots, isolate=True)
+
+
+DASK_RUNS_PER_THREAD = 2
+"""Runs in flight per Dask worker thread (known when the sweep starts): enough to hide the
+scheduler's round trip, few enough that the scheduler holds a bounded number of tasks."""
 
 
 def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
     """Dask distributed through its concurrent.futures executor (``Client.get_executor``)."""
-    from distributed import Client
+    from distributed import Client, KilledWorker
 
     cluster = client = None
     try:
@@ -446,9 +483,10 @@ def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
             client = scheduler
         else:
             client = Client(scheduler, set_as_default=False)
-        # lost=(): the scheduler re-runs a dead worker's tasks itself; KilledWorker is final
-        _run_executor(function, runs, results, bar, lambda n: client.get_executor(retries=2, pure=False),
-                      lost=())
+        slots = DASK_RUNS_PER_THREAD * max(1, sum(client.nthreads().values()))
+        # the scheduler re-runs a dead worker's tasks itself; KilledWorker: it gave up on one
+        _run_executor(function, runs, results, bar, lambda: client.get_executor(retries=2, pure=False),
+                      lost=(KilledWorker,), slots=slots, isolate=False)
     finally:
         if client is not None and client is not scheduler:
             client.close()
@@ -458,50 +496,79 @@ def _run_dask(function, runs, workers, scheduler, results, bar) -> None:
 
 def _local_cluster(workers: int):
     """The sweep's own Dask cluster: ``workers`` single-threaded processes, every server (scheduler,
-    workers, nannies, dashboards) on 127.0.0.1 at free ports (docs/decisions.md, Sweeps)."""
+    workers, nannies, dashboards) on 127.0.0.1 at free ports (docs/decisions.md, Sweeps). Its
+    scheduler sends each worker one task at a time (``worker-saturation`` 1.0), so a worker's
+    death suspects only the run it was flying, and gives a task up after two deaths
+    (``allowed-failures`` 1)."""
+    import dask
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address="127.0.0.1:0")
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": 1.0}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0")
 
 
-def _run_executor(function, runs, results, bar, open_executor, lost: tuple[type[BaseException], ...]) -> None:
-    """Both back-ends: submit every run, gather with ``as_completed``, one re-submission.
+def _run_executor(function, runs, results, bar, open_executor, lost: tuple[type[BaseException], ...],
+                  slots: int, isolate: bool) -> None:
+    """Both back-ends: at most ``slots`` runs in flight, submitted in design order as others finish.
 
-    ``open_executor(n)`` makes a :class:`concurrent.futures.Executor` for ``n`` runs. A run whose
-    future raises one of ``lost`` (its worker died, e.g. ``BrokenProcessPool``) is re-submitted
-    once, to a new executor; lost a second time, or failing in any other way (e.g. an
-    unpicklable result, ``KilledWorker``), it becomes an error row.
+    ``open_executor()`` gives a :class:`concurrent.futures.Executor`. A run whose future raises one
+    of ``lost`` (its worker died: ``BrokenProcessPool``, ``KilledWorker``) is re-submitted once,
+    before the runs not yet submitted; lost a second time it becomes an error row, as does a run
+    failing in any other way (e.g. an unpicklable result). With ``isolate`` (the local pool) a
+    death breaks the executor and fails every run in flight, so the next executor is a fresh one
+    and each re-submitted run flies alone in it: a run that kills its worker again is then
+    known to be the one.
     """
-    from concurrent.futures import as_completed
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    pending = list(runs)
-    for attempt in range(2):
-        dead: list[dict] = []
-        executor = open_executor(len(pending))
-        futures = {}
+    todo = deque(runs)  # never submitted
+    again: deque[dict] = deque()  # lost once, to be re-submitted
+    lost_once: set[int] = set()
+    while todo or again:
+        executor = open_executor()
+        running: dict = {}  # future -> run
+        broken = False
         try:
-            futures = {executor.submit(_execute, function, _params(run)): run for run in pending}
-            for future in as_completed(futures):
-                run = futures[future]
-                try:
-                    result = future.result()
-                except lost as exc:
-                    if attempt == 0:
-                        dead.append(run)
-                        continue
-                    result = _error_result(_one_line(exc) + " (worker died; run already re-submitted once)")
-                except Exception as exc:  # noqa: BLE001 - an unpicklable result, the scheduler went away, ...
-                    result = _error_result(_one_line(exc))
-                results[run["run"]] = result
-                _tick(bar, result)
+            while True:
+                while not broken and len(running) < slots and (todo or again):
+                    if isolate and any(run["run"] in lost_once for run in running.values()):
+                        break  # a re-submitted run flies alone
+                    if again and isolate and running:
+                        break
+                    queue = again if again else todo
+                    run = queue.popleft()
+                    try:
+                        running[executor.submit(_execute, function, _params(run))] = run
+                    except lost:  # the pool broke before this run reached it: not its fault (a
+                        queue.appendleft(run)  # fresh pool takes its first run, so this ends)
+                        broken = True
+                if not running:
+                    break
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    run = running.pop(future)
+                    try:
+                        result = future.result()
+                    except lost as exc:
+                        broken = broken or isolate
+                        if run["run"] not in lost_once:
+                            lost_once.add(run["run"])
+                            again.append(run)
+                            bar.lost()
+                            continue
+                        alone = ", the second time alone in a fresh pool" if isolate else ""
+                        result = _error_result(f"{_one_line(exc)} (lost twice: its worker died while running it"
+                                               f"{alone}; not re-submitted again)")
+                    except Exception as exc:  # noqa: BLE001 - an unpicklable result, the scheduler went away, ...
+                        result = _error_result(_one_line(exc))
+                    results[run["run"]] = result
+                    bar.done(result)
         finally:
-            for future in futures:  # on an interrupt: do not wait for runs not started
+            for future in running:  # on an interrupt: do not wait for runs not started
                 future.cancel()
             executor.shutdown(wait=True)
-        if not dead:
-            return
-        pending = dead
 
 
 def _frame(pd, runs, results):
@@ -683,8 +750,3 @@ def _normalise_runs(runs: Sequence[Mapping]) -> list[dict]:
         out.append(run)
     return out
 
-
-def _tick(bar, result: Mapping) -> None:
-    bar.update(1)
-    if not result["ok"]:
-        bar.set_postfix_str("failed: see table", refresh=False)
