@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import time
 
 import numpy as np
@@ -16,9 +17,9 @@ def demo_function(x: float = 0.0, y: float = 0.0, seed: int = 0, fail_if: float 
 
     Returns ``f = x**2 + y**2``, ``noisy = f + 0.1 * N(0, 1)`` drawn from ``default_rng(seed)``
     and ``positive = x > 0``. After sleeping ``sleep_s`` seconds it raises ``ValueError`` when
-    ``x == fail_if``, and kills its own process (``os._exit(3)``, like a crashing worker) when
-    ``x == crash_if`` — every time, or only the first time if ``crash_marker`` names a file
-    (created atomically on the crash; later calls see it and return normally).
+    ``x == fail_if``, and kills its own process (SIGKILL, as the kernel's out-of-memory killer or a
+    user would) when ``x == crash_if`` — every time, or only the first time if ``crash_marker``
+    names a file (created atomically on the crash; later calls see it and return normally).
     """
     noise = float(np.random.default_rng(int(seed)).normal())
     if sleep_s:
@@ -33,6 +34,6 @@ def demo_function(x: float = 0.0, y: float = 0.0, seed: int = 0, fail_if: float 
             except FileExistsError:
                 crash = False
         if crash:
-            os._exit(3)
+            os.kill(os.getpid(), signal.SIGKILL)
     f = float(x) ** 2 + float(y) ** 2
     return {"f": f, "noisy": f + 0.1 * noise, "positive": bool(x > 0)}

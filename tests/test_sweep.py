@@ -2,6 +2,8 @@
 and the inputs a sweep refuses (unregistered functions, sizes, options, outputs)."""
 
 import os
+import re
+import signal
 import sys
 import threading
 import time
@@ -30,6 +32,7 @@ from quad_drake.limits import MAX_RUNS
 
 DEMO = "sweep_functions:demo_function"
 TESTS_DIR = str(Path(__file__).resolve().parent)
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -202,8 +205,31 @@ def test_local_pool_resubmits_after_a_worker_dies(tmp_path):
 def test_local_pool_keeps_every_row_when_a_run_always_kills_its_worker():
     df = run_sweep(demo_spec(range(8), crash_if=2, sleep_s=0.2), workers=2, progress=False, allow_callable=True)
     assert_every_row(df, 8)
-    assert not df.loc[2, "ok"] and "BrokenProcessPool" in df.loc[2, "error"]
-    assert df.loc[0, "ok"] and df.loc[1, "ok"]  # finished before the crash
+    assert not df.loc[2, "ok"] and df.loc[2, "error"].startswith("BrokenProcessPool: ")
+    assert "lost twice" in df.loc[2, "error"] and "alone" in df.loc[2, "error"]
+    others = df.drop(index=2)  # run 3 was beside run 2 when its worker died: re-run alone, fine
+    assert others["ok"].all() and others["f"].tolist() == [float(x * x) for x in others["x"]]
+
+
+def test_local_pool_gives_up_on_every_run_that_kills_its_worker_and_only_those():
+    spec = {"function": DEMO, "grid": {"x": list(range(10)), "crash_if": [3.0]}}
+    spec["grid"]["x"][7] = 3.0  # two runs kill their worker every time
+    df = run_sweep(spec, workers=2, progress=False, allow_callable=True)
+    assert_every_row(df, 10)
+    assert df.index[~df["ok"]].tolist() == [3, 7]
+    assert df.loc[df["ok"], "f"].tolist() == [float(x * x) for x in df.loc[df["ok"], "x"]]
+
+
+def test_progress_shows_runs_done_failed_resubmitted_and_rate(tmp_path, capsys):
+    spec = demo_spec(range(8), fail_if=3, crash_if=5, crash_marker=str(tmp_path / "crashed"))
+    run_sweep(spec, workers=2, progress=True, allow_callable=True)
+    err = capsys.readouterr().err
+    final = err.replace("\r", "\n").strip().splitlines()[-1]
+    assert final.startswith("sweep: 100%") and " 8/8 " in final, final
+    assert "run/s" in final and "1 failed" in final, final  # run 3 raised
+    assert re.search(r", [12] re-submitted", final), final  # run 5 and perhaps the run beside it
+    run_sweep(spec, workers=2, progress=False, allow_callable=True)
+    assert capsys.readouterr().err == ""
 
 
 # --------------------------------------------------------------------------- Dask
@@ -274,7 +300,57 @@ def test_dask_run_that_always_kills_its_worker_is_an_error_row(cluster):
         assert (row.ok and row.f == row.x ** 2) or row.error.startswith("KilledWorker:")
 
 
+# --------------------------------------------------------------------------- at scale
+
+
+@pytest.mark.parametrize("backend", ["process", "dask"])
+def test_a_1000_run_sweep_with_a_worker_killed_mid_run_yields_1000_rows(backend, tmp_path, cluster):
+    marker = tmp_path / "crashed"
+    spec = {**demo_spec(range(1000), crash_if=500, crash_marker=str(marker)), "seeds": {"count": 1, "start": 3}}
+    where = {"workers": 2} if backend == "process" else {"scheduler": cluster.scheduler_address}
+    df = run_sweep(spec, progress=False, allow_callable=True, **where)
+    assert marker.exists()  # run 500 killed its worker (SIGKILL) once ...
+    assert_every_row(df, 1000)  # ... and every run still has its row, in design order
+    assert df["ok"].all(), df.loc[~df["ok"], "error"].tolist()
+    expected = run_sweep(spec, workers=1, progress=False, allow_callable=True)
+    pd.testing.assert_frame_equal(without_timings(df), without_timings(expected))
+
+
+def test_runs_in_flight_stay_bounded_and_are_submitted_in_design_order():
+    from concurrent.futures import ThreadPoolExecutor
+
+    submitted, futures, most = [], [], [0]
+
+    class Counting(ThreadPoolExecutor):
+        def submit(self, fn, *args):
+            most[0] = max(most[0], 1 + sum(not f.done() for f in futures))
+            submitted.append(args[1]["x"])
+            futures.append(super().submit(fn, *args))
+            return futures[-1]
+
+    results = {}
+    with sweep._Progress(300, False) as bar:
+        sweep._run_executor(DEMO, design(demo_spec(range(300)), allow_callable=True), results, bar,
+                            lambda: Counting(3), lost=(), slots=3, isolate=True)
+    assert sorted(results) == list(range(300)) and all(r["ok"] for r in results.values())
+    assert submitted == [float(x) for x in range(300)] and most[0] == 3
+
+
 # --------------------------------------------------------------------------- real flights
+
+
+def test_a_real_flight_sweep_gives_identical_rows_on_the_local_pool_and_on_dask():
+    """Mission i-b in steady wind and seeded gusts (the 1000-flight study's flights, a few of them)."""
+    pytest.importorskip("distributed")
+    runs = design(REPO / "sweeps" / "i-b_gusts_1000.toml")
+    runs = [runs[i] for i in (0, 1, 901, 902)]  # wind -2 and 2 m/s, two gust seeds each
+    on_pool = run_sweep(runs, workers=2, progress=False)
+    on_dask = run_sweep(runs, workers=2, backend="dask", progress=False)
+    assert on_pool["ok"].all(), on_pool["error"].tolist()
+    assert on_pool["run"].tolist() == [0, 1, 901, 902]
+    pd.testing.assert_frame_equal(without_timings(on_dask), without_timings(on_pool))
+    errors = on_pool["max_tracking_error_m"].tolist()
+    assert errors[0] != errors[1] and errors[2] != errors[3]  # the gust seed reaches the flight
 
 
 def test_real_flight_sweep_on_the_local_pool():
@@ -288,6 +364,30 @@ def test_real_flight_sweep_on_the_local_pool():
         assert column in df.columns
     assert (df["final_position_error_m"] >= 0).all() and (df["elapsed_s"] > 0).all()
     assert df.attrs == {"function": "quad_drake.flight:sweep_flight", "allowed_callable": False}
+
+
+@pytest.mark.slow
+def test_the_1000_flight_study_with_a_worker_killed_mid_run_yields_1000_rows():
+    """``sweeps/i-b_gusts_1000.toml`` on 2 local workers; one is SIGKILLed from outside mid-run."""
+    psutil = pytest.importorskip("psutil")
+    killed = []
+
+    def kill_a_worker():
+        time.sleep(90.0)  # the workers have started and flown a good number of flights
+        me = os.getpid()
+        workers = [p for p in psutil.Process(me).children(recursive=True) if p.ppid() != me]  # not the forkserver
+        if workers:
+            workers[0].send_signal(signal.SIGKILL)
+            killed.append(workers[0].pid)
+
+    killer = threading.Thread(target=kill_a_worker, daemon=True)
+    killer.start()
+    df = run_sweep(REPO / "sweeps" / "i-b_gusts_1000.toml", workers=2, progress=False)
+    killer.join()
+    assert killed  # a worker really was killed mid-run
+    assert_every_row(df, 1000)
+    assert df["ok"].all(), df.loc[~df["ok"], "error"].head().tolist()
+    assert (df["final_position_error_m"] >= 0).all()
 
 
 # --------------------------------------------------------------------------- output and command
