@@ -410,7 +410,7 @@ def test_main_sweep_exit_codes_and_summary(tmp_path, capsys):
     spec.write_text(f'function = "{DEMO}"\n[grid]\nx = [0.0, 1.0, 2.0]\n')
     assert main_sweep(spec, workers=1, out=tmp_path / "ok.parquet", allow_callable=True) == 0
     summary = capsys.readouterr().out.strip()
-    assert len(summary.splitlines()) == 1 and "3 ok, 0 failed" in summary
+    assert len(summary.splitlines()) == 1 and "3 ok, 0 failed" in summary and "runs/s) on in-process" in summary
     spec.write_text(f'function = "{DEMO}"\n[fixed]\nfail_if = 1.0\n[grid]\nx = [0.0, 1.0, 2.0]\n')
     assert main_sweep(spec, workers=2, out=tmp_path / "some.parquet", allow_callable=True) == 1
     assert "2 ok, 1 failed" in capsys.readouterr().out

@@ -51,10 +51,15 @@ parameters, ``ok``, ``error`` (``"Type: message"``, empty when ok), the function
 metrics and ``elapsed_s`` (time of the call, measured in the worker); the table's ``attrs``
 (kept in its Parquet file) are ``function`` (``"module:function"``) and ``allowed_callable``
 (True when it is not registered and ran by ``allow_callable``). Both back-ends are one
-:class:`concurrent.futures.Executor` path: every run is submitted, results are gathered with
-``as_completed`` (with a ``tqdm`` progress bar), a run that raises becomes an error row, and the
-unfinished runs of a dead worker are re-run (by a fresh pool once, or by the Dask scheduler);
-runs lost again become error rows:
+:class:`concurrent.futures.Executor` path, one run per task: a bounded number of runs is in
+flight (one per local worker, two per Dask worker thread), the next ones submitted in design
+order as others finish, so the futures held and the scheduler's tasks stay bounded however many
+runs there are; a ``tqdm`` progress bar on stderr shows the runs done, their rate (runs per second),
+and how many failed or were re-submitted. A run that raises becomes an error row. A run whose
+worker died under it (``BrokenProcessPool``; on Dask ``KilledWorker``, once the scheduler's own
+re-runs are used up) is re-submitted once, before the runs not yet submitted; lost a second time
+it becomes an error row saying so (``"... (lost twice: its worker died while running it ...)"``),
+so a run that kills its worker is never retried for ever and every other run keeps its row:
 
 * ``backend="process"`` (default): a local :class:`concurrent.futures.ProcessPoolExecutor` with
   ``workers`` processes (default ``os.cpu_count()``; ``workers=1`` runs in-process, no pool).
@@ -62,15 +67,18 @@ runs lost again become error rows:
   one of the two), never ``"fork"``: forking a process that has threads (numpy's BLAS, pydrake)
   may deadlock the child, and Python 3.12 warns about it. Workers therefore start cold: each
   imports the function once, and per-process caches (e.g. the plan of ``sweep_flight``) are
-  made once per worker. A dead worker breaks the pool (``BrokenProcessPool``): its unfinished
-  runs are re-submitted to a fresh pool.
+  made once per worker. A dead worker breaks the pool and fails every run in flight (its own and
+  the other workers'): they are re-submitted to a fresh pool, each flying alone there, so a run
+  whose worker dies again is the one that kills it.
 * ``backend="dask"`` or ``scheduler="tcp://host:port"`` (or ``"host:port"``, or a
   :class:`distributed.Client`): the client's executor (``Client.get_executor(retries=2,
   pure=False)``). Without a scheduler a ``LocalCluster`` of ``workers`` single-threaded worker
   processes is started for the sweep, every server (scheduler, workers, nannies, dashboards) on
-  127.0.0.1 at a free port. The scheduler itself re-runs the tasks of a dead worker on the
-  others; a task that keeps killing workers fails with ``KilledWorker`` (after
-  ``distributed.scheduler.allowed-failures`` deaths) and is not re-submitted again.
+  127.0.0.1 at a free port; its scheduler sends a worker one task at a time and gives a task up
+  after two deaths (``worker-saturation`` 1.0, ``allowed-failures`` 1). The scheduler itself
+  re-runs the tasks of a dead worker on the others; a task that keeps killing workers fails with
+  ``KilledWorker`` (after ``distributed.scheduler.allowed-failures`` deaths, the given
+  scheduler's own setting; Dask's default is 3) and is re-submitted once.
 
 The function runs inside the worker (it is imported there by its ``"module:function"`` path,
 and builds its own Drake diagram there). A run that raises becomes an error row, never a lost
@@ -649,7 +657,7 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
              else f"dask LocalCluster ({n_workers} workers)" if backend == "dask"
              else "in-process" if n_workers == 1 else f"process pool ({n_workers} workers)")
     print(f"sweep: {len(df)} runs of {df.attrs['function']}, {len(df) - failed} ok, {failed} failed, "
-          f"{elapsed:.1f} s on {where} -> {path}")
+          f"{elapsed:.1f} s ({len(df) / elapsed:.2f} runs/s) on {where} -> {path}")
     return 1 if failed else 0
 
 
