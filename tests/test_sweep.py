@@ -296,7 +296,8 @@ def test_dask_run_that_always_kills_its_worker_is_an_error_row(cluster):
                    allow_callable=True)
     assert_every_row(df, 5)
     assert not df.loc[1, "ok"] and df.loc[1, "error"].startswith("KilledWorker:")
-    for row in df.drop(index=1).itertuples():  # other runs: ok, or collateral KilledWorker rows
+    assert df.loc[1, "error"].endswith("(lost twice: its worker died while running it; not re-submitted again)")
+    for row in df.drop(index=1).itertuples():  # other runs: ok, or (rarely) collateral KilledWorker rows
         assert (row.ok and row.f == row.x ** 2) or row.error.startswith("KilledWorker:")
 
 
