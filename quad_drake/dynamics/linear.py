@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 from pydrake.systems.primitives import FirstOrderTaylorApproximation
 
@@ -33,13 +32,17 @@ class Linearization:
     u0: np.ndarray
 
     @property
-    def statespace(self) -> control.StateSpace:
+    def statespace(self):
         """The same system as a python-control ``StateSpace``."""
+        import control  # on first use: importing python-control costs seconds (scipy.signal)
+
         return control.ss(self.A, self.B, self.C, self.D)
 
     @property
     def controllability_rank(self) -> int:
         """Rank of ``[B, AB, …, A^11 B]`` (eq. 2.44)."""
+        import control
+
         return int(np.linalg.matrix_rank(control.ctrb(self.A, self.B)))
 
     @property
