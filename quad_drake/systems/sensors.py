@@ -47,7 +47,7 @@ import numpy as np
 from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from quad_drake.dynamics.kinematics import body_rates_zxy, dcm_zxy
+from quad_drake.dynamics.kinematics import body_rates_zxy
 from quad_drake.systems.noise import SENSOR_NORMAL, SENSOR_UNIFORM, SeededNoise
 from quad_drake.vehicle import G
 
@@ -151,14 +151,12 @@ def quantise(value, low, high, bits):
 
 
 class SensorSteps:
-    """The sampler's arithmetic, one sample at a time, free of Drake: what :class:`SensorSampler`
-    does at each sample instant, and what :func:`readings_from_samples` does after a flight.
+    """The sampler's arithmetic, free of Drake: what :class:`SensorSampler` does at each sample
+    instant (one row of :meth:`run`), and what :func:`readings_from_samples` does after a flight
+    (all rows at once).
 
     A sample's inputs are the state ``x`` (12), the ideal ``specific_force`` (3), the
     ``rotor_speeds`` (4), six standard ``normals`` and one ``uniform`` draw in [0, 1).
-    Its result is ``(readings, altitude, valid, memory)``: the six quantised gyro and accelerometer
-    readings, the ranger's held reading and validity, and the filter memory (19) the next sample
-    starts from.
     """
 
     def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
@@ -185,58 +183,66 @@ class SensorSteps:
         self._high = np.repeat([c.gyro_range, c.accel_range_g * G], 3)
         self._tilt_limit = math.cos(c.altitude_max_tilt) - 1e-12
 
-    def first(self, x, specific_force, rotor_speeds, normals, uniform):
-        """Sample 0: the filters in steady state at the current input."""
-        u = self._ideal(x, specific_force)
-        return self._finish(u, u, self._std * normals, 0.0, x, rotor_speeds, uniform, held=0.0)
+    def run(self, x, specific_force, rotor_speeds, normals, uniform, memory=None, held=0.0):
+        """Samples from arrays with one row per sample (``uniform`` one column). ``memory`` is
+        the previous sample's filter memory (19) and ``held`` its held altitude; ``memory=None``
+        makes the first row sample 0, the filters in steady state at its input.
 
-    def next(self, memory, held, x, specific_force, rotor_speeds, normals, uniform):
-        """Sample k >= 1 from the previous sample's ``memory`` and held altitude: the exact
-        discrete filters advanced by one period."""
+        Returns ``(readings (N, 6), altitude (N,), valid (N,), memory)``: everything but the
+        filter recursion is evaluated on whole arrays, and a one-row call does the same
+        arithmetic as a row of a long one.
+        """
+        c, period = self.config, self.config.sample_period_s
         u = self._ideal(x, specific_force)
-        y = self._a * memory[6:12] + self._b_prev * memory[0:6] + self._b_now * u
-        n = self._a * memory[12:18] + self._noise_gain * normals
         omega = _mean_speed(rotor_speeds)
-        phase = math.fmod(memory[18] + omega * self.config.sample_period_s, 2 * np.pi)
-        return self._finish(u, y, n, phase, x, rotor_speeds, uniform, held)
+        rows = len(u)
+        y, n, phase = np.empty((rows, 6)), np.empty((rows, 6)), np.empty(rows)
+        for k in range(rows):
+            if k == 0 and memory is None:
+                y[0], n[0], phase[0] = u[0], self._std * normals[0], 0.0
+                continue
+            if k == 0:
+                u_prev, y_prev, n_prev, phase_prev = memory[0:6], memory[6:12], memory[12:18], memory[18]
+            else:
+                u_prev, y_prev, n_prev, phase_prev = u[k - 1], y[k - 1], n[k - 1], phase[k - 1]
+            y[k] = self._a * y_prev + self._b_prev * u_prev + self._b_now * u[k]
+            n[k] = self._a * n_prev + self._noise_gain * normals[k]
+            phase[k] = math.fmod(phase_prev + omega[k] * period, 2 * np.pi)
+        readings = quantise(y + n + self._em(omega[:, None], phase[:, None]), -self._high, self._high, c.adc_bits)
+        altitude, valid = self._range(x, (2.0 * np.asarray(uniform)[:, 0] - 1.0) * c.altitude_accuracy)
+        # An invalid reading holds the last valid one (``held`` before the first).
+        last = np.maximum.accumulate(np.where(valid, np.arange(rows), -1))
+        altitude = np.where(last >= 0, altitude[np.maximum(last, 0)], held)
+        return readings, altitude, valid.astype(float), np.concatenate([u[-1], y[-1], n[-1], [phase[-1]]])
 
     def _ideal(self, x, specific_force):
-        """Ideal analogue inputs of the six channels: true body rates and scaled specific force."""
-        u = np.empty(6)
-        u[:3] = body_rates_zxy(float(x[6]), float(x[8]), float(x[9]), float(x[10]), float(x[11]))
-        u[3:] = self.accel_scale * specific_force
-        return u
+        """Ideal analogue inputs of the six channels (rows): true body rates, scaled specific force."""
+        x = np.asarray(x, dtype=float)
+        rates = body_rates_zxy(x[:, 6], x[:, 8], x[:, 9], x[:, 10], x[:, 11])
+        return np.column_stack([*rates, self.accel_scale * np.asarray(specific_force)])
 
     def _em(self, omega, phase):
-        """Filtered EM sinusoid at the sample instant: exact steady-state gain and lag."""
+        """Filtered EM sinusoid at the sample instants: exact steady-state gain and lag."""
         ratio = omega / (2 * np.pi) / self._cutoff
         return self._em_amplitude / np.sqrt(1 + ratio**2) * np.sin(phase + self.em_phase - np.arctan(ratio))
 
-    def _finish(self, u, y, n, phase, x, rotor_speeds, uniform, held):
-        """Filtered signal + noise + EM, clipped and quantised; the ranger (its uniform error in
-        [-1, 1] times the accuracy)."""
-        c = self.config
-        readings = quantise(y + n + self._em(_mean_speed(rotor_speeds), phase), -self._high, self._high, c.adc_bits)
-        altitude, valid = self._range(x, (2.0 * float(uniform) - 1.0) * c.altitude_accuracy)
-        return readings, (altitude if valid else held), float(valid), np.concatenate([u, y, n, [phase]])
-
     def _range(self, x, error):
-        """Ranger reading (m) and validity: slant range along body z to flat ground (7.2.1)."""
+        """Ranger readings (m) and validity: slant range along body z to flat ground (7.2.1)."""
         c = self.config
-        cos_tilt = dcm_zxy(float(x[6]), float(x[7]), float(x[8]))[2, 2]
-        height = c.ground_z - x[2]
-        if cos_tilt < self._tilt_limit:
-            return 0.0, False
-        slant = height / cos_tilt
-        if not c.altitude_min <= slant <= c.altitude_max:
-            return 0.0, False
+        x = np.asarray(x, dtype=float)
+        cos_tilt = np.cos(x[:, 7]) * np.cos(x[:, 6])  # the (3, 3) entry of R_zxy (eq. 2.22)
+        height = c.ground_z - x[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slant = height / cos_tilt
+        valid = (cos_tilt >= self._tilt_limit) & (c.altitude_min <= slant) & (slant <= c.altitude_max)
         reading = (slant * cos_tilt if c.tilt_compensation else slant) + error
-        return float(quantise(reading, 0.0, c.altitude_max, c.adc_bits)), True
+        return np.where(valid, quantise(np.where(valid, reading, 0.0), 0.0, c.altitude_max, c.adc_bits), 0.0), valid
 
 
-def _mean_speed(rotor_speeds) -> float:
-    """Mean absolute rotor speed (rad/s): the EM frequency."""
-    return (abs(rotor_speeds[0]) + abs(rotor_speeds[1]) + abs(rotor_speeds[2]) + abs(rotor_speeds[3])) / 4.0
+def _mean_speed(rotor_speeds):
+    """Mean absolute rotor speed per row (rad/s): the EM frequency."""
+    speeds = np.abs(np.asarray(rotor_speeds, dtype=float))
+    return (speeds[:, 0] + speeds[:, 1] + speeds[:, 2] + speeds[:, 3]) / 4.0
 
 
 SENSOR_INPUTS = ("x", "specific_force", "rotor_speeds", "normals", "uniform")
@@ -257,16 +263,12 @@ def readings_from_samples(steps: SensorSteps, samples: dict) -> dict:
     """
     rows = len(samples["x"])
     out = {name: np.zeros((rows, 3 if name in ("gyro", "accel") else 1)) for name in SENSOR_OUTPUTS}
-    memory = held = None
-    for k in range(rows - 1):
-        inputs = [samples[name][k + 1 if name in ("normals", "uniform") else k] for name in SENSOR_INPUTS]
-        inputs[-1] = inputs[-1][0]
-        if k == 0:
-            readings, held, valid, memory = steps.first(*inputs)
-        else:
-            readings, held, valid, memory = steps.next(memory, held, *inputs)
-        out["gyro"][k + 1], out["accel"][k + 1] = readings[:3], readings[3:]
-        out["altitude"][k + 1, 0], out["altitude_valid"][k + 1, 0] = held, valid
+    if rows < 2:
+        return out
+    inputs = [samples[name][1:] if name in ("normals", "uniform") else samples[name][:-1] for name in SENSOR_INPUTS]
+    readings, altitude, valid, _ = steps.run(*inputs)
+    out["gyro"][1:], out["accel"][1:] = readings[:, :3], readings[:, 3:]
+    out["altitude"][1:, 0], out["altitude_valid"][1:, 0] = altitude, valid
     return out
 
 
@@ -341,25 +343,16 @@ class SensorSampler(LeafSystem):
             self.DeclareStateOutputPort(name, group)
         self.DeclarePeriodicDiscreteUpdateEvent(config.sample_period_s, 0.0, self._sample)
 
-    def _read(self, context):
-        values = [port.Eval(context) for port in self._inputs]
-        values[-1] = values[-1][0]
-        return values
-
     def _sample(self, context, discrete_state):
-        """Sample k (periodic event at ``k T``)."""
+        """Sample k (periodic event at ``k T``): one row of :meth:`SensorSteps.run`."""
         taken = context.get_discrete_state(self._taken).value()[0]
-        if taken == 0:
-            self._write(discrete_state, *self.steps.first(*self._read(context)))
-        else:
-            memory = context.get_discrete_state(self._memory).value()
-            held = context.get_discrete_state(self._altitude).value()[0]
-            self._write(discrete_state, *self.steps.next(memory, held, *self._read(context)))
-        discrete_state.set_value(self._taken, [taken + 1])
-
-    def _write(self, discrete_state, readings, altitude, valid, memory):
-        discrete_state.set_value(self._gyro, readings[:3])
-        discrete_state.set_value(self._accel, readings[3:])
-        discrete_state.set_value(self._altitude, [altitude])
-        discrete_state.set_value(self._valid, [valid])
+        rows = [port.Eval(context)[None, :] for port in self._inputs]
+        memory = None if taken == 0 else context.get_discrete_state(self._memory).value()
+        held = context.get_discrete_state(self._altitude).value()[0]
+        readings, altitude, valid, memory = self.steps.run(*rows, memory=memory, held=held)
+        discrete_state.set_value(self._gyro, readings[0, :3])
+        discrete_state.set_value(self._accel, readings[0, 3:])
+        discrete_state.set_value(self._altitude, altitude)
+        discrete_state.set_value(self._valid, valid)
         discrete_state.set_value(self._memory, memory)
+        discrete_state.set_value(self._taken, [taken + 1])
