@@ -13,6 +13,8 @@ from quad_drake.analysis.envelope import (
     compare,
     envelope,
     envelope_report,
+    fit_disk,
+    mirror_symmetric,
     nonlinear_check,
     operating_point,
     plot_envelope,
@@ -80,6 +82,37 @@ def test_hover_is_stable_and_both_readings_have_a_disk(results, weights):
 def test_thesis_weights_reproduce_the_thesis_disk(results):
     """Eq. 4.13: r_s = 60° (fitted "by inspection") for the thesis's weights."""
     assert abs(results["thesis"].disks["worst"].r_s_deg - 60.0) < 2.0
+
+
+R_S_DEG = {"thesis": {"worst": 58.98, "hover": 65.46}, "identity": {"worst": 48.64, "hover": 50.41}}
+"""r_s of both readings as docs/reproduction-ch4.md reports them (computed before issue 12's speed-up)."""
+
+
+@pytest.mark.parametrize("weights", ["thesis", "identity"])
+def test_r_s_keeps_its_reported_values(results, weights):
+    for reading, value in R_S_DEG[weights].items():
+        assert results[weights].disks[reading].r_s_deg == pytest.approx(value, abs=0.05), reading
+
+
+def test_the_loop_is_mirror_symmetric_and_an_asymmetric_gain_is_refused(results):
+    """The envelope computes one quadrant: (±theta, ±phi) must give one spectrum. Checked on the
+    unfolded closed form (``_closed_form_abscissa``), and a gain coupling pitch to roll is refused."""
+    rng = np.random.default_rng(3)
+    theta, phi = rng.uniform(0, math.pi / 2, (2, 50))
+    u1 = rng.uniform(DRAGANFLYER_V.limits.u1_min, DRAGANFLYER_V.limits.u1_max, 50)
+    for weights in ("thesis", "identity"):
+        K = results[weights].K
+        assert mirror_symmetric(K)
+        base = _closed_form_abscissa(theta, phi, u1, K)
+        for s_theta, s_phi in ((-1, 1), (1, -1), (-1, -1)):
+            np.testing.assert_allclose(_closed_form_abscissa(s_theta * theta, s_phi * phi, u1, K), base,
+                                       rtol=0, atol=1e-12)
+    coupled = results["identity"].K.copy()
+    coupled[2, 6] = 0.1  # pitch torque from roll
+    assert not mirror_symmetric(coupled)
+    result = results["identity"]
+    with pytest.raises(ValueError, match="mirror symmetries"):
+        fit_disk(result.theta, result.phi, result.abscissa["worst"], result.u1_values, coupled)
 
 
 def test_r_s_does_not_depend_on_the_grid(results):

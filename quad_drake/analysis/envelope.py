@@ -15,12 +15,16 @@ Two readings of the stability set are computed:
 
 For each reading ``r_s`` is the radius of the largest origin-centred disk ``theta² + phi² <= r²``
 (eq. 4.13) inside the stable set: first the smallest radius of an unstable grid point, then a
-1-D bisection along rays near that direction (and a local search over the ray direction), so r_s
-is resolved far below the grid spacing.
+1-D root search (false position) along rays near that direction and a local search over the ray
+direction, so r_s is resolved far below the grid spacing.
 
 The grid uses :func:`closed_form_ab` (A, B derived by hand from eq. 2.31), vectorised; it is
 checked against Drake's AutoDiff linearisation :func:`quad_drake.dynamics.linear.linearize`
 (the independent route, used by :func:`spectral_abscissa`) in ``tests/test_envelope.py``.
+Nearly all the time goes into LAPACK's eigenvalue routine on 12 × 12 matrices (about 0.1 ms
+each, already one batched call per step), so the work is cut by asking for fewer matrices: the
+loop's mirror symmetries (:data:`MIRRORS`) leave one quadrant to compute, the hover reading reuses
+the worst reading's u1 = g sample, and false position needs a third of bisection's steps.
 
 :func:`nonlinear_check` flies the nonlinear closed loop from tilted initial attitudes on rings of
 growing radius and :func:`compare` lists where that disagrees with the linear answer. The linear
@@ -101,9 +105,33 @@ def spectral_abscissa(theta: float, phi: float, u1: float, K, vehicle: Vehicle =
     return float(np.max(np.linalg.eigvals(lin.A - lin.B @ np.asarray(K)).real))
 
 
+MIRRORS = (((0, 3, 7, 10), (2,)), ((1, 4, 6, 9), (1,)))
+"""The loop's two mirror symmetries, as (states, inputs) whose signs flip: x, vx, theta, q and u3
+(theta → −theta), y, vy, phi, p and u2 (phi → −phi). A(theta, phi, u1) and B(theta, phi) map into
+each other under them (sin is odd, cos even), and so does the hover LQR gain of a diagonal Q, R
+(:func:`mirror_symmetric`); then ``A − B K`` at (±theta, ±phi) are similar matrices with one
+spectrum, and the abscissa is computed at (|theta|, |phi|): a quarter of the grid and of the rays."""
+
+
+def mirror_symmetric(K, rtol: float = 1e-12) -> bool:
+    """``K`` maps into itself under both :data:`MIRRORS`: no gain couples a flipped input to an
+    unflipped state or the reverse (beyond ``rtol`` × its largest gain)."""
+    K = np.asarray(K, float)
+    for states, inputs in MIRRORS:
+        flip_x, flip_u = np.ones(12), np.ones(4)
+        flip_x[list(states)], flip_u[list(inputs)] = -1.0, -1.0
+        if np.any(np.abs(K[np.outer(flip_u, flip_x) < 0]) > rtol * np.abs(K).max()):
+            return False
+    return True
+
+
 def _abscissa(theta, phi, u1, K) -> np.ndarray:
-    """Vectorised spectral abscissa from the closed form (inputs broadcast)."""
-    A, B = closed_form_ab(theta, phi, u1)
+    """Vectorised spectral abscissa from the closed form (inputs broadcast), evaluated at
+    (|theta|, |phi|) (:data:`MIRRORS`; a gain without the symmetry is refused)."""
+    if not mirror_symmetric(K):
+        raise ValueError("the envelope needs a gain with the loop's mirror symmetries (a diagonal Q, R): "
+                         "no gain may couple theta's or phi's mirrored states to the others")
+    A, B = closed_form_ab(np.abs(theta), np.abs(phi), u1)
     return np.linalg.eigvals(A - B @ K).real.max(axis=-1)
 
 
@@ -131,12 +159,13 @@ class DiskFit:
     """The largest origin-centred disk inside one reading's stable set (eq. 4.13)."""
 
     r_s: float
-    """Radius (rad), resolved by bisection along rays (the grid's inscribed radius if the whole
+    """Radius (rad), resolved by a root search along rays (the grid's inscribed radius if the whole
     grid is stable)."""
     r_grid: float
     """Smallest radius of an unstable grid point (rad): an upper bound on r_s (inf if none)."""
     direction: float
-    """Ray angle alpha of the limiting boundary point, theta = r cos(alpha), phi = r sin(alpha) (rad)."""
+    """Ray angle alpha of the limiting boundary point, theta = r cos(alpha), phi = r sin(alpha) (rad),
+    in [0, pi/2]: the point's mirror images (±theta, ±phi) limit the disk too (:data:`MIRRORS`)."""
     u1: float
     """Thrust (m/s^2) that makes the limiting point unstable."""
 
@@ -220,32 +249,38 @@ class EnvelopeResult:
 def _ray_crossing(alpha, r_lo, r_hi, u1_values, K, step, tol):
     """Smallest first-crossing radius over the rays ``alpha`` (worst abscissa becomes >= 0).
 
-    Vectorised over rays: a scan of [r_lo, r_hi] with ``step``, then a bisection to ``tol`` of the
-    rays whose bracket can still hold the minimum. Returns per-ray radii where the bisected rays
-    carry their crossing and the others (pruned, or stable over the whole interval) ``inf``.
-    Assumes the rays are stable at ``r_lo`` (checked by the caller).
+    Vectorised over rays: a scan of [r_lo, r_hi] with ``step`` brackets each ray's first crossing,
+    then false position with the Illinois rule (the abscissa is continuous along a ray; the end
+    that stays twice has its value halved, so both ends converge) narrows the brackets that can
+    still hold the minimum to ``tol``. Returns per-ray radii where the refined rays carry their
+    crossing (the unstable end of the bracket) and the others (pruned, or stable over the whole
+    interval) ``inf``. Assumes the rays are stable at ``r_lo`` (checked by the caller).
     """
     alpha = np.atleast_1d(np.asarray(alpha, float))
     radii = np.arange(r_lo, r_hi + step, step)
-    c, s = np.cos(alpha)[:, None], np.sin(alpha)[:, None]
-    worst, _ = _abscissa_over_u1(radii * c, radii * s, u1_values, K)  # (rays, radii)
+    c, s = np.cos(alpha), np.sin(alpha)
+    worst, _ = _abscissa_over_u1(radii * c[:, None], radii * s[:, None], u1_values, K)  # (rays, radii)
     unstable = worst >= 0.0
     found = unstable.any(axis=1)
+    rays = np.arange(alpha.size)
     first = np.where(found, unstable.argmax(axis=1), 0)
-    hi = radii[first]
-    lo = np.where(first > 0, radii[np.maximum(first - 1, 0)], r_lo)
-    # first == 0 means unstable already at r_lo: leave lo == hi (the caller avoids this).
+    before = np.maximum(first - 1, 0)  # first == 0 (unstable at r_lo) leaves lo == hi: the caller avoids it
+    lo, f_lo, hi, f_hi = radii[before], worst[rays, before], radii[first], worst[rays, first]
+    moved = np.zeros(alpha.size)  # +1: the last step moved hi, −1: lo
     active = found.copy()
     while True:
         active &= lo <= hi[active].min() if active.any() else False  # cannot beat the best bracket
-        todo = active & (hi - lo > tol)
-        if not todo.any():
+        todo = np.flatnonzero(active & (hi - lo > tol))
+        if not todo.size:
             break
-        mid = 0.5 * (lo[todo] + hi[todo])
-        w, _ = _abscissa_over_u1(mid * c[todo, 0], mid * s[todo, 0], u1_values, K)
-        bad = w >= 0.0
-        hi[todo] = np.where(bad, mid, hi[todo])
-        lo[todo] = np.where(bad, lo[todo], mid)
+        r = (lo[todo] * f_hi[todo] - hi[todo] * f_lo[todo]) / (f_hi[todo] - f_lo[todo])
+        r = np.clip(r, lo[todo] + tol / 4, hi[todo] - tol / 4)
+        f, _ = _abscissa_over_u1(r * c[todo], r * s[todo], u1_values, K)
+        bad, good = todo[f >= 0.0], todo[f < 0.0]
+        f_lo[bad[moved[bad] > 0]] *= 0.5
+        f_hi[good[moved[good] < 0]] *= 0.5
+        hi[bad], f_hi[bad], moved[bad] = r[f >= 0.0], f[f >= 0.0], 1.0
+        lo[good], f_lo[good], moved[good] = r[f < 0.0], f[f < 0.0], -1.0
     return np.where(active, hi, np.inf)
 
 
@@ -253,16 +288,21 @@ N_RAYS = 360
 """Evenly spread rays of :func:`fit_disk`'s first pass (besides those through unstable grid points)."""
 
 
-def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
+def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9, xatol: float = 1e-6) -> DiskFit:
     """Largest origin-centred disk inside ``abscissa < 0`` (grid), refined along rays.
+
+    The stable set is mirror-symmetric in theta and phi (:data:`MIRRORS`), so only rays of the
+    first quadrant are searched (each stands for its four mirror images), and the limiting point
+    is reported in that quadrant.
 
     1. ``r_grid`` = the smallest radius of an unstable grid point (an upper bound on r_s).
     2. Rays at the directions of all unstable grid points within ~2 spacings of ``r_grid`` plus
-       360 evenly spread rays are scanned from ``r_grid − 2·spacing`` (from 0 on any ray that is
-       unstable there) to ``r_grid`` and bisected to ``tol`` at their first crossing (rays that
-       cannot beat the best bracket are dropped).
-    3. A bounded Brent search (:func:`scipy.optimize.minimize_scalar`) over the direction, within
-       one even-ray spacing of the best ray.
+       the 91 of 360 evenly spread rays in [0°, 90°] are scanned from ``r_grid − 2·spacing``
+       (from 0 on any ray that is unstable there) to ``r_grid`` in half spacings, and their first
+       crossing is refined to ``tol`` (:func:`_ray_crossing`; rays that cannot beat the best
+       bracket are dropped).
+    3. A bounded Brent search (:func:`scipy.optimize.minimize_scalar`, ``xatol``) over the
+       direction, within one even-ray spacing of the best ray.
     """
     TH, PH = np.meshgrid(theta, phi, indexing="ij")
     R = np.hypot(TH, PH)
@@ -273,7 +313,8 @@ def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
         return DiskFit(r_s=r_in, r_grid=math.inf, direction=0.0, u1=float("nan"))
     r_grid = float(R[unstable].min())
     near = unstable & (R <= r_grid + 2 * spacing)
-    alphas = np.concatenate([np.arctan2(PH[near], TH[near]), np.linspace(-math.pi, math.pi, N_RAYS, endpoint=False)])
+    alphas = np.unique(np.concatenate([np.arctan2(np.abs(PH[near]), np.abs(TH[near])),
+                                       np.linspace(0.0, math.pi / 2, N_RAYS // 4 + 1)]))
     r_lo = max(0.0, r_grid - 2 * spacing)
     r_hi = r_grid
     step = spacing / 2
@@ -293,18 +334,19 @@ def fit_disk(theta, phi, abscissa, u1_values, K, tol: float = 1e-9) -> DiskFit:
     radii = crossing(alphas)
     best = int(np.argmin(radii))
     a_best, r_best = float(alphas[best]), float(radii[best])
-    # Bounded Brent search (scipy) over the direction, within one even-ray spacing of the best ray;
-    # a ray that does not cross below r_grid counts as r_grid (keeps the objective finite).
+    # Bounded Brent search (scipy) over the direction, within one even-ray spacing of the best ray
+    # (it may cross an axis: the mirror image of a ray is the same ray); a ray that does not cross
+    # below r_grid counts as r_grid (keeps the objective finite).
     span = 2 * math.pi / N_RAYS
     search = minimize_scalar(lambda alpha: min(float(crossing(alpha)[0]), r_grid), method="bounded",
-                             bounds=(a_best - span, a_best + span), options={"xatol": 1e-10})
+                             bounds=(a_best - span, a_best + span), options={"xatol": xatol})
     if search.fun < r_best:
         a_best, r_best = float(search.x), float(search.fun)
     r_best = min(r_best, r_grid)
+    a_best = math.atan2(abs(math.sin(a_best)), abs(math.cos(a_best)))  # the first quadrant's image
     # The u1 that makes the limiting point unstable.
     out = r_best + 10 * tol
     _, idx = _abscissa_over_u1(out * math.cos(a_best), out * math.sin(a_best), u1_values, K)
-    a_best = math.remainder(a_best, 2 * math.pi)
     return DiskFit(r_s=r_best, r_grid=r_grid, direction=a_best, u1=float(np.asarray(u1_values)[int(idx)]))
 
 
@@ -326,9 +368,15 @@ def envelope(
     K = lqr_gain(vehicle, weights)
     u1 = default_u1_values(vehicle) if u1_values is None else np.unique(np.asarray(u1_values, float))
     grid = np.radians(np.linspace(-max_angle_deg, max_angle_deg, n))
-    TH, PH = np.meshgrid(grid, grid, indexing="ij")
-    worst, idx = _abscissa_over_u1(TH, PH, u1, K)
-    hover = _abscissa(TH, PH, G, K)
+    # One eigenvalue call for every point of the grid's first quadrant (|theta|, |phi|; the rest
+    # are mirror images, MIRRORS) and every u1 of either reading (g is among the default samples).
+    half, mirror = np.unique(np.abs(grid), return_inverse=True)
+    u1_all = np.union1d(u1, [G])
+    TH, PH = np.meshgrid(half, half, indexing="ij")
+    values = _abscissa(TH[..., None], PH[..., None], u1_all, K)[mirror][:, mirror]  # (n, n, u1_all)
+    sampled = values[..., np.isin(u1_all, u1)]
+    worst, idx = sampled.max(axis=-1), sampled.argmax(axis=-1)
+    hover = values[..., int(np.flatnonzero(u1_all == G)[0])]
     abscissa = {"worst": worst, "hover": hover}
     disks = {
         "worst": fit_disk(grid, grid, worst, u1, K),
