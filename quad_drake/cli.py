@@ -26,6 +26,8 @@ from quad_drake.analysis.sweep_limits import (
     MAX_WORKERS,
     REGISTERED_FUNCTIONS,
     SCHEDULER_ADDRESS,
+    SweepSpecError,
+    check_scheduler,
 )
 from quad_drake.atomic import check_writable, signals_deferred
 from quad_drake.limits import (
@@ -211,10 +213,16 @@ def cmd_envelope(args) -> int:
     from quad_drake.analysis.envelope import envelope_report
     from quad_drake.atomic import write_json_atomic
 
+    if args.scheduler is not None:
+        try:
+            check_scheduler(args.scheduler)
+        except SweepSpecError as err:
+            return _fail(f"envelope: --{err}")
     json_path = _output_file(args.json)
     out = _output_dir(args, Path(args.out))
     out.mkdir(parents=True, exist_ok=True)
-    report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid, nonlinear=args.nonlinear)
+    report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid, nonlinear=args.nonlinear,
+                             workers=args.workers, scheduler=args.scheduler, progress=True)
     if json_path is not None:
         write_json_atomic(json_path, report)
     print(f"weights {args.weights}: r_s = {report['r_s_deg']} deg ({' and '.join(report['checks'])} checks)")
@@ -328,7 +336,11 @@ def build_parser() -> argparse.ArgumentParser:
     envelope.add_argument("--grid", type=cli_type(GRID, integer=True), default=61,
                           help=f"points per angle axis, {GRID} (default 61)")
     envelope.add_argument("--nonlinear", action="store_true",
-                          help="also fly the nonlinear ring check and compare (minutes for the thesis weights)")
+                          help="also fly the nonlinear ring check and compare: a sweep of 64 flights, each "
+                               "stopped once its verdict is clear (about 2 min on 2 workers for the thesis weights)")
+    envelope.add_argument("--workers", type=cli_type(WORKERS, integer=True), default=None,
+                          help=f"--nonlinear: worker processes, {WORKERS} (default: CPU count)")
+    envelope.add_argument("--scheduler", help=f"--nonlinear: fly on this Dask scheduler, {SCHEDULER_ADDRESS}")
     envelope.add_argument("--json", help="write the report as JSON here")
     envelope.add_argument("--out", default="out/envelope", help="figure directory (default out/envelope)")
     envelope.set_defaults(run=cmd_envelope)

@@ -1,14 +1,17 @@
 """Stability envelope (section 4.2.2, eq. 4.12–4.13): closed form against Drake, r_s against an
-independent eigenvalue computation, and the nonlinear ring check."""
+independent eigenvalue computation, and the nonlinear ring check (early-stopped flights against
+full-length ones, through the sweep engine)."""
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from quad_drake.analysis.envelope import (
     READINGS,
+    RING_FUNCTION,
     closed_form_ab,
     compare,
     envelope,
@@ -18,9 +21,13 @@ from quad_drake.analysis.envelope import (
     nonlinear_check,
     operating_point,
     plot_envelope,
+    ring_flight,
     spectral_abscissa,
 )
+from quad_drake.analysis.sweep import run_sweep
+from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
+from quad_drake.simulation import FlightDivergedError, simulate
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
@@ -154,12 +161,101 @@ def test_identity_r_s_against_independent_eigenvalues(results, reading):
     assert drake_abscissa(theta, phi, disk.u1, K) >= 0
 
 
+def full_length_verdict(weights, theta0, phi0, duration):
+    """The verdict as the ring check gave it before flights stopped early: ``simulate`` the whole
+    flight, then judge its last sample (0.25 m, 2°, returning below 1 % of the largest excursion)."""
+    built = build_lqr_diagram(LqrConfig(model="control", weights=weights, delay_s=0.0, sensors=None,
+                                        control_period_s=0.05))
+    try:
+        log = simulate(built, operating_point(theta0, phi0, G)[0], duration)
+    except FlightDivergedError:
+        return "diverged"
+    x = log["x"]
+    position, excursion = np.linalg.norm(x[-1, :3]), np.max(np.linalg.norm(x[:, :3], axis=1))
+    attitude = np.degrees(np.max(np.abs(x[-1, 6:9])))
+    if position < 0.25 and attitude < 2.0:
+        return "recovered"
+    return "returning" if attitude < 2.0 and position < 0.01 * excursion else "not recovered"
+
+
+def verdict(run):
+    return ("diverged" if run["diverged"] else "recovered" if run["recovered"]
+            else "returning" if run["returning"] else "not recovered")  # fmt: skip
+
+
+def tilt(radius_deg, alpha_deg):
+    r, a = math.radians(radius_deg), math.radians(alpha_deg)
+    return r * math.cos(a), r * math.sin(a)
+
+
+@pytest.mark.parametrize(("weights", "radius_deg", "alpha_deg", "duration", "stop"), [
+    ("identity", 60, 0, 20.0, "forecast"),  # recovered, outside the linear set S
+    ("thesis", 80, 0, 40.0, "diverged"),  # the state leaves its range at 29.6 s
+    ("thesis", 20, 0, 200.0, "forecast"),  # still returning at 200 s (12 m from 2 km away)
+    ("thesis", 10, 45, 120.0, "duration"),  # attitude 1.95° at the end: too close to 2° to forecast
+])  # fmt: skip
+def test_early_stopped_verdict_is_the_full_length_one(weights, radius_deg, alpha_deg, duration, stop):
+    theta0, phi0 = tilt(radius_deg, alpha_deg)
+    early = ring_flight(theta0, phi0, weights, duration)
+    assert early["stop"] == stop
+    assert (early["flown_s"] < duration) == (stop != "duration")
+    assert verdict(early) == full_length_verdict(weights, theta0, phi0, duration)
+    full = ring_flight(theta0, phi0, weights, duration, early_stop=False)
+    assert full["stop"] == ("diverged" if stop == "diverged" else "duration") and verdict(full) == verdict(early)
+    if stop == "forecast":  # the forecast end point is close to the flown one
+        assert early["final_position_error_m"] == pytest.approx(full["final_position_error_m"], rel=0.05, abs=1e-6)
+        assert early["max_excursion_m"] == pytest.approx(full["max_excursion_m"], rel=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("radius_deg", "alpha_deg", "expected"), [
+    (10, 0, "recovered"),  # 1 km away, back within 4 cm at 600 s
+    (50, 0, "recovered"),  # the largest forecast error of the 64 default runs (2 %)
+    (50, 45, "recovered"),
+    (70, 0, "returning"),  # 2.3 m short at 600 s, after a 9.6 km excursion
+    (80, 0, "diverged"),
+])  # fmt: skip
+def test_early_stopped_verdicts_of_the_default_thesis_check(radius_deg, alpha_deg, expected):
+    """The thesis weights at the default 600 s: early stops against full-length flights (minutes)."""
+    theta0, phi0 = tilt(radius_deg, alpha_deg)
+    early = ring_flight(theta0, phi0, "thesis", 600.0)
+    assert early["stop"] != "duration" and early["flown_s"] < 400.0
+    assert verdict(early) == full_length_verdict("thesis", theta0, phi0, 600.0) == expected
+
+
 def test_nonlinear_small_ring_recovers_for_identity_weights(results):
     rows = nonlinear_check("identity", radii_deg=(10,), directions=4, duration=20.0)
     assert len(rows) == 1 and rows[0]["runs"] == 4
     assert rows[0]["recovery_fraction"] == 1.0 and rows[0]["diverged"] == 0
+    assert rows[0]["stopped_early"] == 4 and rows[0]["flown_s"] < 4 * 20.0
     table = compare(results["identity"], rows)
     assert table[0]["linear_disk"] == "stable" and table[0]["agree"]
+
+
+def test_nonlinear_check_runs_on_the_sweep_engine():
+    """Two local workers give the in-process verdicts and numbers; the ring flight is a registered
+    sweep function (no allow_callable) and each run's verdict is its full-length flight's."""
+    args = dict(radii_deg=(20, 80), directions=2, duration=40.0)
+    pooled = nonlinear_check("thesis", workers=2, **args)
+    local = nonlinear_check("thesis", workers=1, **args)
+    assert pooled == local
+    runs = [run for row in local for run in row["runs_detail"]]
+    assert [verdict(run) for run in runs] == [
+        full_length_verdict("thesis", math.radians(run["theta0_deg"]), math.radians(run["phi0_deg"]), 40.0)
+        for run in runs]
+    assert [row["diverged"] for row in local] == [0, 2]
+    table = run_sweep([{"theta0_rad": 0.1, "phi0_rad": 0.0, "weights": "identity", "duration_s": 5.0}],
+                      workers=1, progress=False, function=RING_FUNCTION)
+    assert table.attrs["allowed_callable"] is False and bool(table["ok"].iloc[0]) and table["recovered"].iloc[0]
+
+
+def test_ring_flight_refuses_bad_input():
+    with pytest.raises(ValueError, match="duration_s must be"):
+        ring_flight(0.1, 0.0, "identity", duration_s=0.0)
+    with pytest.raises(ValueError, match="unknown LQR weights"):
+        ring_flight(0.1, 0.0, "none", duration_s=5.0)
+    with pytest.raises(ValueError, match="registered vehicles"):
+        nonlinear_check("identity", radii_deg=(10,), directions=1, vehicle=replace(DRAGANFLYER_V, mass=1.0))
 
 
 def test_plot_and_report(results, tmp_path):
@@ -172,6 +268,12 @@ def test_plot_and_report(results, tmp_path):
     json.dumps(report)
     assert report["checks"] == ["linear", "nonlinear"] and len(report["figures"]) == 2
     assert report["r_s_deg"] == linear["r_s_deg"]
+    early = report["nonlinear"]["early_stop"]
+    assert early["enabled"] and early["flights"] == 4 == sum(early["by_stop"].values())
+    assert early["stopped_early"] == early["by_stop"]["forecast"] + early["by_stop"]["diverged"]
+    assert 0 < early["mean_flown_s"] <= 10.0
+    assert [run["flown_s"] for run in report["nonlinear"]["runs"]] and all(
+        run["stop"] in ("forecast", "diverged", "duration") for run in report["nonlinear"]["runs"])
     assert set(report["r_s_deg"]) == set(READINGS)
     assert [row["radius_deg"] for row in report["comparison"]] == [10.0, 60.0]
     for figure in report["figures"]:

@@ -45,6 +45,7 @@ from quad_drake.atomic import json_safe
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
 from quad_drake.plots import plt, save_figure
+from quad_drake.simulation import DIVERGENCE_LIMIT
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
@@ -479,9 +480,15 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
     if rows:
         r0 = rows[0]
         ax2.set_title(f"{r0['model']} model, delay {r0['delay_s']} s, {r0['duration_s']:g} s flights")
+        flights = sum(row["runs"] for row in rows)
+        stopped = sum(row["stopped_early"] for row in rows)
+        mean = sum(row["flown_s"] for row in rows) / flights
+        fig.suptitle(f"Checks: linear and nonlinear. Nonlinear check: {flights} flights, {stopped} stopped early "
+                     f"once their verdict was clear (recovered, returning or diverged; mean {mean:.0f} s flown "
+                     f"of {r0['duration_s']:g} s)", fontsize=10)
     ax2.legend(loc="best", fontsize=8)
     ax2.grid(True, alpha=0.3)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
     return save_figure(fig, path)
 
 
@@ -493,6 +500,193 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
 RETURNING_FRACTION = 0.01
 """A non-recovered run whose final position error is below this fraction of its largest excursion
 (attitude within tolerance) is reported as still *returning*."""
+
+RING_FUNCTION = "quad_drake.analysis.envelope:ring_flight"
+"""The sweep function of the ring check (registered in :mod:`quad_drake.analysis.sweep_limits`)."""
+
+CHECK_S = 5.0
+"""A ring flight is flown in chunks of this many seconds (a whole number of control periods) and
+judged after each (docs/decisions.md, "The ring check stops early")."""
+LINEAR_ATTITUDE_DEG = 5.0
+"""The hover forecast is trusted while the attitude stays within this angle, over the chunk just
+flown and over the whole forecast: there eq. 2.31's sines and cosines differ from their
+linearisation by < 0.4 %."""
+VERDICT_MARGIN = 1.25
+"""A forecast verdict is taken only if every threshold it depends on is cleared by this factor
+(the forecast is below threshold / 1.25 or above threshold × 1.25)."""
+
+
+def _verdict(position_error_m, attitude_deg, excursion_m, position_tol_m, attitude_tol_deg, margin=1.0):
+    """``"recovered"``, ``"returning"`` or ``"not recovered"`` (:func:`nonlinear_check`) from the
+    final position error, largest attitude angle and largest excursion; None if a threshold the
+    verdict depends on is not cleared by ``margin`` (a factor)."""
+
+    def below(value, threshold):  # True, False, or None when within the margin
+        return True if value < threshold / margin else False if value >= threshold * margin else None
+
+    attitude_ok = below(attitude_deg, attitude_tol_deg)
+    if attitude_ok is None:
+        return None
+    if not attitude_ok:
+        return "not recovered"
+    close = below(position_error_m, position_tol_m)
+    if close is None:
+        return None
+    if close:
+        return "recovered"
+    still = below(position_error_m, RETURNING_FRACTION * excursion_m)
+    return None if still is None else "returning" if still else "not recovered"
+
+
+class _HoverForecast:
+    """The linearised hover loop sampled at the control period (eq. 2.31 at hover through Drake's
+    zero-order-hold ``DiscreteTimeApproximation``, the LQR acting on the measurement ``n`` periods
+    old): ``z_(k+1) = Phi z_k`` on ``z_k = (x_k, x_(k−1), ..., x_(k−n))``, exact for the linear
+    loop the LQR was designed on."""
+
+    BLOCK = 200
+
+    def __init__(self, vehicle: Vehicle, weights: str, delay_s: float, period_s: float):
+        from pydrake.systems.analysis import DiscreteTimeApproximation
+        from pydrake.systems.primitives import LinearSystem
+
+        from quad_drake.dynamics.linear import hover_linearization
+
+        lin = hover_linearization(vehicle)
+        discrete = DiscreteTimeApproximation(LinearSystem(lin.A, lin.B, np.zeros((0, 12)), np.zeros((0, 4))),
+                                             period_s)
+        self.delay_steps = n = round(delay_s / period_s)
+        size = 12 * (n + 1)
+        phi = np.zeros((size, size))
+        phi[:12, :12] = discrete.A()
+        phi[:12, 12 * n:] -= discrete.B() @ lqr_gain(vehicle, weights)
+        phi[12:, :-12] = np.eye(12 * n)  # the delay line shifts
+        powers = [np.eye(size)]
+        for _ in range(self.BLOCK):
+            powers.append(phi @ powers[-1])
+        self._powers, self._jump = np.array(powers[:-1]), powers[-1]  # Phi^0..Phi^(B-1), Phi^B
+
+    def states(self, recent: np.ndarray, steps: int) -> np.ndarray:
+        """x_k for k = 0..steps (rows) from ``recent`` (12, ≥ n + 1): the logged states up to now."""
+        z = recent[:, ::-1][:, : self.delay_steps + 1].T.reshape(-1)
+        blocks = []
+        for _ in range(steps // self.BLOCK + 1):
+            blocks.append(self._powers @ z)
+            z = self._jump @ z
+        return np.concatenate(blocks)[: steps + 1, :12]
+
+
+_LOOPS: dict = {}
+
+
+def _ring_loop(vehicle: str, model: str, weights: str, delay_s: float, period_s: float):
+    """``(built diagram, forecast or None)`` of a ring flight, made once per process: the LQR loop
+    (no wind, no sensors) and, for the control model, its hover forecast."""
+    key = (vehicle, model, weights, delay_s, period_s)
+    if key not in _LOOPS:
+        from quad_drake.vehicle import get_vehicle
+
+        flown = get_vehicle(vehicle)
+        config = LqrConfig(vehicle=flown, model=model, weights=weights, delay_s=delay_s, sensors=None,
+                           control_period_s=period_s)
+        forecast = _HoverForecast(flown, weights, delay_s, period_s) if model == "control" else None
+        _LOOPS[key] = (build_lqr_diagram(config), forecast)
+    return _LOOPS[key]
+
+
+def ring_flight(theta0_rad: float, phi0_rad: float, weights: str = "thesis", duration_s: float = 20.0,
+                model: str = "control", delay_s: float = 0.0, control_period_s: float = 0.05,
+                vehicle: str = DRAGANFLYER_V.name, position_tol_m: float = 0.25, attitude_tol_deg: float = 2.0,
+                early_stop: bool = True) -> dict:
+    """One flight of the ring check (:func:`nonlinear_check`) from the tilt ``(theta0, phi0)`` at
+    hover thrust, all other states zero, to the hover reference at the origin; flat arguments, so
+    a sweep can run it (the diagram is built once per process).
+
+    Flown with Drake's Simulator exactly as :func:`quad_drake.simulation.simulate` flies it (RK3,
+    accuracy 1e-4, steps of at most one control period), in chunks of :data:`CHECK_S` s:
+    ``AdvanceTo`` at sample instants, so the trajectory is the one-shot flight's, bit for bit.
+    With ``early_stop`` the flight ends as soon as its verdict at ``duration_s`` is clear
+    (docs/decisions.md, "The ring check stops early"):
+
+    * **diverged**: the simulator failed, or a logged state is non-finite or beyond
+      :data:`~quad_drake.simulation.DIVERGENCE_LIMIT` — the full flight keeps that sample and
+      raises :class:`~quad_drake.simulation.FlightDivergedError`, so this is its verdict exactly;
+    * **forecast** (control model only): the attitude stayed within :data:`LINEAR_ATTITUDE_DEG`
+      over the chunk just flown and stays so over the whole exact forecast of the linearised hover
+      loop (:class:`_HoverForecast`) to ``duration_s``, and that forecast's verdict clears each
+      threshold it rests on by :data:`VERDICT_MARGIN`.
+
+    Returns ``diverged``, ``recovered``, ``returning`` (the verdict), ``final_position_error_m``,
+    ``final_attitude_deg`` (at ``duration_s``: flown, or forecast when ``stop`` is
+    ``"forecast"``; inf when diverged), ``max_excursion_m`` (over the flight, forecast included),
+    ``flown_s`` (simulated seconds), ``stop`` (``"diverged"``, ``"forecast"`` or ``"duration"``)
+    and ``divergence`` (why it diverged, else empty).
+    """
+    from pydrake.systems.analysis import Simulator
+
+    from quad_drake.limits import ANGLE, DURATION, TOLERANCE
+
+    DURATION.require(duration_s, "duration_s")
+    for name, value in (("theta0_rad", theta0_rad), ("phi0_rad", phi0_rad)):
+        ANGLE.require(math.degrees(value), f"{name} (in degrees)")
+    TOLERANCE.require(position_tol_m, "position_tol_m")
+    ANGLE.require(attitude_tol_deg, "attitude_tol_deg")
+    built, forecast = _ring_loop(vehicle, model, weights, float(delay_s), float(control_period_s))
+    x0, _ = operating_point(theta0_rad, phi0_rad, G)
+    simulator = Simulator(built.diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(1e-4)  # as simulate()
+    simulator.get_mutable_integrator().set_maximum_step_size(control_period_s)
+    context = simulator.get_mutable_context()
+    built.set_initial_state(context, x0)
+    log = built.loggers["x"]
+    period = control_period_s
+    chunk = max(1, round(CHECK_S / period))  # periods per chunk
+    total = int(round(duration_s / period))
+    ends = [k * period for k in range(chunk, total, chunk)] if early_stop else []
+    ends.append(duration_s)
+    excursion = 0.0
+    simulator.Initialize()
+    for end in ends:
+        try:
+            simulator.AdvanceTo(end)
+        except RuntimeError as err:
+            return _ring_result("diverged", context.get_time(), divergence=f"simulation failed at t = "
+                                f"{context.get_time():.3f} s: {' '.join(str(err).split())}")
+        x = log.FindLog(context).data()
+        out = ~np.isfinite(x).all(axis=0) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=0)
+        if out.any():
+            when = log.FindLog(context).sample_times()[int(np.argmax(out))]
+            return _ring_result("diverged", end, divergence=f"flight diverged: state out of range at t = {when:.2f} s")
+        excursion = max(excursion, float(np.max(np.linalg.norm(x[:3], axis=0))))
+        if end == duration_s:
+            final = x[:, -1]
+            att = float(np.degrees(np.max(np.abs(final[6:9]))))
+            pos = float(np.linalg.norm(final[:3]))
+            verdict = _verdict(pos, att, excursion, position_tol_m, attitude_tol_deg)
+            return _ring_result(verdict, end, pos, att, excursion, stop="duration")
+        recent_att = np.degrees(np.max(np.abs(x[6:9, -(chunk + 1):])))
+        if forecast is None or recent_att > LINEAR_ATTITUDE_DEG:
+            continue
+        future = forecast.states(x, total - int(round(end / period)))
+        if np.degrees(np.max(np.abs(future[:, 6:9]))) > LINEAR_ATTITUDE_DEG:
+            continue
+        pos = float(np.linalg.norm(future[-1, :3]))
+        att = float(np.degrees(np.max(np.abs(future[-1, 6:9]))))
+        reach = max(excursion, float(np.max(np.linalg.norm(future[:, :3], axis=1))))
+        verdict = _verdict(pos, att, reach, position_tol_m, attitude_tol_deg, VERDICT_MARGIN)
+        if verdict is not None:
+            return _ring_result(verdict, end, pos, att, reach, stop="forecast")
+    raise AssertionError("unreachable: the last chunk ends at duration_s")
+
+
+def _ring_result(verdict, flown_s, position_error_m=math.inf, attitude_deg=math.inf, excursion_m=math.inf,
+                 stop="diverged", divergence=""):
+    return {
+        "diverged": verdict == "diverged", "recovered": verdict == "recovered",
+        "returning": verdict == "returning", "final_position_error_m": position_error_m,
+        "final_attitude_deg": attitude_deg, "max_excursion_m": excursion_m, "flown_s": float(flown_s),
+        "stop": stop, "divergence": divergence,
+    }  # fmt: skip
 
 
 def nonlinear_check(
@@ -506,6 +700,10 @@ def nonlinear_check(
     vehicle: Vehicle = DRAGANFLYER_V,
     position_tol_m: float = 0.25,
     attitude_tol_deg: float = 2.0,
+    early_stop: bool = True,
+    workers: int | None = 1,
+    scheduler=None,
+    progress: bool = False,
 ) -> list[dict]:
     """Fly the nonlinear LQR loop (hover reference at the origin, no wind, no sensors) from
     initial attitudes ``theta0 = r cos(alpha)``, ``phi0 = r sin(alpha)`` (``directions`` values of
@@ -516,64 +714,62 @@ def nonlinear_check(
     angle |phi|, |theta|, |psi| < ``attitude_tol_deg``. A run that has not recovered but has not
     diverged is *returning* if its attitude is within tolerance and its final position error is
     below ``RETURNING_FRACTION`` (1 %) of its largest excursion: still converging, only slowly
-    (the thesis weights' position loop needs minutes). Returns one row per ring::
+    (the thesis weights' position loop needs minutes).
+
+    The flights are one sweep of :func:`ring_flight` (:func:`~quad_drake.analysis.sweep.run_sweep`:
+    ``workers`` local processes, 1 = in this process, None = one per CPU; or the Dask
+    ``scheduler``; ``progress`` shows its progress bar). With ``early_stop`` each ends as soon as
+    its verdict at ``duration`` is clear (:func:`ring_flight`); the verdicts are those of the
+    full-length flights. Returns one row per ring::
 
         {"radius_deg", "runs", "recovered", "returning", "diverged", "recovery_fraction",
          "worst_final_position_error_m", "worst_final_attitude_deg", "max_excursion_m",
-         "model", "delay_s", "duration_s", "runs_detail": [per-run dicts]}
+         "stopped_early", "flown_s", "model", "delay_s", "duration_s", "runs_detail": [per-run dicts]}
     """
-    from quad_drake.simulation import FlightDivergedError, simulate
+    from quad_drake.analysis.sweep import run_sweep
+    from quad_drake.vehicle import VEHICLES
 
-    config = LqrConfig(
-        vehicle=vehicle, model=model, weights=weights, delay_s=delay_s,
-        sensors=None, control_period_s=control_period_s,
-    )  # fmt: skip
-    built = build_lqr_diagram(config)
-    rows = []
+    if VEHICLES.get(vehicle.name) != vehicle:
+        raise ValueError(f"nonlinear_check flies registered vehicles only ({', '.join(VEHICLES)}), "
+                         f"got a changed {vehicle.name!r}")
+    runs, where = [], []
     for r_deg in radii_deg:
-        runs = []
+        r = math.radians(r_deg)
         for k in range(directions):
             alpha = 2 * math.pi * k / directions
-            r = math.radians(r_deg)
-            theta0, phi0 = r * math.cos(alpha), r * math.sin(alpha)
-            x0, _ = operating_point(theta0, phi0, G)
-            run = {
-                "alpha_deg": math.degrees(alpha),
-                "theta0_deg": math.degrees(theta0),
-                "phi0_deg": math.degrees(phi0),
-            }
-            try:
-                log = simulate(built, x0, duration)
-            except FlightDivergedError as err:
-                run.update(diverged=True, recovered=False, returning=False, final_position_error_m=math.inf,
-                           final_attitude_deg=math.inf, max_excursion_m=math.inf, error=str(err))  # fmt: skip
-            else:
-                x = log["x"]
-                pos_err = float(np.linalg.norm(x[-1, :3]))
-                att = float(np.degrees(np.max(np.abs(x[-1, 6:9]))))
-                excursion = float(np.max(np.linalg.norm(x[:, :3], axis=1)))
-                recovered = bool(pos_err < position_tol_m and att < attitude_tol_deg)
-                run.update(
-                    diverged=False,
-                    recovered=recovered,
-                    returning=bool(not recovered and att < attitude_tol_deg
-                                   and pos_err < RETURNING_FRACTION * excursion),
-                    final_position_error_m=pos_err,
-                    final_attitude_deg=att,
-                    max_excursion_m=excursion,
-                )
-            runs.append(run)
+            runs.append({"run": len(runs), "theta0_rad": r * math.cos(alpha), "phi0_rad": r * math.sin(alpha),
+                         "weights": weights, "duration_s": float(duration), "model": model,
+                         "delay_s": float(delay_s), "control_period_s": float(control_period_s),
+                         "vehicle": vehicle.name, "position_tol_m": float(position_tol_m),
+                         "attitude_tol_deg": float(attitude_tol_deg), "early_stop": bool(early_stop)})
+            where.append((float(r_deg), alpha))
+    table = run_sweep(runs, workers=workers, scheduler=scheduler, progress=progress, function=RING_FUNCTION)
+    failed = table[~table["ok"]]
+    if len(failed):
+        raise RuntimeError(f"ring flight {int(failed['run'].iloc[0])} failed: {failed['error'].iloc[0]}")
+    keys = ("diverged", "recovered", "returning", "final_position_error_m", "final_attitude_deg",
+            "max_excursion_m", "flown_s", "stop", "divergence")
+    by_radius: dict = {}
+    for (r_deg, alpha), flight in zip(where, table.to_dict("records")):  # sorted by run
+        run = {"alpha_deg": math.degrees(alpha), "theta0_deg": math.degrees(flight["theta0_rad"]),
+               "phi0_deg": math.degrees(flight["phi0_rad"])}
+        run.update({key: flight[key] for key in keys})
+        by_radius.setdefault(r_deg, []).append(run)
+    rows = []
+    for r_deg, runs in by_radius.items():
         recovered = sum(run["recovered"] for run in runs)
         rows.append({
-            "radius_deg": float(r_deg),
+            "radius_deg": r_deg,
             "runs": len(runs),
             "recovered": int(recovered),
             "returning": int(sum(run["returning"] for run in runs)),
             "diverged": int(sum(run["diverged"] for run in runs)),
-            "recovery_fraction": recovered / len(runs) if runs else float("nan"),
+            "recovery_fraction": recovered / len(runs),
             "worst_final_position_error_m": max(run["final_position_error_m"] for run in runs),
             "worst_final_attitude_deg": max(run["final_attitude_deg"] for run in runs),
             "max_excursion_m": max(run["max_excursion_m"] for run in runs),
+            "stopped_early": int(sum(run["stop"] != "duration" for run in runs)),
+            "flown_s": float(sum(run["flown_s"] for run in runs)),
             "model": model,
             "delay_s": float(delay_s),
             "duration_s": float(duration),
@@ -664,16 +860,23 @@ def envelope_report(
     model: str = "control",
     delay_s: float = 0.0,
     nonlinear: bool = False,
+    early_stop: bool = True,
+    workers: int | None = 1,
+    scheduler=None,
+    progress: bool = False,
 ) -> dict:
     """The linearised envelope and its disk fits (eq. 4.12–4.13, both readings; Fig. 4.5–4.6,
     ``<path_prefix>_envelope.png``) and, with ``nonlinear``, the nonlinear ring check and the
     comparison (``<path_prefix>_nonlinear.png``, :func:`plot_nonlinear`).
 
-    ``duration=None`` uses :data:`DEFAULT_DURATION_S` for the weight set (20 s otherwise).
+    ``duration=None`` uses :data:`DEFAULT_DURATION_S` for the weight set (20 s otherwise). The
+    ring flights are a sweep (``workers``, ``scheduler``, ``progress``: :func:`nonlinear_check`),
+    each stopped as soon as its verdict is clear unless ``early_stop`` is False.
     Returns a JSON-ready dict (non-finite numbers become ``None``) with ``checks`` (the checks
     that ran: ``["linear"]`` or ``["linear", "nonlinear"]``), ``r_s_deg`` for both readings, the
-    figure paths and, with ``nonlinear``, the ring table (``nonlinear``) and the comparison
-    (``comparison``, ``differences``, ``comparison_text``).
+    figure paths and, with ``nonlinear``, the ring table (``nonlinear``: its ``early_stop`` says
+    how many flights stopped early and how long they flew) and the comparison (``comparison``,
+    ``differences``, ``comparison_text``).
     """
     result = envelope(weights, vehicle=vehicle, n=n)
     prefix = str(path_prefix)
@@ -684,7 +887,8 @@ def envelope_report(
     if duration is None:
         duration = DEFAULT_DURATION_S.get(weights, 20.0)
     rows = nonlinear_check(weights, radii_deg=radii_deg, directions=directions, duration=duration,
-                           model=model, delay_s=delay_s, vehicle=vehicle)  # fmt: skip
+                           model=model, delay_s=delay_s, vehicle=vehicle, early_stop=early_stop,
+                           workers=workers, scheduler=scheduler, progress=progress)  # fmt: skip
     table = compare(result, rows, "worst")
     figures.append(str(plot_nonlinear(result, rows, f"{prefix}_nonlinear.png")))
     differences = [{"radius_deg": row["radius_deg"], **d} for row in table for d in row["differences"]]
@@ -693,6 +897,7 @@ def envelope_report(
         "checks": ["linear", "nonlinear"],
         "nonlinear": {
             "model": model, "delay_s": delay_s, "duration_s": duration, "directions": directions,
+            "early_stop": _early_stop_summary(rows, early_stop),
             "rings": [{k: v for k, v in row.items() if k != "runs_detail"} for row in rows],
             "runs": [{"radius_deg": row["radius_deg"], **run} for row in rows for run in row["runs_detail"]],
         },  # fmt: skip
@@ -702,3 +907,20 @@ def envelope_report(
         "figures": figures,
     }
     return json_safe(report)
+
+
+def _early_stop_summary(rows: list[dict], early_stop: bool) -> dict:
+    """How the ring flights ended: counts per ``stop`` and the simulated seconds flown."""
+    runs = [run for row in rows for run in row["runs_detail"]]
+    stops = [run["stop"] for run in runs]
+    return {
+        "enabled": early_stop,
+        "rule": ("each flight stops once diverged (as the full flight would raise) or once the exact "
+                 f"forecast of the linearised hover loop, trusted while the attitude stays within "
+                 f"{LINEAR_ATTITUDE_DEG:g} deg, clears every verdict threshold by a factor "
+                 f"{VERDICT_MARGIN:g} (docs/decisions.md)") if early_stop else "every flight flies its full duration",
+        "flights": len(runs),
+        "stopped_early": sum(stop != "duration" for stop in stops),
+        "by_stop": {name: stops.count(name) for name in ("diverged", "forecast", "duration")},
+        "mean_flown_s": float(np.mean([run["flown_s"] for run in runs])) if runs else 0.0,
+    }  # fmt: skip

@@ -15,9 +15,10 @@ from typing import Any
 from quad_drake.limits import WORKERS
 
 DEFAULT_FUNCTION = "quad_drake.flight:sweep_flight"
-REGISTERED_FUNCTIONS = (DEFAULT_FUNCTION,)
-"""The functions a sweep spec may name: the flight of section 4.2.4's robustness studies (the
-only function the repository's specs, studies, notebooks and benchmarks sweep). Any other needs
+REGISTERED_FUNCTIONS = (DEFAULT_FUNCTION, "quad_drake.analysis.envelope:ring_flight")
+"""The functions a sweep spec may name: the flight of section 4.2.4's robustness studies (what
+the repository's specs, studies, notebooks and benchmarks sweep) and the stability envelope's
+ring flight (``quad-drake envelope --nonlinear``, section 4.2.2). Any other needs
 ``allow_callable=True`` (``quad-drake sweep --allow-callable``)."""
 
 MAX_WORKERS = int(WORKERS.hi)
