@@ -1,26 +1,32 @@
-"""The linearised stability envelope (section 4.2.2, eq. 4.12–4.13): ``envelope_linear_thesis`` and
-``envelope_linear_identity`` time :func:`~quad_drake.analysis.envelope.envelope` on the command's
-61 × 61 grid (both readings and the disk fit; no figures, no nonlinear check). Target ≤ 5 s each
-(issue 12); each also reports its ratio to ``sim_drake_cpp_15s`` in the same run and the r_s found.
+"""The stability envelope (section 4.2.2, eq. 4.12–4.13), issue 12's "an envelope in seconds":
+
+* ``envelope_linear_thesis`` and ``envelope_linear_identity`` time
+  :func:`~quad_drake.analysis.envelope.envelope` on the command's 61 × 61 grid (both readings and
+  the disk fit; no figures, no nonlinear check). Target ≤ 5 s each.
+* ``envelope_nonlinear_thesis`` times the ring check of ``quad-drake envelope --nonlinear`` for the
+  thesis weights (rings 10..80° × 8 directions, 600 s flights) on 2 local workers, each flight
+  stopped once its verdict is clear. Target ≤ 2 min; it reports how many flights stopped early,
+  the mean simulated seconds per flight and the verdicts.
+
+Each reports its ratio to ``sim_drake_cpp_15s``, timed alongside it in the same run.
 """
 
-from quad_drake.analysis.envelope import envelope
-from quad_drake.benchmarks import benchmark
+from quad_drake.analysis.envelope import DEFAULT_DURATION_S, envelope, nonlinear_check
+from quad_drake.benchmarks import benchmark, relative_to
 
 GRID = 61
 TARGET_S = 5.0
+NONLINEAR_TARGET_S = 120.0
+NONLINEAR_WORKERS = 2
 _last: dict = {}
 
 
-def _check(name):
+def _linear_check(name):
     def check(results):
         extra = {f"r_s_{reading}_deg": disk.r_s_deg for reading, disk in _last[name].disks.items()}
-        if "sim_drake_cpp_15s" in results:
-            extra["over_sim_drake_cpp_15s"] = results[name]["median_s"] / results["sim_drake_cpp_15s"]["median_s"]
         return extra, results[name]["median_s"] <= TARGET_S
 
-    check.needs = ("sim_drake_cpp_15s",)
-    return check
+    return relative_to("sim_drake_cpp_15s", name, check)
 
 
 for _weights in ("thesis", "identity"):
@@ -29,4 +35,23 @@ for _weights in ("thesis", "identity"):
     def _run(_state, weights=_weights, name=_name):
         _last[name] = envelope(weights, n=GRID)
 
-    benchmark(_name, repeats=3, warmup=False, target=f"≤ {TARGET_S:g} s", check=_check(_name))(_run)
+    benchmark(_name, repeats=3, warmup=False, target=f"≤ {TARGET_S:g} s", check=_linear_check(_name))(_run)
+
+
+def _nonlinear_check(results):
+    runs = [run for row in _last["envelope_nonlinear_thesis"] for run in row["runs_detail"]]
+    extra = {
+        "flights": len(runs),
+        "stopped_early": sum(run["stop"] != "duration" for run in runs),
+        "mean_flown_s": sum(run["flown_s"] for run in runs) / len(runs),
+        **{verdict: sum(run[verdict] for run in runs) for verdict in ("recovered", "returning", "diverged")},
+    }
+    return extra, results["envelope_nonlinear_thesis"]["median_s"] <= NONLINEAR_TARGET_S
+
+
+@benchmark("envelope_nonlinear_thesis", repeats=1, warmup=False,
+           target=f"≤ {NONLINEAR_TARGET_S:g} s on {NONLINEAR_WORKERS} workers",
+           check=relative_to("sim_drake_cpp_15s", "envelope_nonlinear_thesis", _nonlinear_check))
+def _run_nonlinear(_state):
+    _last["envelope_nonlinear_thesis"] = nonlinear_check("thesis", duration=DEFAULT_DURATION_S["thesis"],
+                                                         workers=NONLINEAR_WORKERS)

@@ -161,10 +161,10 @@ def test_identity_r_s_against_independent_eigenvalues(results, reading):
     assert drake_abscissa(theta, phi, disk.u1, K) >= 0
 
 
-def full_length_verdict(weights, theta0, phi0, duration):
+def full_length_verdict(weights, theta0, phi0, duration, delay_s=0.0):
     """The verdict as the ring check gave it before flights stopped early: ``simulate`` the whole
     flight, then judge its last sample (0.25 m, 2°, returning below 1 % of the largest excursion)."""
-    built = build_lqr_diagram(LqrConfig(model="control", weights=weights, delay_s=0.0, sensors=None,
+    built = build_lqr_diagram(LqrConfig(model="control", weights=weights, delay_s=delay_s, sensors=None,
                                         control_period_s=0.05))
     try:
         log = simulate(built, operating_point(theta0, phi0, G)[0], duration)
@@ -188,19 +188,20 @@ def tilt(radius_deg, alpha_deg):
     return r * math.cos(a), r * math.sin(a)
 
 
-@pytest.mark.parametrize(("weights", "radius_deg", "alpha_deg", "duration", "stop"), [
-    ("identity", 60, 0, 20.0, "forecast"),  # recovered, outside the linear set S
-    ("thesis", 80, 0, 40.0, "diverged"),  # the state leaves its range at 29.6 s
-    ("thesis", 20, 0, 200.0, "forecast"),  # still returning at 200 s (12 m from 2 km away)
-    ("thesis", 10, 45, 120.0, "duration"),  # attitude 1.95° at the end: too close to 2° to forecast
+@pytest.mark.parametrize(("weights", "radius_deg", "alpha_deg", "duration", "delay_s", "stop"), [
+    ("identity", 60, 0, 20.0, 0.0, "forecast"),  # recovered, outside the linear set S
+    ("identity", 60, 30, 20.0, 0.1, "forecast"),  # the forecast with the 0.1 s delay line
+    ("thesis", 80, 0, 40.0, 0.0, "diverged"),  # the state leaves its range at 29.6 s
+    ("thesis", 20, 0, 200.0, 0.0, "forecast"),  # still returning at 200 s (12 m from 2 km away)
+    ("thesis", 10, 45, 120.0, 0.0, "duration"),  # attitude 1.95° at the end: too close to 2° to forecast
 ])  # fmt: skip
-def test_early_stopped_verdict_is_the_full_length_one(weights, radius_deg, alpha_deg, duration, stop):
+def test_early_stopped_verdict_is_the_full_length_one(weights, radius_deg, alpha_deg, duration, delay_s, stop):
     theta0, phi0 = tilt(radius_deg, alpha_deg)
-    early = ring_flight(theta0, phi0, weights, duration)
+    early = ring_flight(theta0, phi0, weights, duration, delay_s=delay_s)
     assert early["stop"] == stop
     assert (early["flown_s"] < duration) == (stop != "duration")
-    assert verdict(early) == full_length_verdict(weights, theta0, phi0, duration)
-    full = ring_flight(theta0, phi0, weights, duration, early_stop=False)
+    assert verdict(early) == full_length_verdict(weights, theta0, phi0, duration, delay_s)
+    full = ring_flight(theta0, phi0, weights, duration, delay_s=delay_s, early_stop=False)
     assert full["stop"] == ("diverged" if stop == "diverged" else "duration") and verdict(full) == verdict(early)
     if stop == "forecast":  # the forecast end point is close to the flown one
         assert early["final_position_error_m"] == pytest.approx(full["final_position_error_m"], rel=0.05, abs=1e-6)
@@ -223,11 +224,34 @@ def test_early_stopped_verdicts_of_the_default_thesis_check(radius_deg, alpha_de
     assert verdict(early) == full_length_verdict("thesis", theta0, phi0, 600.0) == expected
 
 
+@pytest.mark.parametrize("weights", ["thesis", "identity"])
+def test_a_mirrored_tilt_flies_the_mirror_image_of_the_flight(weights):
+    """Why mirror images share one flight: (±theta0, ±phi0) fly the same flight, to round-off (the
+    gain's cross terms are zero only to ~1e-17)."""
+    theta0, phi0 = tilt(30, 30)
+    first, *others = [ring_flight(a * theta0, b * phi0, weights, 30.0) for a in (1, -1) for b in (1, -1)]
+    numbers = ("final_position_error_m", "final_attitude_deg", "max_excursion_m")
+    for other in others:
+        assert {k: v for k, v in other.items() if k not in numbers} == {k: v for k, v in first.items() if k not in numbers}
+        for key in numbers:
+            assert other[key] == pytest.approx(first[key], rel=1e-12), key
+
+
+def test_only_the_control_model_shares_flights_between_mirror_images():
+    control = nonlinear_check("identity", radii_deg=(20,), directions=4, duration=5.0)[0]
+    full = nonlinear_check("identity", radii_deg=(20,), directions=2, duration=5.0, model="full")[0]
+    assert (control["runs"], control["flights"]) == (4, 2)
+    assert [run["mirror_image"] for run in control["runs_detail"]] == [False, False, True, True]
+    assert [run["flight"] for run in control["runs_detail"]] == [0, 1, 0, 1]
+    assert (full["runs"], full["flights"]) == (2, 2) and not any(run["mirror_image"] for run in full["runs_detail"])
+
+
 def test_nonlinear_small_ring_recovers_for_identity_weights(results):
     rows = nonlinear_check("identity", radii_deg=(10,), directions=4, duration=20.0)
     assert len(rows) == 1 and rows[0]["runs"] == 4
     assert rows[0]["recovery_fraction"] == 1.0 and rows[0]["diverged"] == 0
-    assert rows[0]["stopped_early"] == 4 and rows[0]["flown_s"] < 4 * 20.0
+    assert rows[0]["flights"] == 2  # (±10°, 0) and (0, ±10°)
+    assert rows[0]["stopped_early"] == 2 and rows[0]["flown_s"] < 2 * 20.0
     table = compare(results["identity"], rows)
     assert table[0]["linear_disk"] == "stable" and table[0]["agree"]
 
@@ -269,7 +293,8 @@ def test_plot_and_report(results, tmp_path):
     assert report["checks"] == ["linear", "nonlinear"] and len(report["figures"]) == 2
     assert report["r_s_deg"] == linear["r_s_deg"]
     early = report["nonlinear"]["early_stop"]
-    assert early["enabled"] and early["flights"] == 4 == sum(early["by_stop"].values())
+    assert early["enabled"] and early["runs"] == 4 and early["flights"] == 2 == sum(early["by_stop"].values())
+    assert early["mirror_images"] == 2
     assert early["stopped_early"] == early["by_stop"]["forecast"] + early["by_stop"]["diverged"]
     assert 0 < early["mean_flown_s"] <= 10.0
     assert [run["flown_s"] for run in report["nonlinear"]["runs"]] and all(

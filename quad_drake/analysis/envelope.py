@@ -480,12 +480,13 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
     if rows:
         r0 = rows[0]
         ax2.set_title(f"{r0['model']} model, delay {r0['delay_s']} s, {r0['duration_s']:g} s flights")
-        flights = sum(row["runs"] for row in rows)
+        runs = sum(row["runs"] for row in rows)
+        flights = sum(row["flights"] for row in rows)
         stopped = sum(row["stopped_early"] for row in rows)
         mean = sum(row["flown_s"] for row in rows) / flights
-        fig.suptitle(f"Checks: linear and nonlinear. Nonlinear check: {flights} flights, {stopped} stopped early "
-                     f"once their verdict was clear (recovered, returning or diverged; mean {mean:.0f} s flown "
-                     f"of {r0['duration_s']:g} s)", fontsize=10)
+        fig.suptitle(f"Checks: linear and nonlinear. Nonlinear check: {runs} runs, {flights} flights (mirror images "
+                     f"share one), {stopped} stopped early once the verdict was clear (recovered, returning or "
+                     f"diverged; mean {mean:.0f} s flown of {r0['duration_s']:g} s)", fontsize=9)
     ax2.legend(loc="best", fontsize=8)
     ax2.grid(True, alpha=0.3)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
@@ -720,11 +721,15 @@ def nonlinear_check(
     ``workers`` local processes, 1 = in this process, None = one per CPU; or the Dask
     ``scheduler``; ``progress`` shows its progress bar). With ``early_stop`` each ends as soon as
     its verdict at ``duration`` is clear (:func:`ring_flight`); the verdicts are those of the
-    full-length flights. Returns one row per ring::
+    full-length flights. On the control model, runs whose tilts are mirror images
+    (:data:`MIRRORS`: (±theta0, ±phi0), to 1e-12 rad) share one flight, flown from the
+    first-quadrant tilt: 3 flights for a ring of 8 directions. Returns one row per ring::
 
         {"radius_deg", "runs", "recovered", "returning", "diverged", "recovery_fraction",
          "worst_final_position_error_m", "worst_final_attitude_deg", "max_excursion_m",
-         "stopped_early", "flown_s", "model", "delay_s", "duration_s", "runs_detail": [per-run dicts]}
+         "flights", "stopped_early", "flown_s" (of the ring's flights), "model", "delay_s",
+         "duration_s", "runs_detail": [per-run dicts, with the ``flight`` that judged the run and
+         whether the run is its ``mirror_image``]}
     """
     from quad_drake.analysis.sweep import run_sweep
     from quad_drake.vehicle import VEHICLES
@@ -732,32 +737,45 @@ def nonlinear_check(
     if VEHICLES.get(vehicle.name) != vehicle:
         raise ValueError(f"nonlinear_check flies registered vehicles only ({', '.join(VEHICLES)}), "
                          f"got a changed {vehicle.name!r}")
-    runs, where = [], []
+    # Tilts that are mirror images (MIRRORS) share one flight when the loop has the symmetry: the
+    # control model flies a mirrored start as the mirror image of the flight, bit for bit; the full
+    # model does not (its rotors spin one way).
+    mirrored = model == "control" and mirror_symmetric(lqr_gain(vehicle, weights))
+    flights, tilts, flight_of = [], [], {}
     for r_deg in radii_deg:
         r = math.radians(r_deg)
         for k in range(directions):
             alpha = 2 * math.pi * k / directions
-            runs.append({"run": len(runs), "theta0_rad": r * math.cos(alpha), "phi0_rad": r * math.sin(alpha),
-                         "weights": weights, "duration_s": float(duration), "model": model,
-                         "delay_s": float(delay_s), "control_period_s": float(control_period_s),
-                         "vehicle": vehicle.name, "position_tol_m": float(position_tol_m),
-                         "attitude_tol_deg": float(attitude_tol_deg), "early_stop": bool(early_stop)})
-            where.append((float(r_deg), alpha))
-    table = run_sweep(runs, workers=workers, scheduler=scheduler, progress=progress, function=RING_FUNCTION)
+            theta0, phi0 = r * math.cos(alpha), r * math.sin(alpha)
+            key = (float(r_deg), round(abs(theta0), 12), round(abs(phi0), 12)) if mirrored else (float(r_deg), k)
+            if key not in flight_of:
+                flight_of[key] = len(flights)
+                flights.append({
+                    "run": len(flights), "weights": weights, "duration_s": float(duration), "model": model,
+                    "theta0_rad": abs(theta0) if mirrored else theta0, "phi0_rad": abs(phi0) if mirrored else phi0,
+                    "delay_s": float(delay_s), "control_period_s": float(control_period_s),
+                    "vehicle": vehicle.name, "position_tol_m": float(position_tol_m),
+                    "attitude_tol_deg": float(attitude_tol_deg), "early_stop": bool(early_stop),
+                })  # fmt: skip
+            tilts.append((float(r_deg), alpha, theta0, phi0, flight_of[key]))
+    table = run_sweep(flights, workers=workers, scheduler=scheduler, progress=progress, function=RING_FUNCTION)
     failed = table[~table["ok"]]
     if len(failed):
         raise RuntimeError(f"ring flight {int(failed['run'].iloc[0])} failed: {failed['error'].iloc[0]}")
+    results = table.to_dict("records")  # sorted by run
     keys = ("diverged", "recovered", "returning", "final_position_error_m", "final_attitude_deg",
             "max_excursion_m", "flown_s", "stop", "divergence")
     by_radius: dict = {}
-    for (r_deg, alpha), flight in zip(where, table.to_dict("records")):  # sorted by run
-        run = {"alpha_deg": math.degrees(alpha), "theta0_deg": math.degrees(flight["theta0_rad"]),
-               "phi0_deg": math.degrees(flight["phi0_rad"])}
-        run.update({key: flight[key] for key in keys})
+    for r_deg, alpha, theta0, phi0, flight in tilts:
+        run = {"alpha_deg": math.degrees(alpha), "theta0_deg": math.degrees(theta0), "phi0_deg": math.degrees(phi0),
+               "flight": flight, "mirror_image": (theta0, phi0) != (flights[flight]["theta0_rad"],
+                                                                    flights[flight]["phi0_rad"])}
+        run.update({key: results[flight][key] for key in keys})
         by_radius.setdefault(r_deg, []).append(run)
     rows = []
     for r_deg, runs in by_radius.items():
         recovered = sum(run["recovered"] for run in runs)
+        flown = {run["flight"]: run for run in runs}.values()
         rows.append({
             "radius_deg": r_deg,
             "runs": len(runs),
@@ -768,8 +786,9 @@ def nonlinear_check(
             "worst_final_position_error_m": max(run["final_position_error_m"] for run in runs),
             "worst_final_attitude_deg": max(run["final_attitude_deg"] for run in runs),
             "max_excursion_m": max(run["max_excursion_m"] for run in runs),
-            "stopped_early": int(sum(run["stop"] != "duration" for run in runs)),
-            "flown_s": float(sum(run["flown_s"] for run in runs)),
+            "flights": len(flown),
+            "stopped_early": int(sum(run["stop"] != "duration" for run in flown)),
+            "flown_s": float(sum(run["flown_s"] for run in flown)),
             "model": model,
             "delay_s": float(delay_s),
             "duration_s": float(duration),
@@ -912,15 +931,18 @@ def envelope_report(
 def _early_stop_summary(rows: list[dict], early_stop: bool) -> dict:
     """How the ring flights ended: counts per ``stop`` and the simulated seconds flown."""
     runs = [run for row in rows for run in row["runs_detail"]]
-    stops = [run["stop"] for run in runs]
+    flights = list({run["flight"]: run for run in runs}.values())
+    stops = [flight["stop"] for flight in flights]
     return {
         "enabled": early_stop,
         "rule": ("each flight stops once diverged (as the full flight would raise) or once the exact "
                  f"forecast of the linearised hover loop, trusted while the attitude stays within "
                  f"{LINEAR_ATTITUDE_DEG:g} deg, clears every verdict threshold by a factor "
                  f"{VERDICT_MARGIN:g} (docs/decisions.md)") if early_stop else "every flight flies its full duration",
-        "flights": len(runs),
+        "runs": len(runs),
+        "flights": len(flights),
+        "mirror_images": sum(run["mirror_image"] for run in runs),
         "stopped_early": sum(stop != "duration" for stop in stops),
         "by_stop": {name: stops.count(name) for name in ("diverged", "forecast", "duration")},
-        "mean_flown_s": float(np.mean([run["flown_s"] for run in runs])) if runs else 0.0,
+        "mean_flown_s": float(np.mean([flight["flown_s"] for flight in flights])) if flights else 0.0,
     }  # fmt: skip
