@@ -4,9 +4,10 @@
   :func:`~quad_drake.analysis.envelope.envelope` on the command's 61 × 61 grid (both readings and
   the disk fit; no figures, no nonlinear check). Target ≤ 5 s each.
 * ``envelope_nonlinear_thesis`` times the ring check of ``quad-drake envelope --nonlinear`` for the
-  thesis weights (rings 10..80° × 8 directions, 600 s flights) on 2 local workers, each flight
-  stopped once its verdict is clear. Target ≤ 2 min; it reports how many flights stopped early,
-  the mean simulated seconds per flight and the verdicts.
+  thesis weights (rings 10..80° × 8 directions, 600 s flights) on 2 local workers: 64 runs, of
+  which mirror images share a flight (24 flights), each stopped once its verdict is clear. Target
+  ≤ 2 min; it reports the flights, how many stopped early, the mean simulated seconds per flight
+  and the runs' verdicts.
 
 Each reports its ratio to ``sim_drake_cpp_15s``, timed alongside it in the same run.
 """
@@ -39,12 +40,14 @@ for _weights in ("thesis", "identity"):
 
 
 def _nonlinear_check(results):
-    runs = [run for row in _last["envelope_nonlinear_thesis"] for run in row["runs_detail"]]
+    rows = _last["envelope_nonlinear_thesis"]
+    flights = sum(row["flights"] for row in rows)
     extra = {
-        "flights": len(runs),
-        "stopped_early": sum(run["stop"] != "duration" for run in runs),
-        "mean_flown_s": sum(run["flown_s"] for run in runs) / len(runs),
-        **{verdict: sum(run[verdict] for run in runs) for verdict in ("recovered", "returning", "diverged")},
+        "ring_runs": sum(row["runs"] for row in rows),
+        "flights": flights,
+        "stopped_early": sum(row["stopped_early"] for row in rows),
+        "mean_flown_s": sum(row["flown_s"] for row in rows) / flights,
+        **{verdict: sum(row[verdict] for row in rows) for verdict in ("recovered", "returning", "diverged")},
     }
     return extra, results["envelope_nonlinear_thesis"]["median_s"] <= NONLINEAR_TARGET_S
 

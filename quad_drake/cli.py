@@ -336,11 +336,12 @@ def build_parser() -> argparse.ArgumentParser:
     envelope.add_argument("--grid", type=cli_type(GRID, integer=True), default=61,
                           help=f"points per angle axis, {GRID} (default 61)")
     envelope.add_argument("--nonlinear", action="store_true",
-                          help="also fly the nonlinear ring check and compare: a sweep of 64 flights, each "
-                               "stopped once its verdict is clear (about 2 min on 2 workers for the thesis weights)")
+                          help="also fly the nonlinear ring check and compare: 64 runs, a sweep of 24 flights "
+                               "(mirror images share one), each stopped once its verdict is clear (about a minute "
+                               "on 2 workers for the thesis weights)")
     envelope.add_argument("--workers", type=cli_type(WORKERS, integer=True), default=None,
-                          help=f"--nonlinear: worker processes, {WORKERS} (default: CPU count)")
-    envelope.add_argument("--scheduler", help=f"--nonlinear: fly on this Dask scheduler, {SCHEDULER_ADDRESS}")
+                          help=f"worker processes of the ring check, {WORKERS} (default: CPU count)")
+    envelope.add_argument("--scheduler", help=f"fly the ring check on this Dask scheduler, {SCHEDULER_ADDRESS}")
     envelope.add_argument("--json", help="write the report as JSON here")
     envelope.add_argument("--out", default="out/envelope", help="figure directory (default out/envelope)")
     envelope.set_defaults(run=cmd_envelope)

@@ -123,6 +123,8 @@ def test_a_range_reads_as_its_bounds():
     (("fly", "i-a", "--latency", "1e9"), "--latency must be a time in [0, 10] s or 'measured'"),
     (("envelope", "--grid", "0"), "--grid: must be in [3, 401], got 0"),
     (("envelope", "--grid", "-1"), "--grid: must be in [3, 401], got -1"),
+    (("envelope", "--nonlinear", "--workers", "0"), "--workers: must be in [1, 256], got 0"),
+    (("envelope", "--nonlinear", "--scheduler", "tcp://host"), "envelope: --scheduler: expected an address"),
 ])
 def test_cli_options_are_bounded(cli, args, problem):
     result = cli(*args)
@@ -132,7 +134,7 @@ def test_cli_options_are_bounded(cli, args, problem):
 
 @pytest.mark.parametrize("command, option, bounds", [
     ("plan", "--order", limits.ORDER), ("plan", "--nodes", limits.NODES), ("plan", "--samples", limits.SAMPLES),
-    ("fly", "--seed", limits.SEED), ("envelope", "--grid", limits.GRID),
+    ("fly", "--seed", limits.SEED), ("envelope", "--grid", limits.GRID), ("envelope", "--workers", limits.WORKERS),
 ])
 def test_cli_help_states_each_bound(cli, command, option, bounds):
     text = " ".join(cli(command, "--help").stdout.split())
