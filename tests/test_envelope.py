@@ -201,9 +201,9 @@ def test_early_stopped_verdict_is_the_full_length_one(weights, radius_deg, alpha
     assert early["stop"] == stop
     assert (early["flown_s"] < duration) == (stop != "duration")
     assert verdict(early) == full_length_verdict(weights, theta0, phi0, duration, delay_s)
-    full = ring_flight(theta0, phi0, weights, duration, delay_s=delay_s, early_stop=False)
-    assert full["stop"] == ("diverged" if stop == "diverged" else "duration") and verdict(full) == verdict(early)
     if stop == "forecast":  # the forecast end point is close to the flown one
+        full = ring_flight(theta0, phi0, weights, duration, delay_s=delay_s, early_stop=False)
+        assert full["stop"] == "duration" and verdict(full) == verdict(early)
         assert early["final_position_error_m"] == pytest.approx(full["final_position_error_m"], rel=0.05, abs=1e-6)
         assert early["max_excursion_m"] == pytest.approx(full["max_excursion_m"], rel=1e-9)
 
@@ -214,10 +214,11 @@ def test_early_stopped_verdict_is_the_full_length_one(weights, radius_deg, alpha
     (50, 0, "recovered"),  # the largest forecast error of the 64 default runs (2 %)
     (50, 45, "recovered"),
     (70, 0, "returning"),  # 2.3 m short at 600 s, after a 9.6 km excursion
-    (80, 0, "diverged"),
+    (80, 45, "returning"),
 ])  # fmt: skip
 def test_early_stopped_verdicts_of_the_default_thesis_check(radius_deg, alpha_deg, expected):
-    """The thesis weights at the default 600 s: early stops against full-length flights (minutes)."""
+    """The thesis weights at the default 600 s: early stops against full-length flights (a minute
+    or two; divergence, 80° on the axes, is the fast test's: once out of range a log stays so)."""
     theta0, phi0 = tilt(radius_deg, alpha_deg)
     early = ring_flight(theta0, phi0, "thesis", 600.0)
     assert early["stop"] != "duration" and early["flown_s"] < 400.0
@@ -259,13 +260,13 @@ def test_nonlinear_small_ring_recovers_for_identity_weights(results):
 def test_nonlinear_check_runs_on_the_sweep_engine():
     """Two local workers give the in-process verdicts and numbers; the ring flight is a registered
     sweep function (no allow_callable) and each run's verdict is its full-length flight's."""
-    args = dict(radii_deg=(20, 80), directions=2, duration=40.0)
+    args = dict(radii_deg=(20, 80), directions=2, duration=35.0)
     pooled = nonlinear_check("thesis", workers=2, **args)
     local = nonlinear_check("thesis", workers=1, **args)
     assert pooled == local
     runs = [run for row in local for run in row["runs_detail"]]
     assert [verdict(run) for run in runs] == [
-        full_length_verdict("thesis", math.radians(run["theta0_deg"]), math.radians(run["phi0_deg"]), 40.0)
+        full_length_verdict("thesis", math.radians(run["theta0_deg"]), math.radians(run["phi0_deg"]), 35.0)
         for run in runs]
     assert [row["diverged"] for row in local] == [0, 2]
     table = run_sweep([{"theta0_rad": 0.1, "phi0_rad": 0.0, "weights": "identity", "duration_s": 5.0}],

@@ -485,11 +485,11 @@ def plot_nonlinear(result: EnvelopeResult, rows, path) -> Path:
         stopped = sum(row["stopped_early"] for row in rows)
         mean = sum(row["flown_s"] for row in rows) / flights
         fig.suptitle(f"Checks: linear and nonlinear. Nonlinear check: {runs} runs, {flights} flights (mirror images "
-                     f"share one), {stopped} stopped early once the verdict was clear (recovered, returning or "
-                     f"diverged; mean {mean:.0f} s flown of {r0['duration_s']:g} s)", fontsize=9)
+                     f"share one),\n{stopped} stopped early once the verdict was clear (recovered, returning or "
+                     f"diverged); mean {mean:.0f} s flown of {r0['duration_s']:g} s", fontsize=10)
     ax2.legend(loc="best", fontsize=8)
     ax2.grid(True, alpha=0.3)
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     return save_figure(fig, path)
 
 
