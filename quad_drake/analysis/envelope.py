@@ -660,11 +660,7 @@ def ring_flight(theta0_rad: float, phi0_rad: float, weights: str = "thesis", dur
             return _ring_result("diverged", end, divergence=f"flight diverged: state out of range at t = {when:.2f} s")
         excursion = max(excursion, float(np.max(np.linalg.norm(x[:3], axis=0))))
         if end == duration_s:
-            final = x[:, -1]
-            att = float(np.degrees(np.max(np.abs(final[6:9]))))
-            pos = float(np.linalg.norm(final[:3]))
-            verdict = _verdict(pos, att, excursion, position_tol_m, attitude_tol_deg)
-            return _ring_result(verdict, end, pos, att, excursion, stop="duration")
+            break
         recent_att = np.degrees(np.max(np.abs(x[6:9, -(chunk + 1):])))
         if forecast is None or recent_att > LINEAR_ATTITUDE_DEG:
             continue
@@ -677,7 +673,10 @@ def ring_flight(theta0_rad: float, phi0_rad: float, weights: str = "thesis", dur
         verdict = _verdict(pos, att, reach, position_tol_m, attitude_tol_deg, VERDICT_MARGIN)
         if verdict is not None:
             return _ring_result(verdict, end, pos, att, reach, stop="forecast")
-    raise AssertionError("unreachable: the last chunk ends at duration_s")
+    final = x[:, -1]  # flown to duration_s
+    pos, att = float(np.linalg.norm(final[:3])), float(np.degrees(np.max(np.abs(final[6:9]))))
+    verdict = _verdict(pos, att, excursion, position_tol_m, attitude_tol_deg)
+    return _ring_result(verdict, duration_s, pos, att, excursion, stop="duration")
 
 
 def _ring_result(verdict, flown_s, position_error_m=math.inf, attitude_deg=math.inf, excursion_m=math.inf,
