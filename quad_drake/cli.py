@@ -337,8 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
                           help=f"points per angle axis, {GRID} (default 61)")
     envelope.add_argument("--nonlinear", action="store_true",
                           help="also fly the nonlinear ring check and compare: 64 runs, a sweep of 24 flights "
-                               "(mirror images share one), each stopped once its verdict is clear (about a minute "
-                               "on 2 workers for the thesis weights)")
+                               "(mirror images share one), each stopped once its verdict is clear (seconds on 2 "
+                               "workers for the thesis weights)")
     envelope.add_argument("--workers", type=cli_type(WORKERS, integer=True), default=None,
                           help=f"worker processes of the ring check, {WORKERS} (default: CPU count)")
     envelope.add_argument("--scheduler", help=f"fly the ring check on this Dask scheduler, {SCHEDULER_ADDRESS}")

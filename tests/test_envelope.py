@@ -161,9 +161,10 @@ def test_identity_r_s_against_independent_eigenvalues(results, reading):
     assert drake_abscissa(theta, phi, disk.u1, K) >= 0
 
 
-def full_length_verdict(weights, theta0, phi0, duration, delay_s=0.0):
+def full_length_verdict(weights, theta0, phi0, duration, delay_s=0.0, final=None):
     """The verdict as the ring check gave it before flights stopped early: ``simulate`` the whole
-    flight, then judge its last sample (0.25 m, 2°, returning below 1 % of the largest excursion)."""
+    flight, then judge its last sample (0.25 m, 2°, returning below 1 % of the largest excursion).
+    ``final`` (a dict), if given, receives the last sample's position error."""
     built = build_lqr_diagram(LqrConfig(model="control", weights=weights, delay_s=delay_s, sensors=None,
                                         control_period_s=0.05))
     try:
@@ -173,6 +174,8 @@ def full_length_verdict(weights, theta0, phi0, duration, delay_s=0.0):
     x = log["x"]
     position, excursion = np.linalg.norm(x[-1, :3]), np.max(np.linalg.norm(x[:, :3], axis=1))
     attitude = np.degrees(np.max(np.abs(x[-1, 6:9])))
+    if final is not None:
+        final["position_error_m"] = float(position)
     if position < 0.25 and attitude < 2.0:
         return "recovered"
     return "returning" if attitude < 2.0 and position < 0.01 * excursion else "not recovered"
@@ -200,7 +203,10 @@ def test_early_stopped_verdict_is_the_full_length_one(weights, radius_deg, alpha
     early = ring_flight(theta0, phi0, weights, duration, delay_s=delay_s)
     assert early["stop"] == stop
     assert (early["flown_s"] < duration) == (stop != "duration")
-    assert verdict(early) == full_length_verdict(weights, theta0, phi0, duration, delay_s)
+    final = {}
+    assert verdict(early) == full_length_verdict(weights, theta0, phi0, duration, delay_s, final)
+    if stop == "duration":  # flown in 5 s chunks: the one-shot flight, bit for bit
+        assert early["final_position_error_m"] == final["position_error_m"]
     if stop == "forecast":  # the forecast end point is close to the flown one
         full = ring_flight(theta0, phi0, weights, duration, delay_s=delay_s, early_stop=False)
         assert full["stop"] == "duration" and verdict(full) == verdict(early)
