@@ -4,7 +4,7 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
 (a full-factorial grid, seeded random draws, or both, replicated over flight seeds)::
 
     # sweep.toml
-    function = "quad_drake.flight:sweep_flight"   # the default, and the one registered function
+    function = "quad_drake.flight:sweep_flight"   # the default; registered functions: analysis/sweep_limits.py
 
     [fixed]                  # passed to every run
     mission = "ii-b"
