@@ -1,0 +1,123 @@
+"""The circumcentre law of Ando et al. (1999), kinematic (thesis sections 6.2 and 6.3).
+
+At each step every vehicle sees the others within its visibility radius, takes the centre of
+the ball enclosing itself and them (section 6.2.1) and moves towards it; the thesis's analytic
+solution (Table 6.6) jumps straight there. Ando's connectivity-preserving constraint limits each
+move so a link present now is present after the step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quad_drake.limits import MAX_VEHICLES, RENDEZVOUS_STEPS, STEP_TIME, VISIBILITY
+from quad_drake.rendezvous.ball import as_points, minimum_enclosing_ball, thesis_ball
+
+CENTRES = ("exact", "thesis")
+"""``exact``: the minimum enclosing ball (Welzl); ``thesis``: sections 6.2.2 and 6.3's procedure."""
+CONSTRAINTS = ("ando", "unconstrained")
+"""``ando``: stay within r/2 of the midpoint with each current neighbour; ``unconstrained``: jump
+to the centre (Table 6.6)."""
+
+VISIBLE = 1e-9
+"""Relative tolerance of visibility: a vehicle sees another at distance <= r (1 + 1e-9), a
+closed ball, because Table 6.3's neighbours start at 19 m and their targets reach exactly 20 m."""
+
+
+def _choice(value: str, known: tuple[str, ...], name: str) -> str:
+    if value not in known:
+        raise ValueError(f"unknown {name} {value!r}; known: {', '.join(known)}")
+    return value
+
+
+class CircumcenterLaw:
+    """The circumcentre law with visibility radius ``visibility_m`` and steps of ``step_s``.
+
+    ``step_s`` is the step time of section 6.4 (10 s in the thesis), the time a vehicle has to
+    reach its target; the kinematic law only uses it for ``times``.
+    """
+
+    def __init__(self, visibility_m: float = 20.0, step_s: float = 10.0, centre: str = "exact",
+                 constraint: str = "ando"):
+        VISIBILITY.require(visibility_m, "visibility_m")
+        STEP_TIME.require(step_s, "step_s")
+        self.visibility_m = float(visibility_m)
+        self.step_s = float(step_s)
+        self.centre = _choice(centre, CENTRES, "centre")
+        self.constraint = _choice(constraint, CONSTRAINTS, "constraint")
+        self._ball = minimum_enclosing_ball if centre == "exact" else thesis_ball
+
+    def _positions(self, positions) -> np.ndarray:
+        array = as_points(positions)
+        if len(array) > MAX_VEHICLES:
+            raise ValueError(f"at most {MAX_VEHICLES} vehicles, got {len(array)}")
+        return array
+
+    def _visible(self, array: np.ndarray) -> np.ndarray:
+        """(N, N) booleans: i sees j (i != j) when their distance is within the closed ball."""
+        distance = np.linalg.norm(array[:, None, :] - array[None, :, :], axis=2)
+        seen = distance <= self.visibility_m * (1.0 + VISIBLE)
+        np.fill_diagonal(seen, False)
+        return seen
+
+    def links(self, positions) -> set[tuple[int, int]]:
+        """The visible pairs (i, j), i < j."""
+        seen = self._visible(self._positions(positions))
+        return {(int(i), int(j)) for i, j in zip(*np.nonzero(np.triu(seen)))}
+
+    def targets(self, positions) -> np.ndarray:
+        """(N, d): the centre of the ball enclosing each vehicle and the vehicles it sees."""
+        array = self._positions(positions)
+        seen = self._visible(array)
+        return np.array([self._ball(array[np.append(i, np.nonzero(seen[i])[0])]).centre
+                         for i in range(len(array))])
+
+    def _fraction(self, p: np.ndarray, target: np.ndarray, neighbours: np.ndarray) -> float:
+        """The largest λ in [0, 1] keeping p + λ (target - p) within r/2 of the midpoint with each
+        neighbour (Ando et al. 1999). For the midpoint m, with w = p - m and u = target - p, the
+        condition |w + λu|² <= r²/4 is a λ² + 2 b λ + c <= 0 with a = |u|², b = w·u,
+        c = |w|² - r²/4 <= 0; its interval contains 0 and ends at the larger root."""
+        u = target - p
+        a = float(u @ u)
+        if a == 0.0:
+            return 1.0
+        fraction = 1.0
+        for q in neighbours:
+            w = 0.5 * (p - q)
+            b = float(w @ u)
+            c = min(float(w @ w) - 0.25 * self.visibility_m**2, 0.0)  # within the tolerance: keep |w|
+            root = np.sqrt(b * b - a * c)
+            larger = (root - b) / a if b <= 0.0 else -c / (b + root)  # no cancellation either way
+            fraction = min(fraction, larger)
+        return max(fraction, 0.0)
+
+    def step(self, positions) -> np.ndarray:
+        """The positions after one step."""
+        array = self._positions(positions)
+        targets = self.targets(array)
+        if self.constraint == "unconstrained":
+            return targets
+        seen = self._visible(array)
+        moved = array.copy()
+        for i, p in enumerate(array):
+            moved[i] = p + self._fraction(p, targets[i], array[seen[i]]) * (targets[i] - p)
+        return moved
+
+    def run(self, positions, steps: int) -> np.ndarray:
+        """(steps + 1, N, d): the positions at steps 0 … steps."""
+        RENDEZVOUS_STEPS.require(steps, "steps")
+        history = [self._positions(positions)]
+        for _ in range(int(steps)):
+            history.append(self.step(history[-1]))
+        return np.array(history)
+
+    def times(self, steps: int) -> np.ndarray:
+        """(steps + 1,): the time of each step (s)."""
+        return self.step_s * np.arange(int(steps) + 1)
+
+    @staticmethod
+    def total_distance(positions) -> float:
+        """D_t (eq. 6.3): the distance between every ordered pair of vehicles, summed — each pair
+        counted twice, so the thesis's minimum for n vehicles 2 m apart is 2 n (n - 1) m."""
+        array = as_points(positions)
+        return float(np.sum(np.linalg.norm(array[:, None, :] - array[None, :, :], axis=2)))
