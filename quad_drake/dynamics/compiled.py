@@ -60,6 +60,13 @@ def _symbolic(init):
     return wrapped
 
 
+def output_map(inputs, outputs) -> SymbolicVectorSystem:
+    """A ``SymbolicVectorSystem`` computing ``outputs`` (expressions) of the variables ``inputs``,
+    with the one constant state of the module doc's workaround."""
+    constant = MakeVectorVariable(1, "z")
+    return SymbolicVectorSystem(state=constant, input=inputs, dynamics=[0.0 * constant[0]], output=outputs)
+
+
 class _Wiring:
     """A DiagramBuilder with named inputs, each fanned out to any number of internal ports."""
 
@@ -95,9 +102,7 @@ class _Wiring:
         variables = [self.variables[n] for n in names]
         if extra is not None:
             variables.insert(0, extra[0])
-        constant = MakeVectorVariable(1, f"{name}_z")
-        system = self.add(SymbolicVectorSystem(state=constant, input=np.concatenate(variables),
-                                               dynamics=[0.0 * constant[0]], output=outputs), name)  # fmt: skip
+        system = self.add(output_map(np.concatenate(variables), outputs), name)
         if extra is None:
             self.feed(names, system.get_input_port(0))
         elif not names:

@@ -17,6 +17,8 @@ from pydrake.systems.primitives import (
     SymbolicVectorSystem,
 )
 
+from quad_drake.dynamics.compiled import output_map
+from quad_drake.dynamics.scalar import is_symbolic
 from quad_drake.systems.noise import GUST, SeededNoise
 from quad_drake.systems.wind_spec import WindSpec
 
@@ -38,10 +40,12 @@ class CalmShaft:
     ground_z: float = 0.0
     """Ground level (m, z down)."""
 
-    def contains(self, position) -> bool:
-        """Whether ``position`` (3, m) lies in the calm region."""
+    def contains(self, position):
+        """Whether ``position`` (3, m) lies in the calm region: a bool, or a symbolic ``Formula``
+        for a symbolic position (:func:`_calm_mask`)."""
         dx, dy = position[0] - self.x, position[1] - self.y
-        return position[2] > self.ground_z and dx * dx + dy * dy <= self.radius**2
+        below, within = position[2] > self.ground_z, dx * dx + dy * dy <= self.radius**2
+        return logical_and(below, within) if is_symbolic(dx) else bool(below and within)
 
 
 @dataclass(frozen=True)
@@ -99,9 +103,7 @@ class WindSource(Diagram):
 
 
 def _calm_mask(calm: CalmShaft) -> SymbolicVectorSystem:
-    """``[position; wind] -> wind``, zero inside ``calm`` (the condition of :meth:`CalmShaft.contains`)."""
-    p, w, z = MakeVectorVariable(3, "p"), MakeVectorVariable(3, "w"), MakeVectorVariable(1, "z")
-    dx, dy = p[0] - calm.x, p[1] - calm.y
-    inside = logical_and(p[2] > calm.ground_z, dx * dx + dy * dy <= calm.radius**2)
-    return SymbolicVectorSystem(state=z, input=np.concatenate([p, w]), dynamics=[0.0 * z[0]],
-                                output=[if_then_else(inside, 0.0, wi) for wi in w])  # fmt: skip
+    """``[position; wind] -> wind``, zero inside ``calm`` (:meth:`CalmShaft.contains`)."""
+    p, w = MakeVectorVariable(3, "p"), MakeVectorVariable(3, "w")
+    inside = calm.contains(p)
+    return output_map(np.concatenate([p, w]), [if_then_else(inside, 0.0, wi) for wi in w])
