@@ -40,6 +40,17 @@ class FlightLog:
         return out
 
 
+def flight_simulator(built, x0, accuracy: float = 1e-4) -> Simulator:
+    """Drake's Simulator for ``built`` (a diagram from :mod:`quad_drake.diagrams`), started from
+    the state ``x0`` by ``built.set_initial_state``: error-controlled RK3 at ``accuracy``, steps of
+    at most one control period. Not yet initialised."""
+    simulator = Simulator(built.diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
+    simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
+    built.set_initial_state(simulator.get_mutable_context(), x0)
+    return simulator
+
+
 def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
     """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0`` (docs/conventions.md).
 
@@ -53,12 +64,8 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
-    diagram = built.diagram
-    simulator = Simulator(diagram)
-    simulator.get_mutable_integrator().set_target_accuracy(accuracy)
-    simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
+    simulator = flight_simulator(built, x0, accuracy)
     context = simulator.get_mutable_context()
-    built.set_initial_state(context, x0)
     start = time.perf_counter()
     try:
         simulator.Initialize()

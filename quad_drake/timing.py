@@ -17,8 +17,9 @@ import pstats
 import time
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, LeafSystem
+
+from quad_drake.simulation import flight_simulator
 
 REPEATS = 200
 """Evaluations per timing of one system (a median of a few batches)."""
@@ -87,24 +88,17 @@ def system_costs(diagram, root_context) -> list[dict]:
 
 def flight_breakdown(built, x0, duration_s: float, accuracy: float = 1e-4) -> dict:
     """Fly ``built`` (an :class:`~quad_drake.diagrams.lqr_tracking.LqrDiagram`) from ``x0`` for
-    ``duration_s`` as :func:`~quad_drake.simulation.simulate` does, and report where the time went
+    ``duration_s`` as :func:`~quad_drake.simulation.simulate` does (:func:`~quad_drake.simulation.flight_simulator`), and report where the time went
     (module doc). Seconds are wall time of this one flight, under ``cProfile`` for the Python share
     (which slows Python callbacks a little)."""
-    simulator = Simulator(built.diagram)
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_target_accuracy(accuracy)
-    integrator.set_maximum_step_size(built.config.control_period_s)
-    context = simulator.get_mutable_context()
-    built.set_initial_state(context, np.asarray(x0, dtype=float))
+    simulator = flight_simulator(built, np.asarray(x0, dtype=float), accuracy)
+    integrator, context = simulator.get_integrator(), simulator.get_mutable_context()
     start = time.perf_counter()
     simulator.Initialize()
     simulator.AdvanceTo(duration_s)
     wall = time.perf_counter() - start
 
-    profiled = Simulator(built.diagram)
-    profiled.get_mutable_integrator().set_target_accuracy(accuracy)
-    profiled.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
-    built.set_initial_state(profiled.get_mutable_context(), np.asarray(x0, dtype=float))
+    profiled = flight_simulator(built, np.asarray(x0, dtype=float), accuracy)
     profile = cProfile.Profile()
     profile.enable()
     profiled.Initialize()

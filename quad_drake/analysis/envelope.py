@@ -45,7 +45,7 @@ from quad_drake.atomic import json_safe
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
 from quad_drake.plots import plt, save_figure
-from quad_drake.simulation import DIVERGENCE_LIMIT
+from quad_drake.simulation import DIVERGENCE_LIMIT, flight_simulator
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
@@ -623,8 +623,6 @@ def ring_flight(theta0_rad: float, phi0_rad: float, weights: str = "thesis", dur
     ``flown_s`` (simulated seconds), ``stop`` (``"diverged"``, ``"forecast"`` or ``"duration"``)
     and ``divergence`` (why it diverged, else empty).
     """
-    from pydrake.systems.analysis import Simulator
-
     from quad_drake.limits import ANGLE, DURATION, TOLERANCE
 
     DURATION.require(duration_s, "duration_s")
@@ -634,11 +632,8 @@ def ring_flight(theta0_rad: float, phi0_rad: float, weights: str = "thesis", dur
     ANGLE.require(attitude_tol_deg, "attitude_tol_deg")
     built, forecast = _ring_loop(vehicle, model, weights, float(delay_s), float(control_period_s))
     x0, _ = operating_point(theta0_rad, phi0_rad, G)
-    simulator = Simulator(built.diagram)
-    simulator.get_mutable_integrator().set_target_accuracy(1e-4)  # as simulate()
-    simulator.get_mutable_integrator().set_maximum_step_size(control_period_s)
+    simulator = flight_simulator(built, x0)  # as simulate() flies it
     context = simulator.get_mutable_context()
-    built.set_initial_state(context, x0)
     log = built.loggers["x"]
     period = control_period_s
     chunk = max(1, round(CHECK_S / period))  # periods per chunk
