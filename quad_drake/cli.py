@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import _thread
 import argparse
+import atexit
 import json
 import os
 import signal
@@ -29,7 +30,7 @@ from quad_drake.analysis.sweep_limits import (
     SweepSpecError,
     check_scheduler,
 )
-from quad_drake.atomic import check_writable, signals_deferred
+from quad_drake.atomic import FILE, FOLDER, SET, check_writable, signals_deferred
 from quad_drake.limits import (
     ARRIVAL_WEIGHT,
     DIRECT_ORDER,
@@ -67,15 +68,18 @@ def _fail(message: str, code: int = 2) -> int:
     return code
 
 
-def _output_dir(args, path) -> Path:
-    """``path``, checked writable before the work starts; an unexpected error's error.log goes there."""
-    args.output_dir = check_writable(path, directory=True)
+def _output_dir(args, path, kind: str = FOLDER, inputs=(), what: str = "a set of outputs") -> Path:
+    """``path``, checked before the work starts as a folder written into (or a ``kind`` SET
+    replaced whole) under the output rule (:mod:`quad_drake.atomic`); an unexpected error's
+    log goes beside it."""
+    args.output_dir = check_writable(path, kind, inputs, what)
     return args.output_dir
 
 
-def _output_file(path) -> Path | None:
-    """``path`` (None stays None), checked writable before the work starts."""
-    return None if path is None else check_writable(path, directory=False)
+def _output_file(path, inputs=()) -> Path | None:
+    """``path`` (None stays None), checked before the work starts: a regular file or new, and
+    none of the run's ``inputs``."""
+    return None if path is None else check_writable(path, FILE, inputs)
 
 
 def cmd_missions(args) -> int:
@@ -95,7 +99,8 @@ def cmd_fly(args) -> int:
     from quad_drake.simulation import FlightDivergedError
 
     mission = missions.load(args.mission)
-    out = _output_dir(args, Path(args.out) if args.out else Path("out") / mission.id)
+    out = _output_dir(args, Path(args.out) if args.out else Path("out") / mission.id, SET, [mission.source],
+                      flight.FLIGHT)
     overrides = flight.FlightOverrides(weights=args.weights, form=args.form)
     latency = args.latency if args.latency in (None, "measured") else _seconds(args.latency, "--latency")
     try:
@@ -135,17 +140,14 @@ TEST_CASES = {"1": "rendezvous-1", "2": "rendezvous-2", "3": "rendezvous-3"}
 def cmd_rendezvous(args) -> int:
     from quad_drake import missions
     from quad_drake.rendezvous import CircumcenterLaw, kinematic_run
-    from quad_drake.reports.rendezvous_files import (
-        check_rendezvous_dir,
-        write_rendezvous,
-    )
+    from quad_drake.reports.rendezvous_files import RENDEZVOUS, write_rendezvous
 
     mission = missions.load(TEST_CASES.get(args.case, args.case))
     if mission.kind != "rendezvous":
         return _fail(f"rendezvous: {mission.id} is a {mission.kind} mission, not a rendezvous one")
     mode = "kinematic" if args.kinematic else "flown"
-    out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"{mission.id}-{mode}")
-    check_rendezvous_dir(out)
+    out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"{mission.id}-{mode}", SET,
+                      [mission.source], RENDEZVOUS)
     spec = mission.rendezvous
     if args.kinematic:
         law = CircumcenterLaw(spec.visibility_m, spec.step_s, centre=args.centre, constraint=args.law)
@@ -203,7 +205,7 @@ def cmd_plan(args) -> int:
     from quad_drake.reports.plan_files import plan_json, write_plan_figures
 
     mission = missions.load(args.mission)
-    json_path = _output_file(args.json)
+    json_path = _output_file(args.json, [mission.source])
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"plan-{mission.id}")
     problem = PlanningProblem.from_mission(mission, stability_disk=args.stability_disk)
     if args.method == "direct":  # chapter 5
@@ -286,6 +288,8 @@ def cmd_swarms(args) -> int:
         import pandas as pd
 
         table = Path(args.table)
+        for suffix in (".png", ".md"):
+            _output_file(table.parent / f"{NAME}{suffix}", [table])
         try:
             df = pd.read_parquet(table)
             text = write_figures(df, table.parent)
@@ -326,7 +330,7 @@ def cmd_envelope(args) -> int:
 def cmd_diagrams(args) -> int:
     from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
 
-    out = _output_dir(args, Path(args.out)) if args.out else check_writable(DIAGRAMS_DIR, directory=True)
+    out = _output_dir(args, Path(args.out)) if args.out else check_writable(DIAGRAMS_DIR, FOLDER)
     written, rendered = write_diagrams(out)
     for path in written:
         print(path)
@@ -544,6 +548,8 @@ def _import_drake() -> None:
 def main(argv=None) -> int:
     """Run one command and turn however it ends into the exit contract (module docstring)."""
     args, received = None, []
+    if argv is None:  # the process itself (the console script, python -m): its last moments too
+        _late_signals_exit()
     try:
         with _interrupts_raised(received):
             args = build_parser().parse_args(argv)
@@ -561,6 +567,27 @@ def main(argv=None) -> int:
         if received:  # the interrupt, re-raised as another error by Drake (a solver's callback, an import)
             return _interrupted(received)
         return _failure(err, args, sys.argv[1:] if argv is None else argv)
+
+
+def _late_signals_exit() -> None:
+    """Make a SIGINT or SIGTERM that arrives outside a command (after its last line, while the
+    interpreter shuts down Drake and matplotlib, a quarter of a second) end the process with
+    130 or 143 and one line, as during the command, instead of by the signal itself; the
+    command's outputs were complete by then. Inside the command :func:`_interrupts_raised`
+    takes over and puts this back when it ends."""
+
+    def late(signum, frame):
+        try:
+            sys.stdout.flush()
+        except (OSError, ValueError):
+            pass
+        terminated = signum == signal.SIGTERM
+        os.write(2, b"quad-drake: terminated\n" if terminated else b"quad-drake: interrupted\n")
+        os._exit(TERMINATED if terminated else INTERRUPTED)
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            signal.signal(s, late)
 
 
 def _interrupted(received: list) -> int:
@@ -591,24 +618,41 @@ def _is_bad_input(err: Exception) -> bool:
 
 
 def _write_error_log(text: str, directory) -> Path | None:
-    """``directory/error.log``, or where that cannot be written (or there is no directory) a new
-    ``quad-drake-error-*.log`` in the temp dir; None if neither can be written."""
-    if directory is not None:
+    """A new ``<directory>.error-XXXX.log`` beside the output directory (never inside it: that
+    holds a complete set or nothing), or where that cannot be written (or there is no directory)
+    a new ``quad-drake-error-XXXX.log`` in the temp dir; None if neither can be written. A new
+    name each time: no file is ever replaced."""
+    places = [] if directory is None else [(Path(os.path.realpath(directory)), None)]
+    for folder, prefix in places + [(None, "quad-drake-error-")]:
         try:
-            path = Path(directory) / "error.log"
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text)
-            return path
+            if folder is not None:
+                prefix = f"{folder.name}.error-"
+                folder = folder.parent
+                folder.mkdir(parents=True, exist_ok=True)
+            fd, name = tempfile.mkstemp(prefix=prefix, suffix=".log", dir=folder, text=True)
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            return Path(name)
         except OSError:
+            continue
+    return None
+
+
+def run() -> None:
+    """The console script (and ``python -m quad_drake.cli``): :func:`main`, then the exit at once.
+    The command's outputs are complete and its pools and clusters closed when :func:`main`
+    returns; the interpreter's own shutdown (a quarter of a second with Drake loaded) resets the
+    signal handlers first, so a Ctrl-C there would end the process by the signal, with no line
+    and no exit code of the contract. Skipping it keeps the contract to the last instant."""
+    code = main()
+    atexit._run_exitfuncs()  # noqa: SLF001 - what the skipped shutdown would have run; none of ours
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
             pass
-    try:
-        fd, name = tempfile.mkstemp(prefix="quad-drake-error-", suffix=".log", text=True)
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        return Path(name)
-    except OSError:
-        return None
+    os._exit(code)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

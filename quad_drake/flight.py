@@ -15,7 +15,8 @@ import numpy as np
 
 from quad_drake import plots
 from quad_drake.atomic import (
-    check_output_set,
+    SET,
+    check_writable,
     replaced_directory,
     write_atomic,
     write_json_atomic,
@@ -49,9 +50,6 @@ SETPOINT_KINDS = ("hover", "regulation")
 """Mission kinds flown to set-points (section 4.2.3)."""
 TRAJECTORY_KINDS = ("trajectory", "retarget")
 """Mission kinds flown along a plan (section 4.2.3's missions i–iii; later events are ignored)."""
-FLIGHT_FILES = ("summary.json", "log.npz", "replay.html", "error.log", "*.png", ".*.tmp")
-"""What a flight's output directory may hold (patterns): its outputs, a failed run's error.log
-and temporary files left by a killed run. Anything else stops :func:`write_flight` replacing it."""
 
 
 @dataclass(frozen=True)
@@ -192,10 +190,15 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
     return summary
 
 
-def check_flight_dir(out) -> Path:
-    """``out`` if a flight can be written there: writable, and new or holding only a previous
-    flight's files (:data:`FLIGHT_FILES`), since :func:`write_flight` replaces it as a whole."""
-    return check_output_set(out, FLIGHT_FILES, "a flight")
+FLIGHT = "a flight"
+"""A flight's output set, by the name its refusals give it (:func:`quad_drake.atomic.output_target`)."""
+
+
+def check_flight_dir(out, inputs=()) -> Path:
+    """``out`` if a flight can be written there: writable, and new, empty or a previous flight's
+    set (:data:`quad_drake.atomic.MARKER`), since :func:`write_flight` replaces it as a whole;
+    ``inputs`` (the mission file) may not lie inside it."""
+    return check_writable(out, SET, inputs, FLIGHT)
 
 
 def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mission=None,
@@ -204,7 +207,7 @@ def write_flight(out: Path, summary: dict, log: FlightLog, config: LqrConfig, mi
     replay) into a temporary directory that then replaces ``out`` (:func:`check_flight_dir`);
     returns the figure paths."""
     out = check_flight_dir(out)
-    with replaced_directory(out) as tmp:
+    with replaced_directory(out, FLIGHT) as tmp:
         figures = _write_flight_files(tmp, summary, log, config, mission, html)
     return [out / path.name for path in figures]
 

@@ -18,6 +18,8 @@ import pytest
 
 from quad_drake import flight
 from quad_drake.atomic import (
+    FOLDER,
+    MARKER,
     OutputPathError,
     check_writable,
     replaced_directory,
@@ -70,7 +72,7 @@ def test_an_unexpected_error_is_one_line_with_its_traceback_in_the_output_direct
     """, "plan", "i-a", "--out", out)
     assert result.returncode == 1
     line = one_line(result.stderr)
-    log = out / "error.log"
+    (log,) = tmp_path.glob("plan.error-*.log")  # beside the output directory, never inside it
     assert line == f"quad-drake: internal error: RuntimeError: planner exploded on two lines (full traceback in {log})"
     text = log.read_text()
     assert text.startswith("quad-drake plan i-a --out") and "Traceback" in text and "planner exploded" in text
@@ -138,7 +140,8 @@ def flight_files(out: Path) -> dict:
 
 
 def assert_no_temporaries(out: Path):
-    left = sorted(out.parent.glob(f".{out.name}.*")) + sorted(out.glob("*.tmp*")) + sorted(out.glob(".*"))
+    left = sorted(out.parent.glob(f".{out.name}.*")) + sorted(out.glob("*.tmp*")) + \
+        sorted(p for p in out.glob(".*") if p.name != MARKER)
     assert not left, left
 
 
@@ -176,16 +179,18 @@ def test_sigterm_leaves_the_previous_set_or_the_new_one_and_no_temporaries(tmp_p
 
 def test_a_failed_write_keeps_the_previous_directory(tmp_path):
     out = tmp_path / "set"
-    out.mkdir()
-    (out / "summary.json").write_text("old")
+    with replaced_directory(out) as tmp:
+        (tmp / "summary.json").write_text("old")
+    previous = flight_files(out)
+    assert set(previous) == {"summary.json", MARKER}
     with pytest.raises(RuntimeError), replaced_directory(out) as tmp:
         (tmp / "summary.json").write_text("new")
         raise RuntimeError("a figure failed")
-    assert flight_files(out) == {"summary.json": b"old"}
+    assert flight_files(out) == previous
     assert_no_temporaries(out)
     with replaced_directory(out) as tmp:
         (tmp / "log.npz").write_text("new")
-    assert flight_files(out) == {"log.npz": b"new"}
+    assert set(flight_files(out)) == {"log.npz", MARKER} and (out / "log.npz").read_text() == "new"
     assert_no_temporaries(out)
 
 
@@ -231,7 +236,7 @@ def test_unwritable_outputs_exit_2_before_the_work(cli, no_work, tmp_path):
     cases = [
         (["fly", "i-a", "--out", a_file], "exists and is not a directory"),
         (["fly", "step-north", "--out", a_file / "sub"], "is not a directory"),
-        (["fly", "i-a", "--out", foreign], "not a flight's outputs (notes.txt)"),
+        (["fly", "i-a", "--out", foreign], "was not written by quad-drake as a flight's outputs (notes.txt)"),
         (["plan", "i-a", "--json", tmp_path], "is a directory, not a file"),
         (["plan", "i-a", "--out", a_file], "exists and is not a directory"),
         (["envelope", "--out", a_file], "exists and is not a directory"),
@@ -251,7 +256,7 @@ def test_a_read_only_directory_is_refused(tmp_path):
     tmp_path.chmod(0o555)
     try:
         with pytest.raises(OutputPathError, match="is not writable"):
-            check_writable(tmp_path / "out", directory=True)
+            check_writable(tmp_path / "out", FOLDER)
     finally:
         tmp_path.chmod(0o755)
 

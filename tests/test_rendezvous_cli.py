@@ -96,7 +96,7 @@ def test_bad_input_exits_2_with_one_line(args, message, cli, tmp_path):
 def test_a_directory_holding_other_files_is_refused(cli, tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     result = cli("rendezvous", "1", "--kinematic", "--out", tmp_path)
-    assert result.returncode == 2 and "not a rendezvous run's outputs (notes.txt)" in result.stderr
+    assert result.returncode == 2 and "a rendezvous run's outputs (notes.txt)" in result.stderr
     assert (tmp_path / "notes.txt").read_text() == "mine"
 
 

@@ -117,7 +117,7 @@ from quad_drake.analysis.sweep_limits import (
     function_name,
     is_int,
 )
-from quad_drake.atomic import OutputPathError, check_writable, write_atomic
+from quad_drake.atomic import FILE, OutputPathError, check_writable, write_atomic
 from quad_drake.limits import MAX_RUNS, SEED
 from quad_drake.schema import Document, Range, Table, closed, load_toml, read, setting
 
@@ -638,7 +638,7 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
         print(f"quad-drake sweep: {exc}", file=sys.stderr)
         return 2
     try:
-        check_writable(out, directory=False)
+        check_writable(out, FILE, inputs=[spec_path])
     except OutputPathError as exc:
         print(f"quad-drake sweep: out: {exc}", file=sys.stderr)
         return 2

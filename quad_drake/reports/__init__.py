@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from quad_drake.atomic import write_atomic, write_json_atomic
+from quad_drake.atomic import prune_outputs, write_atomic, write_json_atomic
 
 DOCS_DIR = Path(__file__).resolve().parents[2] / "docs"
 """The repository's docs/, where the chapter 4 and 6 reports go by default."""
@@ -10,11 +10,11 @@ DOCS_DIR = Path(__file__).resolve().parents[2] / "docs"
 
 def write_report_files(out: Path, name: str, data: dict, text: str, figures: list[str]) -> Path:
     """Write a report's ``<name>.json`` (``data``) and ``<name>.md`` (``text``) atomically into
-    ``out``, after removing the figures in ``out/<name>/`` that ``figures`` no longer lists (e.g.
-    a re-plan figure of a flight that no longer re-plans). Returns the markdown's path."""
-    for stale in (out / name).glob("*.png"):
-        if stale.name not in figures:
-            stale.unlink()
+    ``out``, after removing the figures in ``out/<name>/`` that an earlier report wrote and
+    ``figures`` no longer lists (e.g. a re-plan figure of a flight that no longer re-plans; a
+    file the report did not write is kept, :func:`quad_drake.atomic.prune_outputs`). Returns the
+    markdown's path."""
+    prune_outputs(out / name, figures, f"the {name} report")
     write_json_atomic(out / f"{name}.json", data, indent=1)
     path = out / f"{name}.md"
     write_atomic(path, lambda tmp: Path(tmp).write_text(text))

@@ -11,15 +11,16 @@ import numpy as np
 
 from quad_drake import plots
 from quad_drake.atomic import (
-    check_output_set,
+    SET,
+    check_writable,
     json_safe,
     replaced_directory,
     write_json_atomic,
 )
 from quad_drake.replay import write_rendezvous_replay
 
-RENDEZVOUS_FILES = ("summary.json", "paths3d.png", "total_distance.png", "replay.html", "error.log", ".*.tmp")
-"""What a rendezvous output directory may hold (patterns); anything else stops it being replaced."""
+RENDEZVOUS = "a rendezvous run"
+"""A rendezvous run's output set, by the name its refusals give it."""
 
 
 def rendezvous_summary(mission, run) -> dict:
@@ -35,9 +36,10 @@ def run_title(mission_id: str, run) -> str:
     return f"{mission_id}: {run.vehicles} vehicles, {mode}, {run.law.centre} centre, {run.law.constraint} law"
 
 
-def check_rendezvous_dir(out) -> Path:
-    """``out`` if a rendezvous can be written there (new, or holding only :data:`RENDEZVOUS_FILES`)."""
-    return check_output_set(out, RENDEZVOUS_FILES, "a rendezvous run")
+def check_rendezvous_dir(out, inputs=()) -> Path:
+    """``out`` if a rendezvous can be written there: new, empty or a previous run's set
+    (:data:`quad_drake.atomic.MARKER`), holding none of ``inputs``."""
+    return check_writable(out, SET, inputs, RENDEZVOUS)
 
 
 def write_rendezvous(out, mission, run, html: bool = False) -> tuple[dict, list[Path]]:
@@ -45,7 +47,7 @@ def write_rendezvous(out, mission, run, html: bool = False) -> tuple[dict, list[
     replaces ``out``; returns the summary and the figure paths."""
     out = check_rendezvous_dir(out)
     summary = rendezvous_summary(mission, run)
-    with replaced_directory(out) as tmp:
+    with replaced_directory(out, RENDEZVOUS) as tmp:
         write_json_atomic(tmp / "summary.json", summary, indent=2)
         figures = write_rendezvous_figures(tmp, run, run_title(mission.id, run), mission.rendezvous.min_separation_m,
                                            html)
