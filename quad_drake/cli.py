@@ -64,6 +64,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fail(message: str, code: int = 2) -> int:
+    """Print ``message`` as one line (a newline or other control character in it, e.g. from a
+    file name, shown escaped) and return ``code``."""
+    message = "".join(c if c.isprintable() else repr(c)[1:-1] for c in message)
     print(f"quad-drake: {message}" if not message.startswith("quad-drake") else message, file=sys.stderr)
     return code
 

@@ -408,9 +408,9 @@ def _resolve(name_or_path: str | os.PathLike) -> Path:
                        or os.sep in text or "/" in text)
     if looks_like_path:
         path = Path(text)
-        if not path.is_file():
+        if not os.path.lexists(path):
             raise MissionError(text, "<file>", "no such mission file")
-        return path
+        return path  # a directory, FIFO or link loop: the reader says which (schema.load_toml)
     path = MISSIONS_DIR / f"{text}.toml"
     if not path.is_file():
         known = mission_ids()
@@ -436,7 +436,7 @@ def _check_id(path: Path, display: str) -> None:
 def _display(path: Path) -> str:
     try:
         return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
+    except (ValueError, OSError, RuntimeError):  # elsewhere, or a symbolic link loop
         return str(path)
 
 

@@ -5,7 +5,7 @@ A frozen dataclass declares its file fields with :func:`setting`; :func:`read` r
 a TOML table generically (types, bounds, defaults, unknown keys), :func:`field_rows` documents
 them (``docs/mission-files.md`` is generated from it), and :func:`cli_type` gives an argparse
 option the same bounds, stated in its ``--help``. :func:`load_toml` refuses a file too large
-or nested too deep *before* parsing it. Every problem is reported through the caller's error
+or nested too deep *before* parsing it (one bounded reader for every input file). Every problem is reported through the caller's error
 type, as one line naming the field path and, where known, the line.
 """
 
@@ -14,8 +14,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import difflib
+import errno
 import math
+import os
 import re
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Union
@@ -28,7 +31,11 @@ except ModuleNotFoundError:  # Python 3.10
 MAX_FILE_BYTES = 1_000_000
 """An input file larger than this is refused unread (the repository's largest is ~3 kB)."""
 MAX_NESTING = 8
-"""Arrays and tables nested deeper than this are refused before parsing (the schemas need 3)."""
+"""Arrays and tables nested deeper than this, or dotted keys of more parts, are refused before
+parsing (the schemas need 3)."""
+MAX_NUMBER_CHARS = 100
+"""A number written with more characters is refused before parsing (a float needs under 30;
+Python refuses integers of more than 4300 digits, and 1 followed by 400 zeros overflows a float)."""
 
 REQUIRED = dataclasses.MISSING
 """The default of a setting that a file must give."""
@@ -184,21 +191,28 @@ class Document:
         return self.make_error(path_text(path) or "<root>", problem, self.line_of(path))
 
     def line_of(self, path: KeyPath) -> int | None:
-        """Best-effort line of ``path``: the key's line, else its table's header line."""
+        """Best-effort line of ``path``: the key's line, else its table's header line (string
+        operations only, linear in the text: no regular expression that could backtrack)."""
         best, best_len = None, 0
         prefix: KeyPath = ()
         counts: dict[tuple, int] = {}
         for number, raw in enumerate(self.lines, start=1):
-            if m := re.match(r"\s*\[\[\s*([\w\-. ]+?)\s*\]\]", raw):
-                name = tuple(s.strip() for s in m.group(1).split("."))
+            line = raw.strip()
+            if line.startswith("[["):
+                name = _key_parts(line[2:].partition("]]")[0]) if "]]" in line else None
+                if name is None:
+                    continue
                 counts[name] = counts.get(name, -1) + 1
                 prefix = (*name, counts[name])
                 candidates = [prefix, name]
-            elif m := re.match(r"\s*\[\s*([\w\-. ]+?)\s*\]", raw):
-                prefix = tuple(s.strip() for s in m.group(1).split("."))
+            elif line.startswith("["):
+                name = _key_parts(line[1:].partition("]")[0]) if "]" in line else None
+                if name is None:
+                    continue
+                prefix = name
                 candidates = [prefix]
-            elif m := re.match(r"\s*([\w\-]+(?:\s*\.\s*[\w\-]+)*)\s*=", raw):
-                candidates = [(*prefix, *(s.strip() for s in m.group(1).split(".")))]
+            elif "=" in line and (key := _key_parts(line.partition("=")[0])) is not None:
+                candidates = [(*prefix, *key)]
             else:
                 continue
             for candidate in candidates:
@@ -206,6 +220,15 @@ class Document:
                 if n > best_len and tuple(path[:n]) == candidate:
                     best, best_len = number, n
         return best
+
+
+def _key_parts(text: str) -> tuple[str, ...] | None:
+    """``("a", "b")`` of a bare dotted key ``a . b``, else None."""
+    parts = tuple(part.strip() for part in text.split("."))
+    return parts if all(part and _BARE_KEY.issuperset(part) for part in parts) else None
+
+
+_BARE_KEY = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
 
 
 class Table:
@@ -374,38 +397,76 @@ _READERS = {"number": _number, "integer": _integer, "vector": _vector, "matrix":
 
 
 def load_toml(path: Path, display: str, make_error: Callable[[str, str, int | None], Exception]):
-    """``(data, document)`` of the TOML file at ``path``: refused unread above
-    :data:`MAX_FILE_BYTES`, and unparsed when nested deeper than :data:`MAX_NESTING` or not
-    UTF-8 text; ``display`` names the file in messages."""
+    """``(data, document)`` of the TOML file at ``path``, read by the one bounded reader of
+    every input file: a regular file only (a directory, FIFO, device or symbolic-link loop is
+    refused, and nothing is read that could block), at most :data:`MAX_FILE_BYTES` read, UTF-8
+    text (a leading byte-order mark is skipped), and unparsed when :func:`scan` finds it nested
+    deeper than :data:`MAX_NESTING` (brackets or dotted keys) or a number longer than
+    :data:`MAX_NUMBER_CHARS` — the cases where the parser itself would take quadratic time or
+    memory, recurse past Python's limit or fail on Python's integer-size limit. ``display``
+    names the file in messages."""
 
     def fail(field: str, problem: str, line: int | None = None) -> NoReturn:
         raise make_error(field, problem, line)
 
+    raw = _read_regular(path, lambda problem: fail("<file>", problem))
     try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            fail("<file>", f"{size} bytes; at most {MAX_FILE_BYTES} are read")
-        raw = path.read_bytes()
-    except OSError as exc:
-        fail("<file>", f"cannot read: {exc.strerror or exc}")
-    try:
-        text = raw.decode("utf-8")
+        text = raw.decode("utf-8").removeprefix("\ufeff")
     except UnicodeDecodeError:
         fail("<file>", "not a text file (not UTF-8)")
     if "\x00" in text:
         fail("<file>", "not a text file (it holds NUL bytes)")
-    depth, line = nesting_depth(text)
-    if depth > MAX_NESTING:
-        fail("<toml>", f"nested {depth} levels deep; at most {MAX_NESTING}", line)
+    shape = scan(text)
+    if shape.depth > MAX_NESTING:
+        fail("<toml>", f"nested {shape.depth} levels deep; at most {MAX_NESTING}", shape.depth_line)
+    if shape.dotted > MAX_NESTING:
+        fail("<toml>", f"a dotted key or table name nested {shape.dotted} levels deep; at most {MAX_NESTING}",
+             shape.dotted_line)
+    if shape.number > MAX_NUMBER_CHARS:
+        fail("<toml>", f"a number written with {shape.number} characters; at most {MAX_NUMBER_CHARS}",
+             shape.number_line)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         message, at = _split_toml_message(str(exc))
         fail("<toml>", f"syntax error: {message}", at)
-    depth = data_depth(data)  # dotted keys and table headers nest without brackets
+    depth = data_depth(data)  # dotted keys inside nested tables add up
     if depth > MAX_NESTING:
         fail("<toml>", f"nested {depth} levels deep; at most {MAX_NESTING}")
     return data, Document(text, make_error)
+
+
+def _read_regular(path: Path, fail: Callable[[str], NoReturn]) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most :data:`MAX_FILE_BYTES` (opened
+    without blocking, checked again once open, read no further than the cap)."""
+    try:
+        kind = _file_kind(os.stat(path).st_mode)
+        if kind is not None:
+            fail(f"{kind}, not a regular file")
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as f:
+            kind = _file_kind(os.fstat(f.fileno()).st_mode)
+            if kind is not None:
+                fail(f"{kind}, not a regular file")
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        fail("no such file")
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            fail("a symbolic link loop, not a regular file")
+        fail(f"cannot read: {exc.strerror or exc}")
+    if len(raw) > MAX_FILE_BYTES:
+        fail(f"more than {MAX_FILE_BYTES} bytes; at most {MAX_FILE_BYTES} are read")
+    return raw
+
+
+def _file_kind(mode: int) -> str | None:
+    """What a file that is not a regular one is (``"a directory"``, ``"a FIFO"``, ...), else None."""
+    for test, kind in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a device"),
+                       (stat.S_ISBLK, "a device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return None if stat.S_ISREG(mode) else "not a file"
 
 
 def data_depth(data) -> int:
@@ -419,13 +480,36 @@ def data_depth(data) -> int:
     return deepest
 
 
-def nesting_depth(text: str) -> tuple[int, int | None]:
-    """The deepest nesting of ``[`` / ``{`` outside strings and comments, and its line: a
-    bracket scan, so a file nested thousands deep is refused without recursing."""
-    depth = deepest = 0
-    where, line, i, n = None, 1, 0, len(text)
+@dataclass(frozen=True)
+class TextShape:
+    """What :func:`scan` measured of a TOML text, outside strings and comments, with the line of each."""
+
+    depth: int
+    """Deepest nesting of ``[`` / ``{``."""
+    depth_line: int | None
+    dotted: int
+    """Most parts of one dotted key or table name (``a.b.c``: 3; a float ``1.5`` counts 2)."""
+    dotted_line: int | None
+    number: int
+    """Longest number (digits, and the letters and ``_`` of hex, octal, binary or exponent forms)."""
+    number_line: int | None
+
+
+_SEGMENT_ENDS = frozenset("=,[]{}\n")
+_NUMBER_CHARS = frozenset("0123456789abcdefABCDEFxXoO_")
+
+
+def scan(text: str) -> TextShape:
+    """One linear pass over ``text`` (:class:`TextShape`): a bracket count, the dots between
+    separators and the length of each number, skipping strings and comments, so a file that
+    would make the parser recurse, grow quadratically or overflow is refused before parsing."""
+    depth = deepest = dots = most_dots = longest = 0
+    where = dots_where = number_where = None
+    line, i, n = 1, 0, len(text)
     while i < n:
         c = text[i]
+        if c in _SEGMENT_ENDS:
+            dots = 0
         if c == "\n":
             line += 1
         elif c == "#":
@@ -451,8 +535,20 @@ def nesting_depth(text: str) -> tuple[int, int | None]:
                 deepest, where = depth, line
         elif c in "]}":
             depth -= 1
+        elif c == ".":
+            dots += 1
+            if dots + 1 > most_dots:
+                most_dots, dots_where = dots + 1, line
+        elif c.isdigit() and (i == 0 or not (text[i - 1].isalnum() or text[i - 1] == "_")):
+            j = i
+            while j < n and text[j] in _NUMBER_CHARS:
+                j += 1
+            if j - i > longest:
+                longest, number_where = j - i, line
+            i = j
+            continue
         i += 1
-    return deepest, where
+    return TextShape(deepest, where, most_dots, dots_where, longest, number_where)
 
 
 def _split_toml_message(message: str) -> tuple[str, int | None]:

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from quad_drake import limits, missions
 from quad_drake.missions import MISSIONS_DIR, MissionError, load, reference_markdown
-from quad_drake.schema import MAX_FILE_BYTES, MAX_NESTING, Range, nesting_depth
+from quad_drake.schema import MAX_FILE_BYTES, MAX_NESTING, MAX_NUMBER_CHARS, Document, Range, scan
 
 REPO = Path(__file__).resolve().parent.parent
 SOURCES = sorted(MISSIONS_DIR.glob("*.toml"))
@@ -89,9 +89,117 @@ def test_deep_dotted_keys_and_table_headers_are_refused(tmp_path, deep):
     assert f"levels deep; at most {MAX_NESTING}" in str(info.value) and "\n" not in str(info.value)
 
 
-def test_nesting_depth_ignores_brackets_in_strings_and_comments():
+def test_the_scan_ignores_brackets_dots_and_digits_in_strings_and_comments():
     text = 'a = "[[[[[[[[[[[[" # {{{{{{{{{{{{{{\nb = \'\'\'[[[[[[[[[[[[\n[[[[\'\'\'\nc = [[1], [2]]\n'
-    assert nesting_depth(text) == (2, 4)
+    shape = scan(text + 'd = "a.b.c.d.e.f.g.h.i 1111111111" # 22222222222.2.2.2.2\n[x.y]\ne = 1.5\nf.g.h = 0x1f\n')
+    assert (shape.depth, shape.depth_line) == (2, 4)
+    assert (shape.dotted, shape.dotted_line) == (3, 8)  # f.g.h; a float counts 2
+    assert (shape.number, shape.number_line) == (4, 8)  # 0x1f
+
+
+@pytest.mark.parametrize("number", ["1" + "0" * 400, "7" * 5000, "0x" + "f" * 5000, "1" + "0" * 400 + ".0"])
+def test_numbers_too_long_to_convert_are_refused_before_parsing(tmp_path, number):
+    """Before: OverflowError (1 followed by 400 zeros) or Python's 4300-digit limit, as internal errors."""
+    with pytest.raises(MissionError, match=rf"duration_s|a number written with \d+ characters; at most {MAX_NUMBER_CHARS}"):
+        load(write(tmp_path, BASE.replace("10.0", number)))
+    with pytest.raises(MissionError, match=rf"a number written with \d+ characters; at most {MAX_NUMBER_CHARS}"):
+        load(write(tmp_path, BASE + f"[start]\nposition = [{number}, 0, 0]\n"))
+
+
+def test_a_file_starting_with_a_byte_order_mark_loads(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + (MISSIONS_DIR / "i-a.toml").read_bytes())
+    assert load(path).goal.position == load("i-a").goal.position
+
+
+def special_file(tmp_path, kind: str) -> Path:
+    """A path to something that is not a regular file: reading it would block, never end or fail."""
+    import os
+
+    path = tmp_path / f"{kind}.toml"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "device":
+        return Path("/dev/zero")
+    elif kind == "directory":
+        path.mkdir()
+    elif kind == "loop":
+        (tmp_path / "other.toml").symlink_to(path)
+        path.symlink_to(tmp_path / "other.toml")
+    return path
+
+
+@pytest.mark.parametrize(("kind", "problem"), [("fifo", "a FIFO"), ("device", "a device"), ("directory", "a directory"),
+                                               ("loop", "a symbolic link loop")])
+def test_only_regular_files_are_read(tmp_path, cli, kind, problem):
+    """Before: a FIFO hung, /dev/zero filled memory, and the rest read "no such mission file"."""
+    from quad_drake.analysis.sweep import SweepSpecError, load_spec
+
+    path = special_file(tmp_path, kind)
+    with pytest.raises(MissionError, match=f"{problem}, not a regular file"):
+        load(path)
+    with pytest.raises(SweepSpecError, match=f"{problem}, not a regular file"):
+        load_spec(path)
+    result = cli("fly", path, "--out", tmp_path / "out")
+    assert result.returncode == 2 and f"{problem}, not a regular file" in result.stderr
+
+
+def test_finding_the_line_of_an_error_is_linear_in_the_line_length():
+    """Before: a regular expression backtracked on ``[[a`` + 160 000 spaces (40 s; 900 000: minutes)."""
+    import time
+
+    text = BASE + 'note = """\n[[a' + " " * 900_000 + "\n[" + " " * 900_000 + '\n"""\n'
+    started = time.perf_counter()
+    assert Document(text, None).line_of(("goal", "position")) == 5
+    assert time.perf_counter() - started < 5.0
+
+
+def test_a_path_with_a_newline_is_one_line(cli, tmp_path):
+    result = cli("fly", tmp_path / "two\nlines.toml")
+    assert result.returncode == 2 and len(result.stderr.splitlines()) == 1 and "two\\nlines.toml" in result.stderr
+
+
+FRAGMENTS = st.one_of(
+    st.integers(1, 20_000).map(lambda n: "x = " + "[" * n + "1" + "]" * n + "\n"),
+    st.integers(1, 20_000).map(lambda n: "x = " + "{a = " * n + "1" + "}" * n + "\n"),
+    st.integers(1, 40_000).map(lambda n: "a" + ".a" * n + " = 1\n"),
+    st.integers(1, 40_000).map(lambda n: "[a" + ".a" * n + "]\n"),
+    st.integers(1, 10_000).map(lambda n: "n = " + "9" * n + "\n"),
+    st.integers(1, 10_000).map(lambda n: "n = 0x" + "f" * n + "\n"),
+    st.integers(1, 400_000).map(lambda n: 's = """\n[[a' + " " * n + '\n"""\n'),
+    st.integers(1, 400_000).map(lambda n: "[[a" + " " * n + "\n"),
+)
+
+
+@seed(20261223)
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(source=st.sampled_from(SOURCES), fragments=st.lists(FRAGMENTS, min_size=1, max_size=3), at=st.floats(0, 1),
+       special=st.sampled_from([None] * 6 + ["fifo", "device", "directory", "loop"]))
+def test_the_reader_is_bounded_in_time_and_memory(tmp_path_factory, source, fragments, at, special):
+    """Deep nesting, long dotted keys and lines, huge integers and special files, under a memory
+    cap: every file loads or is refused with one line, promptly."""
+    import resource
+    import time
+
+    tmp_path = tmp_path_factory.mktemp("reader")
+    if special is None:
+        lines = source.read_text().splitlines(keepends=True)
+        cut = int(at * len(lines))
+        path = write(tmp_path, "".join(lines[:cut]) + "".join(fragments) + "".join(lines[cut:]), source.name)
+    else:
+        path = special_file(tmp_path, special)
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    with open("/proc/self/statm") as f:
+        in_use = int(f.read().split()[0]) * resource.getpagesize()
+    resource.setrlimit(resource.RLIMIT_AS, (in_use + (1 << 30), hard))  # 1 GB beyond what the worker holds
+    started = time.perf_counter()
+    try:
+        load(path)
+    except MissionError as err:
+        assert "\n" not in str(err) and "MemoryError" not in str(err), str(err)
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+    assert time.perf_counter() - started < 10.0
 
 
 def test_big_files_and_binary_garbage_are_refused(tmp_path):
