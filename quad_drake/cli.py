@@ -14,6 +14,7 @@ import argparse
 import atexit
 import json
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -59,6 +60,11 @@ BAD_INPUT = (("quad_drake.missions", "MissionError"), ("quad_drake.online.planne
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # "-1e-300" is a (negative) value, not an option: argparse's own pattern misses exponents
+        self._negative_number_matcher = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$|^-(inf|nan)$")
+
     def error(self, message):  # one line, exit 2 (argparse's default prints the usage too)
         raise SystemExit(_fail(f"{self.prog}: {message}"))
 
@@ -104,8 +110,14 @@ def cmd_fly(args) -> int:
     mission = missions.load(args.mission)
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / mission.id, SET, [mission.source],
                       flight.FLIGHT)
-    overrides = flight.FlightOverrides(weights=args.weights, form=args.form)
     latency = args.latency if args.latency in (None, "measured") else _seconds(args.latency, "--latency")
+    on_line = [option for option, value in (("--rti", args.rti), ("--latency", args.latency),
+                                            ("--sensing-range", args.sensing_range)) if value is not None]
+    controller = args.controller or flight.default_controller(mission)
+    if on_line and controller == "lqr":
+        return _fail(f"fly: {', '.join(on_line)} configure{'s' if len(on_line) == 1 else ''} the on-line controllers "
+                     f"(mbpc, combined); {mission.id} is flown by lqr here (give --controller mbpc or combined)")
+    overrides = flight.FlightOverrides(weights=args.weights, form=args.form)
     try:
         choices = {} if args.rti is None else {"rti": args.rti}
         online = OnlineConfig(latency_s=latency, sensing_range_m=args.sensing_range, **choices)
@@ -207,6 +219,13 @@ def cmd_plan(args) -> int:
     from quad_drake.planning.problem import PlanningProblem
     from quad_drake.reports.plan_files import plan_json, write_plan_figures
 
+    direct_only = [option for option, value in (("--w", args.w), ("--arrival", args.arrival), ("--cost", args.cost),
+                                                ("--speed", args.speed)) if value is not None]
+    if direct_only and args.method != "direct":
+        return _fail(f"plan: {', '.join(direct_only)} only with --method direct (the output-space planner flies in "
+                     "the mission's duration at its own cost, eq. 3.48)")
+    if args.basis is not None and args.method == "direct":
+        return _fail("plan: --basis only with --method output-space (the direct method's path is a polynomial, eq. 5.23)")
     mission = missions.load(args.mission)
     json_path = _output_file(args.json, [mission.source])
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"plan-{mission.id}")
@@ -219,10 +238,11 @@ def cmd_plan(args) -> int:
 
         direct = DirectOptions(order=DirectOptions.order if args.order is None else args.order,
                                nodes=DirectOptions.nodes if args.nodes is None else args.nodes, solver=args.solver,
-                               cost=args.cost, w=args.w, arrival=args.arrival, speed=args.speed)
+                               cost=args.cost or DirectOptions.cost, w=args.w, arrival=args.arrival,
+                               speed=args.speed or DirectOptions.speed)
         result = DirectMethodPlanner(problem, direct).solve()
     else:
-        options = PlannerOptions(basis=args.basis, solver=args.solver,
+        options = PlannerOptions(basis=args.basis or PlannerOptions.basis, solver=args.solver,
                                  order=PlannerOptions.order if args.order is None else args.order,
                                  nodes=PlannerOptions.nodes if args.nodes is None else args.nodes,
                                  stability_disk=args.stability_disk)
@@ -293,11 +313,13 @@ def cmd_swarms(args) -> int:
         table = Path(args.table)
         for suffix in (".png", ".md"):
             _output_file(table.parent / f"{NAME}{suffix}", [table])
+        if not table.is_file():
+            return _fail(f"swarms: --table {table}: " + ("not a regular file" if table.exists() else "no such file"))
         try:
             df = pd.read_parquet(table)
             text = write_figures(df, table.parent)
         except (OSError, ValueError) as err:
-            return _fail(f"swarms: --table {table}: {err}")
+            return _fail(f"swarms: --table {table}: not a swarm table ({type(err).__name__}: {err})")
         print(text)
         print(f"wrote {table.parent / NAME}.png and .md", file=sys.stderr)
         return 0
@@ -386,19 +408,20 @@ def build_parser() -> argparse.ArgumentParser:
     plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3, or 5 with --method direct)")
     plan.add_argument("mission", help="mission id or path to a mission file")
     plan.add_argument("--method", choices=["output-space", "direct"], default="output-space")
-    plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default="laguerre")
+    plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default=None,
+                      help="output-space polynomial basis (section 3.3; default laguerre)")
     plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
     plan.add_argument("--order", type=cli_type(ORDER, integer=True), default=None,
                       help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the planner's)")
     plan.add_argument("--nodes", type=cli_type(NODES, integer=True), default=None,
                       help=f"optimisation nodes, {NODES} (default: the planner's)")
-    plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default="distance",
+    plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default=None,
                       help="direct method: eq. 5.49 (default), 5.50 (minimum fuel) or 5.53 (radial speed)")
     plan.add_argument("--w", type=cli_type(ARRIVAL_WEIGHT), default=None,
                       help=f"direct method: w of eq. 5.49, {ARRIVAL_WEIGHT} (default: the mission's)")
     plan.add_argument("--arrival", type=cli_type(TIME), default=None,
                       help=f"direct method: T of eq. 5.49, {TIME}, 0 = minimum time (default: the mission's)")
-    plan.add_argument("--speed", choices=["lambda", "V"], default="lambda",
+    plan.add_argument("--speed", choices=["lambda", "V"], default=None,
                       help="direct method: polynomial in λ = dτ/dt (default) or the speed V of eq. 5.48")
     plan.add_argument("--stability-disk", action="store_true", help="add eq. 4.13's tilt disk")
     plan.add_argument("--samples", type=cli_type(SAMPLES, integer=True), default=501,

@@ -17,8 +17,9 @@ SPEED = symmetric(20.0, "m/s")
 ANGLE = symmetric(180.0, "deg")
 RATE = symmetric(720.0, "deg/s")
 HEADING = symmetric(360.0, "deg")
-SIZE = positive(100.0, "m")
-"""Obstacle radii, half-widths and depths; the rendezvous separation."""
+SIZE = closed(0.001, 100.0, "m")
+"""Obstacle radii, half-widths and depths; the rendezvous separation: from 1 mm (below it a
+building's weights ``(a/R)^N`` of eq. 3.41 overflow: ``half_width = [100, 1e-300]`` did)."""
 TOLERANCE = positive(10.0, "m")
 DELAY = closed(0.0, 1.0, "s")
 """Measurement-to-control delay (the thesis's is 0.1 s)."""

@@ -35,7 +35,7 @@ import difflib
 import math
 import os
 import re
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Callable, NoReturn, Union
 
@@ -460,7 +460,10 @@ def _build_mission(root: Table, path: Path) -> Mission:
     goal_table = root.table("goal")
     goal = Goal(**read(goal_table, Goal)) if goal_table is not None else None
     obstacles = _read_obstacles(root)
-    events, obstacles = _read_events(root, duration, obstacles, goal)
+    events = _read_events(root, duration, obstacles, goal)
+    rendezvous = _read_rendezvous(root.table("rendezvous"))
+    per_plan = ((rendezvous.step_s, "a rendezvous step") if rendezvous is not None and head["kind"] == "rendezvous"
+                else (duration, "duration_s"))
     mission = Mission(
         id=path.stem,
         **head,
@@ -471,8 +474,8 @@ def _build_mission(root: Table, path: Path) -> Mission:
         obstacles=obstacles,
         events=events,
         setpoint_steps=_read_setpoint_steps(root, duration),
-        rendezvous=_read_rendezvous(root.table("rendezvous")),
-        planner=_read_planner(root.table("planner"), duration),
+        rendezvous=rendezvous,
+        planner=_read_planner(root.table("planner"), *per_plan),
         source=path,
     )
     _check_mission(root, mission)
@@ -501,8 +504,9 @@ def _read_obstacles(root: Table) -> tuple[Obstacle, ...]:
 
 
 def _read_events(root: Table, duration: float, obstacles: tuple[Obstacle, ...],
-                 goal: Goal | None) -> tuple[tuple[Event, ...], tuple[Obstacle, ...]]:
-    """Read ``[[events]]``; return them with the obstacles' ``appears_at_s`` set from them."""
+                 goal: Goal | None) -> tuple[Event, ...]:
+    """Read ``[[events]]``, checked against the obstacles: each ``appears_at_s`` > 0 is named by
+    exactly one obstacle-appears event at that time, and no event names one known from the start."""
     scene = _Scene({o.name: o for o in obstacles}, goal)
     events: list[Event] = []
     for table in root.tables("events", MAX_EVENTS):
@@ -522,9 +526,7 @@ def _read_events(root: Table, duration: float, obstacles: tuple[Obstacle, ...],
             raise root.document.error(("obstacles", index, "appears_at_s"),
                                       f"{obstacle.name!r} appears at {fmt(obstacle.appears_at_s)} s but no "
                                       "obstacle-appears event names it; add one")
-    obstacles = tuple(replace(o, appears_at_s=scene.appears.get(o.name, o.appears_at_s))
-                      for o in obstacles)
-    return tuple(events), obstacles
+    return tuple(events)
 
 
 @dataclass
@@ -550,7 +552,10 @@ def _check_obstacle_appears(table: Table, values: dict, scene: _Scene) -> None:
     obstacle, t = scene.named(table, values["obstacle"]), values["t_s"]
     if obstacle.name in scene.appears:
         table.fail("obstacle", f"{obstacle.name!r} already appears at {fmt(scene.appears[obstacle.name])} s")
-    if obstacle.appears_at_s not in (0.0, t):
+    if obstacle.appears_at_s == 0.0:  # known from the start: an event must not hide it until then
+        table.fail("obstacle", f"{obstacle.name!r} is known from the start (appears_at_s = 0); to detect it at "
+                               f"{fmt(t)} s give it appears_at_s = {fmt(t)}")
+    if obstacle.appears_at_s != t:
         table.fail("t_s", f"{fmt(t)} s disagrees with obstacle {obstacle.name!r}'s "
                           f"appears_at_s = {fmt(obstacle.appears_at_s)} s")
     scene.appears[obstacle.name] = t
@@ -604,7 +609,9 @@ def _read_rendezvous(table: Table | None) -> RendezvousSpec | None:
     return spec
 
 
-def _read_planner(table: Table | None, duration: float) -> PlannerSpec:
+def _read_planner(table: Table | None, duration: float, what: str = "duration_s") -> PlannerSpec:
+    """``[planner]``; ``duration``: how long one plan may fly (``what``: the mission's
+    ``duration_s``, or a rendezvous's step), the default arrival time."""
     values = read(table, PlannerSpec)
     if values["method"] == "output-space":
         for key in ("w", "arrival_s"):
@@ -614,7 +621,7 @@ def _read_planner(table: Table | None, duration: float) -> PlannerSpec:
     elif values["arrival_s"] is None:
         values["arrival_s"] = duration
     elif values["arrival_s"] > duration:
-        table.fail("arrival_s", f"{fmt(values['arrival_s'])} s exceeds duration_s ({fmt(duration)} s)")
+        table.fail("arrival_s", f"{fmt(values['arrival_s'])} s exceeds {what} ({fmt(duration)} s)")
     return PlannerSpec(**values)
 
 

@@ -44,11 +44,12 @@ KeyPath = tuple[Union[str, int], ...]
 
 
 def fmt(value: float) -> str:
-    """A number as people write it: ``6``, ``0.25``, ``4294967295``, ``1e+20`` (never a numpy repr)."""
+    """A number as people write it, and exactly: ``6``, ``0.25``, ``600.0001``, ``4294967295``,
+    ``1e+20`` (the shortest text that reads back as the same float; never a numpy repr)."""
     value = float(value)
     if value.is_integer() and abs(value) < 1e15:
         return str(int(value))
-    return f"{value:g}"
+    return repr(value)
 
 
 def fmt_vector(values) -> str:

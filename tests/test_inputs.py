@@ -52,7 +52,7 @@ def test_the_reference_states_every_field_with_its_bounds():
     (BASE.replace("10.0", "1e-6"), "duration_s", "must be in [1, 600] s, got 1e-06"),
     (BASE.replace("[1.0, 0.0, -1.0]", "[1e308, 0.0, -1.0]"), "goal.position[0]", "got 1e+308"),
     (BASE + "[[obstacles]]\nkind = 'sphere'\ncentre = [3, 0, 0]\nradius = 1e308\n", "obstacles[0].radius",
-     "must be in (0, 100] m"),
+     "must be in [0.001, 100] m"),
     (BASE + "[wind]\nconstant = [6e2, 0, 0]\n", "wind.constant[0]", "[-30, 30] m/s"),
     (BASE + "[wind]\ngust_variance = [0, 0, 1e9]\n", "wind.gust_variance[2]", "[0, 25] (m/s)^2"),
     (BASE + "[control]\ndelay_s = 5\n", "control.delay_s", "[0, 1] s"),
@@ -413,3 +413,72 @@ def test_mission_files_with_corrupted_bytes_load_or_fail_with_one_line(tmp_path,
         load(path)
     except MissionError as err:
         assert "\n" not in str(err) and str(err).split(": ")[0].endswith(source.name), str(err)
+
+
+# --- issue 24: what surfaced as internal errors or unclear messages ------------------------------
+
+SPHERE_AROUND_START = '\n[[obstacles]]\nkind = "sphere"\ncentre = [0.0, 0.0, -1.0]\nradius = 2.0\n'
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    (BASE.replace("10.0", "1" + "0" * 400), "a number written with 401 characters; at most 100"),
+    (BASE.replace("10.0", "7" * 5000), "a number written with 5000 characters; at most 100"),
+    (BASE + '[[obstacles]]\nkind = "sphere"\ncentre = [5.0, 0.0, 0.0]\nradius = 1e-300\n',
+     "obstacles[0].radius: must be in [0.001, 100] m, got 1e-300"),
+    (BASE + '[[obstacles]]\nkind = "building"\ncentre = [5.0, 0.0]\nhalf_width = [100, 1e-300]\n',
+     "obstacles[0].half_width[1]: must be in [0.001, 100] m, got 1e-300"),
+    (BASE.replace("10.0", "600.0001"), "duration_s: must be in [1, 600] s, got 600.0001"),
+])
+def test_values_that_once_overflowed_are_refused_in_one_line(cli, tmp_path, text, expected):
+    result = cli("plan", write(tmp_path, text), "--out", tmp_path / "out")
+    assert result.returncode == 2 and expected in result.stderr and len(result.stderr.splitlines()) == 1, \
+        result.stderr
+
+
+def test_an_enormous_seed_count_is_refused_in_one_line(tmp_path):
+    from quad_drake.analysis.sweep import SweepSpecError, load_spec
+
+    spec = (REPO / "sweeps" / "gusts.toml").read_text()
+    path = write(tmp_path, spec.replace("count = 20", "count = 1" + "0" * 400), "s.toml")
+    with pytest.raises(SweepSpecError, match="a number written with 401 characters"):
+        load_spec(path)
+
+
+def test_a_start_inside_an_obstacle_says_so(cli, tmp_path):
+    """Before: "u1 <= u1_max ..." — the solver's symptom, not the cause."""
+    mission = write(tmp_path, (MISSIONS_DIR / "i-a.toml").read_text() + SPHERE_AROUND_START, "inside.toml")
+    result = cli("plan", mission, "--out", tmp_path / "out")
+    assert result.returncode == 1 and "INFEASIBLE: the start (0, 0, 0) lies inside sphere-1" in result.stdout
+    result = cli("fly", mission, "--out", tmp_path / "fly")
+    assert result.returncode == 1 and "the start (0, 0, 0) lies inside sphere-1" in result.stderr
+
+
+def test_a_rendezvous_without_a_planner_table_arrives_within_its_step(tmp_path):
+    """Before: refused over planner.arrival_s, a field the file never set (its default was the duration)."""
+    text = (MISSIONS_DIR / "rendezvous-1.toml").read_text()
+    mission = load(write(tmp_path, text[:text.index("[planner]")], "rv.toml"))
+    assert mission.planner.arrival_s == mission.rendezvous.step_s == 10.0
+    with pytest.raises(MissionError, match=r"planner.arrival_s: 12 s exceeds a rendezvous step \(10 s\)"):
+        load(write(tmp_path, text.replace("arrival_s = 10.0", "arrival_s = 12.0"), "rv.toml"))
+
+
+def test_an_event_may_not_hide_an_obstacle_known_from_the_start(tmp_path):
+    """Before: the sphere was hidden until the event and the flight collided with it."""
+    text = (MISSIONS_DIR / "iv.toml").read_text().replace("appears_at_s = 5.0\n", "")
+    with pytest.raises(MissionError, match=r"'sphere-2' is known from the start \(appears_at_s = 0\); to detect "
+                                           r"it at 5 s give it appears_at_s = 5"):
+        load(write(tmp_path, text, "iv.toml"))
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (["fly", "i-a", "--rti"], "fly: --rti configures the on-line controllers (mbpc, combined); i-a is flown by lqr"),
+    (["fly", "i-a", "--latency", "0.1", "--sensing-range", "5"], "fly: --latency, --sensing-range configure the"),
+    (["fly", "iv", "--controller", "mbpc", "--latency", "-1e-300"], "--latency must be a time in [0, 10] s"),
+    (["plan", "ii-b", "--w", "0.5"], "plan: --w only with --method direct"),
+    (["plan", "ii-b", "--method", "direct", "--basis", "taylor"], "plan: --basis only with --method output-space"),
+    (["swarms", "--table", "nope.parquet"], "swarms: --table nope.parquet: no such file"),
+])
+def test_options_that_would_be_ignored_or_misread_are_refused(cli, args, expected):
+    result = cli(*args)
+    assert result.returncode == 2 and expected in result.stderr and len(result.stderr.splitlines()) == 1, \
+        result.stderr

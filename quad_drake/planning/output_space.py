@@ -37,7 +37,6 @@ from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSetting
 from quad_drake.planning.reference import Reference
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.solve import solve_loop, time_left
-from quad_drake.schema import fmt, fmt_vector
 from quad_drake.vehicle import G
 
 
@@ -366,7 +365,7 @@ class OutputSpacePlanner:
         return self._solve(initial_guess)
 
     def _solve(self, initial_guess) -> OutputSpaceResult:
-        blocked = self._goal_blocked()
+        blocked = self.problem.blocked()
         if blocked:
             return self._failure(blocked)
         guess = self.zero_guess() if initial_guess is None else np.asarray(initial_guess, float).ravel()
@@ -474,15 +473,6 @@ class OutputSpacePlanner:
             new.append(0.5 * (tau[i] + tau[i + 1]))
             new.append(bad[inside][np.argmax(worst[violating][inside])])
         return np.array(new)
-
-    def _goal_blocked(self) -> str | None:
-        """A reason the goal box lies entirely inside an obstacle, else None."""
-        half_diagonal = self.problem.tolerance * np.sqrt(3.0)
-        for obstacle in self.problem.obstacles:
-            clearance = float(obstacle.clearance(self.problem.goal[None, :])[0])
-            if clearance < -half_diagonal:
-                return f"goal {fmt_vector(self.problem.goal)} ± {fmt(self.problem.tolerance)} m lies inside {obstacle.name}"
-        return None
 
     def _failure(self, message) -> OutputSpaceResult:
         return OutputSpaceResult(

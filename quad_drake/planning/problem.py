@@ -11,11 +11,16 @@ from quad_drake.planning.constraints import (
     StabilityDisk,
     mission_constraints,
 )
+from quad_drake.schema import fmt, fmt_vector
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle, get_vehicle
 
 
 class PlanningError(ValueError):
     """A planning problem or option that cannot be posed (bad input, not infeasibility)."""
+
+
+START_INSIDE_M = 1e-6
+"""How deep inside an obstacle a start must be to block a plan (a start on the ground touches it)."""
 
 
 class PlanFailedError(RuntimeError):
@@ -71,6 +76,18 @@ class PlanningProblem:
         object.__setattr__(self, "constraints", tuple(self.constraints))
         object.__setattr__(self, "obstacles",
                            tuple(c for c in self.constraints if isinstance(c, ObstacleConstraint)))
+
+    def blocked(self) -> str | None:
+        """Why no plan can exist whatever the solver does, else None: the start inside an
+        obstacle (touching one, as on the ground, is not), or the goal box entirely inside one."""
+        for obstacle in self.obstacles:
+            if float(obstacle.clearance(self.start[None, :3])[0]) < -START_INSIDE_M:
+                return f"the start {fmt_vector(self.start[:3])} lies inside {obstacle.name}"
+        half_diagonal = self.tolerance * np.sqrt(3.0)
+        for obstacle in self.obstacles:
+            if float(obstacle.clearance(self.goal[None, :])[0]) < -half_diagonal:
+                return f"goal {fmt_vector(self.goal)} ± {fmt(self.tolerance)} m lies inside {obstacle.name}"
+        return None
 
     @classmethod
     def from_mission(cls, mission, stability_disk: bool = False, start=None, duration=None) -> PlanningProblem:

@@ -1021,6 +1021,9 @@ class DirectMethodPlanner:
         fallbacks = self._fallbacks(caller_guess=initial_guess is not None) if fallbacks else list
         base, z = solve_loop(self, self.problem.constraints, z, fallbacks, o.max_refinements,
                              "default" if initial_guess is None else "caller")
+        blocked = None if base.success else self.problem.blocked()
+        if blocked:
+            base.message = f"{blocked}; {base.message}"
         if not base.success and self.i_j0 is None and self.i_jf is None and not self.S.n_pf and self.detour_waypoints():
             base.message += (f"; order {o.order} between rest ends leaves no free path variable: the path is "
                              "the straight line, which crosses an obstacle (use order >= 7)")
