@@ -407,10 +407,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3, or 5 with --method direct)")
     plan.add_argument("mission", help="mission id or path to a mission file")
-    plan.add_argument("--method", choices=["output-space", "direct"], default="output-space")
+    plan.add_argument("--method", choices=["output-space", "direct"], default="output-space",
+                      help="output-space optimisation (chapter 3, the default) or Taranenko's direct method "
+                           "(chapter 5)")
     plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default=None,
                       help="output-space polynomial basis (section 3.3; default laguerre)")
-    plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
+    plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt",
+                      help="nonlinear programming solver of MathematicalProgram (default snopt)")
     plan.add_argument("--order", type=cli_type(ORDER, integer=True), default=None,
                       help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the planner's)")
     plan.add_argument("--nodes", type=cli_type(NODES, integer=True), default=None,
@@ -461,7 +464,8 @@ def build_parser() -> argparse.ArgumentParser:
     swarms.set_defaults(run=cmd_swarms)
 
     envelope = sub.add_parser("envelope", help="linearised stability envelope (section 4.2.2) and its nonlinear check")
-    envelope.add_argument("--weights", choices=["thesis", "identity"], default="thesis")
+    envelope.add_argument("--weights", choices=["thesis", "identity"], default="thesis",
+                          help="LQR weights of the loop whose envelope is computed (default thesis, as Fig. 4.5)")
     envelope.add_argument("--grid", type=cli_type(GRID, integer=True), default=61,
                           help=f"points per angle axis, {GRID} (default 61)")
     envelope.add_argument("--nonlinear", action="store_true",

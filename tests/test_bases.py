@@ -166,15 +166,15 @@ def test_plot_conditioning_writes_png(tmp_path):
 def test_bad_names_and_orders():
     with pytest.raises(ValueError, match="laguerre"):
         make_basis("legendre")
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="basis order must be an integer >= 1, got 0"):
         make_basis("laguerre", 0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="basis order must be an integer >= 1, got -2"):
         make_basis("monomial", -2)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="unknown basis 'spline'; known bases: monomial, laguerre"):
         Basis("spline", 5)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"basis order must be an integer >= 1, got 2\.5"):
         make_basis("taylor", 2.5)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="duration must be a positive finite number of seconds, got 0.0"):
         make_basis("chebyshev").matrices([0.0, 1.0], 0.0)
     assert make_basis("Chebyshev").name == "chebyshev"
     assert make_basis("laguerre") == Basis("laguerre", 5, True)

@@ -25,9 +25,14 @@ def python_control_poles(weights, vehicle=DRAGANFLYER_V):
 def test_drake_gain_equals_python_control_gain(weights):
     Q, R = weight_matrices(weights)
     K_pc, _, _ = control.lqr(hover_linearization().statespace, Q, R)
-    # python-control's Riccati solve leaves ~1e-5 noise in structurally zero entries (thesis weights
-    # span 13 decades); Drake's is clean.
-    np.testing.assert_allclose(lqr_gain(DRAGANFLYER_V, weights), K_pc, rtol=1e-5, atol=1e-4)
+    K = lqr_gain(DRAGANFLYER_V, weights)
+    # each of the 12 nonzero gains to a relative 1e-6 (the thesis weights' smallest is 3.2e-7: an
+    # absolute tolerance would not see the x/y position and velocity gains at all); python-control's
+    # Riccati solve leaves ~1e-5 noise in the structural zeros (the weights span 13 decades), Drake's none
+    nonzero = np.abs(K) > 1e-9 * np.abs(K).max()
+    assert nonzero.sum() == 12
+    np.testing.assert_allclose(K[nonzero], K_pc[nonzero], rtol=1e-6, atol=0)
+    assert np.abs(K_pc[~nonzero]).max() < 1e-4
 
 
 @pytest.mark.parametrize("full", [False, True], ids=["control-model", "full-model+mixer"])

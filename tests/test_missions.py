@@ -149,7 +149,7 @@ def test_mission_i_wind_variants_follow_section_3_1_1():
     assert winds["a"].constant == (0.1, 0.0, 0.0)
     assert winds["b"].constant == (0.01, 0.0, 0.0)
     assert winds["c"].constant == (0.1, 0.1, 0.1)
-    assert winds["d"].windless
+    assert winds["d"].constant == (0.0, 0.0, 0.0) and not winds["d"].gusty
     assert winds["e"].gust_variance == (0.01, 0.01, 0.01) and winds["e"].gust_mean == (0, 0, 0)
 
 

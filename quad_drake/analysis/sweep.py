@@ -19,7 +19,7 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
     seed = 7
     mass_kg = {uniform = [0.9, 1.1]}
     dx = {normal = [0.0, 0.05]}
-    weights = {choice = ["default", "aggressive"]}
+    weights = {choice = ["thesis", "identity"]}
 
     [seeds]                  # every design point flown with seed = start, ..., start + count - 1
     count = 2

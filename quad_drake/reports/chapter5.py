@@ -11,6 +11,8 @@
 5. the radial-speed cost eq. 5.53 against eq. 5.49 on mission ii-c (Fig. 5.21–5.22);
 6. topology of the cost, the maximum speed and the obstacle clearance over pairs of free
    variables around mission ii-b's optimum (Fig. 5.4–5.6).
+7. missions i-d, i-c and i-e planned by the direct method and flown with LQR on the full model
+   in their wind (Fig. 5.17–5.20).
 
 Every number comes from a run made by :func:`write_report`; runs that do not converge are kept
 and flagged (never dropped). Costs of Table 5.1 are evaluated here on a dense time grid of the

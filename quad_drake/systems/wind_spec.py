@@ -36,11 +36,6 @@ class WindSpec:
         GUST_PERIOD.require(float(self.gust_period_s), "wind gust_period_s:")
 
     @property
-    def windless(self) -> bool:
-        """Whether there is no wind at all."""
-        return not any(self.constant) and not any(self.gust_variance) and not any(self.gust_mean)
-
-    @property
     def gusty(self) -> bool:
         """Whether any gust component is non-zero."""
         return any(self.gust_variance) or any(self.gust_mean)

@@ -166,11 +166,6 @@ class DirectReference:
             self._inverse = PchipInterpolator(self._t, self._s)
         return self._inverse
 
-    @property
-    def table_s(self):
-        """The s grid of the time table."""
-        return self._s
-
     def time_of(self, s):
         """t at virtual arguments ``s`` (interpolated in the dense time table)."""
         return np.interp(s, self._s, self._t)
