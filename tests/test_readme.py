@@ -34,3 +34,24 @@ def test_readme_direct_method_example_plans_and_replans(capsys):
     assert namespace["plan"].success and namespace["again"].success
     assert abs(namespace["again"].t_final - 7.0) < 0.1
     assert capsys.readouterr().out.startswith("True")
+
+
+def test_the_module_table_names_every_module_and_only_real_ones():
+    """README's "What is here": every module of the package is named (or its package is), and
+    every name is a module, so the table cannot go stale."""
+    import importlib.util
+    import pkgutil
+
+    import quad_drake
+
+    table = README.read_text().split("## What is here", 1)[1].split("\n\n", 2)[1]
+    named = set()
+    for row in table.splitlines()[2:]:
+        first, *siblings = re.findall(r"`([\w.]+)`", row.split("|")[1])
+        parent = first.rsplit(".", 1)[0]
+        named |= {first, *(f"{parent}.{name}" for name in siblings)}
+    for name in sorted(named):
+        assert importlib.util.find_spec(name) is not None, f"README names {name}, which does not exist"
+    modules = [m.name for m in pkgutil.walk_packages(quad_drake.__path__, "quad_drake.") if not m.ispkg]
+    missing = [m for m in modules if not any(m == n or m.startswith(n + ".") for n in named)]
+    assert not missing, f"README's module table misses {missing}"
