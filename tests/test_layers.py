@@ -32,3 +32,16 @@ def test_an_upward_import_breaks_the_contract(tmp_path):
     result = lint(tmp_path)
     assert result.returncode != 0
     assert "quad_drake.planning is not allowed to import quad_drake.plots" in result.stdout
+
+
+def test_every_top_level_module_has_a_layer():
+    """A module outside the contract could import anything (``timing`` was, until issue 23)."""
+    import pkgutil
+    import tomllib
+
+    import quad_drake
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"][0]
+    placed = {name.strip() for layer in config["layers"] for name in layer.split("|")}
+    top = {f"quad_drake.{m.name}" for m in pkgutil.iter_modules(quad_drake.__path__)}
+    assert not top - placed, f"modules in no layer: {sorted(top - placed)}"
