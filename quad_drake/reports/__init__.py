@@ -8,13 +8,15 @@ DOCS_DIR = Path(__file__).resolve().parents[2] / "docs"
 """The repository's docs/, where the chapter 4 and 6 reports go by default."""
 
 
-def write_report_files(out: Path, name: str, data: dict, text: str, figures: list[str]) -> Path:
+def write_report_files(out: Path, name: str, data: dict, text: str, figures: list[str] | None = None) -> Path:
     """Write a report's ``<name>.json`` (``data``) and ``<name>.md`` (``text``) atomically into
     ``out``, after removing the figures in ``out/<name>/`` that an earlier report wrote and
     ``figures`` no longer lists (e.g. a re-plan figure of a flight that no longer re-plans; a
     file the report did not write is kept, :func:`quad_drake.atomic.prune_outputs`). Returns the
-    markdown's path."""
-    prune_outputs(out / name, figures, f"the {name} report")
+    markdown's path. ``figures`` None: the report keeps no figure folder (its figures sit in
+    ``out`` under fixed names)."""
+    if figures is not None:
+        prune_outputs(out / name, figures, f"the {name} report")
     write_json_atomic(out / f"{name}.json", data, indent=1)
     path = out / f"{name}.md"
     write_atomic(path, lambda tmp: Path(tmp).write_text(text))

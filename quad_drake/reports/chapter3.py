@@ -6,7 +6,6 @@
 
 from __future__ import annotations
 
-import json
 import statistics
 import time
 from pathlib import Path
@@ -14,12 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.atomic import write_json_atomic
+from quad_drake.atomic import json_safe
 from quad_drake.planning import gradients
 from quad_drake.planning.bases import BASES, condition_table, conditioning
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 from quad_drake.plots import plt, save_figure
+from quad_drake.reports import write_report_files
 
 MISSIONS = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
 THESIS_ITERATIONS = {  # Table 3.1 (fmincon iterations): columns vertical (i), obstacle (ii), well (iii)
@@ -163,9 +163,7 @@ def write_report(out: Path, quick: bool = False) -> Path:
     points = 11 if quick else 41
     plot_topology(out / "topology_laguerre.png", "laguerre", points=points)
     plot_topology(out / "topology_monomial.png", "monomial", points=points)
-    write_json_atomic(out / "report.json", json.loads(json.dumps(data, default=float)))
-    (out / "report.md").write_text(_markdown(data))
-    return out / "report.md"
+    return write_report_files(out, "report", json_safe(data), _markdown(data))
 
 
 def plot_conditioning(path, order: int = 5, t_values=(1, 2, 3, 4, 5), durations=(7.0, 15.0, 25.0),

@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from quad_drake import missions
-from quad_drake.atomic import json_safe, write_json_atomic
+from quad_drake.atomic import json_safe
 from quad_drake.planning.constraints import min_clearance
 from quad_drake.planning.direct.planner import (
     DirectMethodPlanner,
@@ -38,6 +38,7 @@ from quad_drake.planning.direct.planner import (
     DirectResult,
 )
 from quad_drake.plots import plt, save_figure
+from quad_drake.reports import write_report_files
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
 THESIS = {
@@ -754,6 +755,4 @@ def write_report(out: Path, quick: bool = False) -> Path:
     data["failed_runs"] = None
     data = json_safe(data)
     data["failed_runs"] = _failed_runs(data)
-    write_json_atomic(out / "report.json", data)
-    (out / "report.md").write_text(_markdown(data))
-    return out / "report.md"
+    return write_report_files(out, "report", data, _markdown(data))
