@@ -385,7 +385,7 @@ def test_mission_constraints_factory():
     iii = load("iii-a")
     shaft = [c for c in mission_constraints(iii, LIMITS) if isinstance(c, MineshaftObstacle)]
     assert len(shaft) == 1 and shaft[0].bottom_z == 5.0
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="not a mission obstacle: 'not an obstacle'"):
         obstacle_constraint("not an obstacle")
 
 

@@ -199,46 +199,49 @@ def test_speed_polynomial(free):
 def test_bad_inputs():
     s = np.zeros(4)
     for tau_f in (0.0, -1.0, np.inf, np.nan, "a", None, [1.0, 2.0], True):
-        with pytest.raises(ValueError):
+        expected = "tau_f must be finite and > 0" if isinstance(tau_f, float) else "tau_f must be a real scalar"
+        with pytest.raises(ValueError, match=expected):
             boundary_coefficients(s, s, tau_f)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=expected):
             boundary_system(tau_f, 7)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=expected):
             speed_coefficients(0, 1, 0, 0, tau_f)
     for order in (4, 0, -1, 7.0, True, "7"):
-        with pytest.raises(ValueError):
+        expected = "order must be >= 5" if type(order) is int else "order must be an integer"
+        with pytest.raises(ValueError, match=expected):
             boundary_coefficients(s, s, 1.0, order=order)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=expected):
             boundary_system(1.0, order)
     for bad in (np.zeros(3), np.zeros(5), np.zeros((4, 2, 2)), np.zeros((2, 4)), np.zeros((4, 0)), [np.nan, 0, 0, 0]):
-        with pytest.raises(ValueError):
+        problem = "must be finite" if np.size(bad) == 4 and np.ndim(bad) == 1 else r"must have shape \(4,\) / \(4, n\)"
+        with pytest.raises(ValueError, match=f"start {problem}"):
             boundary_coefficients(bad, s, 1.0)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=f"end {problem}"):
             boundary_coefficients(s, bad, 1.0)
-    with pytest.raises(ValueError):  # mismatched shapes
+    with pytest.raises(ValueError, match="start and end must have the same shape"):
         boundary_coefficients(np.zeros((4, 2)), np.zeros((4, 3)), 1.0)
-    with pytest.raises(ValueError):  # order 5 with 2-row states
+    with pytest.raises(ValueError, match=r"start must have shape \(3,\) / \(3, n\) or \(4,\)"):  # order 5, 2 rows
         boundary_coefficients(np.zeros(2), np.zeros(2), 1.0, order=5)
-    with pytest.raises(ValueError):  # free of the wrong shape
+    with pytest.raises(ValueError, match=r"free must have shape \(2,\) for this order, got \(3,\)"):
         boundary_coefficients(s, s, 1.0, order=9, free=np.zeros(3))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"free must have shape \(2, 2\) for this order, got \(2,\)"):
         boundary_coefficients(np.zeros((4, 2)), np.zeros((4, 2)), 1.0, order=9, free=np.zeros(2))
-    with pytest.raises(ValueError):  # free given where there is none
+    with pytest.raises(ValueError, match=r"free must have shape \(0,\) for this order"):  # none to give
         boundary_coefficients(s, s, 1.0, order=7, free=np.zeros(1))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="give both start and end, or neither"):
         boundary_system(1.0, 7, start=s)
     for bad in (np.zeros((2, 2, 2)), np.zeros(0), [[np.nan]]):
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="coefficients must (have shape|be finite)"):
             evaluate(bad, 1.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="tau must be a scalar or a 1-D array"):
         evaluate(np.ones(3), np.zeros((2, 2)))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="derivatives must be a non-negative integer"):
         evaluate(np.ones(3), 1.0, derivatives=-1)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="tau must be finite"):
         evaluate(np.ones(3), [np.nan])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="v0 must be finite"):
         speed_coefficients(np.nan, 0, 0, 0, 1.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="free must be a 1-D sequence"):
         speed_coefficients(0, 0, 0, 0, 1.0, free=np.zeros((2, 2)))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="value must be a scalar or 1-D"):
         rest_state(np.zeros((2, 2)))

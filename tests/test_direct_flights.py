@@ -33,7 +33,7 @@ def test_plan_reference_follows_the_mission_files_method():
     x, _ = result.reference.states_inputs([result.reference.duration])
     np.testing.assert_allclose(x[0, :3], (0.0, 0.0, -5.0), atol=1e-9)
     assert isinstance(plan_reference(missions.load("i-d")), PlanResult)  # output-space by file
-    with pytest.raises(UnsupportedMissionError):
+    with pytest.raises(UnsupportedMissionError, match="unknown planning method 'shooting'"):
         plan_reference(missions.load("i-d"), method="shooting")
 
 

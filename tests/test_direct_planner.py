@@ -281,7 +281,7 @@ def test_mid_flight_zero_speed_is_refused_not_nan():
     bad = z.copy()
     bad[planner.i_j0] *= -20.0  # start jerk against the flight: the path folds back
     bad[planner.i_jf] *= -20.0
-    with pytest.raises(ZeroSpeedError):
+    with pytest.raises(ZeroSpeedError, match="path tangent .* vanishes at s = "):
         planner.reference_of(bad)
 
 
@@ -290,9 +290,12 @@ def test_bad_requests_get_clear_errors():
     problem = PlanningProblem(np.zeros(12), np.zeros(3), 5.0, ())
     with pytest.raises(ZeroSpeedError, match="coincide"):
         DirectMethodPlanner(problem)
-    for bad in (dict(solver="nope"), dict(cost="cheap"), dict(w=2.0), dict(arrival=-1.0), dict(order=4),
-                dict(speed="x"), dict(nodes=2)):
-        with pytest.raises(PlanningError):
+    for bad, expected in ((dict(solver="nope"), "unknown solver 'nope'"), (dict(cost="cheap"), "unknown cost 'cheap'"),
+                          (dict(w=2.0), r"w must be in \[0, 1\], got 2"), (dict(arrival=-1.0), "arrival must be in"),
+                          (dict(order=4), r"order must be in \[5, 20\], got 4"),
+                          (dict(speed="x"), "unknown speed parametrisation 'x'"),
+                          (dict(nodes=2), r"nodes must be in \[4, 200\], got 2")):
+        with pytest.raises(PlanningError, match=expected):
             DirectMethodPlanner(m, DirectOptions(**bad))
     with pytest.raises(PlanningError, match="finite"):
         Boundary.from_flat(np.full((4, 4), np.nan))

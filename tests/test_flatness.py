@@ -241,9 +241,9 @@ def test_array_shapes_and_batching():
     xs, us, dxs, dus = flat_to_state_input_jacobian(sigma[:, :, 0])
     assert dxs.shape == (12, 5, 4) and dus.shape == (4, 5, 4)
     assert state_input_to_flat(x2[0], u2[0]).shape == (3, 4)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"flat derivatives must have shape \(5, 4, N\) or \(5, 4\)"):
         flat_to_state_input(np.zeros((4, 4, 3)))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"x must be \(N, 12\) and u \(N, 4\), got \(3, 12\) and \(2, 4\)"):
         state_input_to_flat(np.zeros((3, 12)), np.zeros((2, 4)))
 
 

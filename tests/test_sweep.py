@@ -400,7 +400,7 @@ def test_parquet_round_trip_and_atomic_write(tmp_path):
     pd.testing.assert_frame_equal(pd.read_parquet(path), df)
     assert os.listdir(path.parent) == ["sweep.parquet"]
     bad = pd.DataFrame({"x": [object()]})  # cannot be written: the old file stays, no temp file left
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match="Conversion failed for column x"):  # pyarrow's ArrowInvalid
         write_parquet_atomic(bad, path)
     assert os.listdir(path.parent) == ["sweep.parquet"]
     pd.testing.assert_frame_equal(pd.read_parquet(path), df)
