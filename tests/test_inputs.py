@@ -354,14 +354,18 @@ SPECS = sorted((REPO / "sweeps").glob("*.toml"))
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(source=st.sampled_from(SPECS), data=st.data())
 def test_mutated_sweep_specs_load_or_fail_with_one_line(tmp_path, source, data):
-    from quad_drake.analysis.sweep import SweepSpecError, load_spec
+    from quad_drake.analysis.sweep import SweepSpecError, load_spec, validate_spec
+    from quad_drake.analysis.sweep_limits import REGISTERED_FUNCTIONS
 
     path = write(tmp_path, _document(_mutated(source, data)), source.name)
     try:
-        load_spec(path)
+        spec = load_spec(path)
     except SweepSpecError as err:
         message = str(err)
         assert "\n" not in message and "Traceback" not in message and "np.float64" not in message, message
+    else:  # what loads is normalised (validating it again changes nothing) and runs a registered function
+        assert validate_spec(spec) == spec
+        assert spec["function"] in REGISTERED_FUNCTIONS
 
 
 LONGEST = ('description = "the longest flight accepted"\nkind = "trajectory"\nduration_s = 600.0\n'
