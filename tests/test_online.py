@@ -390,16 +390,20 @@ def test_modelled_latency_delays_the_switch_over():
 
 
 def test_an_immediate_threat_hovers_while_the_new_plan_is_computed(tmp_path):
-    mission = _write(tmp_path, "threat", """
+    course = """
         description = "to (8,0,0) in 12 s; at 4 s a sphere is seen just ahead"
         kind = "trajectory"
         duration_s = 12.0
         [goal]
         position = [8.0, 0.0, 0.0]
+        """
+    first = FlightPlanner(_write(tmp_path, "course", course)).plan()  # the sphere is not known before 4 s
+    ahead = float(first.reference.states_inputs([5.5])[0][0, 0])  # where the plan is 1.5 s after the event
+    mission = _write(tmp_path, "threat", course + f"""
         [[obstacles]]
         kind = "sphere"
         name = "ahead"
-        centre = [4.7, 0.0, 0.0]
+        centre = [{ahead + 0.4:.3f}, 0.0, 0.0]
         radius = 0.4
         appears_at_s = 4.0
         [[events]]

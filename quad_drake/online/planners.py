@@ -27,10 +27,13 @@ from quad_drake.planning.problem import PlanFailedError, PlanningProblem
 from quad_drake.planning.solve import Planner
 from quad_drake.schema import fmt_vector
 
-FLIGHT_PLAN = PlannerOptions(order=9, terminal_rest=True, obstacle_margin=0.25)
-"""Plans made to be flown arrive hovering (order 9: 5th order leaves no freedom once
+FLIGHT_PLAN = PlannerOptions(order=7, terminal_rest=True, obstacle_margin=0.25)
+"""Plans made to be flown arrive hovering (order 7: 5th order leaves no freedom once
 start and end states are fixed) and keep 25 cm from obstacles, since the tracking loop lags its
 reference by about the 0.1 s delay (the thesis's "factor of safety", section 4.2.3)."""
+SHAFT_FLIGHT_PLAN = replace(FLIGHT_PLAN, order=9)
+"""Plans made to be flown into a mineshaft: order 9 (at order 7 mission iii's plan climbs 7 m
+before the shaft and mission vi misses its goal after the shaft moves; docs/decisions.md)."""
 FLIGHT_GOAL_FRACTION = 0.4
 """Plans made to be flown aim at this fraction of the goal box (the flight is judged on all of
 it): a minimum-distance plan ends on the box's edge, where any tracking error falls outside."""
@@ -39,6 +42,12 @@ FLIGHT_DIRECT_PLAN = DirectOptions(obstacle_margin=0.25)
 """Direct-method plans made to be flown (chapter 5): eq. 5.49's ``w`` and ``T`` from the mission
 (``w = 1`` and ``T = duration_s`` for an output-space mission file), rest-to-rest to the goal
 itself, 25 cm from obstacles for the same reason as :data:`FLIGHT_PLAN`."""
+
+
+def flight_options(mission) -> PlannerOptions:
+    """The output-space options of ``mission``'s flight plans: :data:`SHAFT_FLIGHT_PLAN` when it
+    has a mineshaft, else :data:`FLIGHT_PLAN`."""
+    return FLIGHT_PLAN if mission.mineshaft is None else SHAFT_FLIGHT_PLAN
 
 
 class UnsupportedMissionError(ValueError):
@@ -77,7 +86,7 @@ class FlightPlanner:
     """Plans and re-plans one mission's flight, in whatever world is known.
 
     ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (chapter 5; None: the mission
-    file's); ``options`` are that planner's (default :data:`FLIGHT_PLAN` /
+    file's); ``options`` are that planner's (default :func:`flight_options` /
     :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored). ``replan_options``
     (default ``options``) are used in flight, e.g. :func:`tick_options` for MBPC. ``rti``
     re-plans output-space flights by real-time iteration
@@ -94,7 +103,7 @@ class FlightPlanner:
         if method == "direct":
             options = options if isinstance(options, DirectOptions) else FLIGHT_DIRECT_PLAN
         else:
-            options = options if isinstance(options, PlannerOptions) else FLIGHT_PLAN
+            options = options if isinstance(options, PlannerOptions) else flight_options(mission)
         self.mission, self.method, self.options = mission, method, options
         self.replan_options = options if replan_options is None else replan_options
         self._planners: dict = {}
