@@ -1,6 +1,9 @@
 """Issue 3's speed targets: output-space planning of missions i–iii, Drake's DirectCollocation on
 mission ii (31 and 61 knots) in the same run, and the warm-started re-plan; each also reports
 ``over_snopt_floor``, its median over the ``snopt_floor`` benchmark's, timed in the same run.
+Issue 20's ``fly_first_plan_ii_b``: the first plan of ``fly ii-b`` (and of ``plan ii-b``, the same
+:func:`~quad_drake.online.planners.first_plan`), from the mission to the plan, at most
+1.5 × ``plan_output_space_ii`` timed alongside it.
 
 Each output-space run builds a fresh planner (not timed) and times ``solve()`` whole: every
 solver call, dense feasibility check and node refinement. The thesis's times (Table 3.2, MATLAB
@@ -12,6 +15,7 @@ import numpy as np
 from quad_drake import missions
 from quad_drake.benchmarks import REPLAN_FLOOR_FACTOR, SNOPT_FLOOR, benchmark, ratio_to, relative_to, time_split
 from quad_drake.baselines.dircol import build_program, solve_program
+from quad_drake.online.planners import first_plan
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 
@@ -57,6 +61,26 @@ for _key in ("i", "ii", "iii"):
     benchmark(_name, setup=planner_for(_key), repeats=7,
               target=f"≤ {1e3 * TARGET_S[_key]:.0f} ms, dense check passes",
               check=relative_to(SNOPT_FLOOR, _name, output_space_check(_key)))(solve_and_keep(_key))
+
+
+FIRST_PLAN_FACTOR = 1.5
+"""``fly_first_plan_ii_b``'s target: at most this many ``plan_output_space_ii`` solves."""
+
+
+def first_plan_check(results):
+    result = _last["first"]
+    ratio = ratio_to(results, "fly_first_plan_ii_b", "plan_output_space_ii")
+    extra = {"success": bool(result.success), "evaluations": result.evaluations, "cost_m_per_s": result.cost,
+             **time_split(result)}
+    return extra, bool(result.success) and ratio <= FIRST_PLAN_FACTOR
+
+
+@benchmark("fly_first_plan_ii_b", setup=lambda: missions.load("ii-b"), repeats=7,
+           target=f"≤ {FIRST_PLAN_FACTOR}× plan_output_space_ii",
+           check=relative_to("plan_output_space_ii", "fly_first_plan_ii_b",
+                             relative_to(SNOPT_FLOOR, "fly_first_plan_ii_b", first_plan_check)))
+def _first_plan(mission):
+    _last["first"] = first_plan(mission)
 
 
 def dircol(knots):

@@ -196,36 +196,40 @@ def _progress_bar(label: str):
 
 
 def cmd_plan(args) -> int:
+    from dataclasses import replace
+
     from quad_drake import missions
     from quad_drake.atomic import write_json_atomic
-    from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
-    from quad_drake.planning.problem import PlanningProblem
+    from quad_drake.online.planners import FLIGHT_DIRECT_PLAN, first_plan, flight_options, flight_problem
+    from quad_drake.planning.problem import PlanFailedError
     from quad_drake.reports.plan_files import plan_json, write_plan_figures
 
     mission = missions.load(args.mission)
     json_path = _output_file(args.json)
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"plan-{mission.id}")
-    problem = PlanningProblem.from_mission(mission, stability_disk=args.stability_disk)
-    if args.method == "direct":  # chapter 5
-        from quad_drake.planning.direct.planner import (
-            DirectMethodPlanner,
-            DirectOptions,
-        )
-
-        direct = DirectOptions(order=DirectOptions.order if args.order is None else args.order,
-                               nodes=DirectOptions.nodes if args.nodes is None else args.nodes, solver=args.solver,
-                               cost=args.cost, w=args.w, arrival=args.arrival, speed=args.speed)
-        result = DirectMethodPlanner(problem, direct).solve()
+    method = args.method or mission.planner.method
+    # the flight's options (what `fly` flies), with the ones given here replaced
+    if method == "direct":  # chapter 5
+        if args.stability_disk:
+            return _fail("plan: --stability-disk applies to the output-space method only")
+        given = ("order", "nodes", "solver", "cost", "w", "arrival", "speed")
+        options = replace(FLIGHT_DIRECT_PLAN, **{k: getattr(args, k) for k in given if getattr(args, k) is not None})
     else:
-        options = PlannerOptions(basis=args.basis, solver=args.solver,
-                                 order=PlannerOptions.order if args.order is None else args.order,
-                                 nodes=PlannerOptions.nodes if args.nodes is None else args.nodes,
-                                 stability_disk=args.stability_disk)
-        result = OutputSpacePlanner(problem, options).solve()
-    data = plan_json(mission.id, args.method, result, args.samples)
+        given = ("basis", "solver", "order", "nodes")
+        options = replace(flight_options(mission), **{k: getattr(args, k) for k in given if getattr(args, k) is not None},
+                          stability_disk=args.stability_disk)
+    try:
+        result = first_plan(mission, options, method)
+        problem = flight_problem(mission, method)
+    except PlanFailedError as err:  # the goal lies inside an obstacle
+        print(f"{mission.id}: INFEASIBLE: {err}")
+        return 1
+    if args.stability_disk:
+        problem = problem.with_stability_disk()
+    data = plan_json(mission.id, method, result, args.samples)
     if json_path is not None:
         write_json_atomic(json_path, data)
-    figures = write_plan_figures(out, mission.id, problem, result, args.samples, args.method)
+    figures = write_plan_figures(out, mission.id, problem, result, args.samples, method)
     verdict = "feasible" if result.success else "INFEASIBLE"
     t_final = "none" if data["t_final"] is None else f"{data['t_final']:.3f} s"
     print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {t_final}, "
@@ -376,22 +380,25 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--out", help="output directory (default out/<mission>)")
     fly.set_defaults(run=cmd_fly)
 
-    plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3, or 5 with --method direct)")
+    plan = sub.add_parser("plan", help="plan a mission's reference trajectory as `fly` flies it (chapter 3, or 5 "
+                                       "with --method direct); an option given replaces the flight's")
     plan.add_argument("mission", help="mission id or path to a mission file")
-    plan.add_argument("--method", choices=["output-space", "direct"], default="output-space")
-    plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default="laguerre")
-    plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt")
+    plan.add_argument("--method", choices=["output-space", "direct"], default=None,
+                      help="planner (default: the mission file's)")
+    plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default=None,
+                      help="output-space basis (default: the flight's, laguerre)")
+    plan.add_argument("--solver", choices=["snopt", "ipopt"], default=None, help="solver (default: snopt)")
     plan.add_argument("--order", type=cli_type(ORDER, integer=True), default=None,
-                      help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the planner's)")
+                      help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the flight's)")
     plan.add_argument("--nodes", type=cli_type(NODES, integer=True), default=None,
-                      help=f"optimisation nodes, {NODES} (default: the planner's)")
-    plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default="distance",
+                      help=f"optimisation nodes, {NODES} (default: the flight's)")
+    plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default=None,
                       help="direct method: eq. 5.49 (default), 5.50 (minimum fuel) or 5.53 (radial speed)")
     plan.add_argument("--w", type=cli_type(ARRIVAL_WEIGHT), default=None,
                       help=f"direct method: w of eq. 5.49, {ARRIVAL_WEIGHT} (default: the mission's)")
     plan.add_argument("--arrival", type=cli_type(TIME), default=None,
                       help=f"direct method: T of eq. 5.49, {TIME}, 0 = minimum time (default: the mission's)")
-    plan.add_argument("--speed", choices=["lambda", "V"], default="lambda",
+    plan.add_argument("--speed", choices=["lambda", "V"], default=None,
                       help="direct method: polynomial in λ = dτ/dt (default) or the speed V of eq. 5.48")
     plan.add_argument("--stability-disk", action="store_true", help="add eq. 4.13's tilt disk")
     plan.add_argument("--samples", type=cli_type(SAMPLES, integer=True), default=501,

@@ -23,6 +23,26 @@ def test_tracked_mission_keeps_clear_of_obstacles_and_ends_in_the_goal_box(missi
     assert summary["plan"]["success"]
 
 
+@pytest.mark.parametrize("mission_id", ["ii-b", "iv", "i-t5"])
+def test_plan_writes_the_reference_that_fly_flies(tmp_path, cli, mission_id):
+    """``plan MISSION`` and ``fly MISSION`` make one first plan (LQR tracking, the combined
+    controller until its first re-plan, the direct method of a chapter 5 mission)."""
+    mission = missions.load(mission_id)
+    summary, log = fly(mission, model="control")
+    period = log.t[1] - log.t[0]
+    samples = round(summary["plan"]["t_final"] / period) + 1  # the plan's samples fall on the log's instants
+    assert cli("plan", mission_id, "--json", tmp_path / "plan.json", "--samples", samples,
+               "--out", tmp_path / "fig").returncode == 0
+    data = json.loads((tmp_path / "plan.json").read_text())
+    assert data["method"] == summary["plan"]["method"] and data["cost"] == summary["plan"]["cost"]
+    t, x = np.array(data["samples"]["t"]), np.array(data["samples"]["x"])
+    first = summary["replan_log"][0]["t_s"] if summary.get("replan_log") else np.inf
+    flown = (log.t[1:] <= first) & (log.t[1:] <= t[-1])
+    np.testing.assert_allclose(t[: flown.sum()], log.t[:-1][flown], rtol=0, atol=1e-12)
+    # the loop's zero-order hold logs each reference sample one control period later
+    np.testing.assert_allclose(x[: flown.sum()], log["x_ref"][1:][flown], rtol=0, atol=1e-9)
+
+
 def test_reference_source_outputs_the_plan():
     plan = plan_reference(missions.load("ii-b"))
     source = ReferenceSource(plan.reference)

@@ -188,19 +188,25 @@ def mbpc_planner(mission, method: str | None = None, options=None, tick_iteratio
     return planner
 
 
-def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):
-    """The mission's reference, planned from its nominal start with the obstacles known at t = 0.
+def first_plan(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):
+    """The first plan of flying ``mission`` (:meth:`FlightPlanner.plan`), from its nominal start
+    with the obstacles known at t = 0: what ``quad-drake fly`` tracks and ``quad-drake plan``
+    writes. ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (Taranenko's direct
+    method, chapter 5); None means the mission file's ``[planner] method``. Raises
+    :class:`PlanFailedError` only when the goal lies inside an obstacle."""
+    return FlightPlanner(mission, method, options).plan()
 
-    ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (Taranenko's direct method,
-    chapter 5); None means the mission file's ``[planner] method``. Raises
+
+def plan_reference(mission, options: PlannerOptions | DirectOptions | None = None, method: str | None = None):
+    """The mission's reference: its :func:`first_plan`, which must be usable. Raises
     :class:`PlanFailedError` when no feasible plan is found. A direct-method plan feasible on the
     dense grid is flown even if the solver stopped before proving it optimal (the summary's
     ``plan.success`` then says false).
     """
-    planner = FlightPlanner(mission, method, options)
-    result = planner.plan()
-    usable = result.feasible if planner.method == "direct" else result.success
+    method = mission.planner.method if method is None else method
+    result = first_plan(mission, options, method)
+    usable = result.feasible if method == "direct" else result.success
     if not usable:
-        kind = "direct-method " if planner.method == "direct" else ""
+        kind = "direct-method " if method == "direct" else ""
         raise PlanFailedError(f"mission {mission.id}: no feasible {kind}plan: {result.message}")
     return result
