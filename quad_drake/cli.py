@@ -239,20 +239,15 @@ def cmd_plan(args) -> int:
 
 def cmd_report(args) -> int:
     chapter = getattr(args, "chapter", 3)
-    out = Path(args.out) if args.out else Path("out/report")
-    if chapter in (4, 6):  # the full report regenerates docs/reproduction-ch4-online.md (-ch6.md); a quick one never does
-        if chapter == 4:
-            from quad_drake.reports.chapter4_online import write_report
-        else:
-            from quad_drake.reports.chapter6 import write_report
-        out = Path(args.out) if args.out else (Path("out/report") if args.quick else None)
+    if chapter == 4:
+        from quad_drake.reports.chapter4_online import write_report
     elif chapter == 5:
         from quad_drake.reports.chapter5 import write_report
+    elif chapter == 6:
+        from quad_drake.reports.chapter6 import write_report
     else:
         from quad_drake.reports.chapter3 import write_report
-    if out is not None:  # None: the repository's docs/
-        _output_dir(args, out)
-    path = write_report(out, quick=args.quick)
+    path = write_report(_output_dir(args, Path(args.out)), quick=args.quick)
     print(path.read_text())
     print(f"wrote {path} and figures", file=sys.stderr)
     return 0
@@ -408,7 +403,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.set_defaults(run=cmd_plan)
 
     sweep = sub.add_parser("sweep", help="run a sweep spec (robustness studies) on local processes or Dask")
-    sweep.add_argument("spec", help=f"sweep spec (TOML), e.g. sweeps/wind_x.toml; at most {MAX_RUNS} runs")
+    sweep.add_argument("spec", help=f"sweep spec: a TOML file, or a packaged spec's name (e.g. wind_x); "
+                                   f"at most {MAX_RUNS} runs")
     sweep.add_argument("--workers", type=int, default=None,
                        help=f"worker processes, 1..{MAX_WORKERS} (default: CPU count)")
     sweep.add_argument("--scheduler", help=f"Dask scheduler address, {SCHEDULER_ADDRESS}")
@@ -474,9 +470,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients "
                                            "(or --chapter 4, 5, 6)")
-    report.add_argument("--out", default=None,
-                        help="directory (default out/report; chapters 4 and 6: the repository's docs/, quick: "
-                             "out/report)")
+    report.add_argument("--out", default="out/report",
+                        help="directory (default out/report; the repository's docs/ copies of chapters 4 and 6: "
+                             "--out docs)")
     report.add_argument("--quick", action="store_true",
                         help="fewer bases, repeats and grid points (chapter 4: missions i-a and iv only; chapter "
                              "6: the law alone, no flights)")

@@ -36,6 +36,7 @@ import math
 import os
 import re
 from dataclasses import dataclass, fields, replace
+from importlib import resources
 from pathlib import Path
 from typing import Callable, NoReturn, Union
 
@@ -78,8 +79,9 @@ from quad_drake.schema import (
 from quad_drake.systems.wind_spec import ZERO3, Vec3, WindSpec
 from quad_drake.vehicle import VEHICLES as _VEHICLE_REGISTRY
 
-MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
-"""The repository's ``missions/`` folder: one ``<id>.toml`` per mission."""
+MISSIONS_DIR = resources.files("quad_drake") / "data" / "missions"
+"""The packaged missions (package data ``quad_drake/data/missions/``, linked from the checkout's
+``missions/``): one ``<id>.toml`` per mission; a :class:`Path`, the package being installed as files."""
 
 KINDS = ("hover", "regulation", "trajectory", "retarget", "rendezvous")
 VEHICLES = tuple(_VEHICLE_REGISTRY)

@@ -1,4 +1,4 @@
-"""Section 4.2.4's robustness studies, each a sweep (``sweeps/*.toml``) with a plot and a table.
+"""Section 4.2.4's robustness studies, each a packaged sweep spec (``quad_drake/data/sweeps/``) with a plot and a table.
 
 * ``wind_x``: steady wind along ±x (Fig. 4.14) — the largest recoverable wind;
 * ``gusts``: gust variance 0.01 and 0.1 (m/s)² on every axis over 20 seeds (Fig. 4.14);
@@ -15,10 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_drake.analysis.sweep import design, run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep import design, packaged_spec, run_sweep, write_parquet_atomic
 from quad_drake.plots import plt, save_figure
 
-SWEEPS_DIR = Path(__file__).resolve().parents[2] / "sweeps"
 STUDIES = {
     "wind_x": ("wind_x", "steady wind along x (m/s)"),
     "gusts": ("gust_variance", "gust variance ((m/s)²)"),
@@ -37,7 +36,7 @@ def run_study(name: str, workers: int | None = None, quick: bool = False, backen
     """The study's table (one row per flight); ``quick`` flies every fourth design point."""
     if name not in STUDIES:
         raise ValueError(f"unknown study {name!r}; known: {', '.join(STUDIES)}")
-    runs = design(SWEEPS_DIR / f"{name}.toml")
+    runs = design(packaged_spec(name))
     if quick:
         runs = runs[::4]
     df = run_sweep(runs, workers=workers, progress=True, backend=backend)

@@ -12,12 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_drake.analysis.robustness import SWEEPS_DIR
-from quad_drake.analysis.sweep import load_spec, run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep import load_spec, packaged_spec, run_sweep, write_parquet_atomic
 from quad_drake.plots import plt, save_figure
 
-SPEC = SWEEPS_DIR / "rendezvous_swarms.toml"
 NAME = "rendezvous_swarms"
+SPEC = packaged_spec(NAME)
 
 
 def law_names(df) -> np.ndarray:

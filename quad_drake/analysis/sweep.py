@@ -25,6 +25,10 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
     count = 2
     start = 0
 
+The packaged specs (package data ``quad_drake/data/sweeps/``, linked from the checkout's
+``sweeps/``) are named by their file stem: ``load_spec("wind_x")``, ``quad-drake sweep wind_x``
+(:func:`packaged_spec`); anything else is a path.
+
 Allowed top-level keys: ``function``, ``description`` (free text), ``[fixed]``, ``[grid]``,
 ``[random]``, ``[seeds]``; values are numbers, strings or booleans (one type per parameter).
 
@@ -102,6 +106,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -124,6 +129,8 @@ from quad_drake.schema import Document, Range, Table, closed, load_toml, read, s
 __all__ = [
     "DEFAULT_FUNCTION",
     "SweepSpecError",
+    "SPECS_DIR",
+    "packaged_spec",
     "load_spec",
     "validate_spec",
     "design",
@@ -203,9 +210,26 @@ def _import_function(path: str | Callable) -> Callable:
     return obj
 
 
+SPECS_DIR = resources.files("quad_drake") / "data" / "sweeps"
+"""The packaged sweep specs, one ``<name>.toml`` each (a :class:`Path`: the package is installed as files)."""
+
+
+def packaged_spec(name: str) -> Path:
+    """The packaged spec called ``name`` (its file stem); :class:`SweepSpecError` naming the
+    packaged ones when there is none."""
+    path = SPECS_DIR / f"{name}.toml"
+    if not path.is_file():
+        known = ", ".join(sorted(p.stem for p in SPECS_DIR.glob("*.toml")))
+        raise SweepSpecError(f"no sweep spec {name!r}: give a path to a TOML file or a packaged spec ({known})")
+    return path
+
+
 def load_spec(path: str | os.PathLike, allow_callable: bool = False) -> dict:
-    """Parse and validate a sweep spec TOML file (see the module docstring)."""
-    path = Path(path)
+    """Parse and validate a sweep spec: a TOML file, or a packaged spec's name (a bare name,
+    no ``.toml``, no folder: :func:`packaged_spec`; see the module docstring)."""
+    text = os.fspath(path)
+    is_name = not isinstance(path, os.PathLike) and "/" not in text and os.sep not in text and not text.endswith(".toml")
+    path = packaged_spec(text) if is_name else Path(path)
 
     def error(field: str, problem: str, line: int | None) -> SweepSpecError:
         return SweepSpecError(f"{path}: {field}: {problem}" + (f" (line {line})" if line else ""))

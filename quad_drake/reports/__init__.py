@@ -4,10 +4,6 @@ from pathlib import Path
 
 from quad_drake.atomic import write_atomic, write_json_atomic
 
-DOCS_DIR = Path(__file__).resolve().parents[2] / "docs"
-"""The repository's docs/, where the chapter 4 and 6 reports go by default."""
-
-
 def write_report_files(out: Path, name: str, data: dict, text: str, figures: list[str]) -> Path:
     """Write a report's ``<name>.json`` (``data``) and ``<name>.md`` (``text``) atomically into
     ``out``, after removing the figures in ``out/<name>/`` that ``figures`` no longer lists (e.g.

@@ -49,7 +49,7 @@ from quad_drake.online.config import CONTROLLERS, OnlineConfig
 from quad_drake.online.world import true_world
 from quad_drake.planning.constraints import obstacle_constraint
 from quad_drake.plots import plt, save_figure
-from quad_drake.reports import DOCS_DIR, write_report_files
+from quad_drake.reports import write_report_files
 from quad_drake.simulation import FlightDivergedError
 from quad_drake.vehicle import G
 
@@ -500,11 +500,11 @@ def _markdown(data: dict) -> str:
     return "\n".join(L)
 
 
-def write_report(out: Path | None = None, quick: bool = False, progress: bool = True) -> Path:
+def write_report(out: Path, quick: bool = False, progress: bool = True) -> Path:
     """Fly every (mission, controller) pair and write ``reproduction-ch4-online.md``, its
-    ``.json`` and the figures (in ``reproduction-ch4-online/``) into ``out`` (default: the
-    repository's docs/). ``quick``: missions i-a and iv only."""
-    out = Path(DOCS_DIR if out is None else out)
+    ``.json`` and the figures (in ``reproduction-ch4-online/``) into ``out`` (the repository's copy:
+    ``--out docs``). ``quick``: missions i-a and iv only."""
+    out = Path(out)
     figures_dir = out / NAME
     online = QUICK_ONLINE if quick else OnlineConfig()
     model = QUICK_MODEL if quick else MODEL

@@ -32,7 +32,7 @@ from quad_drake.atomic import json_safe
 from quad_drake.rendezvous import CircumcenterLaw, kinematic_run
 from quad_drake.rendezvous.law import SEPARATION_M
 from quad_drake.rendezvous_flight import fly_rendezvous
-from quad_drake.reports import DOCS_DIR, write_report_files
+from quad_drake.reports import write_report_files
 from quad_drake.reports.rendezvous_files import run_title, write_rendezvous_figures
 
 NAME = "reproduction-ch6"
@@ -233,10 +233,11 @@ def _markdown(data: dict) -> str:
     return "\n".join(L)
 
 
-def write_report(out: Path | None = None, quick: bool = False) -> Path:
+def write_report(out: Path, quick: bool = False) -> Path:
     """Run every test case and write ``reproduction-ch6.md``, its ``.json`` and the figures (in
-    ``reproduction-ch6/``) into ``out`` (default: the repository's docs/). ``quick``: the law alone."""
-    out = Path(DOCS_DIR if out is None else out)
+    ``reproduction-ch6/``) into ``out`` (the repository's copy: ``--out docs``).
+    ``quick``: the law alone."""
+    out = Path(out)
     figures_dir = out / NAME
     figures_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
