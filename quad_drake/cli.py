@@ -213,44 +213,47 @@ def _progress_bar(label: str):
 
 
 def cmd_plan(args) -> int:
+    from dataclasses import replace
+
     from quad_drake import missions
     from quad_drake.atomic import write_json_atomic
-    from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
-    from quad_drake.planning.problem import PlanningProblem
+    from quad_drake.online.planners import FLIGHT_DIRECT_PLAN, first_plan, flight_options, flight_problem
+    from quad_drake.planning.problem import PlanFailedError
     from quad_drake.reports.plan_files import plan_json, write_plan_figures
 
+    mission = missions.load(args.mission)
+    method = args.method or mission.planner.method
     direct_only = [option for option, value in (("--w", args.w), ("--arrival", args.arrival), ("--cost", args.cost),
                                                 ("--speed", args.speed)) if value is not None]
-    if direct_only and args.method != "direct":
+    if direct_only and method != "direct":
         return _fail(f"plan: {', '.join(direct_only)} only with --method direct (the output-space planner flies in "
                      "the mission's duration at its own cost, eq. 3.48)")
-    if args.basis is not None and args.method == "direct":
+    if args.basis is not None and method == "direct":
         return _fail("plan: --basis only with --method output-space (the direct method's path is a polynomial, eq. 5.23)")
-    mission = missions.load(args.mission)
     json_path = _output_file(args.json, [mission.source])
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"plan-{mission.id}")
-    problem = PlanningProblem.from_mission(mission, stability_disk=args.stability_disk)
-    if args.method == "direct":  # chapter 5
-        from quad_drake.planning.direct.planner import (
-            DirectMethodPlanner,
-            DirectOptions,
-        )
-
-        direct = DirectOptions(order=DirectOptions.order if args.order is None else args.order,
-                               nodes=DirectOptions.nodes if args.nodes is None else args.nodes, solver=args.solver,
-                               cost=args.cost or DirectOptions.cost, w=args.w, arrival=args.arrival,
-                               speed=args.speed or DirectOptions.speed)
-        result = DirectMethodPlanner(problem, direct).solve()
+    # the flight's options (what `fly` flies), with the ones given here replaced
+    if method == "direct":  # chapter 5
+        if args.stability_disk:
+            return _fail("plan: --stability-disk applies to the output-space method only")
+        given = ("order", "nodes", "solver", "cost", "w", "arrival", "speed")
+        options = replace(FLIGHT_DIRECT_PLAN, **{k: getattr(args, k) for k in given if getattr(args, k) is not None})
     else:
-        options = PlannerOptions(basis=args.basis or PlannerOptions.basis, solver=args.solver,
-                                 order=PlannerOptions.order if args.order is None else args.order,
-                                 nodes=PlannerOptions.nodes if args.nodes is None else args.nodes,
-                                 stability_disk=args.stability_disk)
-        result = OutputSpacePlanner(problem, options).solve()
-    data = plan_json(mission.id, args.method, result, args.samples)
+        given = ("basis", "solver", "order", "nodes")
+        options = replace(flight_options(mission), **{k: getattr(args, k) for k in given if getattr(args, k) is not None},
+                          stability_disk=args.stability_disk)
+    try:
+        result = first_plan(mission, options, method)
+        problem = flight_problem(mission, method)
+    except PlanFailedError as err:  # the goal lies inside an obstacle
+        print(f"{mission.id}: INFEASIBLE: {err}")
+        return 1
+    if args.stability_disk:
+        problem = problem.with_stability_disk()
+    data = plan_json(mission.id, method, result, args.samples)
     if json_path is not None:
         write_json_atomic(json_path, data)
-    figures = write_plan_figures(out, mission.id, problem, result, args.samples, args.method)
+    figures = write_plan_figures(out, mission.id, problem, result, args.samples, method)
     verdict = "feasible" if result.success else "INFEASIBLE"
     t_final = "none" if data["t_final"] is None else f"{data['t_final']:.3f} s"
     print(f"{mission.id}: {verdict}: {result.message}; cost {data['cost']}, t_final {t_final}, "
@@ -260,20 +263,15 @@ def cmd_plan(args) -> int:
 
 def cmd_report(args) -> int:
     chapter = getattr(args, "chapter", 3)
-    out = Path(args.out) if args.out else Path("out/report")
-    if chapter in (4, 6):  # the full report regenerates docs/reproduction-ch4-online.md (-ch6.md); a quick one never does
-        if chapter == 4:
-            from quad_drake.reports.chapter4_online import write_report
-        else:
-            from quad_drake.reports.chapter6 import write_report
-        out = Path(args.out) if args.out else (Path("out/report") if args.quick else None)
+    if chapter == 4:
+        from quad_drake.reports.chapter4_online import write_report
     elif chapter == 5:
         from quad_drake.reports.chapter5 import write_report
+    elif chapter == 6:
+        from quad_drake.reports.chapter6 import write_report
     else:
         from quad_drake.reports.chapter3 import write_report
-    if out is not None:  # None: the repository's docs/
-        _output_dir(args, out)
-    path = write_report(out, quick=args.quick)
+    path = write_report(_output_dir(args, Path(args.out)), quick=args.quick)
     print(path.read_text())
     print(f"wrote {path} and figures", file=sys.stderr)
     return 0
@@ -405,19 +403,20 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--out", help="output directory (default out/<mission>)")
     fly.set_defaults(run=cmd_fly)
 
-    plan = sub.add_parser("plan", help="plan a mission's reference trajectory (chapter 3, or 5 with --method direct)")
+    plan = sub.add_parser("plan", help="plan a mission's reference trajectory as `fly` flies it (chapter 3, or 5 "
+                                       "with --method direct); an option given replaces the flight's")
     plan.add_argument("mission", help="mission id or path to a mission file")
-    plan.add_argument("--method", choices=["output-space", "direct"], default="output-space",
-                      help="output-space optimisation (chapter 3, the default) or Taranenko's direct method "
-                           "(chapter 5)")
+    plan.add_argument("--method", choices=["output-space", "direct"], default=None,
+                      help="output-space optimisation (chapter 3) or Taranenko's direct method (chapter 5) "
+                           "(default: the mission file's)")
     plan.add_argument("--basis", choices=["laguerre", "chebyshev", "taylor", "monomial"], default=None,
-                      help="output-space polynomial basis (section 3.3; default laguerre)")
-    plan.add_argument("--solver", choices=["snopt", "ipopt"], default="snopt",
+                      help="output-space basis (default: the flight's, laguerre)")
+    plan.add_argument("--solver", choices=["snopt", "ipopt"], default=None,
                       help="nonlinear programming solver of MathematicalProgram (default snopt)")
     plan.add_argument("--order", type=cli_type(ORDER, integer=True), default=None,
-                      help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the planner's)")
+                      help=f"polynomial order M, {ORDER} (direct: {DIRECT_ORDER}; default: the flight's)")
     plan.add_argument("--nodes", type=cli_type(NODES, integer=True), default=None,
-                      help=f"optimisation nodes, {NODES} (default: the planner's)")
+                      help=f"optimisation nodes, {NODES} (default: the flight's)")
     plan.add_argument("--cost", choices=["distance", "fuel", "radial"], default=None,
                       help="direct method: eq. 5.49 (default), 5.50 (minimum fuel) or 5.53 (radial speed)")
     plan.add_argument("--w", type=cli_type(ARRIVAL_WEIGHT), default=None,
@@ -434,7 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan.set_defaults(run=cmd_plan)
 
     sweep = sub.add_parser("sweep", help="run a sweep spec (robustness studies) on local processes or Dask")
-    sweep.add_argument("spec", help=f"sweep spec (TOML), e.g. sweeps/wind_x.toml; at most {MAX_RUNS} runs")
+    sweep.add_argument("spec", help=f"sweep spec: a TOML file, or a packaged spec's name (e.g. wind_x); "
+                                   f"at most {MAX_RUNS} runs")
     sweep.add_argument("--workers", type=int, default=None,
                        help=f"worker processes, 1..{MAX_WORKERS} (default: CPU count)")
     sweep.add_argument("--scheduler", help=f"Dask scheduler address, {SCHEDULER_ADDRESS}")
@@ -501,9 +501,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients "
                                            "(or --chapter 4, 5, 6)")
-    report.add_argument("--out", default=None,
-                        help="directory (default out/report; chapters 4 and 6: the repository's docs/, quick: "
-                             "out/report)")
+    report.add_argument("--out", default="out/report",
+                        help="directory (default out/report; the repository's docs/ copies of chapters 4 and 6: "
+                             "--out docs)")
     report.add_argument("--quick", action="store_true",
                         help="fewer bases, repeats and grid points (chapter 4: missions i-a and iv only; chapter "
                              "6: the law alone, no flights)")
