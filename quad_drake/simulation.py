@@ -72,7 +72,13 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
         raise FlightDivergedError(f"simulation failed at t = {context.get_time():.3f} s: {err}") from None
-    wall = time.perf_counter() - start
+    return flight_log(built, context, time.perf_counter() - start)
+
+
+def flight_log(built, context, wall_time_s: float = 0.0) -> FlightLog:
+    """The logs of ``built`` (a diagram from :mod:`quad_drake.diagrams`) in its root ``context``
+    after a flight, as a :class:`FlightLog`. Raises :class:`FlightDivergedError` if the state
+    became non-finite or huge."""
     t = built.loggers["x"].FindLog(context).sample_times().copy()
     signals, sample_times = {}, {}
     for name, logger in built.loggers.items():
@@ -88,5 +94,5 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
     if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_LIMIT:
         bad = int(np.argmax(~np.isfinite(x).all(axis=1) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=1)))
         raise FlightDivergedError(f"flight diverged: state out of range at t = {t[bad]:.2f} s")
-    return FlightLog(t=t, signals=signals, wall_time_s=wall, sample_times=sample_times,
+    return FlightLog(t=t, signals=signals, wall_time_s=wall_time_s, sample_times=sample_times,
                      history=built.history(context))

@@ -12,7 +12,7 @@ re-solving every tick. Every re-plan is recorded as a :class:`Replan`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -38,6 +38,7 @@ class Active:
     hover: np.ndarray | None = None
     flown_from: float | None = None
     """When it took over (after a modelled latency: later than ``start_time``); None: at once."""
+    _memo: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     @property
     def took_over(self) -> float:
@@ -46,6 +47,15 @@ class Active:
 
     def __deepcopy__(self, memo):
         return self
+
+    def memo(self, key, make):
+        """``make()``, computed once per ``key`` for this reference: the tables the on-line
+        systems derive from it (sampled values, dense-grid verdicts, its dense path). The
+        reference is immutable and each table a function of it and ``key`` alone, so they are
+        shared by every Context holding it (docs/architecture.md, State in the Context)."""
+        if key not in self._memo:
+            self._memo[key] = make()
+        return self._memo[key]
 
     def states_inputs(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``x_ref`` (12) and ``u_ref`` (4) at mission time ``t``."""
@@ -166,7 +176,6 @@ class TrajectoryGenerator(LeafSystem):
             lambda c, o: o.set_value(c.get_abstract_state(self._state).get_value().active),
             prerequisites_of_calc={self.abstract_state_ticket(self._state)})
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period_s, offset_s, self._update)
-        self._table = (None, 0.0, None)  # (active, first time, values at its tick instants): _reference_at
 
     def _declare_decision_input(self):
         return self.DeclareAbstractInputPort("decision", AbstractValue.Make(KEEP))
@@ -176,27 +185,25 @@ class TrajectoryGenerator(LeafSystem):
         value.get_mutable_value().SetFromVector(self._reference_at(active, context.get_time()))
 
     def _reference_at(self, active: Active, t: float) -> np.ndarray:
-        """``x_ref`` and ``u_ref`` (16) of ``active`` at ``t``. A reference is evaluated once, every
-        ``sample_period_s`` (the instants the controller samples it) from the first asked to its
-        end, in one vectorised call (a plan's time inversion and flat map cost about as much for
-        one instant as for a hundred)."""
-        if self._table[0] is not active:
-            times = t + self.sample_period_s * np.arange(self._ticks_left(active, t))
-            x, u = active.states_inputs_at(times)
-            self._table = (active, t, np.hstack([x, u]))
-        _, first, values = self._table
+        """``x_ref`` and ``u_ref`` (16) of ``active`` at ``t``. A reference is evaluated once, at
+        the instants the controller samples it (every ``sample_period_s`` from when it took
+        over to its end), in one vectorised call (a plan's time inversion and flat map cost about
+        as much for one instant as for a hundred); other instants are evaluated directly."""
+        values = active.memo(("samples", self.sample_period_s), lambda: self._samples(active))
         if active.hover is not None:
             return values[0]
-        k = round((t - first) / self.sample_period_s)
-        if 0 <= k < len(values) and abs(first + k * self.sample_period_s - t) <= 1e-9:
+        k = round((t - active.took_over) / self.sample_period_s)
+        if 0 <= k < len(values) and abs(active.took_over + k * self.sample_period_s - t) <= 1e-9:
             return values[k]
         x, u = active.states_inputs(t)
         return np.concatenate([x, u])
 
-    def _ticks_left(self, active: Active, t: float) -> int:
-        if active.hover is not None:
-            return 1
-        return max(int(np.ceil((active.ends_at - t) / self.sample_period_s)) + 2, 1)
+    def _samples(self, active: Active) -> np.ndarray:
+        """(k, 16): ``x_ref`` and ``u_ref`` of ``active`` at its sample instants."""
+        ticks = 1 if active.hover is not None else max(
+            int(np.ceil((active.ends_at - active.took_over) / self.sample_period_s)) + 2, 1)
+        x, u = active.states_inputs_at(active.took_over + self.sample_period_s * np.arange(ticks))
+        return np.hstack([x, u])
 
     def history(self, context) -> GeneratorState:
         """The generator's state in this system's ``context`` (after a flight: its records)."""

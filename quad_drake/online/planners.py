@@ -1,10 +1,13 @@
 """Plans made to be flown, in the world known at the time: the planners behind the trajectory
 generator (thesis sections 4.1, 4.3, 5.5).
 
-:class:`FlightPlanner` holds one :class:`~quad_drake.planning.solve.Planner` per world version
-(either planner, through the protocol only), so MBPC's ticks in an unchanged world re-solve the
-same program warm, and a change of the world (a new obstacle, a moved goal) builds the problem
-again from the world.
+:class:`FlightPlanner` builds one :class:`~quad_drake.planning.solve.Planner` per world (either
+planner, through the protocol only) and keeps the current world's, so MBPC's ticks in an
+unchanged world re-solve the same program, and a change of the world (a new obstacle, a moved
+goal) builds the problem again from the world. That is a memo of built programs, not state: each
+re-plan poses its whole problem (start, time left, the options' nodes) and takes its warm start
+from its arguments, so a reused planner and a fresh one give the same bits, in any Context and
+any order (docs/architecture.md, State in the Context).
 """
 
 from __future__ import annotations
@@ -100,8 +103,9 @@ class FlightPlanner:
         self._planners: dict = {}
 
     def planner(self, world=None, in_flight: bool = False) -> Planner:
-        """The planner of ``world`` (built once per world version), with the in-flight options."""
-        key = (None if world is None else world.version, in_flight)
+        """The planner of ``world`` (built once per world, by value: the memo of the module
+        docstring), with the in-flight options."""
+        key = (world, in_flight)
         if key not in self._planners:
             problem = flight_problem(self.mission, self.method, world)
             make = DirectMethodPlanner if self.method == "direct" else OutputSpacePlanner

@@ -243,7 +243,6 @@ class RendezvousSwitch(UpdateSwitch):
         super().__init__(config)
         self.separation_m, self.index, self.visibility_m = separation_m, int(index), float(visibility_m)
         self._view = self.DeclareVectorInputPort("view", 3 * vehicles)
-        self._path = (None, None, None)  # (active, t, positions): the dense path of the reference flown
 
     def _decide(self, context, output):
         output.set_value(self.decide_with(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
@@ -278,9 +277,7 @@ class RendezvousSwitch(UpdateSwitch):
     def _path_ahead(self, active: Active, t: float) -> np.ndarray:
         """(k, 3): the reference's positions over the threat horizon from ``t`` (the direct
         consequence of flying on; the dense path is computed once per reference)."""
-        if self._path[0] is not active:
-            self._path = (active, *dense_path(active))
-        _, times, positions = self._path
+        times, positions = active.memo("dense path", lambda: dense_path(active))
         first = max(int(np.searchsorted(times, t)) - 1, 0)
         last = int(np.searchsorted(times, t + self.config.threat_horizon_s, side="right"))
         return positions[first:max(last, first + 1)]

@@ -5,16 +5,17 @@ At each control period it judges the reference being flown against the world kno
 1. **goal** — the reference must have been planned to the current goal (a moved target,
    missions v and iii-retarget; a planner may aim a little off a goal that lies on a surface);
 2. **feasibility** — the remaining horizon must clear by ``margin_m`` every obstacle that is
-   new or has moved since the reference was planned, on the planning core's dense grid
-   (:func:`~quad_drake.planning.feasibility.dense_check`; a new obstacle, iv and vii; a moved
-   shaft, vi). The obstacles it was planned around, and the input, tilt and speed limits, do
+   new or has moved since the reference was planned, by exact clearance on the planning core's
+   dense grid (:func:`~quad_drake.planning.feasibility.dense_samples`; a new obstacle, iv and
+   vii; a moved shaft, vi). The obstacles it was planned around, and the input, tilt and speed limits, do
    not change, so the reference keeps them;
 3. **drift** — the measured position must stay within ``drift_m`` of the reference's.
 
 It asks for a re-plan with its reason, and flags an **immediate threat** (the first violation
 is less than ``threat_horizon_s`` ahead) on which the vehicle holds a hover until a safe
-reference is ready. A verdict on one reference in one world is computed once: the remaining
-horizon only shrinks, so a feasible reference stays feasible until the world changes.
+reference is ready. A reference is judged in a world once, on its whole dense grid (the
+reference's :meth:`~quad_drake.online.generator.Active.memo`); at time t the verdict is that
+table's stretch from t on, so it is a function of the reference, the world and t alone.
 """
 
 from __future__ import annotations
@@ -25,12 +26,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from quad_drake.planning.feasibility import (
-    TOLERANCE,
-    dense_check,
-    dense_samples,
-    worst_per_point,
-)
+from quad_drake.planning.feasibility import TOLERANCE, dense_samples, violations
 
 
 @dataclass(frozen=True)
@@ -84,7 +80,6 @@ class UpdateSwitch(LeafSystem):
         self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
         self._active = self.DeclareAbstractInputPort("active", AbstractValue.Make(object()))
         self.DeclareAbstractOutputPort("decision", lambda: AbstractValue.Make(KEEP), self._decide)
-        self._verdicts: dict = {}  # (reference id, world version) -> (feasible, first violation, text)
 
     def _decide(self, context, output):
         output.set_value(self.decide(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
@@ -106,24 +101,29 @@ class UpdateSwitch(LeafSystem):
         return KEEP
 
     def _verdict(self, t, world, active):
-        key = (id(active.plan), world.version)
-        cached = self._verdicts.get(key)
-        if cached is not None and (cached[0] or cached[1] >= t):
-            return cached
+        """``(feasible, first violation time, text)`` of the reference still ahead at ``t``
+        against the obstacles of ``world`` it was not planned around, kept ``margin_m`` clear."""
+        times, worst, names = active.memo(("new obstacles", world, self.config.margin_m),
+                                          lambda: self._violations(world, active))
+        ahead = times >= t - 1e-9
+        bad = np.flatnonzero(ahead & (worst.max(axis=0, initial=-np.inf) > TOLERANCE))
+        if not bad.size:
+            return True, np.inf, ""
+        row, k = np.unravel_index(np.argmax(np.where(ahead, worst, -np.inf)), worst.shape)
+        text = (f"{names[row]}: {-worst[row, k] + self.config.margin_m:+.2f} m clearance "
+                f"at t = {times[k]:.2f} s")
+        return False, float(times[bad[0]]), text
+
+    def _violations(self, world, active):
+        """``(t (N,) on the mission clock, violation (obstacles, N), names)`` of ``active``'s
+        dense grid against the obstacles of ``world`` it was not planned around."""
         planned = set(active.world.obstacles) if active.world is not None else set()
         obstacles = [c for o, c in zip(world.obstacles, world.obstacle_constraints()) if o not in planned]
-        local = t - active.start_time
-        worst = dense_check(active.plan.reference, obstacles, from_time=local, margin=self.config.margin_m)
-        if worst.value <= TOLERANCE:
-            verdict = (True, np.inf, "")
-        else:
-            _, times, x, u = dense_samples(active.plan.reference, local)
-            bad = np.flatnonzero(worst_per_point(obstacles, x, u, margin=self.config.margin_m) > TOLERANCE)
-            first = active.start_time + float(times[bad[0]] if bad.size else worst.time)
-            verdict = (False, first, f"{worst.constraint}: {-worst.value + self.config.margin_m:+.2f} m clearance "
-                                     f"at t = {active.start_time + worst.time:.2f} s")
-        self._verdicts = {key: verdict}  # only the current reference and world are ever asked again
-        return verdict
+        if not obstacles:
+            return np.empty(0), np.empty((0, 0)), []
+        _, times, x, u = dense_samples(active.plan.reference)
+        worst = np.array([violations(c, x, u, self.config.margin_m).max(axis=1) for c in obstacles])
+        return active.start_time + times, worst.reshape(len(obstacles), len(times)), [c.name for c in obstacles]
 
 
 def _vec(v) -> str:

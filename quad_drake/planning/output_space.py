@@ -359,7 +359,7 @@ class OutputSpacePlanner:
         """Solve from ``initial_guess`` (coefficients (M+1, 4); default all zeros, as the thesis).
 
         Idempotent: every call plans the problem the planner was built with from the options'
-        node set (a re-plan keeps the nodes that refinement added)."""
+        node set (as every :meth:`replan` does: nodes a solve refines are that solve's own)."""
         if self.problem is not self.original or len(self._tau) != len(self._base_tau):
             self.problem = self.original
             self._build(self._base_tau)
@@ -440,8 +440,9 @@ class OutputSpacePlanner:
 
     def restart(self, state, t_now: float, previous: PlanResult | None = None) -> np.ndarray | None:
         """Pose the re-plan of :meth:`replan` without solving it: the problem starts from the
-        measured ``state`` at ``t_now`` with the time left (the program's start rows and time
-        scaling updated in place); returns the warm start (``previous`` refitted into the new
+        measured ``state`` at ``t_now`` with the time left on the options' nodes (the program's
+        start rows and time scaling updated in place: the re-plan depends on its arguments
+        alone, not on what the planner solved before); returns the warm start (``previous`` refitted into the new
         window and pushed clear of obstacles it now crosses, :meth:`pushed_clear`; None
         without one). The real-time iteration (``quad_drake.online.rti``) uses it."""
         state = np.asarray(state, dtype=float)
@@ -449,6 +450,8 @@ class OutputSpacePlanner:
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
         duration = time_left(t_now, self.original.duration)
         self.problem = replace(self.problem, start=state, duration=duration)
+        if len(self._tau) != len(self._base_tau):  # an earlier solve refined: the options' nodes again
+            self._build(self._base_tau)
         self.evaluator.set_duration(duration)
         A0, b0 = self._initial_linear_rows()
         self._program.linear[0].evaluator().UpdateCoefficients(A0, b0, b0)
