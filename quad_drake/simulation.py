@@ -8,6 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from quad_drake.systems.noise import randomize
+
 DIVERGENCE_LIMIT = 1e4
 """A state component beyond this (m, m/s, rad) means the flight diverged."""
 
@@ -40,19 +42,25 @@ class FlightLog:
         return out
 
 
-def flight_simulator(built, x0, accuracy: float = 1e-4) -> Simulator:
-    """Drake's Simulator for ``built`` (a diagram from :mod:`quad_drake.diagrams`), started from
-    the state ``x0`` by ``built.set_initial_state``: error-controlled RK3 at ``accuracy``, steps of
-    at most one control period. Not yet initialised."""
+def flight_simulator(built, x0, accuracy: float = 1e-4, seed: int | None = None) -> Simulator:
+    """Drake's Simulator for ``built`` (a diagram from :mod:`quad_drake.diagrams`) in a new
+    Context: realisation ``seed`` (None: ``built.config.seed``) of its random sources
+    (``SetRandomContext``, :func:`~quad_drake.systems.noise.randomize`), then started from the
+    state ``x0`` by ``built.set_initial_state``; error-controlled RK3 at ``accuracy``, steps of at
+    most one control period. Not yet initialised."""
     simulator = Simulator(built.diagram)
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
-    built.set_initial_state(simulator.get_mutable_context(), x0)
+    context = simulator.get_mutable_context()
+    randomize(built.diagram, context, built.config.seed if seed is None else seed)
+    built.set_initial_state(context, x0)
     return simulator
 
 
-def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
-    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0`` (docs/conventions.md).
+def simulate(built, x0, duration_s: float, accuracy: float = 1e-4, seed: int | None = None) -> FlightLog:
+    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0``
+    (docs/conventions.md) in realisation ``seed`` of its randomness (None: ``built.config.seed``;
+    :func:`flight_simulator`).
 
     ``built.set_initial_state(context, x0)`` starts it (for an LQR diagram: the wind starts
     blowing at t = 0 on a vehicle at rest in still air; the delay line starts filled with ``x0``).
@@ -64,7 +72,7 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
     if not duration_s > 0:
         raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
-    simulator = flight_simulator(built, x0, accuracy)
+    simulator = flight_simulator(built, x0, accuracy, seed)
     context = simulator.get_mutable_context()
     start = time.perf_counter()
     try:

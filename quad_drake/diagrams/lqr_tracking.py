@@ -41,7 +41,6 @@ from quad_drake.missions import ControlSpec
 from quad_drake.names import FORMS, LINKS, MODELS
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
 from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
-from quad_drake.systems.noise import seed_noise
 from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
 from quad_drake.systems.sensors import (
     SENSOR_OUTPUTS,
@@ -80,7 +79,9 @@ class LqrConfig:
     """Piecewise-constant reference: ``(t_s, x_ref)`` pairs, times increasing (s, state of docs/conventions.md)."""
     wind: WindConfig = WindConfig()
     seed: int = 0
-    """Seed of every random source (gusts, sensor noise, link jitter)."""
+    """The flight's realisation of every random source (gusts, sensor noise and calibration, link
+    jitter): :func:`~quad_drake.simulation.flight_simulator` calls
+    ``diagram.SetRandomContext(context, RandomGenerator(seed))``."""
     delay_s: float = ControlSpec.delay_s
     """Measurement-to-control delay (s), section 4.2.3; a whole number of control periods."""
     link: str = ControlSpec.link
@@ -135,7 +136,7 @@ class LqrDiagram:
             return {}
         logs = {name: logger.FindLog(context) for name, logger in self.sensor_logs.items()}
         samples = {name: log.data().T for name, log in logs.items()}
-        steps = SensorSteps(self.config.sensors, self.config.seed)
+        steps = SensorSteps(self.config.sensors)
         times = logs["x"].sample_times().copy()
         return {name: (times, values) for name, values in readings_from_samples(steps, samples).items()}
 
@@ -151,13 +152,12 @@ class LqrDiagram:
         The vehicle was at rest in still air before t = 0, when the wind starts (section 3.1.1's
         "initial disturbance"), so ``x0``'s velocity is air-relative. A fixed delay line starts
         filled with ``x0`` (the vehicle has been sitting there); the Bluetooth link samples its
-        input at t = 0 itself. The reference holds start at their sources' current values, and
-        every noise source (gusts, sensors) draws its random state from the seed.
+        input at t = 0 itself. The reference holds start at their sources' current values. The
+        random sources keep the realisation ``context`` holds (``SetRandomContext`` first).
         """
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (12,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
-        seed_noise(self.diagram, context)
         self.plant.set_state(self.plant.GetMyMutableContextFromRoot(context), x0)
         if self.config.link == "fixed":
             self.delay.set_state(self.delay.GetMyMutableContextFromRoot(context), x0)
@@ -207,12 +207,12 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
         plant = builder.AddNamedSystem("plant", (CompiledFullModel if compiled else FullModel)(vehicle=flown))
     else:
         plant = builder.AddNamedSystem("plant", (CompiledControlModel if compiled else ControlModel)(vehicle=flown))
-    wind = builder.AddNamedSystem("wind", WindSource(config.wind, seed=config.seed))
+    wind = builder.AddNamedSystem("wind", WindSource(config.wind))
     builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
     builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
 
     if config.link == "bluetooth":
-        delay = builder.AddNamedSystem("downlink", BluetoothLink(12, seed=config.seed))
+        delay = builder.AddNamedSystem("downlink", BluetoothLink(12))
     else:
         delay = builder.AddNamedSystem(
             "delay", measurement_delay(12, config.delay_s, config.control_period_s)
@@ -259,12 +259,12 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
                   "rotor_speeds": rotor_speeds}  # fmt: skip
         if compiled:
             # The sensors close no loop: log what they read at each sample, evaluate them after.
-            inputs["normals"], inputs["uniform"] = sensor_noise(builder, config.sensors, config.seed)
+            inputs.update(sensor_noise(builder, config.sensors))
             for name, port in inputs.items():
                 sensor_logs[name] = LogVectorOutput(port, builder, sample)
                 sensor_logs[name].set_name(f"log_sensor_{name}")
         else:
-            sensors = builder.AddNamedSystem("sensors", SensorModel(config.sensors, seed=config.seed))
+            sensors = builder.AddNamedSystem("sensors", SensorModel(config.sensors))
             for name, port in inputs.items():
                 builder.Connect(port, sensors.GetInputPort(name))
             for name in SENSOR_OUTPUTS:

@@ -11,7 +11,8 @@ combined controller of Fig. 4.17 around its own plant, sensing the others within
            └──────────── swarm_positions ◄── Multiplexer ◄── every vehicle's position
 
 Every vehicle's loop is :func:`~quad_drake.diagrams.lqr_tracking.build_tracking_diagram`'s, with
-its own wind and seed; the only coupling is what each senses of the others' true positions.
+its own wind (each random source of the swarm draws its own stream from the one
+``SetRandomContext`` generator); the only coupling is what each senses of the others' true positions.
 """
 
 from __future__ import annotations
@@ -42,13 +43,10 @@ from quad_drake.online.rendezvous import (
 from quad_drake.online.switch import SwitchConfig
 from quad_drake.planning.problem import PlanFailedError
 from quad_drake.rendezvous.law import SEPARATION_M, CircumcenterLaw
-from quad_drake.systems.noise import stream_seed
 
 DECISION_PERIOD_S = 0.1
 """Each vehicle's update switch and trajectory generator decide at 10 Hz (the thesis's MBPC
 rate, section 4.1.5); its LQR loop samples at the control period."""
-VEHICLE_STREAMS = 1000
-"""Vehicle i flies with the seed ``stream_seed(seed, VEHICLE_STREAMS + i)`` (its wind and sensors)."""
 
 
 @dataclass
@@ -78,9 +76,9 @@ class SwarmDiagram:
             vehicle.set_initial_state(context, state)
 
 
-def vehicle_config(config: LqrConfig, index: int) -> LqrConfig:
-    """Vehicle ``index``'s loop: ``config`` with its own seed and no sensor models."""
-    return replace(config, seed=stream_seed(config.seed, VEHICLE_STREAMS + index), sensors=None)
+def vehicle_config(config: LqrConfig) -> LqrConfig:
+    """A vehicle's loop: ``config`` without sensor models."""
+    return replace(config, sensors=None)
 
 
 def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: int, planner_options,
@@ -90,7 +88,7 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
     flown by the direct method (``planner_options``, eq. 5.49's ``w``, arriving ``arrival_s``
     into the step) under the combined controller; ``separation_m`` is the direct consequence
     distance (None: no collision avoidance). ``config`` is every vehicle's LQR loop (its seed
-    the swarm's). Raises :class:`PlanFailedError` when a first step cannot be planned."""
+    the swarm's realisation). Raises :class:`PlanFailedError` when a first step cannot be planned."""
     starts = np.asarray(starts, dtype=float)
     n = len(starts)
     builder = DiagramBuilder()
@@ -102,7 +100,7 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
         world = step_world(target, 0, 0.0)
         planner = StepPlanner(config.vehicle, planner_options, law.step_s, arrival_s, w)
         first = _first(planner, world, starts[i], i)
-        own = vehicle_config(config, i)
+        own = vehicle_config(config)
 
         def references(inner, plant, measured, i=i, world=world, planner=planner, first=first):
             sensor = inner.AddNamedSystem("range_sensor", range_sensor(i, n))

@@ -3,7 +3,8 @@
 * :func:`measurement_delay` is the fixed 0.1 s delay "between measurement and control" of
   section 4.2.3, built from Drake's own C++ primitives.
 * :class:`BluetoothLink` is chapter 7's downlink: sensor data "streamed to the ground station with
-  a transmission latency of 50 ms (+/-5 ms)" at the 20 Hz instrumentation rate.
+  a transmission latency of 50 ms (+/-5 ms)" at the 20 Hz instrumentation rate, its jitter drawn
+  from the Context.
 """
 
 from __future__ import annotations
@@ -11,8 +12,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common import RandomDistribution
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
+
+from quad_drake.systems.noise import noise_source
 
 
 def measurement_delay(size: int, delay_s: float = 0.1, sample_period_s: float = 0.01):
@@ -73,16 +77,41 @@ class MeasurementHold(_Fillable, ZeroOrderHold):
     """Drake's ``ZeroOrderHold`` plus :meth:`set_state`; :func:`measurement_delay` with no delay."""
 
 
-class BluetoothLink(LeafSystem):
+class BluetoothLink(Diagram):
     """Chapter 7's Bluetooth downlink: sampled, delivered 50 +/- 5 ms later (section 7.2.3).
 
-    Input ``measured_in`` (size), output ``delivered`` (size). Sample k is taken at
-    ``t_k = k * sample_period_s`` (k = 0 by an initialization event, k >= 1 by a periodic event)
-    and delivered at ``t_k + latency_s + j_k``, ``j_k ~ U(-jitter_s, +jitter_s)`` drawn from
-    ``np.random.default_rng([seed, k, 2])`` (see :meth:`delivery_time`; the tag 2 keeps the stream
-    apart from ``WindSource``'s ``[seed, k]`` and ``SensorModel``'s ``[seed, k, 1]`` when one seed
-    is shared). The output at time t is the
-    newest sample delivered by t; before the first delivery, the initial input sample.
+    Input ``measured_in`` (size), outputs ``delivered`` (size) and ``jitter`` (1, the draw of the
+    sample being taken: for the record). The :class:`BluetoothSampler` fed by a Drake
+    ``RandomSource`` of uniform draws ``u_k`` redrawn every ``sample_period_s`` (Context state:
+    :func:`~quad_drake.systems.noise.randomize`); see the sampler for the timing.
+    """
+
+    def __init__(self, size: int, latency_s: float = 0.05, jitter_s: float = 0.005, sample_period_s: float = 0.05,
+                 sample_offset_s: float = 0.0):
+        super().__init__()
+        builder = DiagramBuilder()
+        self.sampler = builder.AddNamedSystem(
+            "sampler", BluetoothSampler(size, latency_s, jitter_s, sample_period_s, sample_offset_s))
+        draws = builder.AddNamedSystem("jitter_draws", noise_source(RandomDistribution.kUniform, 1, sample_period_s))
+        builder.Connect(draws.get_output_port(0), self.sampler.GetInputPort("jitter"))
+        builder.ExportInput(self.sampler.GetInputPort("measured_in"), "measured_in")
+        builder.ExportOutput(self.sampler.GetOutputPort("delivered"), "delivered")
+        builder.ExportOutput(draws.get_output_port(0), "jitter")
+        builder.BuildInto(self)
+        self.set_name("bluetooth_link")
+        self.sample_period_s, self.sample_offset_s = self.sampler.sample_period_s, self.sampler.sample_offset_s
+        self.slots = self.sampler.slots
+
+
+class BluetoothSampler(LeafSystem):
+    """The link of :class:`BluetoothLink` without its random source.
+
+    Inputs ``measured_in`` (size) and ``jitter`` (1, uniform in [0, 1)); output ``delivered``
+    (size). Sample k is taken at ``t_k = offset + k * sample_period_s`` (k = 0 by an
+    initialization event, k >= 1 by a periodic event) and delivered at ``t_k + latency_s + j_k``,
+    ``j_k = (2 u_k - 1) jitter_s ~ U(-jitter_s, +jitter_s)`` from the ``jitter`` input at that
+    instant (:meth:`delivery_time`). The output at time t is the newest sample delivered by t;
+    before the first delivery, the initial input sample.
 
     The samples still in flight and their delivery times are discrete state (a buffer of
     ``ceil((latency + jitter) / period) + 1`` samples, newest first: the oldest is always already
@@ -101,7 +130,6 @@ class BluetoothLink(LeafSystem):
         latency_s: float = 0.05,
         jitter_s: float = 0.005,
         sample_period_s: float = 0.05,
-        seed: int = 0,
         sample_offset_s: float = 0.0,
     ):
         super().__init__()
@@ -121,13 +149,13 @@ class BluetoothLink(LeafSystem):
         self.size = int(size)
         self.latency_s, self.jitter_s = float(latency_s), float(jitter_s)
         self.sample_period_s, self.sample_offset_s = float(sample_period_s), float(sample_offset_s)
-        self.seed = int(seed)
         self.slots = math.ceil((latency_s + jitter_s) / sample_period_s) + 1
         """Buffer length: samples in flight plus one surely delivered."""
 
         self._values = self.DeclareDiscreteState(self.slots * self.size)  # newest first
         self._deliveries = self.DeclareDiscreteState(self.slots)
         self._measured_in = self.DeclareVectorInputPort("measured_in", self.size)
+        self._jitter = self.DeclareVectorInputPort("jitter", 1)
         self.DeclareVectorOutputPort(
             "delivered", self.size, self._calc_delivered,
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
@@ -136,10 +164,14 @@ class BluetoothLink(LeafSystem):
         first = sample_offset_s if sample_offset_s > 0 else sample_period_s
         self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, first, self._sample)
 
-    def delivery_time(self, k: int) -> float:
-        """When sample k (taken at ``offset + k * period``) reaches the ground station (s)."""
-        jitter = np.random.default_rng([self.seed, k, 2]).uniform(-self.jitter_s, self.jitter_s)
+    def delivery_time(self, k: int, draw: float) -> float:
+        """When sample k (taken at ``offset + k * period``) reaches the ground station (s), for
+        its uniform ``draw`` in [0, 1)."""
+        jitter = (2.0 * float(draw) - 1.0) * self.jitter_s
         return self.sample_offset_s + k * self.sample_period_s + self.latency_s + jitter
+
+    def _delivery(self, context) -> float:
+        return self.delivery_time(self._index(context), self._jitter.Eval(context)[0])
 
     def _initial_sample(self, context, discrete_state):
         """Fill the buffer with the input at start: the output until the first delivery."""
@@ -147,7 +179,7 @@ class BluetoothLink(LeafSystem):
         discrete_state.set_value(self._values, np.tile(u, self.slots))
         deliveries = np.full(self.slots, -np.inf)
         if self.sample_offset_s == 0:
-            deliveries[0] = self.delivery_time(self._index(context))  # this is sample 0 itself
+            deliveries[0] = self._delivery(context)  # this is sample 0 itself
         discrete_state.set_value(self._deliveries, deliveries)
 
     def _sample(self, context, discrete_state):
@@ -157,7 +189,7 @@ class BluetoothLink(LeafSystem):
         u = self._measured_in.Eval(context)
         discrete_state.set_value(self._values, np.concatenate([u, values[: -self.size]]))
         discrete_state.set_value(
-            self._deliveries, np.concatenate([[self.delivery_time(self._index(context))], deliveries[:-1]])
+            self._deliveries, np.concatenate([[self._delivery(context)], deliveries[:-1]])
         )
 
     def _index(self, context) -> int:

@@ -1,42 +1,30 @@
-"""Seeded noise from Drake's own ``RandomSource`` (docs/decisions.md, Random streams).
-
-pydrake does not bind ``RandomSource::set_fixed_seed``, so each :class:`SeededNoise` keeps its
-seed and :func:`seed_noise` draws its random state from it in a context before a flight
-(``LqrDiagram.set_initial_state`` does this). Sample k of a source is then the same however often
-or in whatever order simulations run, and streams of one seed stay apart by their tag.
+"""Every random draw of a flight comes from a Drake ``RandomSource`` in its diagram
+(docs/decisions.md, "Random streams"), so the draws are Context state:
+``diagram.SetRandomContext(context, RandomGenerator(seed))`` (:func:`randomize`) gives a new,
+reproducible realisation of one built diagram. Each source draws its own seed from the one
+generator in the diagram's order, so sources (and the vehicles of a swarm) get independent streams.
 """
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.common import RandomDistribution, RandomGenerator
 from pydrake.systems.primitives import RandomSource
 
-GUST, SENSOR_NORMAL, SENSOR_UNIFORM = 1, 2, 3
-"""Stream tags: the gusts, the sensors' normal draws and the ranger's uniform draw."""
+ONCE_S = 1e30
+"""The period of a source drawn once per realisation (Drake needs a finite period)."""
 
 
-def stream_seed(seed: int, tag: int) -> int:
-    """The 32-bit seed of stream ``tag`` of the flight seed ``seed`` (NumPy's ``SeedSequence``)."""
-    return int(np.random.SeedSequence([int(seed), int(tag)]).generate_state(1, np.uint32)[0])
+def noise_source(distribution: RandomDistribution, size: int, period_s: float) -> RandomSource:
+    """``size`` independent samples of ``distribution``, redrawn every ``period_s`` from t = 0."""
+    return RandomSource(distribution, size, period_s)
 
 
-class SeededNoise(RandomSource):
-    """Drake's ``RandomSource`` (output ``size`` independent samples, redrawn every ``period_s``
-    from t = 0) with its own seed; see the module doc."""
-
-    def __init__(self, distribution: RandomDistribution, size: int, period_s: float, seed: int, tag: int):
-        super().__init__(distribution, size, period_s)
-        self.seed = stream_seed(seed, tag)
-
-    def seed_context(self, root_context) -> None:
-        """Draw this source's random state from its seed in ``root_context``."""
-        self.SetRandomContext(self.GetMyMutableContextFromRoot(root_context), RandomGenerator(self.seed))
+def once_source(size: int) -> RandomSource:
+    """``size`` uniform draws in [0, 1), made once per realisation (a calibration error)."""
+    return RandomSource(RandomDistribution.kUniform, size, ONCE_S)
 
 
-def seed_noise(system, root_context) -> None:
-    """Seed every :class:`SeededNoise` inside ``system`` (a Diagram, at any depth) in ``root_context``."""
-    if isinstance(system, SeededNoise):
-        system.seed_context(root_context)
-    for child in getattr(system, "GetSystems", lambda: [])():
-        seed_noise(child, root_context)
+def randomize(system, context, seed: int) -> None:
+    """Draw realisation ``seed`` of every random source of ``system`` in its ``context``
+    (Drake's ``SetRandomContext``: the rest of the state and the parameters to their defaults)."""
+    system.SetRandomContext(context, RandomGenerator(int(seed)))

@@ -26,12 +26,12 @@ then quantisation). The filters start in steady state at the first sample (the v
 to have been at rest before t = 0).
 
 Randomness: each sample's six standard normals and the ranger's uniform draw come from two
-Drake ``RandomSource``s (:class:`~quad_drake.systems.noise.SeededNoise`, streams
-``SENSOR_NORMAL`` and ``SENSOR_UNIFORM`` of the seed) redrawn at the sample rate, and the
-once-per-instance draws (accelerometer scale errors, EM phases) from ``default_rng([seed, 0, 3])``,
-so a seed fixes every output however often or in whatever order simulations are run. (The tag
-comes last because NumPy's ``SeedSequence`` ignores trailing zeros.) :class:`SensorModel` is the
-Diagram of the sampler (:class:`SensorSampler`) and its two noise sources.
+Drake ``RandomSource``s redrawn at the sample rate, and the once-per-realisation draws
+(accelerometer scale errors, EM phases: nine uniforms, the ``calibration``) from a third drawn
+once (:func:`~quad_drake.systems.noise.once_source`), so all of them are Context state and
+``SetRandomContext`` with a seed fixes every output however often or in whatever order
+simulations are run. :class:`SensorModel` is the Diagram of the sampler (:class:`SensorSampler`)
+and its three sources (:func:`sensor_noise`).
 
 Drake semantics worth knowing: the outputs are state, so they have no direct feedthrough; a
 system that samples them at the same instant ``t_k`` reads the reading of ``t_{k-1}`` (Drake
@@ -48,7 +48,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from quad_drake.dynamics.kinematics import body_rates_zxy
-from quad_drake.systems.noise import SENSOR_NORMAL, SENSOR_UNIFORM, SeededNoise
+from quad_drake.systems.noise import noise_source, once_source
 from quad_drake.vehicle import G
 
 
@@ -79,7 +79,7 @@ class SensorConfig:
     """Accelerometer full scale +/- (g): "capable of measuring up to 3 g" (7.2.1, Table 7.1)."""
     accel_scale_error: float = 0.10
     """Sensitivity accuracy (fraction): "sensitivity accuracy of 10 %" (7.2.1). Each axis's scale
-    factor is ``1 + U(-e, e)``, drawn once from the seed."""
+    factor is ``1 + U(-e, e)``, drawn once per realisation."""
     accel_noise_density_g: tuple[float, float, float] = (280e-6, 280e-6, 350e-6)
     """Noise density per body axis (g/sqrt(Hz)): ADXL330 280 ug/sqrt(Hz) on x, y and 350 on z
     (Table 7.1). The std at the filter output is density * g * sqrt((pi/2) f_aa)."""
@@ -156,17 +156,13 @@ class SensorSteps:
     (all rows at once).
 
     A sample's inputs are the state ``x`` (12), the ideal ``specific_force`` (3), the
-    ``rotor_speeds`` (4), six standard ``normals`` and one ``uniform`` draw in [0, 1).
+    ``rotor_speeds`` (4), six standard ``normals``, one ``uniform`` draw in [0, 1) and the nine
+    uniform draws of the ``calibration`` (:meth:`calibration`).
     """
 
-    def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
+    def __init__(self, config: SensorConfig = SensorConfig()):
         self.config = c = config
         T = c.sample_period_s
-        once = np.random.default_rng([int(seed), 0, 3])
-        self.accel_scale = 1.0 + once.uniform(-c.accel_scale_error, c.accel_scale_error, 3)
-        """Per-axis accelerometer scale factors (-), drawn once from the seed."""
-        self.em_phase = once.uniform(0.0, 2 * np.pi, 6)
-        """EM phase offset of each channel (gyro p, q, r, accel x, y, z) (rad)."""
 
         # Six analogue channels: gyro p, q, r then accel x, y, z.
         self._cutoff = np.repeat([c.gyro_cutoff_hz, c.accel_cutoff_hz], 3)
@@ -183,7 +179,15 @@ class SensorSteps:
         self._high = np.repeat([c.gyro_range, c.accel_range_g * G], 3)
         self._tilt_limit = math.cos(c.altitude_max_tilt) - 1e-12
 
-    def run(self, x, specific_force, rotor_speeds, normals, uniform, memory=None, held=0.0):
+    def calibration(self, draws) -> tuple[np.ndarray, np.ndarray]:
+        """``(accel_scale (..., 3), em_phase (..., 6))`` of the calibration ``draws`` (..., 9),
+        uniform in [0, 1): per-axis accelerometer scale factors ``1 + U(-e, e)`` and the EM
+        phase offset of each channel (gyro p, q, r, accel x, y, z; rad)."""
+        draws = np.asarray(draws, dtype=float)
+        error = self.config.accel_scale_error
+        return 1.0 + (2.0 * draws[..., :3] - 1.0) * error, 2 * np.pi * draws[..., 3:]
+
+    def run(self, x, specific_force, rotor_speeds, normals, uniform, calibration, memory=None, held=0.0):
         """Samples from arrays with one row per sample (``uniform`` one column). ``memory`` is
         the previous sample's filter memory (19) and ``held`` its held altitude; ``memory=None``
         makes the first row sample 0, the filters in steady state at its input.
@@ -193,7 +197,8 @@ class SensorSteps:
         arithmetic as a row of a long one.
         """
         c, period = self.config, self.config.sample_period_s
-        u = self._ideal(x, specific_force)
+        scale, phase_offset = self.calibration(calibration)
+        u = self._ideal(x, specific_force, scale)
         omega = _mean_speed(rotor_speeds)
         rows = len(u)
         y, n, phase = np.empty((rows, 6)), np.empty((rows, 6)), np.empty(rows)
@@ -208,23 +213,25 @@ class SensorSteps:
             y[k] = self._a * y_prev + self._b_prev * u_prev + self._b_now * u[k]
             n[k] = self._a * n_prev + self._noise_gain * normals[k]
             phase[k] = math.fmod(phase_prev + omega[k] * period, 2 * np.pi)
-        readings = quantise(y + n + self._em(omega[:, None], phase[:, None]), -self._high, self._high, c.adc_bits)
+        em = self._em(omega[:, None], phase[:, None] + phase_offset)
+        readings = quantise(y + n + em, -self._high, self._high, c.adc_bits)
         altitude, valid = self._range(x, (2.0 * np.asarray(uniform)[:, 0] - 1.0) * c.altitude_accuracy)
         # An invalid reading holds the last valid one (``held`` before the first).
         last = np.maximum.accumulate(np.where(valid, np.arange(rows), -1))
         altitude = np.where(last >= 0, altitude[np.maximum(last, 0)], held)
         return readings, altitude, valid.astype(float), np.concatenate([u[-1], y[-1], n[-1], [phase[-1]]])
 
-    def _ideal(self, x, specific_force):
+    def _ideal(self, x, specific_force, scale):
         """Ideal analogue inputs of the six channels (rows): true body rates, scaled specific force."""
         x = np.asarray(x, dtype=float)
         rates = body_rates_zxy(x[:, 6], x[:, 8], x[:, 9], x[:, 10], x[:, 11])
-        return np.column_stack([*rates, self.accel_scale * np.asarray(specific_force)])
+        return np.column_stack([*rates, scale * np.asarray(specific_force)])
 
     def _em(self, omega, phase):
-        """Filtered EM sinusoid at the sample instants: exact steady-state gain and lag."""
+        """Filtered EM sinusoid at the sample instants (``phase``: with each channel's offset):
+        exact steady-state gain and lag."""
         ratio = omega / (2 * np.pi) / self._cutoff
-        return self._em_amplitude / np.sqrt(1 + ratio**2) * np.sin(phase + self.em_phase - np.arctan(ratio))
+        return self._em_amplitude / np.sqrt(1 + ratio**2) * np.sin(phase - np.arctan(ratio))
 
     def _range(self, x, error):
         """Ranger readings (m) and validity: slant range along body z to flat ground (7.2.1)."""
@@ -245,7 +252,7 @@ def _mean_speed(rotor_speeds):
     return (speeds[:, 0] + speeds[:, 1] + speeds[:, 2] + speeds[:, 3]) / 4.0
 
 
-SENSOR_INPUTS = ("x", "specific_force", "rotor_speeds", "normals", "uniform")
+SENSOR_INPUTS = ("x", "specific_force", "rotor_speeds", "normals", "uniform", "calibration")
 """What a sample reads, in :class:`SensorSteps`'s argument order."""
 SENSOR_OUTPUTS = ("gyro", "accel", "altitude", "altitude_valid")
 """The sensor readings, as ports of :class:`SensorModel` and signals of a flight log."""
@@ -265,44 +272,50 @@ def readings_from_samples(steps: SensorSteps, samples: dict) -> dict:
     out = {name: np.zeros((rows, 3 if name in ("gyro", "accel") else 1)) for name in SENSOR_OUTPUTS}
     if rows < 2:
         return out
-    inputs = [samples[name][1:] if name in ("normals", "uniform") else samples[name][:-1] for name in SENSOR_INPUTS]
+    inputs = [samples[name][1:] if name in ("normals", "uniform", "calibration") else samples[name][:-1]
+              for name in SENSOR_INPUTS]
     readings, altitude, valid, _ = steps.run(*inputs)
     out["gyro"][1:], out["accel"][1:] = readings[:, :3], readings[:, 3:]
     out["altitude"][1:, 0], out["altitude_valid"][1:, 0] = altitude, valid
     return out
 
 
-def sensor_noise(builder, config: SensorConfig, seed: int):
-    """Add the sensors' two seeded noise sources to ``builder``; returns their output ports
-    ``(normals, uniform)`` (streams ``SENSOR_NORMAL`` and ``SENSOR_UNIFORM`` of ``seed``)."""
+def sensor_noise(builder, config: SensorConfig) -> dict:
+    """Add the sensors' random sources to ``builder``; returns their output ports by sampler
+    input: ``normals`` and ``uniform`` (redrawn every sample) and ``calibration`` (drawn once)."""
     period = config.sample_period_s
-    normals = builder.AddNamedSystem(
-        "sensor_normal_noise", SeededNoise(RandomDistribution.kGaussian, 6, period, seed, SENSOR_NORMAL))
-    uniform = builder.AddNamedSystem(
-        "sensor_uniform_noise", SeededNoise(RandomDistribution.kUniform, 1, period, seed, SENSOR_UNIFORM))
-    return normals.get_output_port(0), uniform.get_output_port(0)
+    normals = builder.AddNamedSystem("sensor_normal_noise", noise_source(RandomDistribution.kGaussian, 6, period))
+    uniform = builder.AddNamedSystem("sensor_uniform_noise", noise_source(RandomDistribution.kUniform, 1, period))
+    calibration = builder.AddNamedSystem("sensor_calibration", once_source(9))
+    return {"normals": normals.get_output_port(0), "uniform": uniform.get_output_port(0),
+            "calibration": calibration.get_output_port(0)}
 
 
 class SensorModel(Diagram):
     """Gyros, accelerometer and ultrasonic ranger of section 7.2.1, sampled at 20 Hz: the
-    :class:`SensorSampler` fed by its seeded noise (module doc). Ports as the sampler's, without
-    its noise inputs; ``accel_scale`` and ``em_phase`` are the sampler's."""
+    :class:`SensorSampler` fed by its random sources (module doc). Ports as the sampler's,
+    without its random inputs; :meth:`calibration` reads a realisation's scale errors and phases."""
 
-    def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
+    def __init__(self, config: SensorConfig = SensorConfig()):
         super().__init__()
-        self.config, self.seed = config, int(seed)
+        self.config = config
         builder = DiagramBuilder()
-        sampler = builder.AddNamedSystem("sampler", SensorSampler(config, seed))
-        self.accel_scale, self.em_phase = sampler.steps.accel_scale, sampler.steps.em_phase
-        normals, uniform = sensor_noise(builder, config, seed)
-        builder.Connect(normals, sampler.GetInputPort("normals"))
-        builder.Connect(uniform, sampler.GetInputPort("uniform"))
+        self.sampler = builder.AddNamedSystem("sampler", SensorSampler(config))
+        self._random = sensor_noise(builder, config)
+        for name, port in self._random.items():
+            builder.Connect(port, self.sampler.GetInputPort(name))
         for name in SENSOR_INPUTS[:3]:
-            builder.ExportInput(sampler.GetInputPort(name), name)
+            builder.ExportInput(self.sampler.GetInputPort(name), name)
         for name in SENSOR_OUTPUTS:
-            builder.ExportOutput(sampler.GetOutputPort(name), name)
+            builder.ExportOutput(self.sampler.GetOutputPort(name), name)
         builder.BuildInto(self)
         self.set_name("sensors")
+
+    def calibration(self, root_context) -> tuple[np.ndarray, np.ndarray]:
+        """``(accel_scale (3), em_phase (6))`` of the realisation in ``root_context``."""
+        port = self._random["calibration"]
+        draws = port.Eval(port.get_system().GetMyContextFromRoot(root_context))
+        return self.sampler.steps.calibration(draws)
 
 
 class SensorSampler(LeafSystem):
@@ -315,23 +328,23 @@ class SensorSampler(LeafSystem):
     ``gyro`` (3, body rates p, q, r, rad/s), ``accel`` (3, body axes, m/s^2), ``altitude``
     (1, m, ranger reading; the last valid reading while invalid, 0 before any) and
     ``altitude_valid`` (1, 1.0 or 0.0: 0.0 out of range or tilted beyond 45 deg).
-    Noise inputs: ``normals`` (6, standard normal) and ``uniform`` (1, in [0, 1)), read at each
-    sample instant. From Drake ``RandomSource``s redrawn at the same instants, a sample uses the
+    Random inputs: ``normals`` (6, standard normal), ``uniform`` (1, in [0, 1)) and
+    ``calibration`` (9, in [0, 1); :meth:`SensorSteps.calibration`), read at each sample instant. From Drake ``RandomSource``s redrawn at the same instants, a sample uses the
     draw made at its own instant (Drake applies a source's unrestricted update before the
     discrete updates of that instant).
 
     Sample k is taken by a periodic event at ``k T`` from k = 0 (at the same instants as every
     other sampled system, so none of them is read before or after it by a rounding of the event
     time), and reads its inputs as they are after any initialization events.
-    See the module doc for the filter discretisation and the seeding.
+    See the module doc for the filter discretisation and the randomness.
     """
 
-    def __init__(self, config: SensorConfig = SensorConfig(), seed: int = 0):
+    def __init__(self, config: SensorConfig = SensorConfig()):
         super().__init__()
         self.config = config
-        self.steps = SensorSteps(config, seed)
+        self.steps = SensorSteps(config)
         self._inputs = [self.DeclareVectorInputPort(name, size)
-                        for name, size in zip(SENSOR_INPUTS, (12, 3, 4, 6, 1))]  # fmt: skip
+                        for name, size in zip(SENSOR_INPUTS, (12, 3, 4, 6, 1, 9))]  # fmt: skip
         self._gyro = self.DeclareDiscreteState(3)
         self._accel = self.DeclareDiscreteState(3)
         self._altitude = self.DeclareDiscreteState(1)  # the reading held while invalid

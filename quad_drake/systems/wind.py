@@ -1,4 +1,4 @@
-"""Wind as kinematic drift (section 3.1.1; docs/conventions.md): a constant vector plus seeded Gaussian gusts."""
+"""Wind as kinematic drift (section 3.1.1; docs/conventions.md): a constant vector plus Gaussian gusts drawn from the Context."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from pydrake.systems.primitives import (
 
 from quad_drake.dynamics.compiled import output_map
 from quad_drake.dynamics.scalar import is_symbolic
-from quad_drake.systems.noise import GUST, SeededNoise
+from quad_drake.systems.noise import noise_source
 from quad_drake.systems.wind_spec import WindSpec
 
 
@@ -61,24 +61,21 @@ class WindSource(Diagram):
     """Wind velocity at the vehicle (docs/conventions.md, Wind), built from Drake primitives.
 
     Input ``position`` (3, m); output ``wind`` (3, m/s) = ``constant + mean + std * n_k`` with
-    ``n_k`` a :class:`~quad_drake.systems.noise.SeededNoise` standard normal vector redrawn every
-    ``gust_period_s`` (stream :data:`~quad_drake.systems.noise.GUST` of ``seed``; seeded by
-    :func:`~quad_drake.systems.noise.seed_noise`). Inside a calm region the output is zero: a
+    ``n_k`` a Drake ``RandomSource`` standard normal vector redrawn every ``gust_period_s``
+    (its draws are Context state: :func:`~quad_drake.systems.noise.randomize`). Inside a calm region the output is zero: a
     ``SymbolicVectorSystem`` of the position (with the one constant state of
     :mod:`quad_drake.dynamics.compiled`'s workaround). Without one the wind ignores the position.
     """
 
-    def __init__(self, config: WindConfig = WindConfig(), seed: int = 0):
+    def __init__(self, config: WindConfig = WindConfig()):
         super().__init__()
         self.config = config
-        self.seed = int(seed)
         builder = DiagramBuilder()
         steady = np.asarray(config.constant, dtype=float)
         if config.gusty:
             steady = steady + np.asarray(config.gust_mean, dtype=float)
             noise = builder.AddNamedSystem(
-                "gust_noise", SeededNoise(RandomDistribution.kGaussian, 3, config.gust_period_s, seed, GUST)
-            )
+                "gust_noise", noise_source(RandomDistribution.kGaussian, 3, config.gust_period_s))
             scale = builder.AddNamedSystem("gust_std", MatrixGain(np.diag(np.sqrt(config.gust_variance))))
             builder.Connect(noise.get_output_port(0), scale.get_input_port(0))
             total = builder.AddNamedSystem("add_steady", Adder(2, 3))
