@@ -56,7 +56,7 @@ def _loop_us(evaluate, context) -> float:
 
 def _calls_python(leaf) -> bool:
     """Whether ``leaf`` is a LeafSystem written in Python (a Python subclass of a C++ system, such
-    as :class:`~quad_drake.systems.noise.SeededNoise`, still runs in C++)."""
+    as :class:`~quad_drake.systems.latency.MeasurementDelay`, still runs in C++)."""
     return any(base is LeafSystem or base.__name__.startswith("LeafSystem_")
                for klass in type(leaf).__mro__ if not klass.__module__.startswith("pydrake")
                for base in klass.__bases__)  # fmt: skip

@@ -99,13 +99,13 @@ def fly_as_simulate_did(built, x0, duration_s):
     """The start ``simulate`` used to assemble from the builder's parts (before
     ``set_initial_state``): x loggers' data by name."""
     from quad_drake.systems.latency import fill_delay
-    from quad_drake.systems.noise import seed_noise
+    from quad_drake.systems.noise import randomize
 
     simulator = Simulator(built.diagram)
     simulator.get_mutable_integrator().set_target_accuracy(1e-4)
     simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
     context = simulator.get_mutable_context()
-    seed_noise(built.diagram, context)
+    randomize(built.diagram, context, built.config.seed)
     built.plant.set_state(built.plant.GetMyMutableContextFromRoot(context), x0)
     if built.config.link == "fixed":
         fill_delay(built.delay, built.delay.GetMyMutableContextFromRoot(context), x0)

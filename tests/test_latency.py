@@ -10,6 +10,7 @@ from pydrake.systems.primitives import DiscreteTimeDelay, LogVectorOutput, Traje
 from pydrake.trajectories import PiecewisePolynomial
 
 from quad_drake.systems.latency import BluetoothLink, fill_delay, measurement_delay
+from quad_drake.systems.noise import randomize
 
 
 def _ramp(t_end, offset=0.0):
@@ -18,7 +19,9 @@ def _ramp(t_end, offset=0.0):
         [0.0, t_end], np.array([[offset, t_end + offset], [0.0, 2 * t_end]])))  # fmt: skip
 
 
-def simulate(system, t_end, publish_period, offset=0.0, before_run=None):
+def simulate(system, t_end, publish_period, offset=0.0, before_run=None, seed=None, draws=None):
+    """``(times, data)`` of ``system``'s first output; with ``seed``, realisation ``seed`` of its
+    randomness, and with ``draws`` (a dict) ``draws["jitter"]``: a link's draw of each sample k."""
     builder = DiagramBuilder()
     builder.AddSystem(system)
     source = builder.AddSystem(_ramp(t_end + 1.0, offset))
@@ -26,8 +29,17 @@ def simulate(system, t_end, publish_period, offset=0.0, before_run=None):
     logger = LogVectorOutput(system.get_output_port(0), builder, publish_period)
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    if seed is not None:
+        randomize(diagram, simulator.get_mutable_context(), seed)
     if before_run is not None:
         before_run(system.GetMyMutableContextFromRoot(simulator.get_mutable_context()))
+    jitter = []
+    if draws is not None:  # the draw of sample k, read just after its instant
+        port = system.GetOutputPort("jitter")
+        for k in range(round(t_end / system.sample_period_s)):
+            simulator.AdvanceTo(system.sample_offset_s + k * system.sample_period_s + 1e-4)
+            jitter.append(port.Eval(system.GetMyContextFromRoot(simulator.get_context()))[0])
+        draws["jitter"] = jitter
     simulator.AdvanceTo(t_end)
     log = logger.FindLog(simulator.get_context())
     return log.sample_times(), log.data()
@@ -82,9 +94,9 @@ def test_bad_delays_raise(kwargs):
 # -- BluetoothLink ----------------------------------------------------------------------------
 
 
-def delivery_delays(link, t_end=10.0, resolution=2.5e-4):
+def delivery_delays(link, t_end=10.0, resolution=2.5e-4, seed=0, draws=None):
     """Measured delay of each sample: first log time showing it, minus its sample time."""
-    times, data = simulate(link, t_end, resolution)
+    times, data = simulate(link, t_end, resolution, seed=seed, draws=draws)
     sampled = data[0]  # the ramp's value is the sample time
     ks = np.round((sampled - link.sample_offset_s) / link.sample_period_s).astype(int)
     delays = {}
@@ -95,11 +107,12 @@ def delivery_delays(link, t_end=10.0, resolution=2.5e-4):
 
 
 def test_bluetooth_delivery_delay_is_50_plus_minus_5_ms():
-    link = BluetoothLink(2, seed=3)
+    link = BluetoothLink(2)
     assert link.get_input_port(0).get_name() == "measured_in"
     assert link.get_output_port(0).get_name() == "delivered"
     assert not link.HasAnyDirectFeedthrough()
-    _, _, delays = delivery_delays(link)
+    draws = {}
+    _, _, delays = delivery_delays(link, seed=3, draws=draws)
     ks = sorted(k for k in delays if k >= 1)
     assert len(ks) >= 190  # every sample got through, none overtaken
     measured = np.array([delays[k] for k in ks])
@@ -108,30 +121,32 @@ def test_bluetooth_delivery_delay_is_50_plus_minus_5_ms():
     assert abs(measured.mean() - 0.050) < 1.0e-3
     assert measured.std() > 0.002  # jitter is present (uniform +/-5 ms has std 2.9 ms)
     # Each sample appears at its declared delivery time (to the log resolution).
-    exact = np.array([link.delivery_time(k) - k * link.sample_period_s for k in ks])
+    exact = np.array([link.sampler.delivery_time(k, draws["jitter"][k]) - k * link.sample_period_s for k in ks])
     assert np.all((measured - exact >= -1e-9) & (measured - exact <= 2.5e-4 + 1e-9))
 
 
 def test_bluetooth_initial_output_is_initial_input_until_first_delivery():
-    link = BluetoothLink(2, seed=1)
-    times, data = simulate(link, 0.2, 0.001, offset=5.0)
-    first = link.delivery_time(0)
+    link = BluetoothLink(2)
+    draws = {}
+    times, data = simulate(link, 0.2, 0.001, offset=5.0, seed=1, draws=draws)
+    delivery = [link.sampler.delivery_time(k, draws["jitter"][k]) for k in range(3)]
+    first = delivery[0]
     np.testing.assert_array_equal(data[:, times < first], np.array([[5.0], [0.0]]) * np.ones((times < first).sum()))
     # Sample 1 (t = 0.05) replaces it at its delivery.
-    after = (times >= link.delivery_time(1)) & (times < link.delivery_time(2))
+    after = (times >= delivery[1]) & (times < delivery[2])
     np.testing.assert_allclose(data[0, after], 5.05)
 
 
 def test_bluetooth_is_reproducible_with_seed():
-    a = simulate(BluetoothLink(2, seed=5), 3.0, 0.001)[1]
-    b = simulate(BluetoothLink(2, seed=5), 3.0, 0.001)[1]
-    c = simulate(BluetoothLink(2, seed=6), 3.0, 0.001)[1]
+    a = simulate(BluetoothLink(2), 3.0, 0.001, seed=5)[1]
+    b = simulate(BluetoothLink(2), 3.0, 0.001, seed=5)[1]
+    c = simulate(BluetoothLink(2), 3.0, 0.001, seed=6)[1]
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
 
 
 def test_bluetooth_long_latency_sizes_its_buffer():
-    link = BluetoothLink(2, latency_s=0.12, jitter_s=0.02, sample_period_s=0.05, seed=2)
+    link = BluetoothLink(2, latency_s=0.12, jitter_s=0.02, sample_period_s=0.05)
     assert link.slots == 4
     _, _, delays = delivery_delays(link, t_end=5.0)
     measured = np.array([delays[k] for k in sorted(delays) if k >= 1])
@@ -140,10 +155,11 @@ def test_bluetooth_long_latency_sizes_its_buffer():
 
 
 def test_bluetooth_sample_offset_samples_after_the_instant():
-    link = BluetoothLink(2, sample_offset_s=1e-3, seed=4)
-    _, _, delays = delivery_delays(link, t_end=2.0)
+    link = BluetoothLink(2, sample_offset_s=1e-3)
+    draws = {}
+    _, _, delays = delivery_delays(link, t_end=2.0, seed=4, draws=draws)
     sample_time = 1e-3 + 10 * 0.05
-    assert delays[10] == pytest.approx(link.delivery_time(10) - sample_time, abs=3e-4)
+    assert delays[10] == pytest.approx(link.sampler.delivery_time(10, draws["jitter"][10]) - sample_time, abs=3e-4)
 
 
 @pytest.mark.parametrize(

@@ -17,7 +17,7 @@ from pydrake.systems.primitives import (
 from pydrake.trajectories import PiecewisePolynomial
 
 from quad_drake.dynamics.kinematics import body_rates_zxy
-from quad_drake.systems.noise import seed_noise
+from quad_drake.systems.noise import randomize
 from quad_drake.systems.sensors import SensorConfig, SensorModel, quantise
 from quad_drake.vehicle import G
 
@@ -39,12 +39,13 @@ def run(config=SensorConfig(), seed=0, x=HOVER, force=(0.0, 0.0, -G), rotors=(15
         publish_period=0.001):  # fmt: skip
     """Simulate the sensors on given inputs.
 
-    Returns (model, samples, logs): ``samples[port]`` has one row per sample k = 0, 1, ... read
+    Returns ((accel_scale, em_phase), samples, logs): the realisation ``seed``'s calibration,
+    ``samples[port]`` has one row per sample k = 0, 1, ... read
     half a period after ``k T`` (so it never depends on event ordering at ``k T``);
     ``logs[port]`` is a dense ``(times, rows)`` log.
     """
     builder = DiagramBuilder()
-    model = builder.AddSystem(SensorModel(config, seed))
+    model = builder.AddSystem(SensorModel(config))
     builder.Connect(_source(builder, x), model.GetInputPort("x"))
     builder.Connect(_source(builder, force), model.GetInputPort("specific_force"))
     builder.Connect(_source(builder, rotors), model.GetInputPort("rotor_speeds"))
@@ -52,7 +53,7 @@ def run(config=SensorConfig(), seed=0, x=HOVER, force=(0.0, 0.0, -G), rotors=(15
     loggers = {n: LogVectorOutput(model.GetOutputPort(n), builder, publish_period) for n in names}
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    seed_noise(diagram, simulator.get_mutable_context())  # Drake's noise is seeded per context
+    randomize(diagram, simulator.get_mutable_context(), seed)  # every draw is Context state
     context = model.GetMyContextFromRoot(simulator.get_context())
     rows = {n: [] for n in names}
     for k in range(round(t_end / T)):
@@ -62,7 +63,7 @@ def run(config=SensorConfig(), seed=0, x=HOVER, force=(0.0, 0.0, -G), rotors=(15
     simulator.AdvanceTo(t_end)
     root = simulator.get_context()
     logs = {n: (lg.FindLog(root).sample_times(), lg.FindLog(root).data().T) for n, lg in loggers.items()}
-    return model, {n: np.array(r) for n, r in rows.items()}, logs
+    return model.calibration(root), {n: np.array(r) for n, r in rows.items()}, logs
 
 
 def test_config_validates():
@@ -127,12 +128,12 @@ def test_first_order_hold_option_is_exact_for_a_ramp():
 def test_accel_reads_scaled_specific_force_saturates_and_is_quantised():
     force = np.array([1.5, -2.0, -G])
     config = replace(SensorConfig(), em_accel_amplitude=0.0)
-    model, got, _ = run(config, seed=7, force=force, t_end=10.0)
+    (scale, _), got, _ = run(config, seed=7, force=force, t_end=10.0)
     accel = got["accel"]
-    assert np.all(np.abs(model.accel_scale - 1.0) <= 0.10)
-    assert np.any(np.abs(model.accel_scale - 1.0) > 0.01)  # a real error was drawn
+    assert np.all(np.abs(scale - 1.0) <= 0.10)
+    assert np.any(np.abs(scale - 1.0) > 0.01)  # a real error was drawn
     step = 2 * 3 * G / 4096
-    np.testing.assert_allclose(accel.mean(axis=0), model.accel_scale * force, atol=step)
+    np.testing.assert_allclose(accel.mean(axis=0), scale * force, atol=step)
     codes = (accel + 3 * G) / step
     np.testing.assert_allclose(codes, np.round(codes), atol=1e-6)  # every reading is a 12-bit code
 
@@ -142,9 +143,16 @@ def test_accel_reads_scaled_specific_force_saturates_and_is_quantised():
     np.testing.assert_allclose(accel[:, 1], -3 * G)
 
 
-def test_scale_factors_depend_on_seed_only():
-    assert np.array_equal(SensorModel(seed=4).accel_scale, SensorModel(seed=4).accel_scale)
-    assert not np.array_equal(SensorModel(seed=4).accel_scale, SensorModel(seed=5).accel_scale)
+def test_scale_factors_are_drawn_per_realisation_of_one_model():
+    model = SensorModel()
+    context = model.CreateDefaultContext()
+
+    def scale(seed):
+        randomize(model, context, seed)
+        return model.calibration(context)[0]
+
+    assert np.array_equal(scale(4), scale(4))
+    assert not np.array_equal(scale(4), scale(5))
 
 
 def test_quantise_clips_and_rounds_to_codes():
@@ -205,11 +213,11 @@ def test_tilt_compensation_gives_height():
 def test_em_noise_at_40_hz_is_attenuated_by_the_low_pass_and_aliases_to_dc(channel):
     f, amplitude = 40.0, 1.0
     config = replace(QUIET, em_gyro_amplitude=amplitude, em_accel_amplitude=amplitude)
-    model, got, _ = run(config, force=(0.0, 0.0, 0.0), rotors=(2 * math.pi * f,) * 4, t_end=2.0)
+    (_, phase), got, _ = run(config, force=(0.0, 0.0, 0.0), rotors=(2 * math.pi * f,) * 4, t_end=2.0)
     readings = got[channel]
     gain, lag = 1 / math.sqrt(1 + (f / 5.0) ** 2), math.atan(f / 5.0)
     # 40 Hz sampled at 20 Hz: every sample sees the same phase of the wave.
-    phases = model.em_phase[:3] if channel == "gyro" else model.em_phase[3:]
+    phases = phase[:3] if channel == "gyro" else phase[3:]
     high = config.gyro_range if channel == "gyro" else 3 * G
     step = 2 * high / 4096
     np.testing.assert_allclose(readings, np.tile(amplitude * gain * np.sin(phases - lag), (len(readings), 1)),

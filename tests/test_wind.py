@@ -10,7 +10,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Linearize, VectorLo
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.full_model import full_state_from_control
 from quad_drake.simulation import simulate
-from quad_drake.systems.noise import seed_noise
+from quad_drake.systems.noise import randomize
 from quad_drake.systems.wind import CalmShaft, WindConfig, WindSource
 
 STEADY = (0.3, -0.2, 0.1)
@@ -50,9 +50,9 @@ def test_wind_pushes_the_vehicle_before_the_loop_reacts():
 
 
 def gusts(config, seed, count):
-    """The first ``count`` gust samples of a seeded WindSource, minus the steady wind (m/s)."""
+    """The first ``count`` gust samples of a WindSource in realisation ``seed``, minus the steady wind (m/s)."""
     builder = DiagramBuilder()
-    source = builder.AddSystem(WindSource(config, seed=seed))
+    source = builder.AddSystem(WindSource(config))
     position = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
     builder.Connect(position.get_output_port(), source.GetInputPort("position"))
     # Half a period after each redraw, so the log never depends on event order at k T.
@@ -60,7 +60,7 @@ def gusts(config, seed, count):
     builder.Connect(source.GetOutputPort("wind"), logger.get_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
-    seed_noise(diagram, simulator.get_mutable_context())
+    randomize(diagram, simulator.get_mutable_context(), seed)
     simulator.AdvanceTo((count + 0.5) * config.gust_period_s)
     data = logger.FindLog(simulator.get_context()).data().T[1 : count + 1]
     return data - np.asarray(config.constant)

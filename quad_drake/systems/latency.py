@@ -107,8 +107,9 @@ class BluetoothSampler(LeafSystem):
     """The link of :class:`BluetoothLink` without its random source.
 
     Inputs ``measured_in`` (size) and ``jitter`` (1, uniform in [0, 1)); output ``delivered``
-    (size). Sample k is taken at ``t_k = offset + k * sample_period_s`` (k = 0 by an
-    initialization event, k >= 1 by a periodic event) and delivered at ``t_k + latency_s + j_k``,
+    (size). Sample k is taken at ``t_k = offset + k * sample_period_s`` by a periodic event (at
+    the instants of the jitter's source, so it reads the draw made there: Drake applies the
+    source's unrestricted update first) and delivered at ``t_k + latency_s + j_k``,
     ``j_k = (2 u_k - 1) jitter_s ~ U(-jitter_s, +jitter_s)`` from the ``jitter`` input at that
     instant (:meth:`delivery_time`). The output at time t is the newest sample delivered by t;
     before the first delivery, the initial input sample.
@@ -160,9 +161,8 @@ class BluetoothSampler(LeafSystem):
             "delivered", self.size, self._calc_delivered,
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
         )  # fmt: skip
-        self.DeclareInitializationDiscreteUpdateEvent(self._initial_sample)
-        first = sample_offset_s if sample_offset_s > 0 else sample_period_s
-        self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, first, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initial_fill)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period_s, sample_offset_s, self._sample)
 
     def delivery_time(self, k: int, draw: float) -> float:
         """When sample k (taken at ``offset + k * period``) reaches the ground station (s), for
@@ -173,14 +173,10 @@ class BluetoothSampler(LeafSystem):
     def _delivery(self, context) -> float:
         return self.delivery_time(self._index(context), self._jitter.Eval(context)[0])
 
-    def _initial_sample(self, context, discrete_state):
-        """Fill the buffer with the input at start: the output until the first delivery."""
-        u = self._measured_in.Eval(context)
-        discrete_state.set_value(self._values, np.tile(u, self.slots))
-        deliveries = np.full(self.slots, -np.inf)
-        if self.sample_offset_s == 0:
-            deliveries[0] = self._delivery(context)  # this is sample 0 itself
-        discrete_state.set_value(self._deliveries, deliveries)
+    def _initial_fill(self, context, discrete_state):
+        """Fill the buffer with the input at start, delivered: the output until the first delivery."""
+        discrete_state.set_value(self._values, np.tile(self._measured_in.Eval(context), self.slots))
+        discrete_state.set_value(self._deliveries, np.full(self.slots, -np.inf))
 
     def _sample(self, context, discrete_state):
         """Take sample k: shift the buffer and insert it, newest first."""
