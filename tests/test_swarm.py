@@ -22,6 +22,7 @@ from quad_drake.planning.problem import PlanFailedError
 from quad_drake.rendezvous import CircumcenterLaw, kinematic_run
 from quad_drake.rendezvous_flight import fly_rendezvous
 from quad_drake.simulation import flight_simulator
+from quad_drake.systems.noise import randomize
 from quad_drake.systems.wind import WindConfig
 from quad_drake.vehicle import DRAGANFLYER_V
 
@@ -93,16 +94,21 @@ def test_a_step_is_planned_rest_to_rest_within_the_step():
 def test_the_swarm_is_one_diagram_of_full_vehicles():
     mission = load("rendezvous-1")
     spec = mission.rendezvous
-    swarm = build_swarm_diagram(LqrConfig(model="full"), CircumcenterLaw(), spec.positions, 2, FLIGHT_DIRECT_PLAN,
-                                10.0, 1.0)
+    gusty = LqrConfig(model="full", wind=WindConfig(gust_variance=(0.01, 0.01, 0.01)))
+    swarm = build_swarm_diagram(gusty, CircumcenterLaw(), spec.positions, 2, FLIGHT_DIRECT_PLAN, 10.0, 1.0)
     names = [system.get_name() for system in swarm.diagram.GetSystems()]
     assert names.count("swarm_positions") == 1 and sum(n.startswith("vehicle_") for n in names) == 5
     inside = {s.get_name(): type(s).__name__ for s in swarm.vehicles[0].diagram.GetSystems()}
     assert inside["plant"] == "CompiledFullModel"
     for part in ("range_sensor", "mission_planner", "update_switch", "trajectory_generator", "lqr", "wind"):
         assert part in inside
-    seeds = {vehicle.config.seed for vehicle in swarm.vehicles}
-    assert len(seeds) == 5  # every vehicle its own random streams
+    context = swarm.diagram.CreateDefaultContext()
+    randomize(swarm.diagram, context, 0)
+    gusts = set()
+    for vehicle in swarm.vehicles:  # every vehicle its own random stream, from the one generator
+        wind = vehicle.diagram.GetSubsystemByName("wind")
+        gusts.add(tuple(wind.GetOutputPort("wind").Eval(wind.GetMyContextFromRoot(context))))
+    assert len(gusts) == 5
 
 
 def test_every_vehicle_flies_in_its_own_gusts():

@@ -176,7 +176,7 @@ class RtiPlanner:
             message=f"real-time iteration: {steps} QP step(s) (DAQP), feasible on the dense grid",
             worst=worst, solver="daqp", status=attempts[-1].status, nodes=self.nodes, refinements=refinements,
             attempts=attempts, iterations=evaluations, timing=timing, start_time=float(t_now),
-            basis=self.planner.options.basis, qp_steps=steps,
+            basis=self.planner.options.basis, qp_steps=steps, tau=self.planner.tau,
         )  # fmt: skip
 
     def _steps(self, z, value, attempts, timing):

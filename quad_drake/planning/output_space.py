@@ -104,6 +104,9 @@ class OutputSpaceResult(PlanResult):
     """A :class:`~quad_drake.planning.result.PlanResult` whose reference is a basis polynomial."""
 
     basis: str = "laguerre"
+    tau: tuple = ()
+    """The nodes it was solved on (fractions of its duration): a re-plan warm-started from it
+    starts on them (:meth:`OutputSpacePlanner.restart`)."""
 
     @property
     def coefficients(self) -> np.ndarray:
@@ -176,6 +179,11 @@ class OutputSpacePlanner:
     @property
     def nodes(self) -> int:
         return len(self._tau)
+
+    @property
+    def tau(self) -> tuple:
+        """The current nodes (fractions of the duration)."""
+        return tuple(self._tau.tolist())
 
     # -- program ---------------------------------------------------------------------------------
     def _build(self, tau):
@@ -359,7 +367,7 @@ class OutputSpacePlanner:
         """Solve from ``initial_guess`` (coefficients (M+1, 4); default all zeros, as the thesis).
 
         Idempotent: every call plans the problem the planner was built with from the options'
-        node set (as every :meth:`replan` does: nodes a solve refines are that solve's own)."""
+        node set (a :meth:`replan` starts on its warm start's nodes)."""
         if self.problem is not self.original or len(self._tau) != len(self._base_tau):
             self.problem = self.original
             self._build(self._base_tau)
@@ -378,7 +386,7 @@ class OutputSpacePlanner:
 
         base, _ = solve_loop(self, self.problem.constraints, guess, fallbacks, self.options.max_refinements,
                              "default" if initial_guess is None else "caller", resume=self.options.retries)
-        return OutputSpaceResult.extending(base, basis=self.options.basis)
+        return OutputSpaceResult.extending(base, basis=self.options.basis, tau=self.tau)
 
     def pushed_clear(self, coefficients, samples: int = 60) -> np.ndarray:
         """``coefficients`` (M+1, 4) with the path pushed out of every obstacle it comes within
@@ -440,9 +448,9 @@ class OutputSpacePlanner:
 
     def restart(self, state, t_now: float, previous: PlanResult | None = None) -> np.ndarray | None:
         """Pose the re-plan of :meth:`replan` without solving it: the problem starts from the
-        measured ``state`` at ``t_now`` with the time left on the options' nodes (the program's
-        start rows and time scaling updated in place: the re-plan depends on its arguments
-        alone, not on what the planner solved before); returns the warm start (``previous`` refitted into the new
+        measured ``state`` at ``t_now`` with the time left, on ``previous``'s nodes (the options'
+        without one; the program's start rows and time scaling updated in place: the re-plan
+        depends on its arguments alone, not on what the planner solved before); returns the warm start (``previous`` refitted into the new
         window and pushed clear of obstacles it now crosses, :meth:`pushed_clear`; None
         without one). The real-time iteration (``quad_drake.online.rti``) uses it."""
         state = np.asarray(state, dtype=float)
@@ -450,8 +458,9 @@ class OutputSpacePlanner:
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
         duration = time_left(t_now, self.original.duration)
         self.problem = replace(self.problem, start=state, duration=duration)
-        if len(self._tau) != len(self._base_tau):  # an earlier solve refined: the options' nodes again
-            self._build(self._base_tau)
+        nodes = np.asarray(getattr(previous, "tau", ()) or self._base_tau, dtype=float)
+        if not np.array_equal(self._tau, nodes):  # the warm start's nodes, whatever was solved before
+            self._build(nodes)
         self.evaluator.set_duration(duration)
         A0, b0 = self._initial_linear_rows()
         self._program.linear[0].evaluator().UpdateCoefficients(A0, b0, b0)
