@@ -73,16 +73,17 @@ def test_rti_is_deterministic(chain):
 
 def test_an_infeasible_linearisation_falls_back_to_snopt(chain):
     """Measured inside the sphere: the start rows fix the first node inside the obstacle, so the
-    linearised obstacle row there cannot hold (the QP is infeasible); SNOPT is asked next."""
+    linearised obstacle row there cannot hold (the QP is infeasible); the SNOPT fallback is asked
+    next, and answers at once that no plan can start there (PlanningProblem.blocked)."""
     flight, world, ticks = chain
     t, _, previous = ticks[-1]
     x = previous.reference.states_inputs([0.1])[0][0].copy()
     x[:3] = (3.0, 0.0, -0.5)  # 0.5 m inside the 1 m sphere at (3, 0, 0)
     result = flight.replan(world, t + 0.1, previous, measured=x)
     assert result.fallback.startswith("QP of step 1 not solved") and "Infeasible" in result.fallback
-    assert "SNOPT fallback" in result.message
+    assert "SNOPT fallback: the start (3, 0, -0.5) lies inside sphere" in result.message
     assert result.attempts[0].guess == "rti step 1" and not result.attempts[0].converged
-    assert len(result.attempts) > 1 and result.solver == "snopt"
+    assert len(result.attempts) == 1 and result.solver == "snopt"  # SNOPT not run from where no plan exists
     assert not result.feasible  # no plan starts inside an obstacle
 
 

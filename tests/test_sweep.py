@@ -142,7 +142,7 @@ def test_bad_toml_is_a_spec_error(tmp_path):
     path.write_text("[grid\nx = [1]\n")
     with pytest.raises(SweepSpecError, match="syntax error.*line 1"):
         load_spec(path)
-    with pytest.raises(SweepSpecError, match="cannot read"):
+    with pytest.raises(SweepSpecError, match="missing.toml: <file>: no such file"):
         load_spec(tmp_path / "missing.toml")
 
 
