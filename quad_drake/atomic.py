@@ -30,7 +30,6 @@ import threading
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 
 _HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -186,7 +185,11 @@ def write_atomic(path, write) -> Path:
 
 
 def json_safe(value):
-    """JSON-safe: numpy to Python, NaN/inf to None (recursively through dicts, lists, tuples)."""
+    """JSON-safe: numpy to Python, NaN/inf to None (recursively through dicts, lists, tuples).
+    numpy is imported here, not with the module: the CLI imports this module before its interrupt
+    handlers are in place, and numpy would double that window."""
+    import numpy as np
+
     if isinstance(value, dict):
         return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
