@@ -30,6 +30,15 @@ WIND = symmetric(30.0, "m/s")
 GUST_VARIANCE = closed(0.0, 25.0, "(m/s)^2")
 GUST_PERIOD = Range(0.001, 10.0, unit="s")
 
+# -- sensing (chapter 7) ------------------------------------------------------------------------
+SENSOR_RATE = positive(10_000.0, "Hz")
+"""Sample rate of a position sensor, estimator or filter: above 0, at most 10 kHz (a motion-capture
+system runs at 100-500 Hz, the thesis's instrumentation at 20 Hz; faster would only cost time)."""
+NOISE = Range(0.0, None, unit="(std)")
+"""A noise standard deviation or error bound: >= 0."""
+DROPOUT = Range(0.0, 1.0, hi_open=True)
+"""Probability that a sample is lost: in [0, 1) (1 would be a sensor that sees nothing)."""
+
 # -- counts in a mission file --------------------------------------------------------------------
 MAX_OBSTACLES = 50
 MAX_EVENTS = 50

@@ -14,6 +14,9 @@ from pydrake.systems.primitives import RandomSource
 
 GUST, SENSOR_NORMAL, SENSOR_UNIFORM = 1, 2, 3
 """Stream tags: the gusts, the sensors' normal draws and the ranger's uniform draw."""
+MOCAP_NORMAL, MOCAP_DROPOUT, WALL_UNIFORM, WALL_DROPOUT = 4, 5, 6, 7
+"""Stream tags of the position sensors (:mod:`quad_drake.systems.position_sensors`): motion
+capture's noise and dropouts, the wall rangers' errors and missed echoes."""
 
 
 def stream_seed(seed: int, tag: int) -> int:
