@@ -173,6 +173,7 @@ def build_estimation_diagram(setup: EstimationSetup = EstimationSetup()) -> Esti
     b.Connect(plant.GetOutputPort("x"), truth_hold.get_input_port())
 
     logged = {"x": truth_hold.get_output_port(), "x_hat": ekf.GetOutputPort("x_hat"),
+              "x_filtered": ekf.GetOutputPort("x_filtered"),
               "covariance": ekf.GetOutputPort("covariance"), "innovations": ekf.GetOutputPort("innovations"),
               "innovation_valid": ekf.GetOutputPort("innovation_valid"),
               "attitude": complementary.GetOutputPort("attitude"),
@@ -185,19 +186,17 @@ def build_estimation_diagram(setup: EstimationSetup = EstimationSetup()) -> Esti
     return EstimationDiagram(diagram, setup, systems, loggers)
 
 
-def simulate_estimation(built: EstimationDiagram, seconds: float, x0=None, simulator=None) -> dict:
+def simulate_estimation(built: EstimationDiagram, seconds: float, x0=None) -> dict:
     """Fly ``built`` for ``seconds`` from ``x0`` (default: the reference's start, else hover at the
-    origin); returns ``{"t": times, name: (samples, size)}`` for every logged signal. Pass a
-    ``simulator`` made on ``built.diagram`` to fly the same diagram again."""
+    origin) in a fresh context; returns ``{"t": times, name: (samples, size)}`` for every logged
+    signal. Flying one diagram twice gives the same numbers bit for bit (every draw is seeded
+    state of the context)."""
     setup = built.setup
     if x0 is None:
-        x0 = np.zeros(12) if setup.reference is None else setup.reference.sample(np.array([0.0]))[1][0]
-    simulator = simulator or Simulator(built.diagram)
+        x0 = np.zeros(12) if setup.reference is None else setup.reference.states_inputs(np.array([0.0]))[0][0]
+    simulator = Simulator(built.diagram)
     context = simulator.get_mutable_context()
-    context.SetTime(0.0)
     built.set_initial_state(context, x0)
-    for logger in built.loggers.values():
-        logger.FindMutableLog(context).Clear()
     simulator.Initialize()
     simulator.AdvanceTo(seconds)
     logs = {name: logger.FindLog(context) for name, logger in built.loggers.items()}

@@ -101,9 +101,9 @@ class EkfConfig:
     the sample taken at ``k T``, so each update finds exactly one new packet."""
     command_period_s: float = 0.05
     """The controller's period (s): a command read at t took effect at ``floor(t / T_c) T_c``."""
-    acceleration_noise: float = 0.5
+    acceleration_noise: float = 0.2
     """Process noise on each translational acceleration ((m/s^2)/sqrt(Hz)): wind gusts and the
-    full model's departures from eq. 2.31."""
+    full model's departures from eq. 2.31 (docs/decisions.md: 0.1-0.5 compared)."""
     angular_noise: float = 1.0
     """Process noise on each Euler-angle acceleration ((rad/s^2)/sqrt(Hz))."""
     gyro_std: float = 0.01
