@@ -34,8 +34,8 @@ from quad_drake.systems.sensors import SensorConfig
 from quad_drake.vehicle import DRAGANFLYER_V
 
 ROOM = Room((-2.0, -3.0, -4.0), (4.0, 3.0, 0.0))
-FLIGHT_ROOM = Room((-1.5, -3.0, -4.0), (7.5, 3.0, 1.0))
-"""Holds mission ii-b's flight, floor at the studies' ground (1 m below the start)."""
+FLIGHT_ROOM = Room((-1.5, -3.0, -2.0), (7.5, 3.0, 3.0))
+"""Holds mission ii-b's flight; its floor is the studies' ground, 3 m below the start."""
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +248,7 @@ def test_the_ekf_follows_the_flight_on_wall_rangers(plan_ii_b):
 
 
 def test_one_diagram_flown_twice_is_bit_identical():
-    setup = EstimationSetup(position=WallRangers(ROOM, dropout_probability=0.1, sensors=STUDY_SENSORS), seed=11,
+    setup = EstimationSetup(position=WallRangers(FLIGHT_ROOM, dropout_probability=0.1, sensors=STUDY_SENSORS), seed=11,
                             initial_error=(0.05,) * 12)  # fmt: skip
     built = build_estimation_diagram(setup)
     x0 = np.r_[1.0, 0.5, -1.0, np.zeros(9)]

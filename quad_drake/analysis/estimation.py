@@ -48,8 +48,9 @@ from quad_drake.systems.wind import WindConfig, WindSource
 from quad_drake.vehicle import DRAGANFLYER_V
 
 CHANNELS = ("gyro_p", "gyro_q", "gyro_r", "accel_x", "accel_y", "accel_z")
-STUDY_SENSORS = SensorConfig(ground_z=1.0)
-"""The studies' instruments: the ground 1 m below the start, so the ranger reads from t = 0."""
+STUDY_SENSORS = SensorConfig(ground_z=3.0)
+"""The studies' instruments: the ground 3 m below the start (mission ii-b's plan dips 1 m under its
+sphere), so the ranger reads throughout."""
 
 
 @dataclass(frozen=True)

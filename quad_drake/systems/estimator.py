@@ -154,7 +154,8 @@ class EkfSteps:
     def imu_model(self, x):
         """Gyros (body rates, eq. 2.27-2.29) and the downward ranger (slant range, section 7.2.1)."""
         p, q, r = body_rates_zxy(x[6], x[8], x[9], x[10], x[11])
-        cos_tilt = np.cos(x[7]) * np.cos(x[6]) if not isinstance(x[6], float) else math.cos(x[7]) * math.cos(x[6])
+        cos = math.cos if isinstance(x[6], float) else np.cos
+        cos_tilt = cos(x[7]) * cos(x[6])  # the (3, 3) entry of R_zxy, as the ranger model's
         height = self._ground - x[2]
         return [p, q, r, height if self._compensate else height / cos_tilt]
 
