@@ -247,9 +247,10 @@ def test_the_ekf_follows_the_flight_on_wall_rangers(plan_ii_b):
     assert errors["position"]["rms"] < 0.05 and errors["angles"]["rms"] < 0.02
 
 
-def test_one_diagram_flown_twice_is_bit_identical():
-    setup = EstimationSetup(position=WallRangers(FLIGHT_ROOM, dropout_probability=0.1, sensors=STUDY_SENSORS), seed=11,
-                            initial_error=(0.05,) * 12)  # fmt: skip
+@pytest.mark.parametrize("position", [Mocap(dropout_probability=0.1),
+                                      WallRangers(FLIGHT_ROOM, dropout_probability=0.1, sensors=STUDY_SENSORS)])
+def test_one_diagram_flown_twice_is_bit_identical(position):
+    setup = EstimationSetup(position=position, seed=11, initial_error=(0.05,) * 12)
     built = build_estimation_diagram(setup)
     x0 = np.r_[1.0, 0.5, -1.0, np.zeros(9)]
     first, second = simulate_estimation(built, 2.0, x0), simulate_estimation(built, 2.0, x0)

@@ -354,6 +354,7 @@ class ComplementaryConfig:
     def __post_init__(self):
         NOISE.require(self.time_constant_s, "ComplementaryConfig.time_constant_s")
         SENSOR_RATE.require(self.rate_hz, "ComplementaryConfig.rate_hz")
+        NOISE.require(self.sample_offset_s, "ComplementaryConfig.sample_offset_s")
 
 
 class ComplementaryFilter(LeafSystem):
