@@ -29,6 +29,11 @@ WIND = symmetric(30.0, "m/s")
 GUST_VARIANCE = closed(0.0, 25.0, "(m/s)^2")
 GUST_PERIOD = Range(0.001, 10.0, unit="s")
 
+PLANT_MASS = closed(0.2, 5.0, "kg")
+"""A flight's true vehicle mass when it differs from the model's (section 4.2.4, Fig. 4.16): the
+thesis's vehicles weigh 0.444 kg and 2.3 kg; this is about half the lighter to twice the heavier.
+A zero or negative mass is no vehicle (a flight of -0.4 kg was once 'ok')."""
+
 # -- counts in a mission file --------------------------------------------------------------------
 MAX_OBSTACLES = 50
 MAX_EVENTS = 50

@@ -141,6 +141,14 @@ def setting(default: Any = REQUIRED, *, kind: str, doc: str, **spec) -> Any:
     return dataclasses.field(default=default, metadata={"setting": Setting(kind, doc, **spec)})
 
 
+def setting_like(cls, name: str, default: Any = REQUIRED, *, doc: str, kind: str | None = None) -> Any:
+    """A field read with the bounds (range, choices) of ``cls``'s setting ``name`` — one
+    definition for one quantity wherever it is given (a sweep parameter as the mission field it
+    replaces); ``kind`` reads one number of a vector setting."""
+    s = next(s for f, s in settings(cls) if f.name == name)
+    return setting(default, kind=kind or s.kind, doc=doc, range=s.range, choices=s.choices)
+
+
 def settings(cls) -> list[tuple[dataclasses.Field, Setting]]:
     """The declared settings of dataclass ``cls``, in declaration order."""
     return [(f, f.metadata["setting"]) for f in dataclasses.fields(cls) if "setting" in f.metadata]

@@ -119,7 +119,7 @@ from quad_drake.analysis.sweep_limits import (
 )
 from quad_drake.atomic import FILE, OutputPathError, check_writable, write_atomic
 from quad_drake.limits import MAX_RUNS, SEED
-from quad_drake.schema import Document, Range, Table, closed, load_toml, read, setting
+from quad_drake.schema import Document, Range, Table, closed, load_toml, read, setting, settings
 
 __all__ = [
     "DEFAULT_FUNCTION",
@@ -163,11 +163,11 @@ class Seeds:
     start: int = setting(0, kind="integer", range=Range(0, SEED.hi - MAX_RUNS), doc="first flight seed")
 
 
-def _spec_table(raw: Mapping, document: Document | None) -> Table:
-    """``raw`` as a schema table whose errors are one-line :class:`SweepSpecError` (naming the
-    file and line when ``document`` is the file's)."""
+def _spec_table(raw: Mapping, document: Document | None, path: tuple = ()) -> Table:
+    """``raw`` (at ``path``) as a schema table whose errors are one-line :class:`SweepSpecError`
+    (naming the file and line when ``document`` is the file's)."""
     document = document or Document("", lambda field, problem, line: SweepSpecError(f"{field}: {problem}"))
-    return Table(document, dict(raw))
+    return Table(document, dict(raw), path)
 
 
 # --------------------------------------------------------------------------- spec and design
@@ -306,8 +306,41 @@ def validate_spec(raw: Mapping, allow_callable: bool = False, document: Document
         spec["seeds"] = {"count": int(count), "start": int(start)}
 
     _check_size(spec)
-    _check_signature(resolve_function(function, allow_callable), function_name(function), owner)
+    callable_ = resolve_function(function, allow_callable)
+    _check_signature(callable_, function_name(function), owner)
+    _check_values(callable_, spec, table.document)
     return spec
+
+
+def _check_values(function: Callable, spec: Mapping, document: Document) -> None:
+    """Each value the spec gives a parameter, read as ``function.parameters`` (a dataclass of
+    settings, if it has one: :class:`quad_drake.flight.SweepFlightParameters`) declares it, so
+    within the bounds of the mission field it replaces: fixed values, grid values, a uniform
+    draw's ends and every choice (a normal draw's values: :func:`design`)."""
+    parameters = getattr(function, "parameters", None)
+    for name in spec["fixed"]:
+        _check_value(parameters, name, Table(document, spec["fixed"], ("fixed",)), name)
+    for name, values in spec.get("grid", {}).items():
+        _check_all(parameters, name, Table(document, dict(enumerate(values)), ("grid", name)))
+    for name, dist in spec.get("random", {}).items():
+        if name not in ("runs", "seed") and "normal" not in dist:
+            (kind, args), = dist.items()
+            _check_all(parameters, name, Table(document, dict(enumerate(args)), ("random", name, kind)))
+
+
+def _check_all(parameters, name: str, table: Table) -> None:
+    for key in table.data:
+        _check_value(parameters, name, table, key)
+
+
+def _check_value(parameters, name: str, table: Table, key) -> None:
+    """``table.data[key]`` read as ``parameters`` declares ``name`` (undeclared: not checked)."""
+    declared = {f.name: s for f, s in settings(parameters)} if parameters is not None else {}
+    if name in declared:
+        declared[name].read(table, key)
+        problem = parameters.check(name, table.data[key]) if hasattr(parameters, "check") else None
+        if problem:
+            table.fail(key, problem)
 
 
 def design(spec: Mapping | str | os.PathLike, allow_callable: bool = False) -> list[dict]:
@@ -321,6 +354,7 @@ def design(spec: Mapping | str | os.PathLike, allow_callable: bool = False) -> l
         random = spec["random"]
         n = random["runs"]
         rng = np.random.default_rng(random["seed"])
+        parameters = getattr(resolve_function(spec["function"], allow_callable), "parameters", None)
         columns = {}
         for name, dist in random.items():
             if name in ("runs", "seed"):
@@ -330,6 +364,7 @@ def design(spec: Mapping | str | os.PathLike, allow_callable: bool = False) -> l
                 columns[name] = [float(v) for v in rng.uniform(args[0], args[1], size=n)]
             elif kind == "normal":
                 columns[name] = [float(v) for v in rng.normal(args[0], args[1], size=n)]
+                _check_all(parameters, name, _spec_table(dict(enumerate(columns[name])), None, ("random", name, kind)))
             else:
                 columns[name] = [args[int(i)] for i in rng.integers(0, len(args), size=n)]
         random_points = [{name: values[i] for name, values in columns.items()} for i in range(n)]
@@ -634,6 +669,7 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
         if scheduler is not None:
             check_scheduler(scheduler)
         spec = load_spec(spec_path, allow_callable)
+        runs = design(spec, allow_callable)  # a normal draw outside its bounds is refused here
     except SweepSpecError as exc:
         print(f"quad-drake sweep: {exc}", file=sys.stderr)
         return 2
@@ -644,8 +680,8 @@ def main_sweep(spec_path: str | os.PathLike, workers: int | None = None, schedul
         return 2
     start = time.perf_counter()
     try:
-        df = run_sweep(spec, workers=workers, scheduler=scheduler, progress=True, backend=backend,
-                       allow_callable=allow_callable)
+        df = run_sweep(runs, workers=workers, scheduler=scheduler, progress=True, function=spec["function"],
+                       backend=backend, allow_callable=allow_callable)
     except OSError as exc:  # e.g. no scheduler at that address
         print(f"quad-drake sweep: {_one_line(exc)}", file=sys.stderr)
         return 2
