@@ -149,9 +149,10 @@ def cmd_rendezvous(args) -> int:
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"{mission.id}-{mode}", SET,
                       [mission.source], RENDEZVOUS)
     spec = mission.rendezvous
+    steps = mission.rendezvous_steps(args.steps)
     if args.kinematic:
         law = CircumcenterLaw(spec.visibility_m, spec.step_s, centre=args.centre, constraint=args.law)
-        run = kinematic_run(law, spec.positions, spec.steps if args.steps is None else args.steps)
+        run = kinematic_run(law, spec.positions, steps)
     else:
         from quad_drake.planning.problem import PlanFailedError
         from quad_drake.rendezvous_flight import fly_rendezvous
@@ -159,7 +160,7 @@ def cmd_rendezvous(args) -> int:
 
         try:
             with _progress_bar(f"{mission.id} flown") as progress:
-                run = fly_rendezvous(mission, centre=args.centre, law=args.law, steps=args.steps, seed=args.seed,
+                run = fly_rendezvous(mission, centre=args.centre, law=args.law, steps=steps, seed=args.seed,
                                      progress=progress)
         except (FlightDivergedError, PlanFailedError) as err:
             print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)

@@ -40,9 +40,24 @@ MAX_EVENTS = 50
 MAX_SETPOINT_STEPS = 100
 MAX_VEHICLES = 1000
 RENDEZVOUS_STEPS = closed(1, 1000)
+MAX_VEHICLE_STEPS = 20_000
+"""vehicles × steps of a rendezvous (the file's, or ``--steps``): the law's work grows with it
+(about 1.5 ms a vehicle-step at 1000 vehicles, figures and summary included), so the largest,
+1000 vehicles × 20 steps or 20 × 1000, runs in about a minute (docs/mission-files.md)."""
+MAX_FLOWN_VEHICLES = 50
+"""Most vehicles of a *flown* rendezvous (the thesis flies 5): each is a whole combined
+controller around its own plant and senses all the others (a 1000-vehicle swarm needed 7.6 GB
+before it was refused); ``--kinematic`` takes up to :data:`MAX_VEHICLES`."""
+MAX_FLOWN_VEHICLE_SECONDS = 3000.0
+"""vehicles × steps × step_s of a flown rendezvous: the time grows with it (0.02–0.07 s of
+wall time a simulated vehicle-second), so the largest (5 vehicles × 600 s, 50 × 60 s) flies in
+minutes, not hours (docs/mission-files.md)."""
 VISIBILITY = positive(1000.0, "m")
 STEP_TIME = positive(600.0, "s")
-SUPERELLIPSE_EXPONENT = closed(2, 32)
+SUPERELLIPSE_EXPONENT = closed(4, 32)
+"""N of a building (eq. 3.40; the thesis's is 12). From 4: mission vii with N = 2 or 3 flew for
+8–10 times as long as with N = 4, 12 or 32 (its re-plans around the rounder columns kept failing
+and were retried every 0.5 s to the end of the flight: docs/decisions.md)."""
 SETPOINT_VALUE = symmetric(1000.0)
 """A set-point step's new value: m, m/s, deg or deg/s."""
 

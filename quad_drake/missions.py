@@ -50,6 +50,7 @@ from quad_drake.limits import (
     MAX_EVENTS,
     MAX_OBSTACLES,
     MAX_SETPOINT_STEPS,
+    MAX_VEHICLE_STEPS,
     MAX_VEHICLES,
     POSITION,
     RATE,
@@ -346,6 +347,24 @@ class Mission:
         """The mission's (first) mineshaft, if any."""
         return next((o for o in self.obstacles if isinstance(o, Mineshaft)), None)
 
+    def rendezvous_steps(self, steps: int | None) -> int:
+        """``steps`` of this rendezvous (None: the file's), refused (:class:`MissionError`) outside
+        :data:`~quad_drake.limits.RENDEZVOUS_STEPS`, when ``steps × step_s`` exceeds ``duration_s`` or ``vehicles × steps`` exceeds
+        :data:`~quad_drake.limits.MAX_VEHICLE_STEPS`: the bounds of the file hold for
+        ``--steps`` too."""
+        spec = self.rendezvous
+        steps = spec.steps if steps is None else steps
+        if RENDEZVOUS_STEPS.problem(steps):
+            raise MissionError(self.id, "steps", RENDEZVOUS_STEPS.problem(steps))
+        vehicles = len(spec.positions)
+        if steps * spec.step_s > self.duration_s:
+            raise MissionError(self.id, "steps", f"{steps} steps x {fmt(spec.step_s)} s = "
+                               f"{fmt(steps * spec.step_s)} s, longer than duration_s ({fmt(self.duration_s)} s)")
+        if vehicles * steps > MAX_VEHICLE_STEPS:
+            raise MissionError(self.id, "steps", f"{vehicles} vehicles x {steps} steps = {vehicles * steps}, "
+                               f"more than {MAX_VEHICLE_STEPS} vehicle-steps")
+        return steps
+
     def wind_config(self):
         """The :class:`quad_drake.systems.wind.WindConfig` of this mission (imports Drake)."""
         from quad_drake.systems.wind import CalmShaft, WindConfig
@@ -636,10 +655,10 @@ def _check_mission(root: Table, m: Mission) -> None:
         if m.planner.arrival_s > m.rendezvous.step_s:
             fail(("planner", "arrival_s"), f"{fmt(m.planner.arrival_s)} s is longer than a "
                                            f"rendezvous step ({fmt(m.rendezvous.step_s)} s)")
-        needed = m.rendezvous.steps * m.rendezvous.step_s
-        if m.duration_s < needed:
-            fail(("duration_s",), f"{fmt(m.duration_s)} s is shorter than steps x step_s "
-                                  f"= {fmt(needed)} s")
+        try:
+            m.rendezvous_steps(None)
+        except MissionError as err:
+            fail(("rendezvous", "steps"), err.problem)
     elif m.rendezvous is not None:
         fail(("rendezvous",), f"only allowed for kind 'rendezvous', not {m.kind!r}")
     if m.kind == "regulation" and not m.setpoint_steps:
@@ -673,7 +692,7 @@ _REFERENCE_SECTIONS = (
     ("[[setpoint_steps]]", SetpointStep, f"Kind regulation only; at most {MAX_SETPOINT_STEPS}, in "
      "non-decreasing time.", None),
     ("[rendezvous]", RendezvousSpec, "Kind rendezvous only; `min_separation_m` below `visibility_m`, "
-     "`steps × step_s` within `duration_s`.", None),
+     f"`steps × step_s` within `duration_s`, vehicles × steps at most {MAX_VEHICLE_STEPS}.", None),
 )
 
 

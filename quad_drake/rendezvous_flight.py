@@ -10,7 +10,7 @@ import numpy as np
 
 from quad_drake.diagrams.swarm import build_swarm_diagram
 from quad_drake.flight import lqr_config
-from quad_drake.limits import RENDEZVOUS_STEPS
+from quad_drake.limits import MAX_FLOWN_VEHICLE_SECONDS, MAX_FLOWN_VEHICLES
 from quad_drake.online.planners import FLIGHT_DIRECT_PLAN, UnsupportedMissionError
 from quad_drake.online.rendezvous import GIVE_WAY
 from quad_drake.rendezvous.law import CircumcenterLaw
@@ -33,6 +33,20 @@ def rendezvous_law(mission, centre: str = "exact", law: str = "ando") -> Circumc
     return CircumcenterLaw(spec.visibility_m, spec.step_s, centre, law)
 
 
+def check_flown_size(vehicles: int, duration_s: float, name: str) -> None:
+    """Refuse (:class:`UnsupportedMissionError`, one line) a flown rendezvous of more than
+    :data:`~quad_drake.limits.MAX_FLOWN_VEHICLES` vehicles or
+    :data:`~quad_drake.limits.MAX_FLOWN_VEHICLE_SECONDS`, before anything is built."""
+    if vehicles > MAX_FLOWN_VEHICLES:
+        raise UnsupportedMissionError(f"{name}: {vehicles} vehicles; a flown rendezvous takes at most "
+                                      f"{MAX_FLOWN_VEHICLES} (each is a whole controller and plant; "
+                                      "--kinematic takes the law alone)")
+    if vehicles * duration_s > MAX_FLOWN_VEHICLE_SECONDS:
+        raise UnsupportedMissionError(f"{name}: {vehicles} vehicles x {duration_s:g} s = {vehicles * duration_s:g} "
+                                      f"vehicle-seconds; a flown rendezvous takes at most "
+                                      f"{MAX_FLOWN_VEHICLE_SECONDS:g} (fewer steps, or --kinematic)")
+
+
 def fly_rendezvous(mission, *, centre: str = "exact", law: str = "ando", steps: int | None = None, seed: int = 0,
                    model: str | None = None, collision_avoidance: bool = True, progress=None,
                    form: str = "compiled") -> RendezvousRun:
@@ -40,13 +54,13 @@ def fly_rendezvous(mission, *, centre: str = "exact", law: str = "ando", steps: 
     own plant (``model``: the mission's, full by default), ``steps`` steps of the law (None: the
     mission's), each planned by the direct method; ``collision_avoidance`` turns the direct
     consequence measurement on (Table 6.7 B) or off (A). ``progress(t_s, total_s)`` is called as
-    the simulation advances. Raises :class:`~quad_drake.planning.problem.PlanFailedError` when
+    the simulation advances. Refuses steps beyond the mission's duration and a swarm too large to
+    fly (:func:`check_flown_size`). Raises :class:`~quad_drake.planning.problem.PlanFailedError` when
     a first step cannot be planned, :class:`FlightDivergedError` when a vehicle diverges."""
     rules = rendezvous_law(mission, centre, law)
     spec = mission.rendezvous
-    if steps is None:
-        steps = spec.steps
-    RENDEZVOUS_STEPS.require(steps, "steps")
+    steps = mission.rendezvous_steps(steps)
+    check_flown_size(len(spec.positions), steps * spec.step_s, mission.id)
     config = replace(lqr_config(mission, model, seed), form=form)
     separation = spec.min_separation_m if collision_avoidance else None
     started = time.perf_counter()

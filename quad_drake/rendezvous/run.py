@@ -18,6 +18,10 @@ from quad_drake.rendezvous.ball import as_points, minimum_enclosing_ball
 from quad_drake.rendezvous.law import CircumcenterLaw, visibility_groups
 
 
+GAPS_AT_ONCE = 1 << 20
+"""Pair distances :meth:`RendezvousRun.min_separation` holds at once (8 MB, 24 MB in passing)."""
+
+
 @dataclass(frozen=True)
 class HoverEvent:
     """Vehicle ``vehicle`` (0-based) hovered from ``t_s`` to ``until_s`` (None: to the end of the
@@ -96,12 +100,20 @@ class RendezvousRun:
         return self.vehicles * (self.vehicles - 1) * float(separation_m)
 
     def min_separation(self) -> tuple[float, float, int, int]:
-        """``(distance_m, t_s, i, j)``: the closest two vehicles came, over ``times``."""
-        gaps = np.linalg.norm(self.positions[:, :, None, :] - self.positions[:, None, :, :], axis=3)
+        """``(distance_m, t_s, i, j)``: the closest two vehicles came, over ``times`` (a few
+        instants at a time: memory bounded by :data:`GAPS_AT_ONCE`, not times × N × N)."""
         n = self.vehicles
-        gaps[:, np.arange(n), np.arange(n)] = np.inf
-        k, i, j = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
-        return float(gaps[k, i, j]), float(self.times[k]), int(min(i, j)), int(max(i, j))
+        chunk = max(1, GAPS_AT_ONCE // (n * n))
+        best = (np.inf, 0, 0, 1)
+        for start in range(0, len(self.times), chunk):
+            p = self.positions[start:start + chunk]
+            gaps = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=3)
+            gaps[:, np.arange(n), np.arange(n)] = np.inf
+            k, i, j = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
+            if gaps[k, i, j] < best[0]:
+                best = (float(gaps[k, i, j]), start + k, min(i, j), max(i, j))
+        distance, k, i, j = best
+        return distance, float(self.times[k]), int(i), int(j)
 
     def final_radius(self) -> float:
         """The radius of the smallest ball holding every vehicle at the end (m)."""
