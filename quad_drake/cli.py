@@ -109,9 +109,10 @@ def cmd_fly(args) -> int:
     except ValueError as err:
         return _fail(str(err))
     try:
-        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
-                                method=None if args.method == "mission" else args.method,
-                                controller=args.controller, online=online, html=args.html)
+        with _progress_bar(f"{mission.id} flown") as progress:
+            summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
+                                    method=None if args.method == "mission" else args.method,
+                                    controller=args.controller, online=online, html=args.html, progress=progress)
     except (FlightDivergedError, flight.PlanFailedError) as err:
         print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
         return 1

@@ -309,13 +309,15 @@ def default_controller(mission) -> str:
 def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = None,
         overrides: FlightOverrides = FlightOverrides(), plan_options: PlannerOptions | DirectOptions | None = None,
         method: str | None = None, controller: str | None = None, online: OnlineConfig = OnlineConfig(),
-        html: bool = False):
+        html: bool = False, progress=None):
     """Fly a mission: under LQR to its set-points or along one plan made first (Fig. 1.5), or
     re-planning in flight: ``controller="mbpc"`` (Fig. 1.6, section 4.1) or ``"combined"``
     (Fig. 4.17, section 4.3; the default for a mission with events, :func:`default_controller`).
 
     ``method`` chooses the planner (None: the mission file's); ``online`` configures the outer
-    loop; ``html`` also writes ``replay.html`` (a 3-D replay) into ``out``. Returns ``(summary, log)``; raises :class:`PlanFailedError` when no first plan is
+    loop; ``html`` also writes ``replay.html`` (a 3-D replay) into ``out``; ``progress(t_s,
+    duration_s)`` is called as the simulation advances (an MBPC flight costs about half a second
+    of wall time per simulated second: docs/mission-files.md). Returns ``(summary, log)``; raises :class:`PlanFailedError` when no first plan is
     feasible, and :class:`~quad_drake.atomic.OutputPathError` before any work when ``out``
     cannot take a flight (:func:`check_flight_dir`). A re-plan that fails in flight is not an
     error: the summary's ``outcome`` says what the vehicle did.
@@ -327,7 +329,8 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
         raise UnsupportedMissionError(f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}")
     method = mission.planner.method if method is None else method
     if controller != "lqr":
-        return _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online, html)
+        return _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online, html,
+                           progress)
     plan = None
     if mission.kind in TRAJECTORY_KINDS:
         plan = plan_reference(mission, plan_options, method=method)
@@ -338,7 +341,7 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
                         overrides=overrides)
     built = build_lqr_diagram(config)
     start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)
-    log = simulate(built, start, mission.duration_s)
+    log = simulate(built, start, mission.duration_s, progress=progress)
     summary = summarise(mission, config, log, seed)
     if plan is not None:
         summary["plan"] = plan_summary(plan, method)
@@ -348,7 +351,7 @@ def fly(mission, model: str | None = None, seed: int = 0, out: Path | None = Non
 
 
 def _fly_online(mission, controller, model, seed, out, overrides, plan_options, method, online: OnlineConfig,
-                html: bool):
+                html: bool, progress):
     if mission.kind not in TRAJECTORY_KINDS:
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
                                       f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
@@ -364,7 +367,7 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
     config = lqr_config(mission, model=model, seed=seed, reference=first.reference, overrides=overrides)
     build = build_mbpc_diagram if controller == "mbpc" else build_combined_diagram
     built = build(config, mission, planner, first, world, online)
-    log = simulate(built, start, mission.duration_s)
+    log = simulate(built, start, mission.duration_s, progress=progress)
     summary = summarise(mission, config, log, seed, controller)
     summary["plan"] = plan_summary(first, planner.method)
     summary.update(online_summary(log.history, summary))

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
 
 DIVERGENCE_LIMIT = 1e4
 """A state component beyond this (m, m/s, rad) means the flight diverged."""
@@ -51,12 +52,18 @@ def flight_simulator(built, x0, accuracy: float = 1e-4) -> Simulator:
     return simulator
 
 
-def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
+PROGRESS_S = 1.0
+"""A flight's ``progress`` callback is called at most once per this much simulated time (s)."""
+
+
+def simulate(built, x0, duration_s: float, accuracy: float = 1e-4, progress=None) -> FlightLog:
     """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0`` (docs/conventions.md).
 
     ``built.set_initial_state(context, x0)`` starts it (for an LQR diagram: the wind starts
     blowing at t = 0 on a vehicle at rest in still air; the delay line starts filled with ``x0``).
     Integration: Drake's error-controlled RK3 at ``accuracy``.
+    ``progress(t_s, duration_s)`` (optional) is called as the simulation advances (from Drake's
+    monitor: the integration is the same with or without it).
     Raises :class:`FlightDivergedError` if the state becomes non-finite or huge.
     """
     x0 = np.asarray(x0, dtype=float)
@@ -66,6 +73,8 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
     simulator = flight_simulator(built, x0, accuracy)
     context = simulator.get_mutable_context()
+    if progress is not None:
+        simulator.set_monitor(_monitor(progress, duration_s))
     start = time.perf_counter()
     try:
         simulator.Initialize()
@@ -90,3 +99,17 @@ def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
         raise FlightDivergedError(f"flight diverged: state out of range at t = {t[bad]:.2f} s")
     return FlightLog(t=t, signals=signals, wall_time_s=wall, sample_times=sample_times,
                      history=built.history(context))
+
+
+def _monitor(progress, duration_s: float):
+    """A Simulator monitor calling ``progress(t, duration_s)`` every :data:`PROGRESS_S`."""
+    reported = [-PROGRESS_S]
+
+    def monitor(context):
+        t = context.get_time()
+        if t - reported[0] >= PROGRESS_S or t >= duration_s:
+            reported[0] = t
+            progress(t, duration_s)
+        return EventStatus.Succeeded()
+
+    return monitor
