@@ -696,6 +696,39 @@ _REFERENCE_SECTIONS = (
 )
 
 
+def _cost_lines() -> list[str]:
+    """What the largest accepted inputs cost (measured on a shared 2-core machine under a 4 GB
+    address-space cap, ``tests/test_bounds.py``; docs/decisions.md, "Work bounded by its inputs")."""
+    from quad_drake.limits import (MAX_FLOWN_VEHICLE_SECONDS, MAX_FLOWN_VEHICLES, MAX_RUNS,
+                                   PLANT_MASS, WORKERS)
+
+    return [
+        "## Cost of the largest accepted inputs", "",
+        "Every bound below that bounds work is chosen so that the largest accepted input runs in "
+        "bounded time and memory; measured on a shared 2-core machine, each under a 4 GB "
+        "address-space cap (`tests/test_bounds.py`):", "",
+        "| input | largest accepted | time | memory |", "|---|---|---|---|",
+        f"| mission, LQR (`fly`) | `duration_s = {fmt(DURATION.hi)}` | about 20 s (plan, simulation, figures) "
+        "| 0.3 GB |",
+        "| mission, MBPC (`fly --controller mbpc`) | any | 0.6 s per simulated second for a 60 s flight, "
+        "10 s per simulated second early in a 600 s one (each tick re-solves the whole remaining "
+        "horizon), then figures about twice the simulation; a progress bar shows the simulation | 0.35 GB |",
+        f"| rendezvous, `--kinematic` | {MAX_VEHICLES} vehicles × {MAX_VEHICLE_STEPS // MAX_VEHICLES} steps "
+        f"(vehicles × steps ≤ {MAX_VEHICLE_STEPS}) | about 1.5 ms a vehicle-step | under 1 GB |",
+        f"| rendezvous, flown | {MAX_FLOWN_VEHICLES} vehicles; vehicles × steps × step_s ≤ "
+        f"{fmt(MAX_FLOWN_VEHICLE_SECONDS)} s | 0.02–0.07 s a simulated vehicle-second (minutes at the "
+        "bound; a progress bar shows it) | 0.3 GB at 20 vehicles |",
+        f"| sweep (`sweep`) | {MAX_RUNS} runs, {int(WORKERS.hi)} workers | the runs' flights ÷ the "
+        "workers; the design of 100000 runs, every value checked, in seconds | the table, plus one "
+        "flight (≤ 0.35 GB) per worker |", "",
+        "A sweep's parameters are read as the mission fields they replace (`delay_s` as "
+        "`[control] delay_s`, `wind_x` as one number of `[wind] constant`, `dx` of "
+        f"`[start] position`, …; `mass_kg` {PLANT_MASS}), so a sweep is refused exactly where a "
+        "mission file would be. A flown rendezvous larger than its bounds is refused before "
+        "anything is built (`--kinematic` takes the law alone).", "",
+    ]
+
+
 def reference_markdown() -> str:
     """``docs/mission-files.md``: every field of a mission file with its type, unit, default,
     bounds and meaning, generated from the declarations above (so it cannot drift from them)."""
@@ -710,6 +743,7 @@ def reference_markdown() -> str:
         f"A file larger than {MAX_FILE_BYTES} bytes or nested more than {MAX_NESTING} levels deep "
         "is refused before it is parsed. The bounds are in `quad_drake/limits.py`.", "",
     ]
+    lines += _cost_lines()
     for title, cls, note, defaults in _REFERENCE_SECTIONS:
         lines += [f"## {title}", ""] + ([note, ""] if note else [])
         lines += ["| key | type | unit | default | bounds | meaning |", "|---|---|---|---|---|---|"]

@@ -204,3 +204,40 @@ def test_a_flight_reports_progress_without_changing_it():
     times = [t for t, _ in seen]
     assert times == sorted(times) and times[-1] == 5.0 and {total for _, total in seen} == {5.0}
     assert 5 <= len(seen) <= 7  # about once a simulated second
+
+
+# -- the largest accepted inputs under a 4 GB cap (docs/mission-files.md, "Cost") --------------
+
+LONGEST = ('description = "the longest flight accepted"\nkind = "trajectory"\nduration_s = 600.0\n'
+           '[goal]\nposition = [100.0, 0.0, -5.0]\n[control]\ndelay_s = 1.0\n')
+
+
+def test_the_longest_mission_flies_under_4_gb(tmp_path):
+    done = quad_drake("fly", spec(tmp_path, LONGEST, "longest.toml"), "--out", tmp_path / "out", timeout=300)
+    assert done.returncode in (0, 1) and "Traceback" not in done.stderr, done.stderr[-2000:]
+    assert (tmp_path / "out" / "summary.json").exists()
+
+
+def test_the_largest_sweep_is_designed_under_4_gb(tmp_path):
+    """100000 runs (the most a sweep may have), every value checked, in a capped process."""
+    path = spec(tmp_path, '[fixed]\nmission = "ii-b"\n[grid]\ndelay_s = [0.0, 0.5, 1.0, 0.1]\n'
+                          '[random]\nruns = 250\nseed = 1\nmass_kg = {uniform = [0.4, 0.5]}\n'
+                          'wind_x = {normal = [0.0, 1.0]}\n[seeds]\ncount = 100\n')
+    code = f"from quad_drake.analysis.sweep import design; print(len(design({str(path)!r})))"
+    done = subprocess.run([sys.executable, "-c", code], preexec_fn=_capped, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.strip() == str(limits.MAX_RUNS), done.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_the_largest_kinematic_swarm_runs_under_4_gb(tmp_path):
+    path = rendezvous_file(tmp_path, limits.MAX_VEHICLES, steps=20, step_s=1.0)
+    done = quad_drake("rendezvous", path, "--kinematic", "--out", tmp_path / "out", timeout=600)
+    assert done.returncode in (0, 1) and "Traceback" not in done.stderr, done.stderr[-2000:]
+    assert "20 steps" in done.stdout
+
+
+@pytest.mark.slow
+def test_the_largest_flown_swarm_flies_under_4_gb(tmp_path):
+    path = rendezvous_file(tmp_path, limits.MAX_FLOWN_VEHICLES, steps=6, step_s=10.0)
+    done = quad_drake("rendezvous", path, "--out", tmp_path / "out", timeout=1800)
+    assert done.returncode in (0, 1) and "Traceback" not in done.stderr, done.stderr[-2000:]
