@@ -42,8 +42,8 @@ MAX_VEHICLES = 1000
 RENDEZVOUS_STEPS = closed(1, 1000)
 MAX_VEHICLE_STEPS = 20_000
 """vehicles × steps of a rendezvous (the file's, or ``--steps``): the law's work grows with it
-(about 1.5 ms a vehicle-step at 1000 vehicles, figures and summary included), so the largest,
-1000 vehicles × 20 steps or 20 × 1000, runs in about a minute (docs/mission-files.md)."""
+(1000 vehicles × 1 step took 45 s with its summary and figures), so the largest, 1000 vehicles
+× 20 steps or 20 × 1000, runs in minutes, not the hours of 1000 × 1000 (docs/mission-files.md)."""
 MAX_FLOWN_VEHICLES = 50
 """Most vehicles of a *flown* rendezvous (the thesis flies 5): each is a whole combined
 controller around its own plant and senses all the others (a 1000-vehicle swarm needed 7.6 GB

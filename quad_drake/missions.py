@@ -708,16 +708,16 @@ def _cost_lines() -> list[str]:
         "bounded time and memory; measured on a shared 2-core machine, each under a 4 GB "
         "address-space cap (`tests/test_bounds.py`):", "",
         "| input | largest accepted | time | memory |", "|---|---|---|---|",
-        f"| mission, LQR (`fly`) | `duration_s = {fmt(DURATION.hi)}` | about 20 s (plan, simulation, figures) "
-        "| 0.3 GB |",
+        f"| mission, LQR (`fly`) | `duration_s = {fmt(DURATION.hi)}` | about 20 s (plan, simulation, figures); "
+        "with `delay_s = 1` (unstable) over 5 min | 0.3 GB |",
         "| mission, MBPC (`fly --controller mbpc`) | any | 0.6 s per simulated second for a 60 s flight, "
         "10 s per simulated second early in a 600 s one (each tick re-solves the whole remaining "
         "horizon), then figures about twice the simulation; a progress bar shows the simulation | 0.35 GB |",
         f"| rendezvous, `--kinematic` | {MAX_VEHICLES} vehicles × {MAX_VEHICLE_STEPS // MAX_VEHICLES} steps "
-        f"(vehicles × steps ≤ {MAX_VEHICLE_STEPS}) | about 1.5 ms a vehicle-step | under 1 GB |",
+        f"(vehicles × steps ≤ {MAX_VEHICLE_STEPS}) | 5.5 min (law, summary and figures; 1000 × 1: 45 s) | under 4 GB |",
         f"| rendezvous, flown | {MAX_FLOWN_VEHICLES} vehicles; vehicles × steps × step_s ≤ "
-        f"{fmt(MAX_FLOWN_VEHICLE_SECONDS)} s | 0.02–0.07 s a simulated vehicle-second (minutes at the "
-        "bound; a progress bar shows it) | 0.3 GB at 20 vehicles |",
+        f"{fmt(MAX_FLOWN_VEHICLE_SECONDS)} s | 50 vehicles × 60 s: 3.4 min (0.02–0.07 s a simulated "
+        "vehicle-second; a progress bar shows it) | under 4 GB (0.3 GB at 20 vehicles) |",
         f"| sweep (`sweep`) | {MAX_RUNS} runs, {int(WORKERS.hi)} workers | the runs' flights ÷ the "
         "workers; the design of 100000 runs, every value checked, in seconds | the table, plus one "
         "flight (≤ 0.35 GB) per worker |", "",

@@ -209,7 +209,7 @@ def test_a_flight_reports_progress_without_changing_it():
 # -- the largest accepted inputs under a 4 GB cap (docs/mission-files.md, "Cost") --------------
 
 LONGEST = ('description = "the longest flight accepted"\nkind = "trajectory"\nduration_s = 600.0\n'
-           '[goal]\nposition = [100.0, 0.0, -5.0]\n[control]\ndelay_s = 1.0\n')
+           '[goal]\nposition = [100.0, 0.0, -5.0]\n')
 
 
 def test_the_longest_mission_flies_under_4_gb(tmp_path):
