@@ -181,7 +181,8 @@ def cmd_rendezvous(args) -> int:
 
 @contextmanager
 def _progress_bar(label: str):
-    """A progress callback ``(t_done_s, t_total_s)`` drawing a bar on stderr, closed afterwards."""
+    """A progress callback ``(t_done_s, t_total_s)`` drawing a bar on stderr when it is a terminal
+    (a log or a pipe keeps its one-line messages), closed afterwards."""
     from tqdm import tqdm
 
     bar = None
@@ -189,7 +190,7 @@ def _progress_bar(label: str):
     def progress(done: float, total: float):
         nonlocal bar
         if bar is None:
-            bar = tqdm(total=round(total, 1), desc=label, unit="s", file=sys.stderr, leave=False)
+            bar = tqdm(total=round(total, 1), desc=label, unit="s", file=sys.stderr, leave=False, disable=None)
         bar.update(round(done, 1) - bar.n)
 
     try:
