@@ -124,9 +124,10 @@ def cmd_fly(args) -> int:
     except ValueError as err:
         return _fail(str(err))
     try:
-        summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
-                                method=None if args.method == "mission" else args.method,
-                                controller=args.controller, online=online, html=args.html)
+        with _progress_bar(f"{mission.id} flown") as progress:
+            summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
+                                    method=None if args.method == "mission" else args.method,
+                                    controller=args.controller, online=online, html=args.html, progress=progress)
     except (FlightDivergedError, flight.PlanFailedError) as err:
         print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
         return 1
@@ -164,9 +165,10 @@ def cmd_rendezvous(args) -> int:
     out = _output_dir(args, Path(args.out) if args.out else Path("out") / f"{mission.id}-{mode}", SET,
                       [mission.source], RENDEZVOUS)
     spec = mission.rendezvous
+    steps = mission.rendezvous_steps(args.steps)
     if args.kinematic:
         law = CircumcenterLaw(spec.visibility_m, spec.step_s, centre=args.centre, constraint=args.law)
-        run = kinematic_run(law, spec.positions, spec.steps if args.steps is None else args.steps)
+        run = kinematic_run(law, spec.positions, steps)
     else:
         from quad_drake.planning.problem import PlanFailedError
         from quad_drake.rendezvous_flight import fly_rendezvous
@@ -174,7 +176,7 @@ def cmd_rendezvous(args) -> int:
 
         try:
             with _progress_bar(f"{mission.id} flown") as progress:
-                run = fly_rendezvous(mission, centre=args.centre, law=args.law, steps=args.steps, seed=args.seed,
+                run = fly_rendezvous(mission, centre=args.centre, law=args.law, steps=steps, seed=args.seed,
                                      progress=progress)
         except (FlightDivergedError, PlanFailedError) as err:
             print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
@@ -194,7 +196,8 @@ def cmd_rendezvous(args) -> int:
 
 @contextmanager
 def _progress_bar(label: str):
-    """A progress callback ``(t_done_s, t_total_s)`` drawing a bar on stderr, closed afterwards."""
+    """A progress callback ``(t_done_s, t_total_s)`` drawing a bar on stderr when it is a terminal
+    (a log or a pipe keeps its one-line messages), closed afterwards."""
     from tqdm import tqdm
 
     bar = None
@@ -202,7 +205,7 @@ def _progress_bar(label: str):
     def progress(done: float, total: float):
         nonlocal bar
         if bar is None:
-            bar = tqdm(total=round(total, 1), desc=label, unit="s", file=sys.stderr, leave=False)
+            bar = tqdm(total=round(total, 1), desc=label, unit="s", file=sys.stderr, leave=False, disable=None)
         bar.update(round(done, 1) - bar.n)
 
     try:

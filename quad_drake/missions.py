@@ -51,6 +51,7 @@ from quad_drake.limits import (
     MAX_EVENTS,
     MAX_OBSTACLES,
     MAX_SETPOINT_STEPS,
+    MAX_VEHICLE_STEPS,
     MAX_VEHICLES,
     POSITION,
     RATE,
@@ -347,6 +348,24 @@ class Mission:
     def mineshaft(self) -> Mineshaft | None:
         """The mission's (first) mineshaft, if any."""
         return next((o for o in self.obstacles if isinstance(o, Mineshaft)), None)
+
+    def rendezvous_steps(self, steps: int | None) -> int:
+        """``steps`` of this rendezvous (None: the file's), refused (:class:`MissionError`) outside
+        :data:`~quad_drake.limits.RENDEZVOUS_STEPS`, when ``steps × step_s`` exceeds ``duration_s`` or ``vehicles × steps`` exceeds
+        :data:`~quad_drake.limits.MAX_VEHICLE_STEPS`: the bounds of the file hold for
+        ``--steps`` too."""
+        spec = self.rendezvous
+        steps = spec.steps if steps is None else steps
+        if RENDEZVOUS_STEPS.problem(steps):
+            raise MissionError(self.id, "steps", RENDEZVOUS_STEPS.problem(steps))
+        vehicles = len(spec.positions)
+        if steps * spec.step_s > self.duration_s:
+            raise MissionError(self.id, "steps", f"{steps} steps x {fmt(spec.step_s)} s = "
+                               f"{fmt(steps * spec.step_s)} s, longer than duration_s ({fmt(self.duration_s)} s)")
+        if vehicles * steps > MAX_VEHICLE_STEPS:
+            raise MissionError(self.id, "steps", f"{vehicles} vehicles x {steps} steps = {vehicles * steps}, "
+                               f"more than {MAX_VEHICLE_STEPS} vehicle-steps")
+        return steps
 
     def wind_config(self):
         """The :class:`quad_drake.systems.wind.WindConfig` of this mission (imports Drake)."""
@@ -645,10 +664,10 @@ def _check_mission(root: Table, m: Mission) -> None:
         if m.planner.arrival_s > m.rendezvous.step_s:
             fail(("planner", "arrival_s"), f"{fmt(m.planner.arrival_s)} s is longer than a "
                                            f"rendezvous step ({fmt(m.rendezvous.step_s)} s)")
-        needed = m.rendezvous.steps * m.rendezvous.step_s
-        if m.duration_s < needed:
-            fail(("duration_s",), f"{fmt(m.duration_s)} s is shorter than steps x step_s "
-                                  f"= {fmt(needed)} s")
+        try:
+            m.rendezvous_steps(None)
+        except MissionError as err:
+            fail(("rendezvous", "steps"), err.problem)
     elif m.rendezvous is not None:
         fail(("rendezvous",), f"only allowed for kind 'rendezvous', not {m.kind!r}")
     if m.kind == "regulation" and not m.setpoint_steps:
@@ -682,8 +701,41 @@ _REFERENCE_SECTIONS = (
     ("[[setpoint_steps]]", SetpointStep, f"Kind regulation only; at most {MAX_SETPOINT_STEPS}, in "
      "non-decreasing time.", None),
     ("[rendezvous]", RendezvousSpec, "Kind rendezvous only; `min_separation_m` below `visibility_m`, "
-     "`steps × step_s` within `duration_s`.", None),
+     f"`steps × step_s` within `duration_s`, vehicles × steps at most {MAX_VEHICLE_STEPS}.", None),
 )
+
+
+def _cost_lines() -> list[str]:
+    """What the largest accepted inputs cost (measured on a shared 2-core machine under a 4 GB
+    address-space cap, ``tests/test_bounds.py``; docs/decisions.md, "Work bounded by its inputs")."""
+    from quad_drake.limits import (MAX_FLOWN_VEHICLE_SECONDS, MAX_FLOWN_VEHICLES, MAX_RUNS,
+                                   PLANT_MASS, WORKERS)
+
+    return [
+        "## Cost of the largest accepted inputs", "",
+        "Every bound below that bounds work is chosen so that the largest accepted input runs in "
+        "bounded time and memory; measured on a shared 2-core machine, each under a 4 GB "
+        "address-space cap (`tests/test_bounds.py`):", "",
+        "| input | largest accepted | time | memory |", "|---|---|---|---|",
+        f"| mission, LQR (`fly`) | `duration_s = {fmt(DURATION.hi)}` | about 20 s (plan, simulation, figures); "
+        "with `delay_s = 1` (unstable) over 5 min | 0.3 GB |",
+        "| mission, MBPC (`fly --controller mbpc`) | any | 0.6 s per simulated second for a 60 s flight, "
+        "10 s per simulated second early in a 600 s one (each tick re-solves the whole remaining "
+        "horizon), then figures about twice the simulation; a progress bar shows the simulation | 0.35 GB |",
+        f"| rendezvous, `--kinematic` | {MAX_VEHICLES} vehicles × {MAX_VEHICLE_STEPS // MAX_VEHICLES} steps "
+        f"(vehicles × steps ≤ {MAX_VEHICLE_STEPS}) | 5.5 min (law, summary and figures; 1000 × 1: 45 s) | under 4 GB |",
+        f"| rendezvous, flown | {MAX_FLOWN_VEHICLES} vehicles; vehicles × steps × step_s ≤ "
+        f"{fmt(MAX_FLOWN_VEHICLE_SECONDS)} s | 50 vehicles × 60 s: 3.4 min (0.02–0.07 s a simulated "
+        "vehicle-second; a progress bar shows it) | under 4 GB (0.3 GB at 20 vehicles) |",
+        f"| sweep (`sweep`) | {MAX_RUNS} runs, {int(WORKERS.hi)} workers | the runs' flights ÷ the "
+        "workers; the design of 100000 runs, every value checked, in seconds | the table, plus one "
+        "flight (≤ 0.35 GB) per worker |", "",
+        "A sweep's parameters are read as the mission fields they replace (`delay_s` as "
+        "`[control] delay_s`, `wind_x` as one number of `[wind] constant`, `dx` of "
+        f"`[start] position`, …; `mass_kg` {PLANT_MASS}), so a sweep is refused exactly where a "
+        "mission file would be. A flown rendezvous larger than its bounds is refused before "
+        "anything is built (`--kinematic` takes the law alone).", "",
+    ]
 
 
 def reference_markdown() -> str:
@@ -702,6 +754,7 @@ def reference_markdown() -> str:
         f"dotted keys) or holding a number written with more than {MAX_NUMBER_CHARS} characters is "
         "refused before it is parsed. The bounds are in `quad_drake/limits.py`.", "",
     ]
+    lines += _cost_lines()
     for title, cls, note, defaults in _REFERENCE_SECTIONS:
         lines += [f"## {title}", ""] + ([note, ""] if note else [])
         lines += ["| key | type | unit | default | bounds | meaning |", "|---|---|---|---|---|---|"]
