@@ -58,3 +58,38 @@ benchmark("sweep_1000_1worker", setup=sweep_runs, repeats=1, target="reference",
           warmup=False)(_run_1)
 benchmark("sweep_1000_2workers", setup=sweep_runs, repeats=1, target="≥ 1.8× faster than 1 worker",
           check=speedup_check, warmup=False)(_run_2)
+
+
+# Issue 20 item 3: section 4.2.4's mass study (``sweeps/mass.toml``: mission ii-b, full model, 11
+# true masses) in-process, one worker: the flights a parameter sweep makes. Reported as flights per
+# second and as seconds per flight over the same run's ``sim_drake_cpp_15s``.
+MASS_SPEC = SPEC.parent / "mass.toml"
+
+
+def mass_study_runs():
+    from quad_drake.analysis.sweep import design
+    from quad_drake.flight import sweep_flight
+
+    sweep_flight(mission="ii-b")  # the process's plan and first diagram, as a worker's first run makes them
+    return design(MASS_SPEC)
+
+
+def _mass_study(runs):
+    from quad_drake.analysis.sweep import run_sweep
+
+    table = run_sweep(runs, workers=1, progress=False)
+    assert len(table) == len(runs) and table["ok"].all(), table.loc[~table["ok"], "error"].head().tolist()
+    FLIGHTS["sweep_mass_study"] = len(table), float(table["elapsed_s"].sum())
+
+
+def mass_study_check(results):
+    wall, (flights, _) = results["sweep_mass_study"]["median_s"], FLIGHTS["sweep_mass_study"]
+    per_flight = wall / flights
+    return {"flights_per_s": flights / wall,
+            "s_per_flight_over_sim_drake_cpp_15s": per_flight / results["sim_drake_cpp_15s"]["median_s"]}, None
+
+
+mass_study_check.needs = ("sim_drake_cpp_15s",)
+
+benchmark("sweep_mass_study", setup=mass_study_runs, repeats=1, target="(flights per second, reported)",
+          check=mass_study_check, warmup=False)(_mass_study)
