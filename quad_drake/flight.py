@@ -41,7 +41,9 @@ from quad_drake.online.world import Environment, true_world
 from quad_drake.planning.constraints import obstacle_constraint
 from quad_drake.planning.direct.planner import DirectOptions
 from quad_drake.planning.output_space import PlannerOptions
+from quad_drake.limits import VEHICLE_CONSTANT
 from quad_drake.replay import write_replay
+from quad_drake.schema import number
 from quad_drake.simulation import FlightLog, simulate
 from quad_drake.vehicle import get_vehicle
 
@@ -119,13 +121,9 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
             constant=tuple(overrides.wind_constant) if overrides.wind_constant is not None else wind.constant,
             gust_variance=tuple(overrides.gust_variance) if overrides.gust_variance is not None else wind.gust_variance,
         )
-    plant_vehicle = None
-    if overrides.plant_mass_kg is not None:
-        plant_vehicle = replace(vehicle, name=f"{vehicle.name} ({overrides.plant_mass_kg:g} kg)",
-                                mass=float(overrides.plant_mass_kg))
     return LqrConfig(
         vehicle=vehicle,
-        plant_vehicle=plant_vehicle,
+        plant_vehicle=None if overrides.plant_mass_kg is None else plant_vehicle(vehicle, overrides.plant_mass_kg),
         model=model or mission.control.model,
         weights=overrides.weights or mission.control.weights,
         setpoints=setpoint_schedule(mission),
@@ -136,6 +134,13 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
         link=mission.control.link,
         form=overrides.form,
     )
+
+
+def plant_vehicle(vehicle, mass_kg):
+    """``vehicle`` with the true mass ``mass_kg`` (Fig. 4.16), named so (a ``ValueError`` naming
+    ``mass`` unless it is a positive number)."""
+    mass = number(mass_kg, "mass", VEHICLE_CONSTANT)
+    return replace(vehicle, name=f"{vehicle.name} ({mass:g} kg)", mass=mass)
 
 
 def settling_time(t, error, tolerance) -> float | None:
@@ -394,6 +399,25 @@ def online_summary(history, summary: dict) -> dict:
     }
 
 
+@lru_cache(maxsize=4)
+def _sweep_diagram(mission: str, model: str, seed: int, wind_x, wind_y, wind_z, gust_variance, weights, delay_s):
+    """The configuration and diagram of :func:`sweep_flight`'s flights for every parameter but the
+    start offset and the true mass, which are set on each flight's Context: built once per
+    process for a sweep over those."""
+    mission_obj, plan = _mission_and_plan(mission)
+    wind = list(mission_obj.wind.constant)
+    for axis, value in enumerate((wind_x, wind_y, wind_z)):
+        if value is not None:
+            wind[axis] = float(value)
+    overrides = FlightOverrides(
+        wind_constant=tuple(wind), gust_variance=None if gust_variance is None else (float(gust_variance),) * 3,
+        weights=weights, delay_s=delay_s,
+    )  # fmt: skip
+    config = lqr_config(mission_obj, model=model, seed=seed, reference=plan.reference if plan else None,
+                        overrides=overrides)
+    return config, build_lqr_diagram(config)
+
+
 @lru_cache(maxsize=32)
 def _mission_and_plan(mission_id: str):
     """A mission and, for trajectory missions, its flight plan (planned once per process)."""
@@ -413,24 +437,20 @@ def sweep_flight(mission: str, model: str = "full", seed: int = 0, wind_x: float
     ``wind_*`` replace the mission's steady wind components (m/s), ``gust_variance`` its gust
     variance on every axis ((m/s)^2), ``d*`` offset the vehicle's start from the plan's,
     ``mass_kg`` is the true mass (the controller keeps the nominal model). Returns the flight's
-    scalar metrics; the plan is made once per process and reused.
+    scalar metrics. The plan is made once per process, and the diagram once for every setting
+    but the start offsets and the mass: those are set on each flight's Context (the mass as the
+    plant's vehicle parameter), so a mass or initial-error sweep re-runs one diagram.
     """
-    mission_obj, plan = _mission_and_plan(mission)
-    wind = list(mission_obj.wind.constant)
-    for axis, value in enumerate((wind_x, wind_y, wind_z)):
-        if value is not None:
-            wind[axis] = float(value)
+    mission_obj, _ = _mission_and_plan(mission)
+    config, built = _sweep_diagram(mission, model, seed, wind_x, wind_y, wind_z, gust_variance, weights, delay_s)
+    context = built.diagram.CreateDefaultContext()
+    if mass_kg is not None:  # the parameter path: the same diagram, another vehicle on its Context
+        config = replace(config, plant_vehicle=plant_vehicle(config.vehicle, mass_kg))
+        built.set_plant_vehicle(context, config.plant_vehicle)
     offset = np.zeros(12)
     offset[:6] = (dx, dy, dz, dvx, dvy, dvz)
     offset[6:8] = np.radians([droll_deg, dpitch_deg])
-    overrides = FlightOverrides(
-        wind_constant=tuple(wind),
-        gust_variance=None if gust_variance is None else (float(gust_variance),) * 3,
-        start_offset=tuple(offset), plant_mass_kg=mass_kg, weights=weights, delay_s=delay_s,
-    )  # fmt: skip
-    config = lqr_config(mission_obj, model=model, seed=seed, reference=plan.reference if plan else None,
-                        overrides=overrides)
-    log = simulate(build_lqr_diagram(config), mission_obj.start.state() + offset, mission_obj.duration_s)
+    log = simulate(built, mission_obj.start.state() + offset, mission_obj.duration_s, context=context)
     summary = summarise(mission_obj, config, log, seed)
     keys = ("reached_goal", "final_position_error_m", "min_clearance_m", "collided", "max_tracking_error_m",
             "max_tilt_deg", "saturation_fraction", "wall_time_s")

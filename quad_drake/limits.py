@@ -29,6 +29,32 @@ WIND = symmetric(30.0, "m/s")
 GUST_VARIANCE = closed(0.0, 25.0, "(m/s)^2")
 GUST_PERIOD = Range(0.001, 10.0, unit="s")
 
+CONTROL_PERIOD = closed(1e-3, 1.0, "s")
+"""The controller's sampling period: 1 Hz to 1 kHz (the thesis's is 20 Hz, section 7.2.1); a zero
+period ends the process inside Drake (a zero-period ZeroOrderHold)."""
+
+# -- planner options ------------------------------------------------------------------------------
+NODE_MARGIN = closed(0.0, 1.0)
+"""A planner's node margin (natural units, or a fraction of a bound's range)."""
+OBSTACLE_MARGIN = closed(0.0, 10.0, "m")
+GRID_FACTOR = closed(1, 32)
+"""Obstacle rows per node interval."""
+REFINEMENTS = closed(0, 50)
+ITERATIONS = closed(1, 100_000)
+"""A solver's iteration limit."""
+SPEED_SMOOTHING = Range(0.0, 10.0, lo_open=True, unit="m/s")
+COST_WEIGHT = closed(0.0, 1e6)
+"""A cost term's weight (P1-P3 of eq. 3.48 and 5.49, P_gamma of eq. 5.53)."""
+REST_SPEED = Range(0.0, 5.0, lo_open=True, unit="m/s")
+SPEED_FREE = closed(1, 10)
+"""Free coefficients of the direct method's speed polynomial."""
+
+# -- vehicles ------------------------------------------------------------------------------------
+VEHICLE_CONSTANT = Range(0.0, 1e6, lo_open=True)
+"""Every physical constant of a vehicle (mass, inertia, lengths, powerplant and rotor constants)
+and every control limit is a positive finite number: a zero mass or inertia divides by zero in
+eq. 2.57-2.58, and the integrator then never ends."""
+
 # -- counts in a mission file --------------------------------------------------------------------
 MAX_OBSTACLES = 50
 MAX_EVENTS = 50

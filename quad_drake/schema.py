@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import difflib
 import math
+import numbers
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,50 @@ class Range:
         if self.hi is not None:
             return f"{'<' if self.hi_open else '<='} {fmt(self.hi)}{unit}"
         return "any finite number"
+
+
+def number(value: Any, name: str, bounds: Range | None = None, error: type[Exception] = ValueError) -> float:
+    """``value`` as a float when it is a real number (not a bool or a string), finite and within
+    ``bounds``; else a one-line ``error`` naming ``name``. With :func:`integer`, :func:`flag` and
+    :func:`numbers_of`, the one check of what the Python API is given (constructors and options),
+    so nothing malformed reaches Drake."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise error(f"{name} must be a number, got {show_value(value)}")
+    value = float(value)
+    (bounds or Range()).require(value, name, error)
+    return value
+
+
+def integer(value: Any, name: str, bounds: Range | None = None, error: type[Exception] = ValueError) -> int:
+    """``value`` when it is an integer (not a bool) within ``bounds``; else a one-line ``error``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise error(f"{name} must be an integer, got {show_value(value)}")
+    (bounds or Range()).require(value, name, error)
+    return int(value)
+
+
+def flag(value: Any, name: str, error: type[Exception] = ValueError) -> bool:
+    """``value`` when it is a bool; else a one-line ``error``."""
+    if not isinstance(value, bool):
+        raise error(f"{name} must be True or False, got {show_value(value)}")
+    return value
+
+
+def numbers_of(value: Any, name: str, length: int, bounds: Range | None = None,
+               error: type[Exception] = ValueError) -> tuple[float, ...]:
+    """``value`` as ``length`` floats, each checked by :func:`number`; else a one-line ``error``
+    naming ``name`` (and the index of a bad entry)."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise error(f"{name} must be {length} numbers, got {show_value(value)}")
+    if len(value) != length:
+        raise error(f"{name} must be {length} numbers, got {len(value)}")
+    return tuple(number(v, f"{name}[{i}]", bounds, error) for i, v in enumerate(value))
+
+
+def show_value(value: Any) -> str:
+    """A short repr for a message (at most 60 characters)."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def closed(lo: float, hi: float, unit: str = "") -> Range:

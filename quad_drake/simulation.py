@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram
+from pydrake.systems.primitives import VectorLogSink
+
+from quad_drake.schema import Range, number, numbers_of
 
 DIVERGENCE_LIMIT = 1e4
 """A state component beyond this (m, m/s, rad) means the flight diverged."""
@@ -40,53 +44,118 @@ class FlightLog:
         return out
 
 
-def flight_simulator(built, x0, accuracy: float = 1e-4) -> Simulator:
+def flight_simulator(built, x0, accuracy: float = 1e-4, context=None) -> Simulator:
     """Drake's Simulator for ``built`` (a diagram from :mod:`quad_drake.diagrams`), started from
-    the state ``x0`` by ``built.set_initial_state``: error-controlled RK3 at ``accuracy``, steps of
-    at most one control period. Not yet initialised."""
-    simulator = Simulator(built.diagram)
+    the state ``x0`` by ``built.set_initial_state`` in ``context`` (a root Context of
+    ``built.diagram``, e.g. with parameters set; default a new one): error-controlled RK3 at
+    ``accuracy``, steps of at most one control period. Not yet initialised."""
+    simulator = Simulator(built.diagram) if context is None else Simulator(built.diagram, context)
     simulator.get_mutable_integrator().set_target_accuracy(accuracy)
     simulator.get_mutable_integrator().set_maximum_step_size(built.config.control_period_s)
     built.set_initial_state(simulator.get_mutable_context(), x0)
     return simulator
 
 
-def simulate(built, x0, duration_s: float, accuracy: float = 1e-4) -> FlightLog:
-    """Fly ``built`` (a diagram from :mod:`quad_drake.diagrams`) from the state ``x0`` (docs/conventions.md).
+def simulate(system, x0, duration_s: float, accuracy: float = 1e-4, context=None, state: str = "x",
+             period_s: float = 0.05) -> FlightLog:
+    """Fly ``system`` from the state ``x0`` (docs/conventions.md) for ``duration_s`` and return its
+    :class:`FlightLog`. Integration: Drake's error-controlled RK3 at ``accuracy``.
 
-    ``built.set_initial_state(context, x0)`` starts it (for an LQR diagram: the wind starts
-    blowing at t = 0 on a vehicle at rest in still air; the delay line starts filled with ``x0``).
-    Integration: Drake's error-controlled RK3 at ``accuracy``.
-    Raises :class:`FlightDivergedError` if the state becomes non-finite or huge.
+    ``system`` is a diagram from :mod:`quad_drake.diagrams` (``built.set_initial_state(context,
+    x0)`` starts it: for an LQR diagram the wind starts blowing at t = 0 on a vehicle at rest in
+    still air; the delay line starts filled with ``x0``), or any Drake Diagram: then ``x0`` (or
+    None: the Context as given) is set on its one plant (a subsystem with ``set_state``), every
+    ``VectorLogSink`` in it is a signal named after the output port it logs, and without one
+    logging the output port ``state`` that port is sampled every ``period_s``; steps are at most
+    ``period_s``. ``context`` is the root Context to start from (e.g. with vehicle parameters
+    set), default a new one. Raises :class:`FlightDivergedError` if the state becomes non-finite
+    or huge.
     """
-    x0 = np.asarray(x0, dtype=float)
-    if x0.shape != (12,) or not np.all(np.isfinite(x0)):
-        raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
-    if not duration_s > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration_s!r}")
-    simulator = flight_simulator(built, x0, accuracy)
+    number(duration_s, "duration_s", Range(0.0, None, lo_open=True))
+    number(accuracy, "accuracy", Range(0.0, 1.0, lo_open=True))
+    number(period_s, "period_s", Range(0.0, None, lo_open=True))
+    if isinstance(system, Diagram):
+        flight = _AnyDiagram(system, state, period_s)
+    else:
+        flight = system
+    if x0 is not None or flight is system:
+        x0 = np.array(numbers_of(x0, "x0", 12))
+    simulator = flight_simulator(flight, x0, accuracy, context)
     context = simulator.get_mutable_context()
     start = time.perf_counter()
     try:
         simulator.Initialize()
-        simulator.AdvanceTo(duration_s)
+        sampled = flight.advance(simulator, duration_s) if flight is not system else \
+            simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
         raise FlightDivergedError(f"simulation failed at t = {context.get_time():.3f} s: {err}") from None
     wall = time.perf_counter() - start
-    t = built.loggers["x"].FindLog(context).sample_times().copy()
     signals, sample_times = {}, {}
-    for name, logger in built.loggers.items():
+    for name, logger in flight.loggers.items():
         log = logger.FindLog(context)
-        signals[name] = log.data().T.copy()
-        if log.num_samples() != len(t) or not np.array_equal(log.sample_times(), t):
-            sample_times[name] = log.sample_times().copy()
-    for name, (times, values) in built.sensor_readings(context).items():
-        signals[name] = values
-        if len(times) != len(t) or not np.array_equal(times, t):
-            sample_times[name] = times
-    x = signals["x"]
+        signals[name], sample_times[name] = log.data().T.copy(), log.sample_times().copy()
+    if flight is not system and sampled is not None:
+        sample_times[state], signals[state] = sampled
+    t = sample_times["x" if flight is system else state]
+    for name, (times, values) in flight.sensor_readings(context).items():
+        signals[name], sample_times[name] = values, times
+    sample_times = {name: times for name, times in sample_times.items()
+                    if len(times) != len(t) or not np.array_equal(times, t)}
+    x = signals["x" if flight is system else state]
     if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_LIMIT:
         bad = int(np.argmax(~np.isfinite(x).all(axis=1) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=1)))
         raise FlightDivergedError(f"flight diverged: state out of range at t = {t[bad]:.2f} s")
     return FlightLog(t=t, signals=signals, wall_time_s=wall, sample_times=sample_times,
-                     history=built.history(context))
+                     history=flight.history(context))
+
+
+@dataclass
+class _Config:
+    control_period_s: float
+
+
+class _AnyDiagram:
+    """A user's Diagram seen as the library's built diagrams are by :func:`simulate`."""
+
+    def __init__(self, diagram, state: str, period_s: float):
+        self.diagram, self.state, self.config = diagram, state, _Config(period_s)
+        self.loggers = {}
+        for (sink, _), (source, port) in diagram.connection_map().items():
+            if isinstance(sink, VectorLogSink):
+                self.loggers[source.get_output_port(port).get_name()] = sink
+        self.plants = [s for s in diagram.GetSystems() if hasattr(s, "set_state")]
+        if state not in self.loggers and not diagram.HasOutputPort(state):
+            raise ValueError(f"state: the diagram has no logger of a port {state!r} and no output port "
+                             f"{state!r}; its outputs: {[diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]}")
+
+    def set_initial_state(self, context, x0) -> None:
+        if x0 is None:
+            return
+        if len(self.plants) != 1:
+            raise ValueError(f"x0: the diagram must hold exactly one plant with set_state to start from x0, "
+                             f"it holds {len(self.plants)}; pass x0=None and set the Context yourself")
+        plant = self.plants[0]
+        plant.set_state(plant.GetMyMutableContextFromRoot(context), x0)
+
+    def advance(self, simulator, duration_s):
+        """Fly to ``duration_s``; without a logger of the state, sample it every period (returns
+        ``(t, values)``, else None)."""
+        if self.state in self.loggers:
+            simulator.AdvanceTo(duration_s)
+            return None
+        context, port = simulator.get_context(), self.diagram.GetOutputPort(self.state)
+        n = int(np.floor(duration_s / self.config.control_period_s + 1e-9))
+        times = [k * self.config.control_period_s for k in range(n + 1)]
+        if times[-1] < duration_s:
+            times.append(duration_s)
+        values = []
+        for t in times:
+            simulator.AdvanceTo(t)
+            values.append(np.array(port.Eval(context), dtype=float))
+        return np.array(times), np.array(values)
+
+    def sensor_readings(self, context) -> dict:
+        return {}
+
+    def history(self, context):
+        return None

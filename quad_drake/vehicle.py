@@ -8,7 +8,11 @@ chosen and justified in ``docs/decisions.md``; each field's doc gives its unit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
+
+from quad_drake.limits import VEHICLE_CONSTANT
+from quad_drake.schema import number, numbers_of
 
 G = 9.81
 """Gravitational acceleration (m/s^2), docs/conventions.md, Units."""
@@ -30,6 +34,74 @@ class ControlLimits:
     """Speed bound (m/s), section 3.4."""
     stability_disk: float = math.radians(60.0)
     """Radius r_s of the optional stability disk theta^2 + phi^2 <= r_s^2 (rad), eq. 4.13."""
+
+    def __post_init__(self):
+        for name in ("u1_min", "u1_max", "angular_accel_max", "tilt_max", "speed_max", "stability_disk"):
+            number(getattr(self, name), name, VEHICLE_CONSTANT)
+        if not self.u1_min < self.u1_max:
+            raise ValueError(f"u1_min must be below u1_max, got {self.u1_min} and {self.u1_max}")
+
+
+class VehicleParameters(NamedTuple):
+    """A vehicle's physical constants as numbers of any scalar type (float, AutoDiffXd, symbolic):
+    the numeric parameter of the plants and the mixer in a Drake Context, in this order
+    (docs/decisions.md, "Vehicle parameters"). The equations of :mod:`quad_drake.dynamics` read
+    these attributes, so they take either this or a :class:`Vehicle`."""
+
+    mass: Any
+    inertia_x: Any
+    inertia_y: Any
+    inertia_z: Any
+    arm_length: Any
+    thrust_per_volt_sq: Any
+    speed_per_volt: Any
+    max_rotor_thrust: Any
+    air_density: Any
+    blades: Any
+    blade_chord: Any
+    rotor_radius: Any
+    blade_drag_coefficient: Any
+
+    @property
+    def inertia(self) -> tuple:
+        """``(Ix, Iy, Iz)`` (kg m^2)."""
+        return self.inertia_x, self.inertia_y, self.inertia_z
+
+    @property
+    def max_voltage(self):
+        """Voltage at which one rotor gives ``max_rotor_thrust`` (V)."""
+        return (self.max_rotor_thrust / self.thrust_per_volt_sq) ** 0.5
+
+    @property
+    def disk_area(self):
+        """Rotor disk area A_d (m^2), eq. 2.46."""
+        return math.pi * self.rotor_radius**2
+
+    @property
+    def induced_velocity_coefficient(self):
+        """``1 / (2 rho A_d)``: the induced velocity is ``sqrt(T`` times this``)`` (eq. 2.46)."""
+        return 1.0 / (2.0 * self.air_density * self.disk_area)
+
+    @property
+    def thrust_per_speed_sq(self):
+        """``k / c^2``: a rotor's thrust per Omega^2 (N s^2), from ``tau = k v^2`` and ``Omega = c v``."""
+        return self.thrust_per_volt_sq / self.speed_per_volt**2
+
+    @property
+    def profile_torque_coefficient(self):
+        """``0.125 rho b c R_b^4 C_d`` of eq. 2.47: a rotor's profile-drag torque per Omega^2 (N m s^2)."""
+        return (0.125 * self.air_density * self.blades * self.blade_chord * self.rotor_radius**4
+                * self.blade_drag_coefficient)  # fmt: skip
+
+    @property
+    def u1_max_static(self):
+        """Thrust/mass with every rotor at full thrust (m/s^2), eq. 2.64."""
+        return 4.0 * self.max_rotor_thrust / self.mass
+
+    @property
+    def hover_voltage(self):
+        """Voltage of each rotor in hover (V): ``m g / 4 = k v^2`` (eq. A.1)."""
+        return (self.mass * G / 4.0 / self.thrust_per_volt_sq) ** 0.5
 
 
 @dataclass(frozen=True)
@@ -70,25 +142,32 @@ class Vehicle:
     limits: ControlLimits = field(default_factory=ControlLimits)
     """Control-input limits for controllers and planners."""
 
-    @property
-    def max_voltage(self) -> float:
-        """Voltage at which one rotor gives ``max_rotor_thrust`` (V)."""
-        return math.sqrt(self.max_rotor_thrust / self.thrust_per_volt_sq)
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        inertia = numbers_of(self.inertia, "inertia", 3, VEHICLE_CONSTANT)
+        object.__setattr__(self, "inertia", inertia)
+        for name in VehicleParameters._fields[4:]:
+            number(getattr(self, name), name, VEHICLE_CONSTANT)
+        number(self.mass, "mass", VEHICLE_CONSTANT)
+        if not isinstance(self.limits, ControlLimits):
+            raise ValueError(f"limits must be a ControlLimits, got {type(self.limits).__name__}")
 
     @property
-    def disk_area(self) -> float:
-        """Rotor disk area A_d (m^2), eq. 2.46."""
-        return math.pi * self.rotor_radius**2
+    def parameters(self) -> VehicleParameters:
+        """The physical constants as floats, in the order of a Context's vehicle parameter."""
+        return VehicleParameters(self.mass, *self.inertia, *(getattr(self, name) for name in VehicleParameters._fields[4:]))
 
-    @property
-    def u1_max_static(self) -> float:
-        """Thrust/mass with every rotor at full thrust (m/s^2), eq. 2.64."""
-        return 4.0 * self.max_rotor_thrust / self.mass
+    def with_parameters(self, values) -> Vehicle:
+        """This vehicle (name and limits) with the physical constants ``values`` (13, the order of
+        :class:`VehicleParameters`), checked as at construction."""
+        p = VehicleParameters(*numbers_of(values, "vehicle parameters", len(VehicleParameters._fields)))
+        return replace(self, mass=p.mass, inertia=p.inertia, **{name: getattr(p, name) for name in p._fields[4:]})
 
-    @property
-    def hover_voltage(self) -> float:
-        """Voltage of each rotor in hover (V)."""
-        return math.sqrt(self.mass * G / 4.0 / self.thrust_per_volt_sq)
+    max_voltage = property(lambda self: self.parameters.max_voltage, doc=VehicleParameters.max_voltage.__doc__)
+    disk_area = property(lambda self: self.parameters.disk_area, doc=VehicleParameters.disk_area.__doc__)
+    u1_max_static = property(lambda self: self.parameters.u1_max_static, doc=VehicleParameters.u1_max_static.__doc__)
+    hover_voltage = property(lambda self: self.parameters.hover_voltage, doc=VehicleParameters.hover_voltage.__doc__)
 
 
 DRAGANFLYER_V = Vehicle(

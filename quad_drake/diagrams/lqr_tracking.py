@@ -36,9 +36,11 @@ from quad_drake.dynamics.compiled import (
 from quad_drake.dynamics.control_model import ControlModel
 from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
-from quad_drake.limits import SEED
+from quad_drake.dynamics.ports import check_vehicle
+from quad_drake.limits import CONTROL_PERIOD, DELAY, SEED
 from quad_drake.missions import ControlSpec
 from quad_drake.names import FORMS, LINKS, MODELS
+from quad_drake.schema import integer, number, numbers_of
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
 from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
 from quad_drake.systems.noise import seed_noise
@@ -98,14 +100,17 @@ class LqrConfig:
             raise ValueError(f"unknown form {self.form!r}; known: {', '.join(FORMS)}")
         if self.link not in LINKS:
             raise ValueError(f"unknown link {self.link!r}; known: {', '.join(LINKS)}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or SEED.problem(self.seed):
-            raise ValueError(f"seed must be an integer {SEED}, got {self.seed!r}")
+        check_vehicle(self.vehicle)
+        if self.plant_vehicle is not None:
+            check_vehicle(self.plant_vehicle)
+        integer(self.seed, "seed", SEED)
+        number(self.control_period_s, "control_period_s", CONTROL_PERIOD)
+        number(self.delay_s, "delay_s", DELAY)
         times = [t for t, _ in self.setpoints]
         if not times or any(b < a for a, b in zip(times, times[1:])):
             raise ValueError(f"setpoint times must be non-empty and non-decreasing, got {times}")
-        for _, x_ref in self.setpoints:
-            if len(x_ref) != 12 or not np.all(np.isfinite(x_ref)):
-                raise ValueError(f"each setpoint needs 12 finite numbers, got {x_ref!r}")
+        for k, (_, x_ref) in enumerate(self.setpoints):
+            numbers_of(x_ref, f"setpoints[{k}] state", 12)
 
 
 @dataclass
@@ -145,6 +150,16 @@ class LqrDiagram:
         generator = self.parts.get("generator")
         return None if generator is None else generator.history(generator.GetMyContextFromRoot(context))
 
+    def set_plant_vehicle(self, context, vehicle) -> None:
+        """Fly ``vehicle`` in the root ``context``: the plant's vehicle parameters (section 4.2.4's
+        model error; the controller keeps ``config.vehicle``). The same flight as a diagram built
+        with ``plant_vehicle=vehicle``. The control model (eq. 2.31) has no vehicle constants, so
+        on it this only checks ``vehicle``."""
+        if hasattr(self.plant, "set_vehicle"):
+            self.plant.set_vehicle(self.plant.GetMyMutableContextFromRoot(context), vehicle)
+        else:
+            check_vehicle(vehicle)
+
     def set_initial_state(self, context, x0) -> None:
         """Start a flight from the eq. 2.12 state ``x0`` (12) in the diagram's root ``context``.
 
@@ -154,9 +169,7 @@ class LqrDiagram:
         input at t = 0 itself. The reference holds start at their sources' current values, and
         every noise source (gusts, sensors) draws its random state from the seed.
         """
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (12,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"initial state must be 12 finite numbers, got {x0!r}")
+        x0 = np.array(numbers_of(x0, "x0", 12))
         seed_noise(self.diagram, context)
         self.plant.set_state(self.plant.GetMyMutableContextFromRoot(context), x0)
         if self.config.link == "fixed":

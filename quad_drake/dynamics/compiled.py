@@ -17,6 +17,12 @@ Drake 1.58's ``SymbolicVectorSystem`` cannot be stateless inside a Diagram with 
 nonlinear output map (the full model's ``x`` and rotor signals, the mixer) carries one constant
 continuous state ``z``, ``dz/dt = 0``, that nothing reads. The control model's maps are linear
 (``MatrixGain``) and need none. :meth:`set_state` sets the vehicle's own 12 states.
+
+The vehicle's constants are symbolic variables of the expressions, fed by one
+``ConstantVectorSource`` named ``vehicle`` whose value is the Diagram's numeric parameter (as the
+LeafSystems' :class:`~quad_drake.dynamics.ports.VehicleParameter`): the expressions are built once
+per process for every vehicle, and :meth:`set_vehicle` changes the vehicle on a Context
+(docs/decisions.md, "Vehicle parameters").
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 from pydrake.symbolic import MakeVectorVariable
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
+    ConstantVectorSource,
     Demultiplexer,
     MatrixGain,
     Multiplexer,
@@ -43,8 +50,10 @@ from quad_drake.dynamics.full_model import (
     full_state_from_control,
     rotor_signals,
 )
-from quad_drake.dynamics.mixer import body_motion, voltages_and_flags
-from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
+from quad_drake.dynamics.mixer import body_motion, motion_demands, voltages_and_flags
+from quad_drake.dynamics.ports import check_vehicle
+from quad_drake.dynamics.powerplant import torque_per_thrust
+from quad_drake.vehicle import DRAGANFLYER_V, Vehicle, VehicleParameters
 
 POSITION_SELECTOR = np.hstack([np.eye(3), np.zeros((3, 9))])
 """The first three state components: the earth position (both models' internal states start with it)."""
@@ -64,29 +73,61 @@ def _symbolic(init):
 
 @lru_cache(maxsize=None)
 def variable(size: int, name: str):
-    """The symbolic vector ``name`` of ``size`` shared by every compiled system. Systems of one
-    vehicle then share their expression trees, built once per vehicle (:func:`_full_model`,
-    :func:`_control_model`, :func:`_mixer`), so a swarm's SymbolicVectorSystems evaluate one set
-    of trees (about 15% faster for five vehicles than five copies)."""
+    """The symbolic vector ``name`` of ``size`` shared by every compiled system. Systems then share
+    their expression trees, built once per process (:func:`_full_model`, :func:`_control_model`,
+    :func:`_mixer`), so a swarm's SymbolicVectorSystems evaluate one set of trees (about 15%
+    faster for five vehicles than five copies)."""
     return MakeVectorVariable(size, name)
 
 
+DERIVED = ("induced_velocity_coefficient", "thrust_per_speed_sq", "profile_torque_coefficient", "torque_per_thrust")
+"""Constants derived from the vehicle's that the equations use several times: the ``vehicle``
+source holds them too, computed once by the same functions on floats (an expression tree
+re-evaluates every shared part: as expressions they made the mixer 50% dearer)."""
+VEHICLE = len(VehicleParameters._fields) + len(DERIVED)
+"""Size of the ``vehicle`` input of the expressions."""
+
+
+class _Constants:
+    """The vehicle as the compiled expressions see it: its constants and :data:`DERIVED` as variables."""
+
+    def __init__(self, values):
+        for name, value in zip(VehicleParameters._fields + DERIVED, values):
+            setattr(self, name, value)
+
+    inertia = VehicleParameters.inertia
+
+
+def _vehicle_variables() -> _Constants:
+    return _Constants(variable(VEHICLE, "vehicle"))
+
+
+def constants(vehicle) -> list[float]:
+    """The ``vehicle`` source's value for a vehicle: its parameters, then :data:`DERIVED`."""
+    p = check_vehicle(vehicle).parameters
+    return [*p, p.induced_velocity_coefficient, p.thrust_per_speed_sq, p.profile_torque_coefficient,
+            float(torque_per_thrust(p))]
+
+
 @lru_cache(maxsize=None)
-def _control_model(vehicle: Vehicle):
+def _control_model():
     s, u, wind = variable(12, "s"), variable(4, "u"), variable(3, "wind")
     return s, control_model_derivatives(s, u, wind)
 
 
 @lru_cache(maxsize=None)
-def _full_model(vehicle: Vehicle):
+def _full_model():
     s, volts, wind = variable(12, "s"), variable(4, "voltages"), variable(3, "wind")
+    vehicle = _vehicle_variables()
     return s, full_model_derivatives(vehicle, s, volts, wind), control_state_from_full(s, wind), rotor_signals(vehicle, volts)
 
 
 @lru_cache(maxsize=None)
-def _mixer(vehicle: Vehicle):
-    u, x, m = variable(4, "u"), variable(12, "x"), variable(7, "m")
-    return [u[0], *body_motion(u, x)], m, voltages_and_flags(vehicle, m[0], m[1:])
+def _mixer():
+    u, x, m, demands = variable(4, "u"), variable(12, "x"), variable(7, "m"), variable(4, "demands")
+    vehicle = _vehicle_variables()
+    return ([u[0], *body_motion(u, x)], m, motion_demands(vehicle, vehicle.torque_per_thrust, m[0], m[1:]), demands,
+            voltages_and_flags(vehicle, demands))
 
 
 def output_map(inputs, outputs) -> SymbolicVectorSystem:
@@ -97,12 +138,17 @@ def output_map(inputs, outputs) -> SymbolicVectorSystem:
 
 
 class _Wiring:
-    """A DiagramBuilder with named inputs, each fanned out to any number of internal ports."""
+    """A DiagramBuilder with named inputs, each fanned out to any number of internal ports; with a
+    ``vehicle``, also the input ``vehicle`` fed by the ``ConstantVectorSource`` of its constants."""
 
-    def __init__(self, inputs: dict[str, int]):
+    def __init__(self, inputs: dict[str, int], vehicle: Vehicle | None = None):
         self.builder = DiagramBuilder()
         self.variables = {name: variable(size, name) for name, size in inputs.items()}
         self._exported: set[str] = set()
+        self._sources = {}
+        if vehicle is not None:
+            self.variables["vehicle"] = variable(VEHICLE, "vehicle")
+            self._sources["vehicle"] = self.add(ConstantVectorSource(constants(vehicle)), "vehicle")
 
     def add(self, system, name):
         return self.builder.AddNamedSystem(name, system)
@@ -118,7 +164,9 @@ class _Wiring:
         self.builder.Connect(mux.get_output_port(0), port)
 
     def _input(self, name, port) -> None:
-        if name in self._exported:
+        if name in self._sources:
+            self.builder.Connect(self._sources[name].get_output_port(0), port)
+        elif name in self._exported:
             self.builder.ConnectInput(name, port)
         else:
             self.builder.ExportInput(port, name)
@@ -169,6 +217,22 @@ def _dynamics(wiring, state, names, derivatives):
     return system
 
 
+class _VehicleSource:
+    """For a compiled Diagram whose subsystem ``vehicle`` holds the vehicle's constants (module doc)."""
+
+    def set_vehicle(self, context, vehicle) -> None:
+        """Make this system's ``context`` fly ``vehicle`` (its physical constants)."""
+        source = self.GetSubsystemByName("vehicle")
+        source.get_mutable_source_value(self.GetMutableSubsystemContext(source, context)).SetFromVector(
+            constants(vehicle))
+
+    def vehicle_parameters(self, context) -> VehicleParameters:
+        """The physical constants in ``context``."""
+        source = self.GetSubsystemByName("vehicle")
+        values = source.get_source_value(self.GetSubsystemContext(source, context)).value()
+        return VehicleParameters(*values[:len(VehicleParameters._fields)])
+
+
 class _CompiledPlant(Diagram):
     """A plant Diagram whose subsystem ``dynamics`` holds the vehicle's 12 states."""
 
@@ -177,8 +241,6 @@ class _CompiledPlant(Diagram):
 
     def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
         """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``."""
-        if np.shape(x) != (12,):
-            raise ValueError(f"a state has 12 components, got shape {np.shape(x)}")
         dynamics = self.GetSubsystemByName("dynamics")
         self.GetMutableSubsystemContext(dynamics, context).SetContinuousState(self._internal_state(x, wind))
 
@@ -191,9 +253,10 @@ class CompiledControlModel(_CompiledPlant):
     @_symbolic
     def __init__(self, vehicle: Vehicle = DRAGANFLYER_V):
         super().__init__()
-        self.vehicle = vehicle
+        self.vehicle = check_vehicle(vehicle)
+        """The vehicle modelled (eq. 2.31 has no vehicle constants: see ``ControlModel``)."""
         wiring = _Wiring({"u": 4, "wind": 3})
-        s, derivatives = _control_model(vehicle)
+        s, derivatives = _control_model()
         dynamics = _dynamics(wiring, s, ("u", "wind"), derivatives)
         # x = [s; wind] mapped linearly: the velocity is the air-relative one plus the wind.
         ground = np.hstack([np.eye(12), np.zeros((12, 3))])
@@ -215,7 +278,7 @@ class CompiledControlModel(_CompiledPlant):
         return control_internal_state(x, wind)
 
 
-class CompiledFullModel(_CompiledPlant):
+class CompiledFullModel(_CompiledPlant, _VehicleSource):
     """The full model (section 2.4, Appendix A) in C++ (see the module doc); ports and state as
     :class:`~quad_drake.dynamics.full_model.FullModel`: inputs ``voltages`` (4), ``wind`` (3);
     outputs ``x``, ``position``, ``rotor_thrusts``, ``rotor_speeds``, ``specific_force``."""
@@ -223,14 +286,15 @@ class CompiledFullModel(_CompiledPlant):
     @_symbolic
     def __init__(self, vehicle: Vehicle = DRAGANFLYER_V):
         super().__init__()
-        self.vehicle = vehicle
-        wiring = _Wiring({"voltages": 4, "wind": 3})
-        s, derivatives, state_output, (thrusts, speeds, force) = _full_model(vehicle)
-        dynamics = _dynamics(wiring, s, ("voltages", "wind"), derivatives)
+        self.vehicle = check_vehicle(vehicle)
+        """The vehicle of a default Context (:meth:`set_vehicle` sets another)."""
+        wiring = _Wiring({"voltages": 4, "wind": 3}, vehicle)
+        s, derivatives, state_output, (thrusts, speeds, force) = _full_model()
+        dynamics = _dynamics(wiring, s, ("vehicle", "voltages", "wind"), derivatives)
         x = wiring.function("state_output", ["wind"], state_output, extra=(s, dynamics.get_output_port(0)))
         wiring.builder.ExportOutput(x.get_output_port(0), "x")
         wiring.export_position(dynamics.get_output_port(0))
-        rotors = wiring.function("rotors", ["voltages"], [*thrusts, *speeds, *force])
+        rotors = wiring.function("rotors", ["vehicle", "voltages"], [*thrusts, *speeds, *force])
         wiring.export_split(rotors.get_output_port(0), [("rotor_thrusts", 4), ("rotor_speeds", 4),
                                                         ("specific_force", 3)])  # fmt: skip
         wiring.builder.BuildInto(self)
@@ -240,7 +304,7 @@ class CompiledFullModel(_CompiledPlant):
         return full_state_from_control(x, wind)
 
 
-class CompiledMixer(Diagram):
+class CompiledMixer(Diagram, _VehicleSource):
     """The mixer (eq. 2.30, 2.32–2.36 corrected) in C++; ports as
     :class:`~quad_drake.dynamics.mixer.Mixer`: inputs ``u`` (4), ``x`` (12); outputs ``voltages``
     (4, V) and ``saturated`` (4, 1.0 where a rotor's demand was clipped)."""
@@ -248,12 +312,15 @@ class CompiledMixer(Diagram):
     @_symbolic
     def __init__(self, vehicle: Vehicle = DRAGANFLYER_V):
         super().__init__()
-        self.vehicle = vehicle
-        wiring = _Wiring({"u": 4, "x": 12})
-        # Two stages, so that each body rate is evaluated once (an expression tree repeats shared parts).
-        motion_of_inputs, m, voltage_law = _mixer(vehicle)
+        self.vehicle = check_vehicle(vehicle)
+        """The vehicle of a default Context (:meth:`set_vehicle` sets another)."""
+        wiring = _Wiring({"u": 4, "x": 12}, vehicle)
+        # Three stages, so that each body rate and each rotor's demand is evaluated once (an
+        # expression tree repeats shared parts).
+        motion_of_inputs, m, demands_of_motion, demands, voltage_law = _mixer()
         motion = wiring.function("body_motion", ["u", "x"], motion_of_inputs)
-        voltages = wiring.function("voltage_law", [], voltage_law, extra=(m, motion.get_output_port(0)))
+        thrusts = wiring.function("thrust_demands", ["vehicle"], demands_of_motion, extra=(m, motion.get_output_port(0)))
+        voltages = wiring.function("voltage_law", ["vehicle"], voltage_law, extra=(demands, thrusts.get_output_port(0)))
         wiring.export_split(voltages.get_output_port(0), [("voltages", 4), ("saturated", 4)])
         wiring.builder.BuildInto(self)
         self.set_name("compiled_mixer")

@@ -8,7 +8,8 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from quad_drake.dynamics.ports import declare_state_outputs
+from quad_drake.dynamics.ports import check_vehicle, declare_state_outputs
+from quad_drake.schema import numbers_of
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 
@@ -33,10 +34,8 @@ def control_model_derivatives(x, u, wind, g=G):
 def control_internal_state(x, wind=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The control model's internal state (air-relative velocity) for an eq. 2.12 state ``x``
     (ground velocity) flown in ``wind``."""
-    x = np.array(x, dtype=float)
-    if x.shape != (12,):
-        raise ValueError(f"a state has 12 components, got shape {x.shape}")
-    x[3:6] = x[3:6] - np.asarray(wind)
+    x = np.array(numbers_of(x, "x", 12))
+    x[3:6] = x[3:6] - np.asarray(numbers_of(wind, "wind", 3))
     return x
 
 
@@ -56,11 +55,16 @@ def ControlModel_(T):
         velocities v: the position moves with the *ground* velocity (air velocity + wind), and
         the Euler-angle rates are not a generalized velocity with ``q̇ = N(q) v``.
         Set it from an eq. 2.12 state with :meth:`set_state`.
+
+        Eq. 2.31 is normalised by the vehicle (``u1`` is thrust/mass, ``u2``–``u4`` angular
+        accelerations), so no mass, inertia or rotor constant enters it and it has no numeric
+        parameters; ``vehicle`` only names the vehicle it models (docs/decisions.md, "Vehicle
+        parameters").
         """
 
-        def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
-            super().__init__(converter)
-            self.vehicle = vehicle
+        def _construct(self, vehicle: Vehicle = DRAGANFLYER_V, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.vehicle = check_vehicle(vehicle)
             self.DeclareContinuousState(12)
             self._u = self.DeclareVectorInputPort("u", 4)
             self._wind = self.DeclareVectorInputPort("wind", 3)
@@ -68,7 +72,7 @@ def ControlModel_(T):
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, converter=converter, vehicle=other.vehicle)
+            Impl._construct(self, other.vehicle, converter=converter)
 
         def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
             """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``."""

@@ -15,8 +15,9 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
-from quad_drake.dynamics.ports import declare_state_outputs
+from quad_drake.dynamics.ports import VehicleParameter, declare_state_outputs
 from quad_drake.dynamics.powerplant import rotor_speed, rotor_thrust, rotor_torque
+from quad_drake.schema import numbers_of
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
 
@@ -83,7 +84,7 @@ def control_state_from_full(s, wind):
 
 def full_state_from_control(x, wind=(0.0, 0.0, 0.0)):
     """The full model's internal state for a state ``x`` (docs/conventions.md) flown in ``wind``."""
-    x = np.asarray(x, dtype=float)
+    x, wind = np.array(numbers_of(x, "x", 12)), numbers_of(wind, "wind", 3)
     dcm = kin.dcm_zxy(x[6], x[7], x[8])
     uvw = dcm @ (x[3:6] - np.asarray(wind, dtype=float))
     phi, theta, psi = kin.angles_xyz_from_dcm(dcm)
@@ -93,7 +94,7 @@ def full_state_from_control(x, wind=(0.0, 0.0, 0.0)):
 
 @TemplateSystem.define("FullModel_", T_list=[float, AutoDiffXd])
 def FullModel_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(LeafSystem_[T], VehicleParameter):
         """Full dynamic model (section 2.4, Appendix A).
 
         Inputs ``voltages`` (4, V) and ``wind`` (3, earth axes, m/s, kinematic drift).
@@ -103,12 +104,14 @@ def FullModel_(T):
         The continuous state is a plain 12-vector (see the module doc), as in Drake's own
         ``QuadrotorPlant``, not 6 generalized positions q and 6 velocities v: the position moves
         with the ground velocity ``R_xyz^T (u, v, w) + wind`` (eq. 2.59), not with ``(u, v, w)``.
-        Set it from a state in docs/conventions.md order with :meth:`set_state`.
+        Set it from a state in docs/conventions.md order with :meth:`set_state`. The vehicle's mass,
+        inertia, rotor and powerplant constants are the Context's numeric parameter
+        (:class:`~quad_drake.dynamics.ports.VehicleParameter`): ``vehicle`` is its default.
         """
 
-        def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
-            super().__init__(converter)
-            self.vehicle = vehicle
+        def _construct(self, vehicle: Vehicle = DRAGANFLYER_V, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._declare_vehicle(T, vehicle)
             self.DeclareContinuousState(12)
             self._voltages = self.DeclareVectorInputPort("voltages", 4)
             self._wind = self.DeclareVectorInputPort("wind", 3)
@@ -118,13 +121,11 @@ def FullModel_(T):
             self.DeclareVectorOutputPort("specific_force", 3, self._calc_specific_force)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, converter=converter, vehicle=other.vehicle)
+            Impl._construct(self, other.vehicle, converter=converter)
 
         def set_state(self, context, x, wind=(0.0, 0.0, 0.0)) -> None:
             """Set this plant's ``context`` to the eq. 2.12 state ``x`` (ground velocity) in ``wind``
             (:func:`full_state_from_control`)."""
-            if np.shape(x) != (12,):
-                raise ValueError(f"a state has 12 components, got shape {np.shape(x)}")
             context.SetContinuousState(full_state_from_control(x, wind))
 
         def _state(self, context):
@@ -135,7 +136,7 @@ def FullModel_(T):
             volts = self._voltages.Eval(context)
             wind = self._wind.Eval(context)
             derivatives.get_mutable_vector().SetFromVector(
-                full_model_derivatives(self.vehicle, s, volts, wind)
+                full_model_derivatives(self.vehicle_parameters(context), s, volts, wind)
             )
 
         def _calc_x(self, context, output):
@@ -146,7 +147,7 @@ def FullModel_(T):
             output.SetFromVector(self._state(context)[:3])
 
         def _rotor_signals(self, context):
-            return rotor_signals(self.vehicle, self._voltages.Eval(context))
+            return rotor_signals(self.vehicle_parameters(context), self._voltages.Eval(context))
 
         def _calc_thrusts(self, context, output):
             output.SetFromVector(self._rotor_signals(context)[0])

@@ -10,6 +10,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
+from quad_drake.dynamics.ports import VehicleParameter
 from quad_drake.dynamics.powerplant import torque_per_thrust
 from quad_drake.dynamics.scalar import clip, outside, sqrt_positive
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
@@ -43,9 +44,10 @@ def actuator_outputs(vehicle, u, x):
     return body_moments(vehicle, u[0], *body_motion(u, x))
 
 
-def rotor_thrust_demands(vehicle, total, roll, pitch, yaw):
-    """Rotor thrusts for a total thrust and body moments (eq. 2.32–2.35 corrected: docs/conventions.md)."""
-    arm, ct = vehicle.arm_length, torque_per_thrust(vehicle)
+def rotor_thrust_demands(vehicle, ct, total, roll, pitch, yaw):
+    """Rotor thrusts for a total thrust and body moments (eq. 2.32–2.35 corrected: docs/conventions.md),
+    ``ct`` the vehicle's :func:`~quad_drake.dynamics.powerplant.torque_per_thrust`."""
+    arm = vehicle.arm_length
     return (
         (total + 2.0 * pitch / arm - yaw / ct) / 4.0,
         (total - 2.0 * pitch / arm - yaw / ct) / 4.0,
@@ -56,13 +58,17 @@ def rotor_thrust_demands(vehicle, total, roll, pitch, yaw):
 
 def mixer_demands(vehicle, u, x):
     """Rotor thrust demands (N) for control inputs ``u`` at state ``x``, before saturation."""
-    return rotor_thrust_demands(vehicle, *actuator_outputs(vehicle, u, x))
+    return rotor_thrust_demands(vehicle, torque_per_thrust(vehicle), *actuator_outputs(vehicle, u, x))
 
 
-def voltages_and_flags(vehicle, u1, motion):
-    """:func:`rotor_voltages` then :func:`saturation_flags` (8) for thrust/mass ``u1`` and the body
-    ``motion`` of :func:`body_motion`."""
-    demands = rotor_thrust_demands(vehicle, *body_moments(vehicle, u1, *motion))
+def motion_demands(vehicle, ct, u1, motion):
+    """Rotor thrust demands (N) for thrust/mass ``u1`` and the body ``motion`` of :func:`body_motion`
+    (``ct`` as in :func:`rotor_thrust_demands`)."""
+    return rotor_thrust_demands(vehicle, ct, *body_moments(vehicle, u1, *motion))
+
+
+def voltages_and_flags(vehicle, demands):
+    """:func:`rotor_voltages` then :func:`saturation_flags` (8) for rotor thrust ``demands``."""
     return [*rotor_voltages(vehicle, demands), *saturation_flags(vehicle, demands)]
 
 
@@ -80,34 +86,38 @@ def saturation_flags(vehicle, demands):
 
 @TemplateSystem.define("Mixer_", T_list=[float, AutoDiffXd])
 def Mixer_(T):
-    class Impl(LeafSystem_[T]):
+    class Impl(LeafSystem_[T], VehicleParameter):
         """Mixer: ``u`` (4) and state ``x`` (12) → rotor ``voltages`` (4, V), eq. 2.36.
 
         Each rotor thrust is saturated to ``[0, max_rotor_thrust]`` before the voltage law
         ``v = sqrt(tau / k)``; the ``saturated`` output (4) is 1.0 for a rotor whose demand was
         clipped, so a logger records how often the mixer saturated.
-        Feed it the *measured* (delayed) state: the mixer runs where the controller runs.
+        Feed it the *measured* (delayed) state: the mixer runs where the controller runs. The
+        vehicle's constants are the Context's numeric parameter (the controller's model of the
+        vehicle; :class:`~quad_drake.dynamics.ports.VehicleParameter`): ``vehicle`` is its default.
         """
 
-        def _construct(self, converter=None, vehicle: Vehicle = DRAGANFLYER_V):
-            super().__init__(converter)
-            self.vehicle = vehicle
+        def _construct(self, vehicle: Vehicle = DRAGANFLYER_V, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._declare_vehicle(T, vehicle)
             self._u = self.DeclareVectorInputPort("u", 4)
             self._x = self.DeclareVectorInputPort("x", 12)
             self.DeclareVectorOutputPort("voltages", 4, self._calc_voltages)
             self.DeclareVectorOutputPort("saturated", 4, self._calc_saturated)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, converter=converter, vehicle=other.vehicle)
+            Impl._construct(self, other.vehicle, converter=converter)
 
-        def _demands(self, context):
-            return mixer_demands(self.vehicle, self._u.Eval(context), self._x.Eval(context))
+        def _demands(self, context, vehicle):
+            return mixer_demands(vehicle, self._u.Eval(context), self._x.Eval(context))
 
         def _calc_voltages(self, context, output):
-            output.SetFromVector(rotor_voltages(self.vehicle, self._demands(context)))
+            vehicle = self.vehicle_parameters(context)
+            output.SetFromVector(rotor_voltages(vehicle, self._demands(context, vehicle)))
 
         def _calc_saturated(self, context, output):
-            output.SetFromVector(saturation_flags(self.vehicle, self._demands(context)))
+            vehicle = self.vehicle_parameters(context)
+            output.SetFromVector(saturation_flags(vehicle, self._demands(context, vehicle)))
 
     return Impl
 

@@ -1,4 +1,10 @@
-"""The state outputs every plant declares, so a controller never cares which plant it flies."""
+"""What every vehicle system declares: the state outputs of the plants, so a controller never cares
+which plant it flies, and the vehicle's physical constants as a numeric parameter of the Context."""
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_
+
+from quad_drake.vehicle import Vehicle, VehicleParameters
 
 
 def declare_state_outputs(system, wind_port, calc_x, calc_position) -> None:
@@ -14,3 +20,30 @@ def declare_state_outputs(system, wind_port, calc_x, calc_position) -> None:
     system.DeclareVectorOutputPort(
         "position", 3, calc_position, prerequisites_of_calc={system.xc_ticket()}
     )
+
+
+def check_vehicle(vehicle) -> Vehicle:
+    """``vehicle`` if it is a :class:`~quad_drake.vehicle.Vehicle` (validated when it was made), else
+    a one-line ``ValueError``."""
+    if not isinstance(vehicle, Vehicle):
+        raise ValueError(f"vehicle must be a quad_drake.vehicle.Vehicle, got {type(vehicle).__name__}")
+    return vehicle
+
+
+class VehicleParameter:
+    """The vehicle's physical constants (:class:`~quad_drake.vehicle.VehicleParameters`) as numeric
+    parameter group 0 of a LeafSystem of scalar type ``T``; ``vehicle`` is its default."""
+
+    def _declare_vehicle(self, T, vehicle) -> None:
+        self.vehicle = check_vehicle(vehicle)
+        """The vehicle of a default Context (its parameters may be set otherwise: :meth:`set_vehicle`)."""
+        self.DeclareNumericParameter(BasicVector_[T](list(vehicle.parameters)))
+
+    def set_vehicle(self, context, vehicle) -> None:
+        """Make this system's ``context`` fly ``vehicle`` (its physical constants; name and limits
+        are not part of a Context)."""
+        context.get_mutable_numeric_parameter(0).SetFromVector(list(check_vehicle(vehicle).parameters))
+
+    def vehicle_parameters(self, context) -> VehicleParameters:
+        """The physical constants in ``context`` (of this system's scalar type)."""
+        return VehicleParameters(*context.get_numeric_parameter(0).value())

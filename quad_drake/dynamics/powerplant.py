@@ -8,8 +8,6 @@ Functions accept floats or Drake scalars (AutoDiffXd, symbolic: :mod:`quad_drake
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 from quad_drake.dynamics.scalar import positive, sqrt_positive
 
 
@@ -31,19 +29,12 @@ def rotor_torque(vehicle, thrust, speed, climb_speed):
     ``V_I = sqrt(T / (2 rho A_d))`` (eq. 2.46) and ``V_C`` the climb speed through the disk (m/s).
     ``T / Omega`` is taken as ``(k / c^2) Omega`` so the torque is smooth and zero at rest.
     """
-    rho = vehicle.air_density
-    induced = sqrt_positive(thrust / (2.0 * rho * vehicle.disk_area))
-    thrust_per_speed = vehicle.thrust_per_volt_sq / vehicle.speed_per_volt**2 * speed
-    profile = (
-        0.125 * rho * vehicle.blades * vehicle.blade_chord * vehicle.rotor_radius**4
-        * vehicle.blade_drag_coefficient * speed * speed
-    )  # fmt: skip
-    return thrust_per_speed * (climb_speed + induced) + profile
+    induced = sqrt_positive(thrust * vehicle.induced_velocity_coefficient)
+    return vehicle.thrust_per_speed_sq * speed * (climb_speed + induced) + vehicle.profile_torque_coefficient * speed * speed
 
 
-@lru_cache(maxsize=None)
-def torque_per_thrust(vehicle) -> float:
+def torque_per_thrust(vehicle):
     """C_T of eq. 2.32–2.35: one rotor's torque/thrust at hover from eq. 2.47 (m)."""
     v = vehicle.hover_voltage
     thrust = vehicle.thrust_per_volt_sq * v * v
-    return float(rotor_torque(vehicle, thrust, vehicle.speed_per_volt * v, 0.0)) / thrust
+    return rotor_torque(vehicle, thrust, vehicle.speed_per_volt * v, 0.0) / thrust

@@ -28,7 +28,17 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input_jacobian
-from quad_drake.limits import NODES, ORDER
+from quad_drake.limits import (
+    COST_WEIGHT,
+    GRID_FACTOR,
+    ITERATIONS,
+    NODE_MARGIN,
+    NODES,
+    OBSTACLE_MARGIN,
+    ORDER,
+    REFINEMENTS,
+    SPEED_SMOOTHING,
+)
 from quad_drake.planning.bases import make_basis, refit
 from quad_drake.planning.constraints import Violation, clear_goal, split_constraints
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, worst_per_point
@@ -37,7 +47,7 @@ from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSetting
 from quad_drake.planning.reference import Reference
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.solve import solve_loop, time_left
-from quad_drake.schema import fmt, fmt_vector
+from quad_drake.schema import flag, fmt, fmt_vector, integer, number, numbers_of
 from quad_drake.vehicle import G
 
 
@@ -84,10 +94,15 @@ class PlannerOptions:
     def __post_init__(self):
         if self.solver not in SOLVERS:
             raise PlanningError(f"unknown solver {self.solver!r}; known: {', '.join(SOLVERS)}")
-        ORDER.require(self.order, "order", PlanningError)
-        NODES.require(self.nodes, "nodes", PlanningError)
-        if self.max_refinements < 0:
-            raise PlanningError("max_refinements must be >= 0")
+        for name, bounds in (("order", ORDER), ("nodes", NODES), ("obstacle_factor", GRID_FACTOR),
+                             ("max_refinements", REFINEMENTS), ("major_iterations", ITERATIONS)):
+            integer(getattr(self, name), name, bounds, PlanningError)
+        for name, bounds in (("margin", NODE_MARGIN), ("obstacle_margin", OBSTACLE_MARGIN),
+                             ("speed_smoothing", SPEED_SMOOTHING)):
+            number(getattr(self, name), name, bounds, PlanningError)
+        numbers_of(self.weights, "weights", 3, COST_WEIGHT, PlanningError)
+        for name in ("stability_disk", "terminal_rest", "retries", "count_iterations"):
+            flag(getattr(self, name), name, PlanningError)
         try:
             make_basis(self.basis, self.order)
         except ValueError as err:

@@ -108,7 +108,20 @@ from quad_drake.flatness import (
     flat_to_state_input_jacobian,
     state_input_to_flat,
 )
-from quad_drake.limits import ARRIVAL_WEIGHT, DIRECT_ORDER, NODES, TIME
+from quad_drake.limits import (
+    ARRIVAL_WEIGHT,
+    COST_WEIGHT,
+    DIRECT_ORDER,
+    GRID_FACTOR,
+    ITERATIONS,
+    NODE_MARGIN,
+    NODES,
+    OBSTACLE_MARGIN,
+    REFINEMENTS,
+    REST_SPEED,
+    SPEED_FREE,
+    TIME,
+)
 from quad_drake.planning.constraints import (
     SphereObstacle,
     Violation,
@@ -131,6 +144,7 @@ from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.solve import solve_loop, time_left
+from quad_drake.schema import integer, number, numbers_of
 from quad_drake.vehicle import G
 
 __all__ = [
@@ -244,12 +258,17 @@ class DirectOptions:
             raise PlanningError(f"unknown cost {self.cost!r}; known: {', '.join(COSTS)} or a callable")
         if self.speed not in ("V", "lambda"):
             raise PlanningError(f"unknown speed parametrisation {self.speed!r}; known: V, lambda")
-        for name, bounds in (("order", DIRECT_ORDER), ("moving_order", DIRECT_ORDER), ("nodes", NODES),
-                             ("w", ARRIVAL_WEIGHT), ("arrival", TIME)):  # eq. 5.23 needs order >= 5
-            if getattr(self, name) is not None:
-                bounds.require(getattr(self, name), name, PlanningError)
-        if self.speed_free < 1:
-            raise PlanningError(f"speed_free must be >= 1, got {self.speed_free}")
+        checks = ((integer, "order", DIRECT_ORDER), (integer, "moving_order", DIRECT_ORDER),  # eq. 5.23: >= 5
+                  (integer, "nodes", NODES), (integer, "speed_free", SPEED_FREE),
+                  (integer, "obstacle_factor", GRID_FACTOR), (integer, "max_refinements", REFINEMENTS),
+                  (integer, "max_iterations", ITERATIONS), (number, "w", ARRIVAL_WEIGHT),
+                  (number, "arrival", TIME), (number, "radial_weight", COST_WEIGHT),
+                  (number, "margin", NODE_MARGIN), (number, "obstacle_margin", OBSTACLE_MARGIN),
+                  (number, "rest_speed", REST_SPEED))
+        for check, name, bounds in checks:
+            if getattr(self, name) is not None or name not in ("moving_order", "w", "arrival"):
+                check(getattr(self, name), name, bounds, PlanningError)
+        numbers_of(self.speed_weights, "speed_weights", 3, COST_WEIGHT, PlanningError)
 
 
 @dataclass
