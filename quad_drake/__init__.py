@@ -10,9 +10,11 @@ from importlib import import_module
 __version__ = "0.1.0"
 
 _HOMES = {
-    "quad_drake.vehicle": ("Vehicle", "ControlLimits", "DRAGANFLYER_V", "XPRO", "G", "get_vehicle"),
+    "quad_drake.vehicle": ("Vehicle", "VehicleParameters", "ControlLimits", "DRAGANFLYER_V", "XPRO", "G",
+                           "get_vehicle"),
     "quad_drake.dynamics": ("ControlModel", "FullModel", "Mixer", "Linearization", "linearize",
-                            "hover_linearization"),
+                            "hover_linearization", "hover_context", "linearize_system", "check_equilibrium",
+                            "NotAnEquilibriumError"),
     "quad_drake.dynamics.compiled": ("CompiledControlModel", "CompiledFullModel", "CompiledMixer"),
     "quad_drake.flatness": ("flat_to_state_input", "state_input_to_flat"),
     "quad_drake.systems.lqr": ("LqrTracker", "CompiledLqrTracker", "lqr_gain"),

@@ -63,7 +63,7 @@ from quad_drake.limits import (
     TOLERANCE,
     VISIBILITY,
 )
-from quad_drake.names import LINKS, MODELS, PLAN_METHODS, STATE_NAMES, WEIGHT_SETS
+from quad_drake.names import DEFAULT_WEIGHTS, LINKS, MODELS, PLAN_METHODS, STATE_NAMES, WEIGHT_SETS
 from quad_drake.rendezvous.law import SEPARATION_M, STEP_S, VISIBILITY_M
 from quad_drake.schema import (
     KeyPath,
@@ -162,7 +162,7 @@ class MissionWind(WindSpec):
 class ControlSpec:
     """How the mission is flown (also :class:`~quad_drake.diagrams.lqr_tracking.LqrConfig`'s defaults)."""
 
-    weights: str = setting("identity", kind="choice", choices=WEIGHT_SETS,
+    weights: str = setting(DEFAULT_WEIGHTS, kind="choice", choices=WEIGHT_SETS,
                            doc="LQR weights: thesis (eq. 4.8–4.10) or identity (Q = I12, R = I4, section 4.2.3)")
     delay_s: float = setting(0.1, kind="number", range=DELAY,
                              doc="delay between state measurement and control action (section 4.2.3)")

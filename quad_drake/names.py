@@ -15,6 +15,8 @@ LINKS = ("fixed", "bluetooth")
 """Measurement links: a fixed delay, or chapter 7's Bluetooth downlink."""
 WEIGHT_SETS = ("thesis", "identity")
 """LQR weight sets: eq. 4.8–4.10, and Q = I12, R = I4 (section 4.2.3)."""
+DEFAULT_WEIGHTS = "identity"
+"""The one default LQR weight set: ``lqr_gain``, ``LqrConfig`` and mission files (docs/decisions.md, LQR)."""
 PLAN_METHODS = ("output-space", "direct")
 """Planners: the output-space method (chapter 3) and Taranenko's direct method (chapter 5)."""
 CENTRES = ("exact", "thesis")

@@ -8,7 +8,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from quad_drake.dynamics.ports import check_vehicle, declare_state_outputs
+from quad_drake.dynamics.ports import check_vehicle, declare_state_outputs, finite_input
 from quad_drake.schema import numbers_of
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
 
@@ -80,8 +80,8 @@ def ControlModel_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            u = self._u.Eval(context)
-            wind = self._wind.Eval(context)
+            u = finite_input(self._u, context)
+            wind = finite_input(self._wind, context)
             with np.errstate(invalid="ignore"):  # Drake's symbolic sparsity probe, not a NaN
                 derivatives.get_mutable_vector().SetFromVector(control_model_derivatives(x, u, wind))
 

@@ -15,7 +15,7 @@ from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics import kinematics as kin
-from quad_drake.dynamics.ports import VehicleParameter, declare_state_outputs
+from quad_drake.dynamics.ports import VehicleParameter, declare_state_outputs, finite_input
 from quad_drake.dynamics.powerplant import rotor_speed, rotor_thrust, rotor_torque
 from quad_drake.schema import numbers_of
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
@@ -133,8 +133,8 @@ def FullModel_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             s = self._state(context)
-            volts = self._voltages.Eval(context)
-            wind = self._wind.Eval(context)
+            volts = finite_input(self._voltages, context)
+            wind = finite_input(self._wind, context)
             derivatives.get_mutable_vector().SetFromVector(
                 full_model_derivatives(self.vehicle_parameters(context), s, volts, wind)
             )

@@ -22,6 +22,17 @@ def declare_state_outputs(system, wind_port, calc_x, calc_position) -> None:
     )
 
 
+def finite_input(port, context):
+    """``port``'s value in ``context``; on floats, a ``ValueError`` naming the port when it is not
+    finite: Drake's integrator never returns from a step with NaN derivatives."""
+    value = port.Eval(context)
+    if value.dtype == float and not np.all(np.isfinite(value)):
+        system = port.get_system()
+        raise ValueError(f"{system.get_name() or type(system).__name__}: input {port.get_name()!r} must be finite, "
+                         f"got {value}")
+    return value
+
+
 def check_vehicle(vehicle) -> Vehicle:
     """``vehicle`` if it is a :class:`~quad_drake.vehicle.Vehicle` (validated when it was made), else
     a one-line ``ValueError``."""

@@ -9,7 +9,8 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics.linear import hover_linearization
-from quad_drake.names import WEIGHT_SETS
+from quad_drake.names import DEFAULT_WEIGHTS, WEIGHT_SETS
+from quad_drake.schema import show_value
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
 THESIS_Q = np.diag([1e-5, 1e-5, 1e-4, 1e-5, 1e-5, 1e-4, 1e-3, 1e-3, 1e-3, 1e-5, 1e-5, 1e-5])
@@ -26,6 +27,17 @@ LQR); their names are :data:`quad_drake.names.WEIGHT_SETS`."""
 assert tuple(WEIGHTS) == WEIGHT_SETS
 
 
+def check_gain(K) -> np.ndarray:
+    """``K`` as a 4×12 array of finite numbers, else a one-line ``ValueError`` naming ``K``."""
+    try:
+        gain = np.array(K, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"K must be a 4×12 matrix of numbers, got {show_value(K)}") from None
+    if gain.shape != (4, 12) or not np.all(np.isfinite(gain)):
+        raise ValueError(f"K must be a 4×12 matrix of finite numbers, got shape {gain.shape}")
+    return gain
+
+
 def weight_matrices(weights: str) -> tuple[np.ndarray, np.ndarray]:
     """``(Q, R)`` of a named weight set; raises ``ValueError`` naming the known sets."""
     try:
@@ -34,8 +46,9 @@ def weight_matrices(weights: str) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"unknown LQR weights {weights!r}; known: {', '.join(WEIGHTS)}") from None
 
 
-def lqr_gain(vehicle: Vehicle = DRAGANFLYER_V, weights: str = "thesis") -> np.ndarray:
-    """K (4×12) from Drake's ``LinearQuadraticRegulator`` on the hover linearisation (eq. 4.3–4.4)."""
+def lqr_gain(vehicle: Vehicle = DRAGANFLYER_V, weights: str = DEFAULT_WEIGHTS) -> np.ndarray:
+    """K (4×12) from Drake's ``LinearQuadraticRegulator`` on the hover linearisation (eq. 4.3–4.4);
+    the weights default as everywhere (:data:`~quad_drake.names.DEFAULT_WEIGHTS`)."""
     Q, R = weight_matrices(weights)
     lin = hover_linearization(vehicle)
     K, _ = LinearQuadraticRegulator(lin.A, lin.B, Q, R)
@@ -52,18 +65,16 @@ def LqrTracker_(T):
         constants (see :func:`quad_drake.diagrams.lqr_tracking.build_lqr_diagram`).
         """
 
-        def _construct(self, converter=None, K=None):
-            super().__init__(converter)
-            self.K = np.array(K, dtype=float)
-            if self.K.shape != (4, 12):
-                raise ValueError(f"K must be 4×12, got {self.K.shape}")
+        def _construct(self, K, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.K = check_gain(K)
             self._x = self.DeclareVectorInputPort("x", 12)
             self._x_ref = self.DeclareVectorInputPort("x_ref", 12)
             self._u_ref = self.DeclareVectorInputPort("u_ref", 4)
             self.DeclareVectorOutputPort("u", 4, self._calc_u)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, converter=converter, K=other.K)
+            Impl._construct(self, other.K, converter=converter)
 
         def _calc_u(self, context, output):
             x = self._x.Eval(context)
@@ -85,9 +96,7 @@ class CompiledLqrTracker(Diagram):
 
     def __init__(self, K):
         super().__init__()
-        self.K = np.array(K, dtype=float)
-        if self.K.shape != (4, 12):
-            raise ValueError(f"K must be 4×12, got {self.K.shape}")
+        self.K = check_gain(K)
         builder = DiagramBuilder()
         stack = builder.AddNamedSystem("stack_x_x_ref_u_ref", Multiplexer([12, 12, 4]))
         gain = builder.AddNamedSystem("feedback", MatrixGain(np.hstack([-self.K, self.K, np.eye(4)])))
