@@ -34,3 +34,10 @@ def test_readme_direct_method_example_plans_and_replans(capsys):
     assert namespace["plan"].success and namespace["again"].success
     assert abs(namespace["again"].t_final - 7.0) < 0.1
     assert capsys.readouterr().out.startswith("True")
+
+
+def test_readme_parameter_example_linearises_a_heavier_vehicle_at_hover(capsys):
+    namespace = {}
+    exec(compile(block("hover_context"), str(README), "exec"), namespace)
+    assert namespace["B"][5, 0] < 0  # more volts push up (z down)
+    assert "per volt" in capsys.readouterr().out
