@@ -8,7 +8,7 @@ chosen and justified in ``docs/decisions.md``; each field's doc gives its unit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from quad_drake.limits import VEHICLE_CONSTANT
@@ -145,11 +145,10 @@ class Vehicle:
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string, got {self.name!r}")
-        inertia = numbers_of(self.inertia, "inertia", 3, VEHICLE_CONSTANT)
-        object.__setattr__(self, "inertia", inertia)
+        number(self.mass, "mass", VEHICLE_CONSTANT)
+        object.__setattr__(self, "inertia", numbers_of(self.inertia, "inertia", 3, VEHICLE_CONSTANT))
         for name in VehicleParameters._fields[4:]:
             number(getattr(self, name), name, VEHICLE_CONSTANT)
-        number(self.mass, "mass", VEHICLE_CONSTANT)
         if not isinstance(self.limits, ControlLimits):
             raise ValueError(f"limits must be a ControlLimits, got {type(self.limits).__name__}")
 
@@ -158,16 +157,15 @@ class Vehicle:
         """The physical constants as floats, in the order of a Context's vehicle parameter."""
         return VehicleParameters(self.mass, *self.inertia, *(getattr(self, name) for name in VehicleParameters._fields[4:]))
 
-    def with_parameters(self, values) -> Vehicle:
-        """This vehicle (name and limits) with the physical constants ``values`` (13, the order of
-        :class:`VehicleParameters`), checked as at construction."""
-        p = VehicleParameters(*numbers_of(values, "vehicle parameters", len(VehicleParameters._fields)))
-        return replace(self, mass=p.mass, inertia=p.inertia, **{name: getattr(p, name) for name in p._fields[4:]})
 
-    max_voltage = property(lambda self: self.parameters.max_voltage, doc=VehicleParameters.max_voltage.__doc__)
-    disk_area = property(lambda self: self.parameters.disk_area, doc=VehicleParameters.disk_area.__doc__)
-    u1_max_static = property(lambda self: self.parameters.u1_max_static, doc=VehicleParameters.u1_max_static.__doc__)
-    hover_voltage = property(lambda self: self.parameters.hover_voltage, doc=VehicleParameters.hover_voltage.__doc__)
+def _derived(name: str) -> property:
+    """A :class:`Vehicle` property computed as :class:`VehicleParameters` computes it."""
+    return property(lambda vehicle: getattr(vehicle.parameters, name), doc=getattr(VehicleParameters, name).__doc__)
+
+
+for _name in ("max_voltage", "disk_area", "induced_velocity_coefficient", "thrust_per_speed_sq",
+              "profile_torque_coefficient", "u1_max_static", "hover_voltage"):
+    setattr(Vehicle, _name, _derived(_name))
 
 
 DRAGANFLYER_V = Vehicle(
