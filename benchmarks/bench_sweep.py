@@ -61,8 +61,9 @@ benchmark("sweep_1000_2workers", setup=sweep_runs, repeats=1, target="≥ 1.8× 
 
 
 # Issue 20 item 3: section 4.2.4's mass study (``sweeps/mass.toml``: mission ii-b, full model, 11
-# true masses) in-process, one worker: the flights a parameter sweep makes. Reported as flights per
-# second and as seconds per flight over the same run's ``sim_drake_cpp_15s``.
+# true masses) in-process, one worker: since issue 20 one diagram, the true mass set on each
+# flight's Context. Reported as flights per second and as seconds per flight over the same run's
+# ``sim_drake_cpp_15s`` (before/after figures: docs/decisions.md, "Vehicle parameters").
 MASS_SPEC = SPEC.parent / "mass.toml"
 
 
