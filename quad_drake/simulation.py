@@ -76,17 +76,14 @@ def simulate(system, x0, duration_s: float, accuracy: float = 1e-4, context=None
     number(period_s, "period_s", Range(0.0, None, lo_open=True))
     if isinstance(system, Diagram):
         flight = _AnyDiagram(system, state, period_s)
-    else:
-        flight = system
-    if x0 is not None or flight is system:
-        x0 = np.array(numbers_of(x0, "x0", 12))
+    else:  # a library diagram: it logs its state as "x"
+        flight, state, x0 = system, "x", np.array(numbers_of(x0, "x0", 12))
     simulator = flight_simulator(flight, x0, accuracy, context)
     context = simulator.get_mutable_context()
     start = time.perf_counter()
     try:
         simulator.Initialize()
-        sampled = flight.advance(simulator, duration_s) if flight is not system else \
-            simulator.AdvanceTo(duration_s)
+        sampled = flight.advance(simulator, duration_s) if flight is not system else simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
         raise FlightDivergedError(f"simulation failed at t = {context.get_time():.3f} s: {err}") from None
     wall = time.perf_counter() - start
@@ -94,14 +91,14 @@ def simulate(system, x0, duration_s: float, accuracy: float = 1e-4, context=None
     for name, logger in flight.loggers.items():
         log = logger.FindLog(context)
         signals[name], sample_times[name] = log.data().T.copy(), log.sample_times().copy()
-    if flight is not system and sampled is not None:
+    if state not in signals:  # sampled by _AnyDiagram.advance
         sample_times[state], signals[state] = sampled
-    t = sample_times["x" if flight is system else state]
+    t = sample_times[state]
     for name, (times, values) in flight.sensor_readings(context).items():
         signals[name], sample_times[name] = values, times
     sample_times = {name: times for name, times in sample_times.items()
                     if len(times) != len(t) or not np.array_equal(times, t)}
-    x = signals["x" if flight is system else state]
+    x = signals[state]
     if not np.all(np.isfinite(x)) or np.max(np.abs(x)) > DIVERGENCE_LIMIT:
         bad = int(np.argmax(~np.isfinite(x).all(axis=1) | (np.abs(x) > DIVERGENCE_LIMIT).any(axis=1)))
         raise FlightDivergedError(f"flight diverged: state out of range at t = {t[bad]:.2f} s")
@@ -131,6 +128,7 @@ class _AnyDiagram:
     def set_initial_state(self, context, x0) -> None:
         if x0 is None:
             return
+        x0 = np.array(numbers_of(x0, "x0", 12))
         if len(self.plants) != 1:
             raise ValueError(f"x0: the diagram must hold exactly one plant with set_state to start from x0, "
                              f"it holds {len(self.plants)}; pass x0=None and set the Context yourself")
@@ -138,8 +136,8 @@ class _AnyDiagram:
         plant.set_state(plant.GetMyMutableContextFromRoot(context), x0)
 
     def advance(self, simulator, duration_s):
-        """Fly to ``duration_s``; without a logger of the state, sample it every period (returns
-        ``(t, values)``, else None)."""
+        """Fly to ``duration_s``; without a logger of the state, sample it every period and return
+        ``(t, values)``."""
         if self.state in self.loggers:
             simulator.AdvanceTo(duration_s)
             return None
