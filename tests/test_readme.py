@@ -55,3 +55,10 @@ def test_the_module_table_names_every_module_and_only_real_ones():
     modules = [m.name for m in pkgutil.walk_packages(quad_drake.__path__, "quad_drake.") if not m.ispkg]
     missing = [m for m in modules if not any(m == n or m.startswith(n + ".") for n in named)]
     assert not missing, f"README's module table misses {missing}"
+
+
+def test_readme_parameter_example_linearises_a_heavier_vehicle_at_hover(capsys):
+    namespace = {}
+    exec(compile(block("hover_context"), str(README), "exec"), namespace)
+    assert namespace["B"][5, 0] < 0  # more volts push up (z down)
+    assert "per volt" in capsys.readouterr().out
