@@ -101,10 +101,11 @@ def test_sweep_flight_mass_runs_on_one_diagram_and_flies_the_true_mass():
 
     flight._sweep_diagram.cache_clear()
     light, heavy = sweep_flight("step-north", mass_kg=0.40), sweep_flight("step-north", mass_kg=0.50)
+    sweep_flight("step-north", mass_kg=0.40, seed=7)  # another realisation: the same diagram too
     assert flight._sweep_diagram.cache_info().misses == 1
     assert light["final_position_error_m"] != heavy["final_position_error_m"]
     # The same flight as the diagram built with the heavier vehicle (the path before issue 20).
-    config, _ = flight._sweep_diagram("step-north", "full", 0, None, None, None, None, None, None)
+    config, _ = flight._sweep_diagram("step-north", "full", None, None, None, None, None, None)
     mission, _ = flight._mission_and_plan("step-north")
     rebuilt = build_lqr_diagram(replace(config, plant_vehicle=replace(DRAGANFLYER_V, mass=0.50)))
     log = simulate(rebuilt, mission.start.state(), mission.duration_s)
