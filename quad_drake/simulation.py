@@ -83,7 +83,8 @@ def simulate(system, x0, duration_s: float, accuracy: float = 1e-4, seed: int | 
     ``system`` is a diagram from :mod:`quad_drake.diagrams` (``built.set_initial_state(context,
     x0)`` starts it: for an LQR diagram the wind starts blowing at t = 0 on a vehicle at rest in
     still air; the delay line starts filled with ``x0``), or any Drake Diagram: then ``x0`` (or
-    None: the Context as given) is set on its one plant (a subsystem with ``set_state``), every
+    None: the Context as given) is set on its one plant (the subsystem with continuous state and
+    ``set_state``), every
     ``VectorLogSink`` in it is a signal named after the output port it logs, and without one
     logging the output port ``state`` that port is sampled every ``period_s``; steps are at most
     ``period_s``. ``progress(t_s, duration_s)`` (optional) is called as the simulation advances
@@ -163,7 +164,8 @@ class _AnyDiagram:
         for (sink, _), (source, port) in diagram.connection_map().items():
             if isinstance(sink, VectorLogSink):
                 self.loggers[source.get_output_port(port).get_name()] = sink
-        self.plants = [s for s in diagram.GetSystems() if hasattr(s, "set_state")]
+        # the plant: continuous state and set_state (a delay line has set_state too, but discrete state)
+        self.plants = [s for s in diagram.GetSystems() if hasattr(s, "set_state") and s.num_continuous_states()]
         if state not in self.loggers and not diagram.HasOutputPort(state):
             raise ValueError(f"state: the diagram has no logger of a port {state!r} and no output port "
                              f"{state!r}; its outputs: {[diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]}")
