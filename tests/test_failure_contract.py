@@ -95,9 +95,14 @@ def test_an_unexpected_error_without_an_output_directory_logs_to_the_temp_dir(tm
 
 @pytest.mark.parametrize("delay_s", [0.8, 1.5, 3.0])
 def test_ctrl_c_during_start_up_is_one_line_and_exit_130(delay_s, tmp_path):
-    process = subprocess.Popen([*CLI, "fly", "i-a", "--out", str(tmp_path / "f")], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    time.sleep(delay_s)  # importing Drake, scipy and matplotlib takes several seconds
+    # mission i-a flown for 600 s on the Python full model: 15 s here, so that a signal at 3 s
+    # still falls before the outputs on a machine several times faster (i-a itself took 2.8 s)
+    long = tmp_path / "long.toml"
+    long.write_text((MISSIONS_DIR / "i-a.toml").read_text().replace("duration_s = 7.0", "duration_s = 600.0"))
+    process = subprocess.Popen([*CLI, "fly", str(long), "--model", "full", "--form", "python",
+                                "--out", str(tmp_path / "f")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    time.sleep(delay_s)  # importing Drake, scipy and matplotlib takes about a second; then the flight
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=60)
     assert (process.returncode, stderr) == (130, "quad-drake: interrupted\n")
