@@ -41,6 +41,7 @@ from quad_drake.limits import CONTROL_PERIOD, DELAY, SEED
 from quad_drake.missions import ControlSpec
 from quad_drake.names import FORMS, LINKS, MODELS
 from quad_drake.schema import integer, number, numbers_of
+from quad_drake.systems.abstract_ports import check_abstract_connections
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
 from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
 from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
@@ -286,5 +287,6 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
+    check_abstract_connections(diagram)
     diagram.set_name(diagram_name)
     return LqrDiagram(diagram, plant, delay, loggers, config, holds, parts, sensor_logs)

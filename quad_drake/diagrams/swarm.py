@@ -43,6 +43,7 @@ from quad_drake.online.rendezvous import (
 from quad_drake.online.switch import SwitchConfig
 from quad_drake.planning.problem import PlanFailedError
 from quad_drake.rendezvous.law import SEPARATION_M, CircumcenterLaw
+from quad_drake.systems.abstract_ports import check_abstract_connections
 
 DECISION_PERIOD_S = 0.1
 """Each vehicle's update switch and trajectory generator decide at 10 Hz (the thesis's MBPC
@@ -124,6 +125,7 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
     for vehicle in vehicles:
         builder.Connect(positions.get_output_port(0), vehicle.diagram.GetInputPort("swarm_positions"))
     diagram = builder.Build()
+    check_abstract_connections(diagram)
     diagram.set_name(f"swarm_{n}_{config.model}")
     return SwarmDiagram(diagram, vehicles, law, starts, int(steps), config)
 

@@ -22,7 +22,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 from quad_drake.flatness import FlatnessSingularityError
 from quad_drake.limits import LATENCY
 from quad_drake.online.switch import KEEP, Decision
+from quad_drake.online.world import World
 from quad_drake.planning.problem import PlanFailedError, PlanningError
+from quad_drake.systems.abstract_ports import declare_typed_input, eval_typed
 from quad_drake.vehicle import G
 
 
@@ -157,7 +159,7 @@ class TrajectoryGenerator(LeafSystem):
         self.planner, self.period_s, self.latency_s, self.retry_s = planner, float(period_s), latency_s, retry_s
         self.sample_period_s = self.period_s if sample_period_s is None else float(sample_period_s)
         self._x = self.DeclareVectorInputPort("x", 12)
-        self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
+        self._world = declare_typed_input(self, "world", World((), None, 0.0))
         self._decision = self._declare_decision_input()
         start = first if isinstance(first, Active) else Active(first, float(first.start_time), first_world)
         self._state = self.DeclareAbstractState(AbstractValue.Make(GeneratorState(start, flown=(start,))))
@@ -178,7 +180,7 @@ class TrajectoryGenerator(LeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period_s, offset_s, self._update)
 
     def _declare_decision_input(self):
-        return self.DeclareAbstractInputPort("decision", AbstractValue.Make(KEEP))
+        return declare_typed_input(self, "decision", KEEP)
 
     def _calc_ref(self, context, value):
         active = context.get_abstract_state(self._state).get_value().active
@@ -211,7 +213,7 @@ class TrajectoryGenerator(LeafSystem):
 
     def decision(self, context, t: float, old: GeneratorState) -> Decision:
         """What to do at ``t``: the switch's decision, throttled after a failure."""
-        decision = self._decision.Eval(context)
+        decision = eval_typed(self._decision, context)
         if decision.reason is None or decision.threat:
             return decision
         last = old.records[-1] if old.records else None
@@ -257,7 +259,7 @@ class TrajectoryGenerator(LeafSystem):
         return result is not None and result.feasible, "kept reference"
 
     def _replan(self, context, t, old: GeneratorState, decision: Decision) -> GeneratorState:
-        world = self._world.Eval(context)
+        world = eval_typed(self._world, context)
         result, wall, message = self._solve(context, t, old.active, world, decision)
         accepted, refused = self._accept(result, wall)
         latency = 0.0 if self.latency_s is None else (wall if self.latency_s == "measured" else float(self.latency_s))
@@ -292,7 +294,7 @@ class TrajectoryGenerator(LeafSystem):
         if active.hover is not None:
             return active
         x = np.array(self._x.Eval(context))
-        return hover_at(x[:3], context.get_time(), self._world.Eval(context), yaw=x[8])
+        return hover_at(x[:3], context.get_time(), eval_typed(self._world, context), yaw=x[8])
 
 
 class MbpcController(TrajectoryGenerator):

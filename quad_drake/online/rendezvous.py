@@ -40,6 +40,7 @@ from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner
 from quad_drake.planning.feasibility import dense_samples
 from quad_drake.planning.problem import PlanFailedError, PlanningProblem
 from quad_drake.rendezvous.law import CircumcenterLaw, in_sight
+from quad_drake.systems.abstract_ports import eval_typed
 from quad_drake.vehicle import G
 
 GIVE_WAY = "give way"
@@ -246,7 +247,7 @@ class RendezvousSwitch(UpdateSwitch):
 
     def _decide(self, context, output):
         output.set_value(self.decide_with(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
-                                          self._world.Eval(context), self._active.Eval(context),
+                                          eval_typed(self._world, context), eval_typed(self._active, context),
                                           neighbours_in_view(self._view.Eval(context), self.index,
                                                              self.visibility_m)))
 
@@ -289,7 +290,7 @@ class RendezvousGenerator(TrajectoryGenerator):
     at (both recorded as re-plans with outcome ``"hover"``)."""
 
     def _replan(self, context, t, old: GeneratorState, decision: Decision) -> GeneratorState:
-        world = self._world.Eval(context)
+        world = eval_typed(self._world, context)
         if decision.reason == GIVE_WAY:
             active = self._hover(context, old.active)
             record = GiveWayRecord(t_s=t, reason=decision.reason, detail=decision.detail, outcome="hover",

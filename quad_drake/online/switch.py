@@ -26,7 +26,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quad_drake.online.world import World
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, violations
+from quad_drake.systems.abstract_ports import declare_typed_input, eval_typed
 
 
 @dataclass(frozen=True)
@@ -77,13 +79,15 @@ class UpdateSwitch(LeafSystem):
         self.config = config
         self._x = self.DeclareVectorInputPort("x", 12)
         self._x_ref = self.DeclareVectorInputPort("x_ref", 12)
-        self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
-        self._active = self.DeclareAbstractInputPort("active", AbstractValue.Make(object()))
+        from quad_drake.online.generator import Active  # the generator imports Decision from here
+
+        self._world = declare_typed_input(self, "world", World((), None, 0.0))
+        self._active = declare_typed_input(self, "active", Active(None, 0.0))
         self.DeclareAbstractOutputPort("decision", lambda: AbstractValue.Make(KEEP), self._decide)
 
     def _decide(self, context, output):
         output.set_value(self.decide(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
-                                     self._world.Eval(context), self._active.Eval(context)))
+                                     eval_typed(self._world, context), eval_typed(self._active, context)))
 
     def decide(self, t: float, x, x_ref, world, active) -> Decision:
         """The decision at ``t`` for the measured state ``x`` and the reference's ``x_ref`` (12
