@@ -188,7 +188,7 @@ def test_a_failed_write_keeps_the_previous_directory(tmp_path):
         (tmp / "summary.json").write_text("old")
     previous = flight_files(out)
     assert set(previous) == {"summary.json", MARKER}
-    with pytest.raises(RuntimeError), replaced_directory(out) as tmp:
+    with pytest.raises(RuntimeError, match="a figure failed"), replaced_directory(out) as tmp:
         (tmp / "summary.json").write_text("new")
         raise RuntimeError("a figure failed")
     assert flight_files(out) == previous

@@ -390,10 +390,9 @@ def test_the_largest_accepted_plans_fit_in_4_gb(tmp_path, options):
 
     done = subprocess.run([sys.executable, "-m", "quad_drake.cli", "plan", str(mission), *options,
                            "--out", str(tmp_path / "fig")], preexec_fn=limit, capture_output=True, text=True,
-                          timeout=600)
-    assert done.returncode in (0, 1), done.stderr[-2000:]
-    assert "Traceback" not in done.stderr and "MemoryError" not in done.stderr
-    assert "longest: " in done.stdout
+                          timeout=300)  # 3-4 s and 0.2-0.4 GB here
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.startswith("longest: feasible: feasible on the dense grid"), done.stdout
 
 
 @seed(20261218)

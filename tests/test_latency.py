@@ -82,12 +82,14 @@ def test_zero_delay_is_a_zero_order_hold():
 
 
 @pytest.mark.parametrize(
-    "kwargs",
-    [dict(delay_s=0.105, sample_period_s=0.01), dict(delay_s=-0.1), dict(sample_period_s=0.0),
-     dict(sample_period_s=-0.01), dict(delay_s=0.1, sample_period_s=0.03)],
+    ("kwargs", "message"),
+    [(dict(delay_s=0.105, sample_period_s=0.01), r"delay_s = 0.105 s is not a whole number of sample periods"),
+     (dict(delay_s=-0.1), "delay_s must be >= 0"), (dict(sample_period_s=0.0), "sample_period_s must be > 0"),
+     (dict(sample_period_s=-0.01), "sample_period_s must be > 0"),
+     (dict(delay_s=0.1, sample_period_s=0.03), r"delay_s = 0.1 s is not a whole number .*\(0.03 s\)")],
 )  # fmt: skip
-def test_bad_delays_raise(kwargs):
-    with pytest.raises(ValueError):
+def test_bad_delays_raise(kwargs, message):
+    with pytest.raises(ValueError, match=message):
         measurement_delay(2, **kwargs)
 
 
@@ -163,12 +165,16 @@ def test_bluetooth_sample_offset_samples_after_the_instant():
 
 
 @pytest.mark.parametrize(
-    "kwargs",
-    [dict(latency_s=-0.01), dict(jitter_s=0.06), dict(jitter_s=0.05), dict(jitter_s=-0.001),
-     dict(sample_period_s=0.0), dict(sample_period_s=-1.0), dict(sample_offset_s=0.05)],
+    ("kwargs", "message"),
+    [(dict(latency_s=-0.01), "latency_s must be >= 0"),
+     (dict(jitter_s=0.06), "jitter_s must be >= 0 and < latency_s, got jitter 0.06"),
+     (dict(jitter_s=0.05), "jitter_s must be >= 0 and < latency_s, got jitter 0.05"),
+     (dict(jitter_s=-0.001), "jitter_s must be >= 0 and < latency_s, got jitter -0.001"),
+     (dict(sample_period_s=0.0), "sample_period_s must be > 0"), (dict(sample_period_s=-1.0), "sample_period_s must be > 0"),
+     (dict(sample_offset_s=0.05), r"sample_offset_s must be in \[0, period\)")],
 )  # fmt: skip
-def test_bluetooth_bad_arguments_raise(kwargs):
-    with pytest.raises(ValueError):
+def test_bluetooth_bad_arguments_raise(kwargs, message):
+    with pytest.raises(ValueError, match=message):
         BluetoothLink(2, **kwargs)
 
 

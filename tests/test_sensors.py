@@ -67,11 +67,11 @@ def run(config=SensorConfig(), seed=0, x=HOVER, force=(0.0, 0.0, -G), rotors=(15
 
 
 def test_config_validates():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="sample_rate_hz must be > 0"):
         SensorConfig(sample_rate_hz=0.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="gyro_noise_std must be >= 0"):
         SensorConfig(gyro_noise_std=-1.0)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="filter_hold must be 'zoh' or 'foh', got 'linear'"):
         SensorConfig(filter_hold="linear")
     assert SensorConfig().sample_period_s == pytest.approx(0.05)
 

@@ -43,7 +43,10 @@ class SwitchConfig:
     threat_horizon_s: float = 1.0
     """A violation less than this far ahead (s) is an immediate threat: hover."""
     retry_s: float = 0.5
-    """After a failed re-plan the same reason asks again only after this long (s)."""
+    """After a failed re-plan the same reason is acted on again only after this long (s). The
+    switch keeps no history (its decisions are functions of its inputs): the trajectory
+    generator, which holds the re-plans in its state, applies it (``TrajectoryGenerator``'s
+    ``retry_s``); it is configured here beside the thresholds whose decisions it spaces."""
 
     def __post_init__(self):
         for name in ("margin_m", "drift_m", "threat_horizon_s", "retry_s"):

@@ -152,10 +152,6 @@ class Environment(LeafSystem):
                 new = _stamp(new, old, context.get_time())
             state.get_mutable_abstract_state(self._state).set_value(new)
 
-    def set_world(self, context, world: World) -> None:
-        """Start a flight knowing ``world`` (in this system's ``context``)."""
-        context.get_mutable_abstract_state(self._state).set_value(world)
-
 
 def _stamp(new: World, old: World, t: float) -> World:
     """``new`` with the time of each newly sensed obstacle's detection filled in."""
