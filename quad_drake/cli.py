@@ -37,6 +37,7 @@ from quad_drake.limits import (
     DIRECT_ORDER,
     GRID,
     LATENCY,
+    MARGIN_PERIOD,
     MAX_RUNS,
     NODES,
     ORDER,
@@ -353,6 +354,28 @@ def cmd_envelope(args) -> int:
     return 0
 
 
+def cmd_latency(args) -> int:
+    from quad_drake.analysis.latency_margin import latency_study, margin_table, radius_curve
+    from quad_drake.atomic import write_json_atomic
+    from quad_drake.names import MODELS, WEIGHT_SETS
+    from quad_drake.plots import plot_latency_margin
+
+    json_path = _output_file(args.json)
+    out = _output_dir(args, Path(args.out))
+    weights = WEIGHT_SETS if args.weights is None else (args.weights,)
+    models = MODELS if args.model is None else (args.model,)
+    cases = latency_study(weights, models, args.period)
+    curves = {f"{c.weights}, {c.model}": radius_curve(c.weights, c.model, c.period_s) for c in cases}
+    out.mkdir(parents=True, exist_ok=True)
+    figure = plot_latency_margin(out / "latency_margin.png", curves,
+                                 {f"{c.weights}, {c.model}": c.margin_s for c in cases}, args.period)
+    if json_path is not None:
+        write_json_atomic(json_path, {"cases": [c.to_json() for c in cases]})
+    print(margin_table(cases))
+    print(f"figure: {figure}", file=sys.stderr)
+    return 0 if all(c.bracketed or c.margin_s is None for c in cases) else 1
+
+
 def cmd_diagrams(args) -> int:
     from quad_drake.diagrams.export import DIAGRAMS_DIR, write_diagrams
 
@@ -481,6 +504,17 @@ def build_parser() -> argparse.ArgumentParser:
     envelope.add_argument("--json", help="write the report as JSON here")
     envelope.add_argument("--out", default="out/envelope", help="figure directory (default out/envelope)")
     envelope.set_defaults(run=cmd_envelope)
+
+    latency = sub.add_parser("latency", help="latency margin of the LQR hover loop (sections 4.2.3, 7.2.2): the "
+                                             "largest stable measurement delay, bracketed by flights")
+    latency.add_argument("--weights", choices=["thesis", "identity"], default=None,
+                         help="LQR weights (default: both)")
+    latency.add_argument("--model", choices=["control", "full"], default=None, help="plant (default: both)")
+    latency.add_argument("--period", type=cli_type(MARGIN_PERIOD), default=0.05,
+                         help=f"control period (s), {MARGIN_PERIOD} (default 0.05, the 20 Hz loop)")
+    latency.add_argument("--json", help="write the cases (margin_s per case, the bracketing flights) as JSON here")
+    latency.add_argument("--out", default="out/latency", help="figure directory (default out/latency)")
+    latency.set_defaults(run=cmd_latency)
 
     rendezvous = sub.add_parser("rendezvous", help="chapter 6: rendezvous of several vehicles by the circumcentre law")
     rendezvous.add_argument("case", help=f"test case {', '.join(TEST_CASES)} (Tables 6.1, 6.3, 6.7), or a "

@@ -47,6 +47,9 @@ A zero or negative mass is no vehicle (a flight of -0.4 kg was once 'ok')."""
 CONTROL_PERIOD = closed(1e-3, 1.0, "s")
 """The controller's sampling period: 1 Hz to 1 kHz (the thesis's is 20 Hz, section 7.2.1); a zero
 period ends the process inside Drake (a zero-period ZeroOrderHold)."""
+MARGIN_PERIOD = closed(0.01, 0.5, "s")
+"""Control period of a latency-margin study: below 10 ms its companion matrix over the delay
+line (12 states per period of delay) outgrows a quick eigenvalue solve."""
 
 # -- planner options ------------------------------------------------------------------------------
 NODE_MARGIN = closed(0.0, 1.0)

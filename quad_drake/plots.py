@@ -330,3 +330,19 @@ def plot_total_distance(times, d_t, step_times, floor_m: float, path: Path, titl
     ax.legend(loc="best", fontsize=8)
     ax.grid(True, alpha=0.3)
     return save_figure(fig, path)
+
+
+def plot_latency_margin(path: Path, curves: dict, margins: dict, period_s: float) -> Path:
+    """The sampled hover loop's spectral radius against the measurement delay, one curve per
+    ``label: (delays, radii)``, each margin (``label: seconds``) marked."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, (delays, radii) in curves.items():
+        line, = ax.plot(delays, radii, label=label)
+        if margins.get(label) is not None:
+            ax.axvline(margins[label], color=line.get_color(), ls=":", lw=1)
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.set_xlabel("measurement delay (s)")
+    ax.set_ylabel("spectral radius of the sampled loop")
+    ax.set_title(f"LQR hover loop: latency margin (T = {period_s:g} s; dotted: the margins)")
+    ax.legend()
+    return save_figure(fig, path)
