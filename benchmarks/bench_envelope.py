@@ -3,7 +3,8 @@
 * ``envelope_linear_thesis`` and ``envelope_linear_identity`` time
   :func:`~quad_drake.analysis.envelope.envelope` on the command's 61 × 61 grid (both readings and
   the disk fit; no figures, no nonlinear check). Target ≤ 5 s each.
-* ``envelope_nonlinear_thesis`` times the ring check of ``quad-drake envelope --nonlinear`` for the
+* ``envelope_nonlinear_thesis`` times the ring check
+  (:func:`~quad_drake.analysis.ring_check.nonlinear_check`) of ``quad-drake envelope --nonlinear`` for the
   thesis weights (rings 10..80° × 8 directions, 600 s flights) on 2 local workers: 64 runs, of
   which mirror images share a flight (24 flights), each stopped once its verdict is clear. Target
   ≤ 2 min; it reports the flights, how many stopped early, the mean simulated seconds per flight
@@ -12,7 +13,8 @@
 Each reports its ratio to ``sim_drake_cpp_15s``, timed alongside it in the same run.
 """
 
-from quad_drake.analysis.envelope import DEFAULT_DURATION_S, envelope, nonlinear_check
+from quad_drake.analysis.envelope import envelope
+from quad_drake.analysis.ring_check import DEFAULT_DURATION_S, nonlinear_check
 from quad_drake.benchmarks import benchmark, relative_to
 
 GRID = 61
@@ -40,14 +42,15 @@ for _weights in ("thesis", "identity"):
 
 
 def _nonlinear_check(results):
-    rows = _last["envelope_nonlinear_thesis"]
-    flights = sum(row["flights"] for row in rows)
+    rings = _last["envelope_nonlinear_thesis"]
+    flights = sum(ring.flights for ring in rings)
     extra = {
-        "ring_runs": sum(row["runs"] for row in rows),
+        "ring_runs": sum(ring.runs for ring in rings),
         "flights": flights,
-        "stopped_early": sum(row["stopped_early"] for row in rows),
-        "mean_flown_s": sum(row["flown_s"] for row in rows) / flights,
-        **{verdict: sum(row[verdict] for row in rows) for verdict in ("recovered", "returning", "diverged")},
+        "stopped_early": sum(ring.stopped_early for ring in rings),
+        "mean_flown_s": sum(ring.flown_s for ring in rings) / flights,
+        **{verdict: sum(getattr(ring, verdict) for ring in rings)
+           for verdict in ("recovered", "returning", "diverged")},
     }
     return extra, results["envelope_nonlinear_thesis"]["median_s"] <= NONLINEAR_TARGET_S
 

@@ -331,7 +331,7 @@ def cmd_swarms(args) -> int:
 
 
 def cmd_envelope(args) -> int:
-    from quad_drake.analysis.envelope import envelope_report
+    from quad_drake.analysis.envelope_report import envelope_report
     from quad_drake.atomic import write_json_atomic
 
     if args.scheduler is not None:
@@ -345,11 +345,11 @@ def cmd_envelope(args) -> int:
     report = envelope_report(args.weights, path_prefix=out / args.weights, n=args.grid, nonlinear=args.nonlinear,
                              workers=args.workers, scheduler=args.scheduler, progress=True)
     if json_path is not None:
-        write_json_atomic(json_path, report)
-    print(f"weights {args.weights}: r_s = {report['r_s_deg']} deg ({' and '.join(report['checks'])} checks)")
+        write_json_atomic(json_path, report.to_json())
+    print(f"weights {args.weights}: r_s = {report.r_s_deg} deg ({' and '.join(report.checks)} checks)")
     if args.nonlinear:
-        print(report["comparison_text"])
-    print(f"figures: {', '.join(report['figures'])}", file=sys.stderr)
+        print(report.comparison_text)
+    print(f"figures: {', '.join(report.figures)}", file=sys.stderr)
     return 0
 
 

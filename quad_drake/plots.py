@@ -1,7 +1,10 @@
-"""Matplotlib figures of flights and plans, saved as PNG (the CLI runs matplotlib headless: Agg)."""
+"""Matplotlib figures of flights, plans and the stability envelope, saved as PNG (the CLI runs
+matplotlib headless: Agg). Presentation only: every figure takes arrays, mappings or results of
+the layers below, never an analysis object (the layer contract, docs/architecture.md)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -329,4 +332,116 @@ def plot_total_distance(times, d_t, step_times, floor_m: float, path: Path, titl
     ax.set_title(title or "Total distance between vehicles")
     ax.legend(loc="best", fontsize=8)
     ax.grid(True, alpha=0.3)
+    return save_figure(fig, path)
+
+
+# --------------------------------------------------------------------------------------------
+# Stability envelope, Fig. 4.5–4.6 (section 4.2.2)
+# --------------------------------------------------------------------------------------------
+
+
+def _disk_xy(r):
+    a = np.linspace(0, 2 * math.pi, 361)
+    return np.degrees(r * np.cos(a)), np.degrees(r * np.sin(a))
+
+
+_RUN_STYLE = {
+    "recovered": ("o", "tab:green", "recovered"),
+    "returning": ("^", "tab:orange", "still returning"),
+    "failed": ("x", "tab:red", "not recovered / diverged"),
+}
+
+
+def _contour_panel(ax, theta, phi, abscissa, r_s, rings=None):
+    th, ph = np.degrees(theta), np.degrees(phi)
+    stable = abscissa["worst"] < 0.0
+    ax.contourf(th, ph, stable.T.astype(float), levels=[0.5, 1.5], colors=["#cde7cd"])
+    styles = {"worst": ("k", "-"), "hover": ("tab:blue", "--")}
+    for name, (colour, ls) in styles.items():
+        ax.contour(th, ph, abscissa[name].T, levels=[0.0], colors=colour, linestyles=ls, linewidths=1.2)
+        r = r_s[name]
+        ax.plot(*_disk_xy(r), color="tab:red" if name == "worst" else "tab:orange", ls=ls,
+                label=f"$S_c$ ({name}): $r_s$ = {math.degrees(r):.1f}°")  # fmt: skip
+    ax.plot([], [], "k-", label="boundary of S (all u1)")
+    ax.plot([], [], color="tab:blue", ls="--", label="boundary at u1 = g")
+    if rings:
+        for ring in rings:
+            for run in ring["runs_detail"]:
+                key = "recovered" if run["recovered"] else "returning" if run.get("returning") else "failed"
+                marker, colour, _ = _RUN_STYLE[key]
+                ax.plot(run["theta0_deg"], run["phi0_deg"], marker, color=colour, ms=4, mew=1.2)
+        for marker, colour, label in _RUN_STYLE.values():
+            ax.plot([], [], marker, color=colour, ms=4, label=f"nonlinear: {label}")
+    ax.set_aspect("equal")
+    ax.set_xlabel("pitch θ (deg)")
+    ax.set_ylabel("roll φ (deg)")
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+
+
+def plot_envelope(path, weights: str, theta, phi, abscissa, r_s, rings=None) -> Path:
+    """One PNG: Fig. 4.5 (worst-case spectral abscissa over θ, φ as a heat map) and Fig. 4.6
+    (the stable set's contour with the fitted disk r_s, both readings).
+
+    ``theta``, ``phi``: the grid (rad); ``abscissa``: reading (``"worst"``, eq. 4.12, and
+    ``"hover"``) → spectral abscissa of ``A − B K`` (1/s), ``[i, j]`` at ``theta[i]``, ``phi[j]``;
+    ``r_s``: reading → disk radius (rad, eq. 4.13). With ``rings`` (the ring check's rows as JSON:
+    ``radius_deg``, ``runs``, ... and ``runs_detail`` with each run's ``theta0_deg``,
+    ``phi0_deg``, ``recovered``, ``returning``) the initial attitudes flown are marked on the
+    contour. ``EnvelopeResult.plot_data()`` gives the arguments after ``path``."""
+    from matplotlib.colors import TwoSlopeNorm
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    th, ph = np.degrees(theta), np.degrees(phi)
+    a = abscissa["worst"]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5.2))
+    vmin, vmax = float(a.min()), float(a.max())
+    norm = TwoSlopeNorm(vcenter=0.0, vmin=min(vmin, -1e-12), vmax=max(vmax, 1e-12))
+    mesh = ax1.pcolormesh(th, ph, a.T, shading="auto", cmap="RdBu_r", norm=norm)
+    ax1.contour(th, ph, a.T, levels=[0.0], colors="k", linewidths=1.0)
+    ticks = np.unique(np.concatenate([np.linspace(norm.vmin, 0.0, 4), np.linspace(0.0, norm.vmax, 5)]))
+    bar = fig.colorbar(mesh, ax=ax1, ticks=ticks, label="spectral abscissa α(A − BK) (1/s), worst over u1")
+    bar.ax.set_yticklabels([f"{t:.2g}" for t in ticks])
+    ax1.set_aspect("equal")
+    ax1.set_xlabel("pitch θ (deg)")
+    ax1.set_ylabel("roll φ (deg)")
+    ax1.set_title(f"Fig. 4.5: stability surface ({weights} weights)")
+    _contour_panel(ax2, theta, phi, abscissa, r_s, rings)
+    ax2.set_title("Fig. 4.6: stability region S and disk $S_c$")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_nonlinear(path, weights: str, theta, phi, abscissa, r_s, rings) -> Path:
+    """One PNG: the stable set with the nonlinear initial attitudes marked, and the recovery
+    fraction per ring against radius with both r_s (arguments as :func:`plot_envelope`'s;
+    ``rings`` also give ``recovery_fraction``, ``returning``, ``diverged``, ``flights``,
+    ``stopped_early``, ``flown_s``, ``model``, ``delay_s`` and ``duration_s``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5.2))
+    _contour_panel(ax1, theta, phi, abscissa, r_s, rings)
+    ax1.set_title(f"Nonlinear recovery from tilted attitudes ({weights} weights)")
+    radii = [ring["radius_deg"] for ring in rings]
+    ax2.plot(radii, [ring["recovery_fraction"] for ring in rings], "o-", label="recovered")
+    ax2.plot(radii, [ring["returning"] / ring["runs"] for ring in rings], "^-.", label="still returning")
+    ax2.plot(radii, [ring["diverged"] / ring["runs"] for ring in rings], "s--", label="diverged")
+    for name, colour in (("worst", "tab:red"), ("hover", "tab:orange")):
+        ax2.axvline(math.degrees(r_s[name]), color=colour, ls=":", label=f"r_s ({name})")
+    ax2.set_ylim(-0.05, 1.05)
+    ax2.set_xlabel("initial tilt radius √(θ0² + φ0²) (deg)")
+    ax2.set_ylabel("fraction of directions")
+    if rings:
+        r0 = rings[0]
+        ax2.set_title(f"{r0['model']} model, delay {r0['delay_s']} s, {r0['duration_s']:g} s flights")
+        runs = sum(ring["runs"] for ring in rings)
+        flights = sum(ring["flights"] for ring in rings)
+        stopped = sum(ring["stopped_early"] for ring in rings)
+        mean = sum(ring["flown_s"] for ring in rings) / flights
+        fig.suptitle(f"Checks: linear and nonlinear. Nonlinear check: {runs} runs, {flights} flights (mirror images "
+                     f"share one),\n{stopped} stopped early once the verdict was clear (recovered, returning or "
+                     f"diverged); mean {mean:.0f} s flown of {r0['duration_s']:g} s", fontsize=10)
+    ax2.legend(loc="best", fontsize=8)
+    ax2.grid(True, alpha=0.3)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     return save_figure(fig, path)

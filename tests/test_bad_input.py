@@ -154,7 +154,7 @@ def test_a_ring_flight_sweep_with_a_zero_control_period_gives_an_error_row():
     out = survive("""
         from quad_drake.analysis.sweep import run_sweep
         table = run_sweep([{"run": 0, "theta0_rad": 0.1, "phi0_rad": 0.0, "control_period_s": 0.0}],
-                          workers=1, progress=False, function="quad_drake.analysis.envelope:ring_flight")
+                          workers=1, progress=False, function="quad_drake.analysis.ring_check:ring_flight")
         print(bool(table["ok"][0]), table["error"][0])
     """)
     assert out.startswith("False") and "control_period_s" in out

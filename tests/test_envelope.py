@@ -11,22 +11,19 @@ import pytest
 
 from quad_drake.analysis.envelope import (
     READINGS,
-    RING_FUNCTION,
     closed_form_ab,
-    compare,
     envelope,
-    envelope_report,
     fit_disk,
     mirror_symmetric,
-    nonlinear_check,
     operating_point,
-    plot_envelope,
-    ring_flight,
     spectral_abscissa,
 )
+from quad_drake.analysis.envelope_report import envelope_report
+from quad_drake.analysis.ring_check import RING_FUNCTION, compare, nonlinear_check, ring_flight
 from quad_drake.analysis.sweep import run_sweep
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.linear import linearize
+from quad_drake.plots import plot_envelope
 from quad_drake.simulation import FlightDivergedError, simulate
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, G
@@ -83,7 +80,7 @@ def test_hover_is_stable_and_both_readings_have_a_disk(results, weights):
     # Stable for all u1 is the stricter reading.
     assert result.r_s("worst") <= result.r_s("hover")
     assert np.all(result.abscissa["worst"] >= result.abscissa["hover"] - 1e-12)
-    json.dumps(result.to_dict())
+    json.dumps(result.to_json())
 
 
 def test_thesis_weights_reproduce_the_thesis_disk(results):
@@ -182,6 +179,7 @@ def full_length_verdict(weights, theta0, phi0, duration, delay_s=0.0, final=None
 
 
 def verdict(run):
+    """The verdict of a :func:`ring_flight` result, as :attr:`RingRun.verdict` gives a ring's run's."""
     return ("diverged" if run["diverged"] else "recovered" if run["recovered"]
             else "returning" if run["returning"] else "not recovered")  # fmt: skip
 
@@ -247,20 +245,20 @@ def test_a_mirrored_tilt_flies_the_mirror_image_of_the_flight(weights):
 def test_only_the_control_model_shares_flights_between_mirror_images():
     control = nonlinear_check("identity", radii_deg=(20,), directions=4, duration=5.0)[0]
     full = nonlinear_check("identity", radii_deg=(20,), directions=2, duration=5.0, model="full")[0]
-    assert (control["runs"], control["flights"]) == (4, 2)
-    assert [run["mirror_image"] for run in control["runs_detail"]] == [False, False, True, True]
-    assert [run["flight"] for run in control["runs_detail"]] == [0, 1, 0, 1]
-    assert (full["runs"], full["flights"]) == (2, 2) and not any(run["mirror_image"] for run in full["runs_detail"])
+    assert (control.runs, control.flights) == (4, 2)
+    assert [run.mirror_image for run in control.runs_detail] == [False, False, True, True]
+    assert [run.flight for run in control.runs_detail] == [0, 1, 0, 1]
+    assert (full.runs, full.flights) == (2, 2) and not any(run.mirror_image for run in full.runs_detail)
 
 
 def test_nonlinear_small_ring_recovers_for_identity_weights(results):
     rows = nonlinear_check("identity", radii_deg=(10,), directions=4, duration=20.0)
-    assert len(rows) == 1 and rows[0]["runs"] == 4
-    assert rows[0]["recovery_fraction"] == 1.0 and rows[0]["diverged"] == 0
-    assert rows[0]["flights"] == 2  # (±10°, 0) and (0, ±10°)
-    assert rows[0]["stopped_early"] == 2 and rows[0]["flown_s"] < 2 * 20.0
+    assert len(rows) == 1 and rows[0].runs == 4
+    assert rows[0].recovery_fraction == 1.0 and rows[0].diverged == 0
+    assert rows[0].flights == 2  # (±10°, 0) and (0, ±10°)
+    assert rows[0].stopped_early == 2 and rows[0].flown_s < 2 * 20.0
     table = compare(results["identity"], rows)
-    assert table[0]["linear_disk"] == "stable" and table[0]["agree"]
+    assert table[0].linear_disk == "stable" and table[0].agree
 
 
 def test_nonlinear_check_runs_on_the_sweep_engine():
@@ -270,11 +268,11 @@ def test_nonlinear_check_runs_on_the_sweep_engine():
     pooled = nonlinear_check("thesis", workers=2, **args)
     local = nonlinear_check("thesis", workers=1, **args)
     assert pooled == local
-    runs = [run for row in local for run in row["runs_detail"]]
-    assert [verdict(run) for run in runs] == [
-        full_length_verdict("thesis", math.radians(run["theta0_deg"]), math.radians(run["phi0_deg"]), 35.0)
+    runs = [run for row in local for run in row.runs_detail]
+    assert [run.verdict for run in runs] == [
+        full_length_verdict("thesis", math.radians(run.theta0_deg), math.radians(run.phi0_deg), 35.0)
         for run in runs]
-    assert [row["diverged"] for row in local] == [0, 2]
+    assert [row.diverged for row in local] == [0, 2]
     table = run_sweep([{"theta0_rad": 0.1, "phi0_rad": 0.0, "weights": "identity", "duration_s": 5.0}],
                       workers=1, progress=False, function=RING_FUNCTION)
     assert table.attrs["allowed_callable"] is False and bool(table["ok"].iloc[0]) and table["recovered"].iloc[0]
@@ -290,12 +288,12 @@ def test_ring_flight_refuses_bad_input():
 
 
 def test_plot_and_report(results, tmp_path):
-    path = plot_envelope(results["thesis"], tmp_path / "fig.png")
+    path = plot_envelope(tmp_path / "fig.png", **results["thesis"].plot_data())
     assert path.exists() and path.stat().st_size > 1000
-    linear = envelope_report("identity", tmp_path / "lin" / "id", n=N_TEST)
+    linear = envelope_report("identity", tmp_path / "lin" / "id", n=N_TEST).to_json()
     assert linear["checks"] == ["linear"] and "nonlinear" not in linear and len(linear["figures"]) == 1
     report = envelope_report("identity", tmp_path / "sub" / "id", n=N_TEST, radii_deg=(10, 60),
-                             directions=2, duration=10.0, nonlinear=True)  # fmt: skip
+                             directions=2, duration=10.0, nonlinear=True).to_json()  # fmt: skip
     json.dumps(report)
     assert report["checks"] == ["linear", "nonlinear"] and len(report["figures"]) == 2
     assert report["r_s_deg"] == linear["r_s_deg"]
@@ -310,3 +308,57 @@ def test_plot_and_report(results, tmp_path):
     assert [row["radius_deg"] for row in report["comparison"]] == [10.0, 60.0]
     for figure in report["figures"]:
         assert (tmp_path / "sub").joinpath(figure.rsplit("/", 1)[-1]).exists()
+
+
+REPORT_KEYS = {
+    "": ["checks", "weights", "grid_points", "max_angle_deg", "u1_values", "readings", "r_s_deg", "disks",
+         "stable_fraction", "figures", "nonlinear", "comparison", "differences", "comparison_text"],
+    "disks": ["r_s_deg", "r_grid_deg", "direction_deg", "limiting_theta_deg", "limiting_phi_deg", "u1"],
+    "nonlinear": ["model", "delay_s", "duration_s", "directions", "early_stop", "rings", "runs"],
+    "early_stop": ["enabled", "rule", "runs", "flights", "mirror_images", "stopped_early", "by_stop", "mean_flown_s"],
+    "rings": ["radius_deg", "runs", "recovered", "returning", "diverged", "recovery_fraction",
+              "worst_final_position_error_m", "worst_final_attitude_deg", "max_excursion_m", "flights",
+              "stopped_early", "flown_s", "model", "delay_s", "duration_s"],
+    "runs": ["radius_deg", "alpha_deg", "theta0_deg", "phi0_deg", "flight", "mirror_image", "diverged", "recovered",
+             "returning", "final_position_error_m", "final_attitude_deg", "max_excursion_m", "flown_s", "stop",
+             "divergence"],
+    "comparison": ["radius_deg", "linear_disk", "linear_set_stable_fraction", "recovery_fraction", "returning",
+                   "diverged", "agree"],
+    "differences": ["radius_deg", "alpha_deg", "theta0_deg", "phi0_deg", "kind", "nonlinear"],
+}
+"""The keys, in order, of ``quad-drake envelope --nonlinear --json`` as the nested dicts gave them
+before the results became dataclasses (issue 23)."""
+
+
+def test_the_report_json_keeps_its_keys_and_rebuilds_from_the_dataclasses(tmp_path):
+    report = envelope_report("identity", tmp_path / "id", n=N_TEST, radii_deg=(10, 60), directions=2,
+                             duration=5.0, nonlinear=True)  # fmt: skip
+    data = report.to_json()
+    assert json.loads(json.dumps(data)) == data
+    nonlinear = data["nonlinear"]
+    assert list(data) == REPORT_KEYS[""]
+    assert all(list(disk) == REPORT_KEYS["disks"] for disk in data["disks"].values())
+    assert list(nonlinear) == REPORT_KEYS["nonlinear"] and list(nonlinear["early_stop"]) == REPORT_KEYS["early_stop"]
+    for key in ("rings", "runs", "comparison", "differences"):
+        rows = nonlinear[key] if key in nonlinear else data[key]
+        assert rows and all(list(row) == REPORT_KEYS[key] for row in rows), key
+    # every number comes from the dataclasses: the rings' runs, the comparison's differences
+    rings, comparison = report.nonlinear.rings, report.nonlinear.comparison
+    assert nonlinear["runs"] == [{"radius_deg": ring.radius_deg, **run.to_json()}
+                                 for ring in rings for run in ring.runs_detail]
+    assert data["differences"] == [{"radius_deg": row.radius_deg, **d.to_json()}
+                                   for row in comparison for d in row.differences]
+    assert data["r_s_deg"] == report.r_s_deg and data["checks"] == report.checks == ["linear", "nonlinear"]
+    assert data["comparison_text"] == report.comparison_text
+
+
+def test_the_envelope_and_the_ring_check_draw_nothing():
+    """The figures are presentation (``quad_drake.plots``): the linear envelope and the ring check
+    import no matplotlib (issue 23 split them from the figures and the report)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, quad_drake.analysis.envelope, quad_drake.analysis.ring_check; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -229,7 +229,7 @@ def no_work(monkeypatch):
     monkeypatch.setattr(flight, "plan_reference", forbidden)
     monkeypatch.setattr(flight, "simulate", forbidden)
     monkeypatch.setattr("quad_drake.planning.output_space.OutputSpacePlanner.solve", forbidden)
-    monkeypatch.setattr("quad_drake.analysis.envelope.envelope_report", forbidden)
+    monkeypatch.setattr("quad_drake.analysis.envelope_report.envelope_report", forbidden)
 
 
 def test_unwritable_outputs_exit_2_before_the_work(cli, no_work, tmp_path):
