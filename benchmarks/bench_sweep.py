@@ -69,7 +69,7 @@ MASS_SPEC = SPEC.parent / "mass.toml"
 
 def mass_study_runs():
     from quad_drake.analysis.sweep import design
-    from quad_drake.flight import sweep_flight
+    from quad_drake.analysis.sweep_flight import sweep_flight
 
     sweep_flight(mission="ii-b")  # the process's plan and first diagram, as a worker's first run makes them
     return design(MASS_SPEC)

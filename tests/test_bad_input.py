@@ -161,7 +161,7 @@ def test_a_ring_flight_sweep_with_a_zero_control_period_gives_an_error_row():
 
 
 def test_a_sweep_refuses_a_negative_true_mass():
-    from quad_drake.flight import sweep_flight
+    from quad_drake.analysis.sweep_flight import sweep_flight
 
     one_line_value_error(lambda: sweep_flight("step-north", mass_kg=-0.4), "mass")
 

@@ -16,7 +16,7 @@ import pytest
 
 from quad_drake import limits
 from quad_drake.analysis.sweep import SweepSpecError, design, load_spec
-from quad_drake.flight import SweepFlightParameters, sweep_flight
+from quad_drake.analysis.sweep_flight import SweepFlightParameters, sweep_flight
 from quad_drake.missions import ControlSpec, MissionError, StartState, load
 from quad_drake.schema import settings
 from quad_drake.systems.wind_spec import WindSpec

@@ -228,6 +228,8 @@ def no_work(monkeypatch):
 
     monkeypatch.setattr(flight, "plan_reference", forbidden)
     monkeypatch.setattr(flight, "simulate", forbidden)
+    monkeypatch.setattr("quad_drake.analysis.sweep_flight.plan_reference", forbidden)
+    monkeypatch.setattr("quad_drake.analysis.sweep_flight.simulate", forbidden)
     monkeypatch.setattr("quad_drake.planning.output_space.OutputSpacePlanner.solve", forbidden)
     monkeypatch.setattr("quad_drake.analysis.envelope_report.envelope_report", forbidden)
 

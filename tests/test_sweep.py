@@ -101,7 +101,7 @@ def test_spec_file_defaults_to_the_flight_function(tmp_path):
     path = tmp_path / "spec.toml"
     path.write_text('[fixed]\nmission = "ii-b"\n[grid]\nwind_x = [0.0, 1.0]\n[seeds]\ncount = 2\n')
     spec = load_spec(path)
-    assert spec["function"] == "quad_drake.flight:sweep_flight"
+    assert spec["function"] == "quad_drake.analysis.sweep_flight:sweep_flight"
     assert len(design(path)) == 4
 
 
@@ -364,7 +364,7 @@ def test_real_flight_sweep_on_the_local_pool():
                    "saturation_fraction", "wall_time_s", "elapsed_s"):
         assert column in df.columns
     assert (df["final_position_error_m"] >= 0).all() and (df["elapsed_s"] > 0).all()
-    assert df.attrs == {"function": "quad_drake.flight:sweep_flight", "allowed_callable": False}
+    assert df.attrs == {"function": "quad_drake.analysis.sweep_flight:sweep_flight", "allowed_callable": False}
 
 
 @pytest.mark.slow
@@ -452,7 +452,7 @@ def test_a_spec_naming_os_system_is_refused_and_nothing_runs(tmp_path, cli):
             call()
         message = str(info.value)
         assert message.startswith("function: 'os:system' is not a registered sweep function"), message
-        assert "quad_drake.flight:sweep_flight" in message and "\n" not in message
+        assert "quad_drake.analysis.sweep_flight:sweep_flight" in message and "\n" not in message
     err = one_line(cli("sweep", spec, "--out", tmp_path / "out.parquet", "--workers", 1))
     assert "function: 'os:system'" in err and "--allow-callable" in err
     assert not marker.exists() and not (tmp_path / "out.parquet").exists()
@@ -540,7 +540,7 @@ def test_sweep_help_names_the_bounds(cli):
     assert result.returncode == 0
     text = " ".join(result.stdout.split())
     for bound in (f"at most {MAX_RUNS} runs", f"1..{MAX_WORKERS}", "(port 1..65535)", "--allow-callable",
-                  "quad_drake.flight:sweep_flight"):
+                  "quad_drake.analysis.sweep_flight:sweep_flight"):
         assert bound in text, bound
 
 

@@ -12,7 +12,7 @@ from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.compiled import CompiledFullModel, CompiledMixer
 from quad_drake.dynamics.full_model import FullModel, FullModel_
 from quad_drake.dynamics.mixer import Mixer
-from quad_drake.flight import sweep_flight
+from quad_drake.analysis.sweep_flight import sweep_flight
 from quad_drake.simulation import simulate
 from quad_drake.vehicle import DRAGANFLYER_V, XPRO
 from quad_drake.systems.noise import randomize
@@ -98,15 +98,16 @@ def test_a_diagram_flies_another_vehicle_from_its_context(form):
 
 def test_sweep_flight_mass_runs_on_one_diagram_and_flies_the_true_mass():
     from quad_drake import flight
+    from quad_drake.analysis import sweep_flight as sweeps
 
-    flight._sweep_diagram.cache_clear()
+    sweeps._sweep_diagram.cache_clear()
     light, heavy = sweep_flight("step-north", mass_kg=0.40), sweep_flight("step-north", mass_kg=0.50)
     sweep_flight("step-north", mass_kg=0.40, seed=7)  # another realisation: the same diagram too
-    assert flight._sweep_diagram.cache_info().misses == 1
+    assert sweeps._sweep_diagram.cache_info().misses == 1
     assert light["final_position_error_m"] != heavy["final_position_error_m"]
     # The same flight as the diagram built with the heavier vehicle (the path before issue 20).
-    config, _ = flight._sweep_diagram("step-north", "full", None, None, None, None, None, None)
-    mission, _ = flight._mission_and_plan("step-north")
+    config, _ = sweeps._sweep_diagram("step-north", "full", None, None, None, None, None, None)
+    mission, _ = sweeps._mission_and_plan("step-north")
     rebuilt = build_lqr_diagram(replace(config, plant_vehicle=replace(DRAGANFLYER_V, mass=0.50)))
     log = simulate(rebuilt, mission.start.state(), mission.duration_s)
     assert heavy["final_position_error_m"] == flight.summarise(mission, config, log, 0)["final_position_error_m"]

@@ -5,7 +5,7 @@
 * ``initial_errors``: starts away from the plan in position, velocity and roll (Fig. 4.15);
 * ``mass``: true mass 0.40–0.50 kg against the 0.444 kg model (Fig. 4.16).
 
-All fly mission ii-b on the full model under LQR through :func:`quad_drake.flight.sweep_flight`.
+All fly mission ii-b on the full model under LQR through :func:`quad_drake.analysis.sweep_flight.sweep_flight`.
 A run *recovers* when it ends in the goal box without touching the obstacle.
 """
 

@@ -4,7 +4,7 @@ A sweep is a TOML **spec** naming a function, the parameters fixed for every run
 (a full-factorial grid, seeded random draws, or both, replicated over flight seeds)::
 
     # sweep.toml
-    function = "quad_drake.flight:sweep_flight"   # the default; registered functions: analysis/sweep_limits.py
+    function = "quad_drake.analysis.sweep_flight:sweep_flight"   # the default; registered functions: analysis/sweep_limits.py
 
     [fixed]                  # passed to every run
     mission = "ii-b"
@@ -338,7 +338,7 @@ def validate_spec(raw: Mapping, allow_callable: bool = False, document: Document
 
 def _check_values(function: Callable, spec: Mapping, document: Document) -> None:
     """Each value the spec gives a parameter, read as ``function.parameters`` (a dataclass of
-    settings, if it has one: :class:`quad_drake.flight.SweepFlightParameters`) declares it, so
+    settings, if it has one: :class:`quad_drake.analysis.sweep_flight.SweepFlightParameters`) declares it, so
     within the bounds of the mission field it replaces: fixed values, grid values, a uniform
     draw's ends and every choice (a normal draw's values: :func:`design`)."""
     parameters = getattr(function, "parameters", None)

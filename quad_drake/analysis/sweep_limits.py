@@ -14,7 +14,7 @@ from typing import Any
 
 from quad_drake.limits import WORKERS
 
-DEFAULT_FUNCTION = "quad_drake.flight:sweep_flight"
+DEFAULT_FUNCTION = "quad_drake.analysis.sweep_flight:sweep_flight"
 REGISTERED_FUNCTIONS = (DEFAULT_FUNCTION, "quad_drake.analysis.ring_check:ring_flight",
                         "quad_drake.rendezvous.swarm:swarm_rendezvous")
 """The functions a sweep spec may name: the flight of section 4.2.4's robustness studies (what
