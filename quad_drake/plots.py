@@ -444,6 +444,8 @@ def plot_nonlinear(path, weights: str, theta, phi, abscissa, r_s, rings) -> Path
     ax2.legend(loc="best", fontsize=8)
     ax2.grid(True, alpha=0.3)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
+    return save_figure(fig, path)
+
 
 def plot_latency_margin(path: Path, curves: dict, margins: dict, period_s: float) -> Path:
     """The sampled hover loop's spectral radius against the measurement delay, one curve per
