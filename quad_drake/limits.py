@@ -21,6 +21,8 @@ SIZE = closed(0.001, 100.0, "m")
 """Obstacle radii, half-widths and depths; the rendezvous separation: from 1 mm (below it a
 building's weights ``(a/R)^N`` of eq. 3.41 overflow: ``half_width = [100, 1e-300]`` did)."""
 TOLERANCE = positive(10.0, "m")
+DIVERGENCE_LIMIT = 1e4
+"""A state or estimate component beyond this (m, m/s, rad) means the flight, or its estimate, diverged."""
 DELAY = closed(0.0, 1.0, "s")
 """Measurement-to-control delay (the thesis's is 0.1 s)."""
 

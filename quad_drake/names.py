@@ -13,6 +13,11 @@ FORMS = ("compiled", "python")
 ``LeafSystem``s (docs/decisions.md, Compiled forms)."""
 LINKS = ("fixed", "bluetooth")
 """Measurement links: a fixed delay, or chapter 7's Bluetooth downlink."""
+FEEDBACKS = ("truth", "sensors")
+"""What a flight's controller sees: the true state through the measurement link, or chapter 7's
+estimate from what the sensors measure (docs/decisions.md, Flying on estimates)."""
+POSITION_SENSORS = ("mocap", "walls")
+"""Position sensors of a sensors-fed flight: motion capture, or side rangers to the room's walls."""
 WEIGHT_SETS = ("thesis", "identity")
 """LQR weight sets: eq. 4.8–4.10, and Q = I12, R = I4 (section 4.2.3)."""
 DEFAULT_WEIGHTS = "identity"

@@ -10,11 +10,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, EventStatus
 from pydrake.systems.primitives import VectorLogSink
 
+from quad_drake.limits import DIVERGENCE_LIMIT
 from quad_drake.schema import Range, number, numbers_of
 from quad_drake.systems.noise import randomize
 
-DIVERGENCE_LIMIT = 1e4
-"""A state component beyond this (m, m/s, rad) means the flight diverged."""
 
 
 class FlightDivergedError(RuntimeError):

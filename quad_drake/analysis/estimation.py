@@ -2,9 +2,11 @@
 
 The LQR loop of Fig. 1.5 flies the control model on the true state (delayed 0.1 s, as every
 truth-fed flight); beside it, and closing no loop, the chapter-7 chain runs on what the vehicle
-would measure: plant -> :class:`~quad_drake.systems.sensors.SensorModel` -> (tracking notch) ->
-:class:`~quad_drake.systems.estimator.ImuPacker` -> :class:`~quad_drake.systems.latency.BluetoothLink`
--> :class:`~quad_drake.systems.estimator.ExtendedKalmanFilter` and the complementary filter, with a
+would measure (:func:`~quad_drake.diagrams.estimation.add_estimation`, the path a sensors-fed
+flight closes its loop through): plant -> :class:`~quad_drake.systems.sensors.SensorModel` ->
+(tracking notch) -> :class:`~quad_drake.systems.estimator.ImuPacker` ->
+:class:`~quad_drake.systems.latency.BluetoothLink` ->
+:class:`~quad_drake.systems.estimator.ExtendedKalmanFilter` and the complementary filter, with a
 position sensor beside it. The commanded voltages come from the mixer on the same commands, so
 the EM frequency follows the rotors. :func:`simulate_estimation` returns the logs,
 :func:`estimation_errors` the RMS and worst error per state group, :func:`notch_comparison` the
@@ -20,30 +22,23 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
-    Demultiplexer,
     Gain,
     LogVectorOutput,
     Multiplexer,
     ZeroOrderHold,
 )
 
+from quad_drake.diagrams.estimation import Estimation, add_estimation
 from quad_drake.dynamics import ControlModel, Mixer
 from quad_drake.dynamics.kinematics import body_rates_zxy
-from quad_drake.systems.estimator import (
-    HOVER_U,
-    STATE_GROUPS,
-    ComplementaryFilter,
-    EkfConfig,
-    ExtendedKalmanFilter,
-    ImuPacker,
-)
-from quad_drake.systems.latency import BluetoothLink, measurement_delay
+from quad_drake.systems.estimator import HOVER_U, STATE_GROUPS, EkfConfig, group_errors
+from quad_drake.systems.latency import measurement_delay
 from quad_drake.systems.lqr import LqrTracker, lqr_gain
 from quad_drake.systems.noise import randomize
-from quad_drake.systems.notch import NotchConfig, TrackingNotch
-from quad_drake.systems.position_sensors import Mocap, PositionSensor
+from quad_drake.systems.notch import NotchConfig
+from quad_drake.systems.position_sensors import Mocap
 from quad_drake.systems.reference_source import ReferenceSource
-from quad_drake.systems.sensors import SensorConfig, SensorModel
+from quad_drake.systems.sensors import SensorConfig
 from quad_drake.systems.wind import WindConfig, WindSource
 from quad_drake.vehicle import DRAGANFLYER_V
 
@@ -79,6 +74,7 @@ class EstimationDiagram:
     setup: EstimationSetup
     systems: dict
     loggers: dict
+    chain: Estimation
 
     def set_initial_state(self, context, x0) -> None:
         """Start at the true state ``x0`` (12) in the root ``context``: realisation ``setup.seed``
@@ -90,10 +86,7 @@ class EstimationDiagram:
         randomize(self.diagram, context, self.setup.seed)
         s["plant"].set_state(own("plant"), x0)
         s["delay"].set_state(own("delay"), x0)
-        s["truth_hold"].SetVectorState(own("truth_hold"), x0)
-        guess = x0 + np.asarray(self.setup.initial_error, float)
-        s["ekf"].set_state(own("ekf"), guess)
-        s["complementary"].set_state(own("complementary"), guess[6:])
+        self.chain.set_initial_state(context, x0, x0 + np.asarray(self.setup.initial_error, float))
 
 
 def build_estimation_diagram(setup: EstimationSetup = EstimationSetup()) -> EstimationDiagram:
@@ -127,18 +120,10 @@ def build_estimation_diagram(setup: EstimationSetup = EstimationSetup()) -> Esti
     b.Connect(delay.get_output_port(), mixer.GetInputPort("x"))
     voltages = mixer.GetOutputPort("voltages")
 
-    imu = add("sensors", SensorModel(sensors))
     speeds = add("rotor_speeds", Gain(vehicle.speed_per_volt, 4))
     b.Connect(voltages, speeds.get_input_port())
-    b.Connect(plant.GetOutputPort("x"), imu.GetInputPort("x"))
-    b.Connect(plant.GetOutputPort("specific_force"), imu.GetInputPort("specific_force"))
-    b.Connect(speeds.get_output_port(), imu.GetInputPort("rotor_speeds"))
-    raw = add("raw", Multiplexer([3, 3]))
-    b.Connect(imu.GetOutputPort("gyro"), raw.get_input_port(0))
-    b.Connect(imu.GetOutputPort("accel"), raw.get_input_port(1))
-    notch = add("notch", TrackingNotch(6, NotchConfig(rate_hz=sensors.sample_rate_hz, vehicle=vehicle)))
-    b.Connect(raw.get_output_port(), notch.GetInputPort("signal"))
-    b.Connect(voltages, notch.GetInputPort("voltages"))
+    chain = add_estimation(b, plant, speeds.get_output_port(), voltages, u, setup.ekf, setup.position, vehicle,
+                           notch=setup.notch, complementary=True)
     # The truth the readings describe, sampled with the notch: state and specific force.
     ideal = add("ideal", Multiplexer([12, 3]))
     b.Connect(plant.GetOutputPort("x"), ideal.get_input_port(0))
@@ -146,46 +131,14 @@ def build_estimation_diagram(setup: EstimationSetup = EstimationSetup()) -> Esti
     ideal_hold = add("ideal_hold", ZeroOrderHold(sensors.sample_period_s, 15, NotchConfig().sample_offset_s))
     b.Connect(ideal.get_output_port(), ideal_hold.get_input_port())
 
-    packer = add("packer", ImuPacker(sensors))
-    readings = add("readings", Demultiplexer([3, 3]))
-    b.Connect((notch.GetOutputPort("filtered") if setup.notch else raw.get_output_port()), readings.get_input_port())
-    b.Connect(readings.get_output_port(0), packer.GetInputPort("gyro"))
-    b.Connect(readings.get_output_port(1), packer.GetInputPort("accel"))
-    b.Connect(imu.GetOutputPort("altitude"), packer.GetInputPort("altitude"))
-    b.Connect(imu.GetOutputPort("altitude_valid"), packer.GetInputPort("altitude_valid"))
-    downlink = add("downlink", BluetoothLink(9, sample_period_s=sensors.sample_period_s,
-                                             sample_offset_s=2e-4))  # fmt: skip
-
-    position = add("position", PositionSensor(setup.position))
-    b.Connect(plant.GetOutputPort("x"), position.GetInputPort("x"))
-    position_packet = position.GetOutputPort("packet")
-    if not isinstance(setup.position, Mocap):  # onboard rangers share the vehicle's downlink
-        link = add("position_link", BluetoothLink(2 * setup.position.size + 1, sample_period_s=sensors.sample_period_s,
-                                                  sample_offset_s=2e-4))  # fmt: skip
-        b.Connect(position_packet, link.get_input_port(0))
-        position_packet = link.get_output_port(0)
-    b.Connect(packer.GetOutputPort("packet"), downlink.get_input_port(0))
-    ekf = add("ekf", ExtendedKalmanFilter(setup.ekf, setup.position))
-    b.Connect(downlink.get_output_port(0), ekf.GetInputPort("imu_packet"))
-    b.Connect(position_packet, ekf.GetInputPort("position_packet"))
-    b.Connect(u, ekf.GetInputPort("u"))
-    complementary = add("complementary", ComplementaryFilter())
-    b.Connect(downlink.get_output_port(0), complementary.GetInputPort("imu_packet"))
-    truth_hold = add("truth_hold", ZeroOrderHold(setup.ekf.period_s, 12, setup.ekf.sample_offset_s))
-    b.Connect(plant.GetOutputPort("x"), truth_hold.get_input_port())
-
-    logged = {"x": truth_hold.get_output_port(), "x_hat": ekf.GetOutputPort("x_hat"),
-              "x_filtered": ekf.GetOutputPort("x_filtered"),
-              "covariance": ekf.GetOutputPort("covariance"), "innovations": ekf.GetOutputPort("innovations"),
-              "innovation_valid": ekf.GetOutputPort("innovation_valid"),
-              "attitude": complementary.GetOutputPort("attitude"),
-              "raw": raw.get_output_port(), "notched": notch.GetOutputPort("filtered"),
+    ports = chain.ports
+    logged = {"x": ports["x_true"], **{name: ports[name] for name in
+              ("x_hat", "x_filtered", "covariance", "innovations", "innovation_valid", "attitude", "raw", "notched")},
               "ideal": ideal_hold.get_output_port()}  # fmt: skip
     loggers = {name: LogVectorOutput(port, b, period) for name, port in logged.items()}
     diagram = b.Build()
-    systems = {"plant": plant, "delay": delay, "truth_hold": truth_hold, "ekf": ekf, "complementary": complementary,
-               "sensors": imu, "notch": notch, "position": position}  # fmt: skip
-    return EstimationDiagram(diagram, setup, systems, loggers)
+    systems = {"plant": plant, "delay": delay, **chain.systems}
+    return EstimationDiagram(diagram, setup, systems, loggers, chain)
 
 
 def simulate_estimation(built: EstimationDiagram, seconds: float, x0=None) -> dict:
@@ -212,15 +165,10 @@ def estimation_errors(log: dict, skip_s: float = 1.0) -> dict:
     """RMS and worst absolute error per state group of the EKF (``ekf``) and the complementary
     filter (``complementary``: angles and rates), over ``t >= skip_s`` (the estimators' start)."""
     keep = log["t"] >= skip_s + 0.1  # the first logged estimates are those of the initial state
-    error = (log["x_hat"] - log["x"])[keep]
-    out = {"ekf": {}, "complementary": {}}
-    for group, cut in STATE_GROUPS.items():
-        e = error[:, cut]
-        out["ekf"][group] = {"rms": float(np.sqrt(np.mean(e**2))), "worst": float(np.abs(e).max())}
+    out = {"ekf": group_errors((log["x_hat"] - log["x"])[keep])}
     attitude = (log["attitude"] - log["x"][:, 6:])[keep]
-    for group, cut in (("angles", slice(0, 3)), ("rates", slice(3, 6))):
-        e = attitude[:, cut]
-        out["complementary"][group] = {"rms": float(np.sqrt(np.mean(e**2))), "worst": float(np.abs(e).max())}
+    out["complementary"] = {group: {"rms": float(np.sqrt(np.mean(e**2))), "worst": float(np.abs(e).max())}
+                            for group, e in (("angles", attitude[:, :3]), ("rates", attitude[:, 3:]))}  # fmt: skip
     return out
 
 

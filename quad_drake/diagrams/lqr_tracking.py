@@ -9,6 +9,12 @@ with a planned :class:`~quad_drake.planning.reference.Reference` it tracks a tra
      └position─┘──► SensorModel         x_ref ZOH  u_ref ZOH ◄── ReferenceSource (plan)
                                                               or set-points + hover thrust
 
+With ``feedback="sensors"`` (chapter 7, issue 22 item 4) the controller flies on what the
+sensors measure instead: ``x_meas`` is the estimate of
+:func:`~quad_drake.diagrams.estimation.add_estimation` (sensors → Bluetooth link → EKF), sampled
+at the control period, in place of the delayed true state; the mixer and every reference side
+(the MBPC controller, the update switch, the generator) read it.
+
 Everything the controller sees is sampled at ``control_period_s`` (a digital controller). In the
 logs, a sampled signal recorded at ``t_k`` is the value held on ``[t_(k-1), t_k)``: Drake
 publishes before the discrete updates of the same instant.
@@ -22,6 +28,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     ConstantVectorSource,
+    Gain,
     LogVectorOutput,
     TrajectorySource,
     ZeroOrderHold,
@@ -37,12 +44,15 @@ from quad_drake.dynamics.control_model import ControlModel
 from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
 from quad_drake.dynamics.ports import check_vehicle
+from quad_drake.diagrams.estimation import add_estimation
 from quad_drake.limits import CONTROL_PERIOD, DELAY, SEED
 from quad_drake.missions import ControlSpec
-from quad_drake.names import FORMS, LINKS, MODELS
+from quad_drake.names import FEEDBACKS, FORMS, LINKS, MODELS
 from quad_drake.schema import integer, number, numbers_of
+from quad_drake.systems.estimator import EkfConfig
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
 from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
+from quad_drake.systems.position_sensors import Mocap
 from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
 from quad_drake.systems.sensors import (
     SENSOR_OUTPUTS,
@@ -93,6 +103,13 @@ class LqrConfig:
     update rate of chapter 7's instrumentation (section 7.2.1)."""
     sensors: SensorConfig | None = field(default_factory=SensorConfig)
     """Sensor models to log (chapter 7), or ``None`` to leave them out."""
+    feedback: str = FEEDBACKS[0]
+    """What the controller sees (:data:`~quad_drake.names.FEEDBACKS`): ``"truth"``, the true
+    state through ``link``; ``"sensors"``, the EKF's estimate from ``sensors`` and ``position``
+    through chapter 7's Bluetooth link (``delay_s`` and ``link`` then unused)."""
+    position: object = field(default_factory=Mocap)
+    """The position sensor of a sensors-fed flight (:class:`~quad_drake.systems.position_sensors.Mocap`
+    or ``WallRangers``)."""
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -101,12 +118,19 @@ class LqrConfig:
             raise ValueError(f"unknown form {self.form!r}; known: {', '.join(FORMS)}")
         if self.link not in LINKS:
             raise ValueError(f"unknown link {self.link!r}; known: {', '.join(LINKS)}")
+        if self.feedback not in FEEDBACKS:
+            raise ValueError(f"unknown feedback {self.feedback!r}; known: {', '.join(FEEDBACKS)}")
+        if self.feedback == "sensors" and self.sensors is None:
+            raise ValueError("feedback 'sensors' needs the sensors (sensors=None leaves them out)")
         check_vehicle(self.vehicle)
         if self.plant_vehicle is not None:
             check_vehicle(self.plant_vehicle)
         integer(self.seed, "seed", SEED)
         number(self.control_period_s, "control_period_s", CONTROL_PERIOD)
         number(self.delay_s, "delay_s", DELAY)
+        if abs(round(self.delay_s / self.control_period_s) * self.control_period_s - self.delay_s) > 1e-9:
+            raise ValueError(f"delay_s = {self.delay_s} s is not a whole number of control periods "
+                             f"({self.control_period_s} s)")
         times = [t for t, _ in self.setpoints]
         if not times or any(b < a for a, b in zip(times, times[1:])):
             raise ValueError(f"setpoint times must be non-empty and non-decreasing, got {times}")
@@ -128,6 +152,8 @@ class LqrDiagram:
     its source's value."""
     parts: dict = field(default_factory=dict)
     """The reference side's systems by name (an on-line diagram's generator, switch, environment)."""
+    estimation: object = None
+    """A sensors-fed diagram's :class:`~quad_drake.diagrams.estimation.Estimation` (else None)."""
     sensor_logs: dict = field(default_factory=dict)
     """The compiled form's loggers of the sensors' inputs (:data:`~quad_drake.systems.sensors.SENSOR_INPUTS`)
     at their sample instants; :meth:`sensor_readings` turns them into readings."""
@@ -167,13 +193,17 @@ class LqrDiagram:
         The vehicle was at rest in still air before t = 0, when the wind starts (section 3.1.1's
         "initial disturbance"), so ``x0``'s velocity is air-relative. A fixed delay line starts
         filled with ``x0`` (the vehicle has been sitting there); the Bluetooth link samples its
-        input at t = 0 itself. The reference holds start at their sources' current values. The
-        random sources keep the realisation ``context`` holds (``SetRandomContext`` first).
+        input at t = 0 itself. On sensors the estimate starts at ``x0`` too (the vehicle's start
+        is known: docs/decisions.md, Flying on estimates). The reference holds start at their
+        sources' current values. The random sources keep the realisation ``context`` holds
+        (``SetRandomContext`` first).
         """
         x0 = np.array(numbers_of(x0, "x0", 12))
         self.plant.set_state(self.plant.GetMyMutableContextFromRoot(context), x0)
-        if self.config.link == "fixed":
+        if self.config.link == "fixed" or self.estimation is not None:
             self.delay.set_state(self.delay.GetMyMutableContextFromRoot(context), x0)
+        if self.estimation is not None:
+            self.estimation.set_initial_state(context, x0, x0)
         for hold, source in self.holds:
             value = source.Eval(source.get_system().GetMyContextFromRoot(context))
             hold.SetVectorState(hold.GetMyMutableContextFromRoot(context), value)
@@ -224,13 +254,17 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
     builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
     builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
 
-    if config.link == "bluetooth":
+    on_sensors = config.feedback == "sensors"
+    if on_sensors:  # the estimate, sampled by the digital controller (fed below)
+        delay = builder.AddNamedSystem("estimate_hold", measurement_delay(12, 0.0, config.control_period_s))
+    elif config.link == "bluetooth":
         delay = builder.AddNamedSystem("downlink", BluetoothLink(12))
     else:
         delay = builder.AddNamedSystem(
             "delay", measurement_delay(12, config.delay_s, config.control_period_s)
         )
-    builder.Connect(plant.GetOutputPort("x"), delay.get_input_port(0))
+    if not on_sensors:
+        builder.Connect(plant.GetOutputPort("x"), delay.get_input_port(0))
     measured = delay.get_output_port(0)
 
     period = config.control_period_s
@@ -258,15 +292,37 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
         rotor_speeds = plant.GetOutputPort("rotor_speeds")
     else:
         builder.Connect(tracker.GetOutputPort("u"), plant.GetInputPort("u"))
-        hover_speed = vehicle.speed_per_volt * vehicle.hover_voltage
-        rotor_speeds = builder.AddNamedSystem(
-            "hover_rotor_speeds", ConstantVectorSource(np.full(4, hover_speed))
-        ).get_output_port()
+        if on_sensors:  # the commanded voltages set the EM frequency (the study's way)
+            mixer = builder.AddNamedSystem("mixer", (CompiledMixer if compiled else Mixer)(vehicle=vehicle))
+            builder.Connect(tracker.GetOutputPort("u"), mixer.GetInputPort("u"))
+            builder.Connect(measured, mixer.GetInputPort("x"))
+            speeds = builder.AddNamedSystem("rotor_speeds", Gain(vehicle.speed_per_volt, 4))
+            builder.Connect(mixer.GetOutputPort("voltages"), speeds.get_input_port())
+            rotor_speeds = speeds.get_output_port()
+        else:
+            hover_speed = vehicle.speed_per_volt * vehicle.hover_voltage
+            rotor_speeds = builder.AddNamedSystem(
+                "hover_rotor_speeds", ConstantVectorSource(np.full(4, hover_speed))
+            ).get_output_port()
+
+    estimation = None
+    if on_sensors:
+        ekf = EkfConfig(sensors=config.sensors, command_period_s=period, vehicle=vehicle)
+        estimation = add_estimation(builder, plant, rotor_speeds, mixer.GetOutputPort("voltages"),
+                                    tracker.GetOutputPort("u"), ekf, config.position, vehicle)
+        builder.Connect(estimation.ports["x_hat"], delay.get_input_port(0))
+        for name in ("x_hat", "covariance_diag"):
+            logged[name] = estimation.ports[name]
+        logged["x_hat_truth"] = estimation.ports["x_true"]
 
     loggers = {name: LogVectorOutput(port, builder, period) for name, port in logged.items()
                if logs is None or name in logs}
     sensor_logs = {}
-    if config.sensors is not None:
+    if on_sensors:  # the sensors close the loop: their readings are logged as they are made
+        sensors = estimation.systems["sensors"]
+        for name in SENSOR_OUTPUTS:
+            loggers[name] = LogVectorOutput(sensors.GetOutputPort(name), builder, config.sensors.sample_period_s)
+    elif config.sensors is not None:
         sample = config.sensors.sample_period_s
         inputs = {"x": plant.GetOutputPort("x"), "specific_force": plant.GetOutputPort("specific_force"),
                   "rotor_speeds": rotor_speeds}  # fmt: skip
@@ -287,4 +343,4 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name(diagram_name)
-    return LqrDiagram(diagram, plant, delay, loggers, config, holds, parts, sensor_logs)
+    return LqrDiagram(diagram, plant, delay, loggers, config, holds, parts, estimation, sensor_logs)

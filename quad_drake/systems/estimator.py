@@ -36,7 +36,7 @@ from scipy.linalg import expm
 from quad_drake.dynamics.control_model import control_model_derivatives
 from quad_drake.dynamics.kinematics import body_rates_zxy, euler_rates_zxy
 from quad_drake.dynamics.linear import hover_linearization
-from quad_drake.limits import NOISE, SENSOR_RATE
+from quad_drake.limits import DIVERGENCE_LIMIT, NOISE, SENSOR_RATE
 from quad_drake.systems.position_sensors import NO_STAMP, Mocap, split_packet
 from quad_drake.systems.sensors import SensorConfig
 from quad_drake.vehicle import DRAGANFLYER_V, G, Vehicle
@@ -46,6 +46,19 @@ IMU_PACKET = ("gyro_p", "gyro_q", "gyro_r", "accel_x", "accel_y", "accel_z", "al
 HOVER_U = (G, 0.0, 0.0, 0.0)
 STATE_GROUPS = {"position": slice(0, 3), "velocity": slice(3, 6), "angles": slice(6, 9), "rates": slice(9, 12)}
 """The state groups errors are reported by (docs/conventions.md order)."""
+
+
+def group_errors(error) -> dict:
+    """``{group: {"rms", "worst"}}``: RMS and worst absolute value of ``error`` (N, 12, an estimate
+    minus the truth) per :data:`STATE_GROUPS`."""
+    error = np.asarray(error, float)
+    return {group: {"rms": float(np.sqrt(np.mean(error[:, cut] ** 2))), "worst": float(np.abs(error[:, cut]).max())}
+            for group, cut in STATE_GROUPS.items()}  # fmt: skip
+
+
+class EstimateLostError(RuntimeError):
+    """The estimate (or its covariance) became non-finite, or left every physical range
+    (:data:`~quad_drake.limits.DIVERGENCE_LIMIT`): a flight on it has lost its feedback."""
 
 
 class ImuPacker(LeafSystem):
@@ -280,7 +293,11 @@ class ExtendedKalmanFilter(LeafSystem):
         positions[positions[:, -1] <= t_filter, -1] = NO_STAMP  # fused or too old
         discrete_state.set_value(self._x_filtered, x)
         discrete_state.set_value(self._P, P.ravel())
-        discrete_state.set_value(self._x_hat, self._predict(x, None, t_filter, t, commands)[0])
+        x_hat = self._predict(x, None, t_filter, t, commands)[0]
+        if not (np.all(np.isfinite(x_hat)) and np.all(np.isfinite(P)) and np.abs(x_hat).max() <= DIVERGENCE_LIMIT):
+            raise EstimateLostError(f"the estimate was lost at t = {t:.3f} s: non-finite or beyond "
+                                    f"{DIVERGENCE_LIMIT:g} (m, m/s, rad)")
+        discrete_state.set_value(self._x_hat, x_hat)
         discrete_state.set_value(self._innovations, innovations)
         discrete_state.set_value(self._innovation_valid, fused)
         discrete_state.set_value(self._clock, [t_filter, last_imu, last_position])
