@@ -34,6 +34,7 @@ from quad_drake.analysis.sweep_limits import (
 from quad_drake.atomic import FILE, FOLDER, SET, check_writable, signals_deferred
 from quad_drake.limits import (
     ARRIVAL_WEIGHT,
+    DELAY,
     DIRECT_ORDER,
     GRID,
     LATENCY,
@@ -47,7 +48,7 @@ from quad_drake.limits import (
     TIME,
     WORKERS,
 )
-from quad_drake.names import CENTRES, CONSTRAINTS, FORMS
+from quad_drake.names import CENTRES, CONSTRAINTS, FEEDBACKS, FORMS, POSITION_SENSORS
 from quad_drake.schema import cli_type
 
 os.environ.setdefault("MPLBACKEND", "Agg")  # figures are files; no display needed
@@ -117,12 +118,22 @@ def cmd_fly(args) -> int:
     if on_line and controller == "lqr":
         return _fail(f"fly: {', '.join(on_line)} configure{'s' if len(on_line) == 1 else ''} the on-line controllers "
                      f"(mbpc, combined); {mission.id} is flown by lqr here (give --controller mbpc or combined)")
-    overrides = flight.FlightOverrides(weights=args.weights, form=args.form)
+    if args.position is not None and args.feedback != "sensors":
+        return _fail("fly: --position chooses the position sensor of --feedback sensors; the controller sees "
+                     "the true state here (give --feedback sensors)")
+    if args.delay is not None and args.feedback == "sensors":
+        return _fail("fly: --delay sets the truth-fed loop's measurement delay; on --feedback sensors the delay "
+                     "is the Bluetooth link's (section 7.2.3)")
+    if args.delay is not None and args.delay >= mission.duration_s:
+        return _fail(f"fly: --delay {args.delay:g} s must be shorter than the flight ({mission.duration_s:g} s)")
+    overrides = flight.FlightOverrides(weights=args.weights, form=args.form, delay_s=args.delay,
+                                       feedback=args.feedback, position=args.position or POSITION_SENSORS[0])
     try:
         choices = {} if args.rti is None else {"rti": args.rti}
         online = OnlineConfig(latency_s=latency, sensing_range_m=args.sensing_range, **choices)
+        flight.lqr_config(mission, model=args.model, seed=args.seed, overrides=overrides)  # refuses what it cannot fly
     except ValueError as err:
-        return _fail(str(err))
+        return _fail(f"fly: {err}")
     try:
         with _progress_bar(f"{mission.id} flown") as progress:
             summary, _ = flight.fly(mission, model=args.model, seed=args.seed, out=out, overrides=overrides,
@@ -399,6 +410,16 @@ def build_parser() -> argparse.ArgumentParser:
                           "Python systems (python); both fly the same flight")
     fly.add_argument("--seed", type=cli_type(SEED, integer=True), default=0,
                      help=f"seed of gusts, sensor noise and link jitter ({SEED})")
+    fly.add_argument("--feedback", choices=FEEDBACKS, default=FEEDBACKS[0],
+                     help="what the controller sees: the true state through the measurement delay (truth, the "
+                          "default) or the EKF's estimate from the sensors through the Bluetooth link (sensors, "
+                          "chapter 7)")
+    fly.add_argument("--position", choices=POSITION_SENSORS, default=None,
+                     help="position sensor of --feedback sensors: motion capture (mocap, the default) or "
+                          "rangers to the walls of the default room (walls: docs/decisions.md)")
+    fly.add_argument("--delay", type=cli_type(DELAY), default=None,
+                     help=f"measurement delay of the truth-fed loop, a whole number of 0.05 s control periods "
+                          f"shorter than the flight ({DELAY}; default: the mission's, normally 0.1 s)")
     fly.add_argument("--weights", choices=["thesis", "identity"], default=None,
                      help="LQR weights (default: the mission's)")
     fly.add_argument("--method", choices=["mission", "output-space", "direct"], default="mission",

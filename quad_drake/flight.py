@@ -27,7 +27,7 @@ from quad_drake.diagrams.mbpc import build_mbpc_diagram
 from quad_drake.limits import PLANT_MASS, SEED, VEHICLE_CONSTANT
 from quad_drake.missions import ControlSpec, MissionError, StartState
 from quad_drake.missions import load as load_mission
-from quad_drake.names import FORMS, STATE_NAMES
+from quad_drake.names import FEEDBACKS, FORMS, POSITION_SENSORS, STATE_NAMES
 from quad_drake.online.config import CONTROLLERS, OnlineConfig
 from quad_drake.online.planners import (  # noqa: F401  (the flight API)
     FLIGHT_DIRECT_PLAN,
@@ -47,7 +47,10 @@ from quad_drake.planning.output_space import PlannerOptions
 from quad_drake.replay import write_replay
 from quad_drake.schema import Document, Table, number, setting, setting_like, settings
 from quad_drake.simulation import FlightLog, simulate
+from quad_drake.systems.estimator import group_errors
 from quad_drake.systems.noise import randomize
+from quad_drake.systems.position_sensors import DEFAULT_ROOM, Mocap, WallRangers
+from quad_drake.systems.sensors import SensorConfig
 from quad_drake.systems.wind_spec import WindSpec
 from quad_drake.vehicle import get_vehicle
 
@@ -76,6 +79,10 @@ class FlightOverrides:
     """Measurement delay instead of the mission's."""
     form: str = FORMS[0]
     """The loop's form: Drake-compiled (the default) or the readable Python systems (:data:`~quad_drake.names.FORMS`)."""
+    feedback: str = FEEDBACKS[0]
+    """What the controller sees: the true state, or the estimate from the sensors (:data:`~quad_drake.names.FEEDBACKS`)."""
+    position: str = POSITION_SENSORS[0]
+    """The position sensor of a sensors-fed flight (:data:`~quad_drake.names.POSITION_SENSORS`)."""
 
 
 def hover_state(mission) -> np.ndarray:
@@ -111,10 +118,31 @@ def plan_summary(plan, method: str) -> dict:
     return entry
 
 
+def position_sensing(mission, position: str) -> tuple:
+    """``(position sensor, onboard sensors)`` of a sensors-fed flight of ``mission``: motion capture
+    (:class:`~quad_drake.systems.position_sensors.Mocap`) with the default instruments, or wall
+    rangers in :data:`~quad_drake.systems.position_sensors.DEFAULT_ROOM`, whose floor is the
+    ground the downward ranger sees; a ``ValueError`` (one line) when the room does not contain
+    the mission's start or goal."""
+    if position not in POSITION_SENSORS:
+        raise ValueError(f"unknown position sensor {position!r}; known: {', '.join(POSITION_SENSORS)}")
+    if position == "mocap":
+        return Mocap(), SensorConfig()
+    DEFAULT_ROOM.require_contains(mission.start.state(), "start")
+    DEFAULT_ROOM.require_contains(hover_state(mission), "goal")
+    sensors = SensorConfig(ground_z=DEFAULT_ROOM.high[2])
+    return WallRangers(DEFAULT_ROOM, sensors=sensors), sensors
+
+
 def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
                overrides: FlightOverrides = FlightOverrides()) -> LqrConfig:
-    """The LQR diagram's configuration for a mission (set-points, or ``reference`` to track)."""
+    """The LQR diagram's configuration for a mission (set-points, or ``reference`` to track); a
+    ``ValueError`` (one line) for overrides it cannot fly."""
     vehicle = get_vehicle(mission.vehicle)
+    sensing = {}
+    if overrides.feedback == "sensors":
+        position, sensors = position_sensing(mission, overrides.position)
+        sensing = {"position": position, "sensors": sensors}
     wind = mission.wind_config()
     if overrides.wind_constant is not None or overrides.gust_variance is not None:
         wind = replace(
@@ -134,6 +162,8 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
         delay_s=mission.control.delay_s if overrides.delay_s is None else overrides.delay_s,
         link=mission.control.link,
         form=overrides.form,
+        feedback=overrides.feedback,
+        **sensing,
     )
 
 
@@ -195,6 +225,10 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
     }
     if "saturated" in log.signals:
         summary["saturation_fraction"] = float(np.mean(log["saturated"].any(axis=1)))
+    summary["feedback"] = config.feedback
+    if config.feedback == "sensors":
+        summary["position_sensor"] = POSITION_SENSORS[not isinstance(config.position, Mocap)]
+        summary["estimation_error"] = group_errors(log["x_hat"] - log["x_hat_truth"])
     return summary
 
 

@@ -87,6 +87,12 @@ class Room:
         return best
 
 
+DEFAULT_ROOM = Room((-2.0, -4.0, -6.0), (8.0, 4.0, 2.0))
+"""The room of a wall-ranger flight, while missions declare none (docs/decisions.md, Flying on
+estimates): 10 m by 8 m, its ceiling 6 m above the origin and its floor 2 m below; it holds the
+starts and goals of missions i-*, ii-* and iv."""
+
+
 def _value(a) -> float:
     """The float value of a float or a Drake AutoDiff scalar."""
     return float(a) if isinstance(a, (float, int)) else a.value()
