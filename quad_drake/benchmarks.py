@@ -139,11 +139,13 @@ def run_benchmarks(names=(), json_path=None) -> int:
         print(f"quad-drake: unknown benchmark(s) {', '.join(unknown)}; known: {', '.join(registry)}", file=sys.stderr)
         return 2
     selected = [registry[n] for n in (names or registry)]
-    # Baselines a selected benchmark compares against run too, in this same process.
-    for bench in list(selected):
-        for dep in getattr(bench.check, "needs", ()):
+    # Baselines a selected benchmark compares against run too (and theirs), in this same process.
+    pending = list(selected)
+    while pending:
+        for dep in getattr(pending.pop().check, "needs", ()):
             if registry[dep] not in selected:
                 selected.insert(0, registry[dep])
+                pending.append(registry[dep])
     results = {}
     for bench in selected:
         print(f"running {bench.name} ...", file=sys.stderr, flush=True)
