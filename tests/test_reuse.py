@@ -2,7 +2,7 @@
 (docs/architecture.md, "State in the Context"; issue 20).
 
 For every diagram builder (LQR tracking, regulation, MBPC, combined, swarm; control and full
-model; compiled and Python forms) on mission iv (a sphere detected at 5 s: the combined
+model; compiled and Python forms; LQR, MBPC and combined also flown on the sensors' estimate) on mission iv (a sphere detected at 5 s: the combined
 controller re-plans at 5.05 s, MBPC's world changes under its ticks):
 
 * two simulations of one built diagram are bit-identical;
@@ -40,6 +40,9 @@ STOPS_S = (0.7, 2.0, 5.1, END_S)
 SWARM_S = 2.0
 MODELS_FORMS = [(model, form) for model in ("control", "full") for form in ("compiled", "python")]
 BUILDERS = ["lqr", "regulation", "mbpc", "combined"]
+SENSOR_CASES = [("lqr", "full", "compiled"), ("lqr", "control", "python"), ("mbpc", "control", "compiled"),
+                ("combined", "full", "compiled"), ("combined", "control", "python")]
+"""The loops flown on the sensors' estimate (``feedback="sensors"``): every builder, both models and forms."""
 
 
 @lru_cache(maxsize=None)
@@ -53,7 +56,7 @@ def _mission():
 
 
 @lru_cache(maxsize=None)
-def built(kind: str, model: str, form: str):
+def built(kind: str, model: str, form: str, feedback: str = "truth"):
     """One diagram of each builder (built once: the point is to reuse it)."""
     mission, start, world, planners, firsts = _mission()
     if kind == "regulation":  # section 4.2.3's set-points, with gusts, the Bluetooth link and sensors
@@ -62,7 +65,7 @@ def built(kind: str, model: str, form: str):
                            setpoints=((0.0, tuple(start)), (1.0, tuple(start + np.r_[1.0, np.zeros(11)]))))
         return build_lqr_diagram(config)
     first = firsts["mbpc" if kind == "mbpc" else "combined"]
-    config = lqr_config(mission, model, 3, first.reference, FlightOverrides(form=form))
+    config = lqr_config(mission, model, 3, first.reference, FlightOverrides(form=form, feedback=feedback))
     if kind == "lqr":
         return build_lqr_diagram(config)
     build = build_mbpc_diagram if kind == "mbpc" else build_combined_diagram
@@ -143,6 +146,21 @@ def test_one_diagram_flies_the_same_flight_every_time_and_in_any_order(kind, mod
         assert_same(alone, other)
     if kind == "combined":  # the flight did meet the event
         assert [r["reason"] for r in alone["replans"]][:1] == ["infeasible"]
+
+
+@pytest.mark.parametrize("kind, model, form", SENSOR_CASES)
+def test_a_loop_on_the_estimate_flies_the_same_flight_every_time_and_in_any_order(kind, model, form):
+    """Sensors, links, position sensor and EKF keep every sample, buffer and draw in the Context."""
+    diagram = built(kind, model, form, "sensors")
+    x0 = _mission()[1]
+    once = simulate(diagram, x0, END_S)
+    assert_same(flown_log(once), flown_log(simulate(diagram, x0, END_S)))
+    alone = solo(diagram, STOPS_S)
+    for other in interleaved(diagram, STOPS_S):
+        assert_same(alone, other)
+    other_seed = simulate(diagram, x0, END_S, seed=4)
+    for name in ("x_hat", "gyro"):
+        assert not np.array_equal(once[name], other_seed[name]), name
 
 
 @pytest.mark.parametrize("form", ["compiled", "python"])
