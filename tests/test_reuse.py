@@ -40,9 +40,9 @@ STOPS_S = (0.7, 2.0, 5.1, END_S)
 SWARM_S = 2.0
 MODELS_FORMS = [(model, form) for model in ("control", "full") for form in ("compiled", "python")]
 BUILDERS = ["lqr", "regulation", "mbpc", "combined"]
-SENSOR_CASES = [("lqr", "full", "compiled"), ("lqr", "control", "python"), ("mbpc", "control", "compiled"),
-                ("combined", "full", "compiled"), ("combined", "control", "python")]
-"""The loops flown on the sensors' estimate (``feedback="sensors"``): every builder, both models and forms."""
+SENSOR_CASES = [("lqr", "full", "compiled"), ("mbpc", "control", "compiled"), ("combined", "full", "compiled")]
+"""The loops flown on the sensors' estimate (``feedback="sensors"``): every builder, both models (the chain
+of :func:`~quad_drake.diagrams.estimation.add_estimation` is the same Python systems in either form)."""
 
 
 @lru_cache(maxsize=None)
