@@ -42,6 +42,7 @@ def _swarm(mission_id: str):
 BUILDERS = {
     "lqr_full": lambda: build_lqr_diagram(LqrConfig(model="full")).diagram,
     "lqr_control": lambda: build_lqr_diagram(LqrConfig(model="control")).diagram,
+    "lqr_sensors_full": lambda: build_lqr_diagram(LqrConfig(model="full", feedback="sensors")).diagram,
     "mbpc_full": lambda: _online(build_mbpc_diagram, "ii-a"),
     "combined_full": lambda: _online(build_combined_diagram, "iv"),
     "swarm_full": lambda: _swarm("rendezvous-1"),
