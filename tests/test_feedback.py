@@ -44,6 +44,18 @@ def test_the_controller_sees_the_estimate_not_the_truth():
     assert truth["final_position_error_m"] != sensors["final_position_error_m"]
 
 
+def test_the_update_switch_the_generator_and_the_mixer_judge_on_the_estimate():
+    """On sensors every consumer of the measured state reads the held estimate, none the plant."""
+    from tests.test_reuse import built
+
+    diagram = built("combined", "full", "compiled", "sensors").diagram
+    sources = {(sink.get_name(), sink.get_input_port(port).get_name()): source.get_name()
+               for (sink, port), (source, _) in diagram.connection_map().items()}
+    for consumer in ("update_switch", "trajectory_generator", "lqr", "mixer"):
+        assert sources[(consumer, "x")] == "estimate_hold", consumer
+    assert sources[("estimate_hold", "u")] == "ekf"
+
+
 def test_the_full_model_flies_on_the_estimate_in_both_forms():
     mission = missions.load("i-a")
     results = [fly(mission, model="full", overrides=replace(SENSORS, form=form))[0] for form in ("compiled", "python")]
@@ -113,6 +125,7 @@ def test_fly_at_a_chosen_delay(tmp_path):
     (["i-a", "--delay", "2"], "--delay"),
     (["iii-a", "--feedback", "sensors", "--position", "walls"], "does not contain the goal"),
     (["i-a", "--feedback", "kalman"], "--feedback"),
+    (["rendezvous-1", "--feedback", "sensors"], "is a rendezvous mission"),
 ])
 def test_what_fly_cannot_do_is_refused_in_one_line(args, words, tmp_path, capsys):
     try:
