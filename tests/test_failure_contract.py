@@ -188,7 +188,7 @@ def test_a_failed_write_keeps_the_previous_directory(tmp_path):
         (tmp / "summary.json").write_text("old")
     previous = flight_files(out)
     assert set(previous) == {"summary.json", MARKER}
-    with pytest.raises(RuntimeError), replaced_directory(out) as tmp:
+    with pytest.raises(RuntimeError, match="a figure failed"), replaced_directory(out) as tmp:
         (tmp / "summary.json").write_text("new")
         raise RuntimeError("a figure failed")
     assert flight_files(out) == previous
@@ -228,8 +228,10 @@ def no_work(monkeypatch):
 
     monkeypatch.setattr(flight, "plan_reference", forbidden)
     monkeypatch.setattr(flight, "simulate", forbidden)
+    monkeypatch.setattr("quad_drake.analysis.sweep_flight.plan_reference", forbidden)
+    monkeypatch.setattr("quad_drake.analysis.sweep_flight.simulate", forbidden)
     monkeypatch.setattr("quad_drake.planning.output_space.OutputSpacePlanner.solve", forbidden)
-    monkeypatch.setattr("quad_drake.analysis.envelope.envelope_report", forbidden)
+    monkeypatch.setattr("quad_drake.analysis.envelope_report.envelope_report", forbidden)
 
 
 def test_unwritable_outputs_exit_2_before_the_work(cli, no_work, tmp_path):

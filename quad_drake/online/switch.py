@@ -26,7 +26,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quad_drake.online.world import World
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, violations
+from quad_drake.systems.abstract_ports import declare_typed_input, eval_typed
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,10 @@ class SwitchConfig:
     threat_horizon_s: float = 1.0
     """A violation less than this far ahead (s) is an immediate threat: hover."""
     retry_s: float = 0.5
-    """After a failed re-plan the same reason asks again only after this long (s)."""
+    """After a failed re-plan the same reason is acted on again only after this long (s). The
+    switch keeps no history (its decisions are functions of its inputs): the trajectory
+    generator, which holds the re-plans in its state, applies it (``TrajectoryGenerator``'s
+    ``retry_s``); it is configured here beside the thresholds whose decisions it spaces."""
 
     def __post_init__(self):
         for name in ("margin_m", "drift_m", "threat_horizon_s", "retry_s"):
@@ -77,13 +82,15 @@ class UpdateSwitch(LeafSystem):
         self.config = config
         self._x = self.DeclareVectorInputPort("x", 12)
         self._x_ref = self.DeclareVectorInputPort("x_ref", 12)
-        self._world = self.DeclareAbstractInputPort("world", AbstractValue.Make(object()))
-        self._active = self.DeclareAbstractInputPort("active", AbstractValue.Make(object()))
+        from quad_drake.online.generator import Active  # the generator imports Decision from here
+
+        self._world = declare_typed_input(self, "world", World((), None, 0.0))
+        self._active = declare_typed_input(self, "active", Active(None, 0.0))
         self.DeclareAbstractOutputPort("decision", lambda: AbstractValue.Make(KEEP), self._decide)
 
     def _decide(self, context, output):
         output.set_value(self.decide(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
-                                     self._world.Eval(context), self._active.Eval(context)))
+                                     eval_typed(self._world, context), eval_typed(self._active, context)))
 
     def decide(self, t: float, x, x_ref, world, active) -> Decision:
         """The decision at ``t`` for the measured state ``x`` and the reference's ``x_ref`` (12
