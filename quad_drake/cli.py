@@ -125,10 +125,14 @@ def cmd_fly(args) -> int:
     if args.delay is not None and args.feedback == "sensors":
         return _fail("fly: --delay sets the truth-fed loop's measurement delay; on --feedback sensors the delay "
                      "is the Bluetooth link's (section 7.2.3)")
+    if args.ground_effect and (args.model or mission.control.model) == "control":
+        return _fail("fly: --ground-effect acts on the rotors of the full model; the control model (eq. 2.31) has "
+                     "none (give --model full)")
     if args.delay is not None and args.delay >= mission.duration_s:
         return _fail(f"fly: --delay {args.delay:g} s must be shorter than the flight ({mission.duration_s:g} s)")
     overrides = flight.FlightOverrides(weights=args.weights, form=args.form, delay_s=args.delay,
-                                       feedback=args.feedback, position=args.position or POSITION_SENSORS[0])
+                                       feedback=args.feedback, position=args.position or POSITION_SENSORS[0],
+                                       ground_effect=args.ground_effect)
     try:
         choices = {} if args.rti is None else {"rti": args.rti}
         online = OnlineConfig(latency_s=latency, sensing_range_m=args.sensing_range, **choices)
@@ -443,6 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--delay", type=cli_type(DELAY), default=None,
                      help=f"measurement delay of the truth-fed loop, a whole number of 0.05 s control periods "
                           f"shorter than the flight ({DELAY}; default: the mission's, normally 0.1 s)")
+    fly.add_argument("--ground-effect", action="store_true",
+                     help="fly the full model in ground effect (Cheeseman-Bennett, section 7.3) over the "
+                          "mission's ground: missions with a mineshaft")
     fly.add_argument("--weights", choices=["thesis", "identity"], default=None,
                      help="LQR weights (default: the mission's)")
     fly.add_argument("--method", choices=["mission", "output-space", "direct"], default="mission",

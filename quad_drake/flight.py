@@ -23,7 +23,9 @@ from quad_drake.atomic import (
 from quad_drake.diagrams.combined import build_combined_diagram
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.diagrams.mbpc import build_mbpc_diagram
+from quad_drake.dynamics.ground_effect import GroundEffect
 from quad_drake.limits import VEHICLE_CONSTANT
+from quad_drake.missions import Mineshaft
 from quad_drake.names import FEEDBACKS, FORMS, POSITION_SENSORS, STATE_NAMES
 from quad_drake.online.config import CONTROLLERS, OnlineConfig
 from quad_drake.online.planners import (  # noqa: F401  (the flight API)
@@ -78,6 +80,8 @@ class FlightOverrides:
     """What the controller sees: the true state, or the estimate from the sensors (:data:`~quad_drake.names.FEEDBACKS`)."""
     position: str = POSITION_SENSORS[0]
     """The position sensor of a sensors-fed flight (:data:`~quad_drake.names.POSITION_SENSORS`)."""
+    ground_effect: bool = False
+    """Fly the full model in ground effect over the mission's ground (:func:`mission_ground`)."""
 
 
 def hover_state(mission) -> np.ndarray:
@@ -129,6 +133,19 @@ def position_sensing(mission, position: str) -> tuple:
     return WallRangers(DEFAULT_ROOM, sensors=sensors), sensors
 
 
+def mission_ground(mission) -> GroundEffect:
+    """The ground under ``mission`` for ground effect (section 7.3): ground level and the floor of
+    its mineshaft where the shaft really is (every event applied, :func:`~quad_drake.online.world.true_world`);
+    a ``ValueError`` (one line) for a mission without a mineshaft, whose flights have no ground."""
+    shafts = [o for o in true_world(mission).obstacles if isinstance(o, Mineshaft)]
+    if not shafts:
+        raise ValueError(f"mission {mission.id} has no ground (no mineshaft): ground effect needs one "
+                         f"(missions iii-*, vi and iii-retarget start on it)")
+    shaft = shafts[0]
+    return GroundEffect(ground_z=shaft.top[2], shaft=(shaft.top[0], shaft.top[1], shaft.radius,
+                                                      shaft.top[2] + shaft.depth))
+
+
 def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
                overrides: FlightOverrides = FlightOverrides()) -> LqrConfig:
     """The LQR diagram's configuration for a mission (set-points, or ``reference`` to track); a
@@ -158,6 +175,7 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
         link=mission.control.link,
         form=overrides.form,
         feedback=overrides.feedback,
+        ground_effect=mission_ground(mission) if overrides.ground_effect else None,
         **sensing,
     )
 
@@ -221,6 +239,8 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
     if "saturated" in log.signals:
         summary["saturation_fraction"] = float(np.mean(log["saturated"].any(axis=1)))
     summary["feedback"] = config.feedback
+    if config.ground_effect is not None:
+        summary["ground_effect"] = True
     if config.feedback == "sensors":
         summary["position_sensor"] = POSITION_SENSORS[not isinstance(config.position, Mocap)]
         summary["estimation_error"] = group_errors(log["x_hat"] - log["x_hat_truth"])

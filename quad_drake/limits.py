@@ -41,6 +41,9 @@ NOISE = Range(0.0, None, unit="(std)")
 DROPOUT = Range(0.0, 1.0, hi_open=True)
 """Probability that a sample is lost: in [0, 1) (1 would be a sensor that sees nothing)."""
 
+GROUND_CLAMP = Range(0.25, 10.0, lo_open=True, unit="rotor radii")
+"""The ground-effect clamp height h_min / R: above 1/4, where Cheeseman–Bennett's factor diverges."""
+
 PLANT_MASS = closed(0.2, 5.0, "kg")
 """A flight's true vehicle mass when it differs from the model's (section 4.2.4, Fig. 4.16): the
 thesis's vehicles weigh 0.444 kg and 2.3 kg; this is about half the lighter to twice the heavier.

@@ -41,7 +41,8 @@ from quad_drake.dynamics.compiled import (
     CompiledMixer,
 )
 from quad_drake.dynamics.control_model import ControlModel
-from quad_drake.dynamics.full_model import FullModel
+from quad_drake.dynamics.full_model import FullModel, check_ground_effect
+from quad_drake.dynamics.ground_effect import GroundEffect
 from quad_drake.dynamics.mixer import Mixer
 from quad_drake.dynamics.ports import check_vehicle
 from quad_drake.diagrams.estimation import add_estimation
@@ -111,6 +112,9 @@ class LqrConfig:
     position: object = field(default_factory=Mocap)
     """The position sensor of a sensors-fed flight (:class:`~quad_drake.systems.position_sensors.Mocap`
     or ``WallRangers``)."""
+    ground_effect: GroundEffect | None = None
+    """The full model's in-ground-effect thrust over this ground (section 7.3,
+    :mod:`~quad_drake.dynamics.ground_effect`); None (the default): none."""
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -124,6 +128,10 @@ class LqrConfig:
         if self.feedback == "sensors" and self.sensors is None:
             raise ValueError("feedback 'sensors' needs the sensors (sensors=None leaves them out)")
         check_vehicle(self.vehicle)
+        check_ground_effect(self.ground_effect)
+        if self.ground_effect is not None and self.model != "full":
+            raise ValueError("ground effect acts on the rotors of the full model; the control model (eq. 2.31) has "
+                             "none (give model 'full')")
         if self.plant_vehicle is not None:
             check_vehicle(self.plant_vehicle)
         integer(self.seed, "seed", SEED)
@@ -248,7 +256,8 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
     builder = DiagramBuilder()
     compiled = config.form == "compiled"
     if config.model == "full":
-        plant = builder.AddNamedSystem("plant", (CompiledFullModel if compiled else FullModel)(vehicle=flown))
+        plant = builder.AddNamedSystem("plant", (CompiledFullModel if compiled else FullModel)(
+            vehicle=flown, ground_effect=config.ground_effect))
     else:
         plant = builder.AddNamedSystem("plant", (CompiledControlModel if compiled else ControlModel)(vehicle=flown))
     wind = builder.AddNamedSystem("wind", WindSource(config.wind))

@@ -45,11 +45,14 @@ from quad_drake.dynamics.control_model import (
     control_model_derivatives,
 )
 from quad_drake.dynamics.full_model import (
+    check_ground_effect,
     control_state_from_full,
     full_model_derivatives,
     full_state_from_control,
+    ground_factors,
     rotor_signals,
 )
+from quad_drake.dynamics.ground_effect import GROUND_EFFECT_FIELDS, GroundEffect
 from quad_drake.dynamics.mixer import body_motion, motion_demands, voltages_and_flags
 from quad_drake.dynamics.ports import check_vehicle
 from quad_drake.dynamics.powerplant import torque_per_thrust
@@ -116,10 +119,12 @@ def _control_model():
 
 
 @lru_cache(maxsize=None)
-def _full_model():
+def _full_model(ground_effect: bool = False):
     s, volts, wind = variable(12, "s"), variable(4, "voltages"), variable(3, "wind")
     vehicle = _vehicle_variables()
-    return s, full_model_derivatives(vehicle, s, volts, wind), control_state_from_full(s, wind), rotor_signals(vehicle, volts)
+    ground = variable(len(GROUND_EFFECT_FIELDS), "ground_effect") if ground_effect else None
+    return (s, full_model_derivatives(vehicle, s, volts, wind, ground=ground), control_state_from_full(s, wind),
+            rotor_signals(vehicle, volts, ground_factors(vehicle, ground, s)))
 
 
 @lru_cache(maxsize=None)
@@ -147,8 +152,12 @@ class _Wiring:
         self._exported: set[str] = set()
         self._sources = {}
         if vehicle is not None:
-            self.variables["vehicle"] = variable(VEHICLE, "vehicle")
-            self._sources["vehicle"] = self.add(ConstantVectorSource(constants(vehicle)), "vehicle")
+            self.constant("vehicle", constants(vehicle))
+
+    def constant(self, name, values) -> None:
+        """The input ``name`` fed by a ``ConstantVectorSource`` of ``values`` (a Context parameter)."""
+        self.variables[name] = variable(len(values), name)
+        self._sources[name] = self.add(ConstantVectorSource(values), name)
 
     def add(self, system, name):
         return self.builder.AddNamedSystem(name, system)
@@ -281,20 +290,31 @@ class CompiledControlModel(_CompiledPlant):
 class CompiledFullModel(_CompiledPlant, _VehicleSource):
     """The full model (section 2.4, Appendix A) in C++ (see the module doc); ports and state as
     :class:`~quad_drake.dynamics.full_model.FullModel`: inputs ``voltages`` (4), ``wind`` (3);
-    outputs ``x``, ``position``, ``rotor_thrusts``, ``rotor_speeds``, ``specific_force``."""
+    outputs ``x``, ``position``, ``rotor_thrusts``, ``rotor_speeds``, ``specific_force``. With
+    ``ground_effect``, its values are the source ``ground_effect`` (:meth:`set_ground_effect`)
+    and the rotor signals read the state too."""
 
     @_symbolic
-    def __init__(self, vehicle: Vehicle = DRAGANFLYER_V):
+    def __init__(self, vehicle: Vehicle = DRAGANFLYER_V, ground_effect: GroundEffect | None = None):
         super().__init__()
         self.vehicle = check_vehicle(vehicle)
         """The vehicle of a default Context (:meth:`set_vehicle` sets another)."""
+        self.ground_effect = check_ground_effect(ground_effect)
+        """The ground of a default Context, or None: no ground effect."""
         wiring = _Wiring({"voltages": 4, "wind": 3}, vehicle)
-        s, derivatives, state_output, (thrusts, speeds, force) = _full_model()
-        dynamics = _dynamics(wiring, s, ("vehicle", "voltages", "wind"), derivatives)
+        s, derivatives, state_output, (thrusts, speeds, force) = _full_model(ground_effect is not None)
+        inputs = ["vehicle", "voltages"]
+        if ground_effect is not None:
+            wiring.constant("ground_effect", ground_effect.parameters)
+            inputs.insert(1, "ground_effect")
+        dynamics = _dynamics(wiring, s, (*inputs, "wind"), derivatives)
         x = wiring.function("state_output", ["wind"], state_output, extra=(s, dynamics.get_output_port(0)))
         wiring.builder.ExportOutput(x.get_output_port(0), "x")
         wiring.export_position(dynamics.get_output_port(0))
-        rotors = wiring.function("rotors", ["vehicle", "voltages"], [*thrusts, *speeds, *force])
+        if ground_effect is None:
+            rotors = wiring.function("rotors", inputs, [*thrusts, *speeds, *force])
+        else:
+            rotors = wiring.function("rotors", inputs, [*thrusts, *speeds, *force], extra=(s, dynamics.get_output_port(0)))
         wiring.export_split(rotors.get_output_port(0), [("rotor_thrusts", 4), ("rotor_speeds", 4),
                                                         ("specific_force", 3)])  # fmt: skip
         wiring.builder.BuildInto(self)
@@ -302,6 +322,14 @@ class CompiledFullModel(_CompiledPlant, _VehicleSource):
 
     def _internal_state(self, x, wind):
         return full_state_from_control(x, wind)
+
+    def set_ground_effect(self, context, ground_effect: GroundEffect) -> None:
+        """Fly over ``ground_effect``'s ground in ``context`` (a plant built with ground effect)."""
+        if self.ground_effect is None:
+            raise ValueError("this plant was built without ground effect (ground_effect=None)")
+        source = self.GetSubsystemByName("ground_effect")
+        source.get_mutable_source_value(self.GetMutableSubsystemContext(source, context)).SetFromVector(
+            check_ground_effect(ground_effect).parameters)
 
 
 class CompiledMixer(Diagram, _VehicleSource):

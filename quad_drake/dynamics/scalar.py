@@ -34,6 +34,20 @@ def clip(value, low: float, high: float):
     return high + 0.0 * value if value > high else (low + 0.0 * value if value < low else value)
 
 
+def maximum(value, low):
+    """``max(value, low)`` for a bound ``low`` of any scalar type (a Context parameter)."""
+    if is_symbolic(value) or is_symbolic(low):
+        return symbolic_max(value, low)
+    return value if value > low else low + 0.0 * value
+
+
+def where_negative(value, if_negative, otherwise):
+    """``if_negative`` where ``value < 0``, else ``otherwise``."""
+    if is_symbolic(value):
+        return if_then_else(value < 0.0, if_negative, otherwise)
+    return if_negative if value < 0 else otherwise
+
+
 def sqrt_positive(value):
     """``sqrt(value)`` for ``value > 0``, else 0 (with a zero derivative there)."""
     if is_symbolic(value):
