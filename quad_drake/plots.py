@@ -461,3 +461,17 @@ def plot_latency_margin(path: Path, curves: dict, margins: dict, period_s: float
     ax.set_title(f"LQR hover loop: latency margin (T = {period_s:g} s; dotted: the margins)")
     ax.legend()
     return save_figure(fig, path)
+
+
+def plot_ground_effect(path: Path, heights, thrusts, curve_heights, curve_thrusts, clamp_m: float) -> Path:
+    """Fig. 7.3 at hover: the commanded thrust over ``m g`` against the settled rotor height
+    (points, flights) and the closed form (line); the clamp height dotted."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(curve_heights, curve_thrusts, color="C0", label="1 - (R/4h)^2 (Cheeseman-Bennett, clamped)")
+    ax.plot(heights, thrusts, "o", color="C1", label="LQR hover flights, full model")
+    ax.axvline(clamp_m, color="k", ls=":", lw=1)
+    ax.set_xlabel("rotor height above the ground (m)")
+    ax.set_ylabel("normalised thrust (thrust / m g)")
+    ax.set_title("Ground effect at hover (after Fig. 7.3)")
+    ax.legend(loc="lower right")
+    return save_figure(fig, path)
