@@ -288,9 +288,14 @@ def cmd_report(args) -> int:
         from quad_drake.reports.chapter5 import write_report
     elif chapter == 6:
         from quad_drake.reports.chapter6 import write_report
+    elif chapter == 7:
+        from quad_drake.reports.chapter7 import write_report
     else:
         from quad_drake.reports.chapter3 import write_report
-    path = write_report(_output_dir(args, Path(args.out)), quick=args.quick)
+    if args.workers is not None and chapter != 7:
+        return _fail(f"report: --workers sets the processes of chapter 7's flights; chapter {chapter} flies in one")
+    workers = {} if chapter != 7 else {"workers": args.workers}
+    path = write_report(_output_dir(args, Path(args.out)), quick=args.quick, **workers)
     print(path.read_text())
     print(f"wrote {path} and figures", file=sys.stderr)
     return 0
@@ -565,17 +570,21 @@ def build_parser() -> argparse.ArgumentParser:
     rendezvous.set_defaults(run=cmd_rendezvous)
 
     report = sub.add_parser("report", help="chapter 3 reproduction: Tables 3.1-3.2, Fig. 3.5-3.11, gradients "
-                                           "(or --chapter 4, 5, 6)")
+                                           "(or --chapter 4, 5, 6, 7)")
     report.add_argument("--out", default="out/report",
-                        help="directory (default out/report; the repository's docs/ copies of chapters 4 and 6: "
+                        help="directory (default out/report; the repository's docs/ copies of chapters 4, 6 and 7: "
                              "--out docs)")
     report.add_argument("--quick", action="store_true",
                         help="fewer bases, repeats and grid points (chapter 4: missions i-a and iv only; chapter "
                              "6: the law alone, no flights)")
-    report.add_argument("--chapter", type=int, choices=[3, 4, 5, 6], default=3,
+    report.add_argument("--chapter", type=int, choices=[3, 4, 5, 6, 7], default=3,
                         help="3: output-space planner (default); 4: LQR only, MBPC and the combined controller "
                              "on missions i-a..iii-a and iv-vi; 5: direct method, Table 5.1, Fig. 5.3-5.22; "
-                             "6: rendezvous, Tables 6.2, 6.4-6.7 (docs/reproduction-ch6.md)")
+                             "6: rendezvous, Tables 6.2, 6.4-6.7 (docs/reproduction-ch6.md); 7: every mission on "
+                             "the truth and on the estimate, the notch, the latency margin, ground effect "
+                             "(docs/reproduction-ch7.md)")
+    report.add_argument("--workers", type=cli_type(WORKERS, integer=True), default=None,
+                        help=f"chapter 7: processes flying the missions ({WORKERS}; default one per CPU)")
     report.set_defaults(run=cmd_report)
 
     diagrams = sub.add_parser("diagrams", help="write every builder's block diagram")

@@ -28,6 +28,7 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
+from quad_drake import flight, missions
 from quad_drake.diagrams.estimation import Estimation, add_estimation
 from quad_drake.dynamics import ControlModel, Mixer
 from quad_drake.dynamics.kinematics import body_rates_zxy
@@ -202,3 +203,28 @@ def notch_comparison(scenarios: dict | None = None, seconds: float = 10.0, seed:
             rows.append({"scenario": name, "signal": f"ekf_{group}", "rc_rms": errors[False][group]["rms"],
                          "rc_notch_rms": errors[True][group]["rms"]})  # fmt: skip
     return rows
+
+
+FLIGHT_FUNCTION = "quad_drake.analysis.estimation:feedback_flight"
+""":func:`feedback_flight` as a registered sweep function (the chapter-7 report's flights)."""
+
+
+def feedback_flight(mission: str, feedback: str = "truth", ground_effect: bool = False, seed: int = 0) -> dict:
+    """One mission flown as ``quad-drake fly MISSION --model full --feedback FEEDBACK
+    [--ground-effect]`` (motion capture on sensors; the mission's own controller and planner),
+    as flat metrics: the summary's goal, clearance and tracking error, the take-off's climb above
+    the reference in the first 3 s, and on sensors the estimation error per state group
+    (``<group>_rms``, ``<group>_worst``; NaN on the truth)."""
+    overrides = flight.FlightOverrides(feedback=feedback, ground_effect=ground_effect)
+    summary, log = flight.fly(missions.load(mission), model="full", seed=seed, overrides=overrides)
+    early = log.t <= 3.0
+    errors = summary.get("estimation_error", {})
+    metrics = {key: summary.get(key) for key in ("controller", "reached_goal", "final_position_error_m",
+                                                 "min_clearance_m", "collided", "max_tracking_error_m",
+                                                 "realtime_factor")}
+    metrics["outcome"] = summary.get("outcome", "")
+    metrics["climb_overshoot_m"] = float(np.max(log["x_ref"][early, 2] - log["x"][early, 2]))  # z down: up is -z
+    for group in STATE_GROUPS:
+        for stat in ("rms", "worst"):
+            metrics[f"{group}_{stat}"] = errors[group][stat] if errors else float("nan")
+    return metrics

@@ -17,10 +17,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from quad_drake import missions
+from quad_drake.analysis.estimation import feedback_flight
 from quad_drake.diagrams.lqr_tracking import LqrConfig, build_lqr_diagram
 from quad_drake.dynamics.ground_effect import GroundEffect, thrust_factor
-from quad_drake.flight import FlightOverrides, fly
 from quad_drake.names import FEEDBACKS
 from quad_drake.simulation import simulate
 from quad_drake.vehicle import DRAGANFLYER_V, G
@@ -36,8 +35,10 @@ GROUND_MISSIONS = ("iii-a", "vi")
 
 
 def normalised_hover_thrust(height_m, vehicle=DRAGANFLYER_V, ground_effect: GroundEffect = GroundEffect()):
-    """Closed form: the thrust that holds a level hover at rotor height ``height_m`` over ``m g``."""
-    return 1.0 / thrust_factor(vehicle.rotor_radius, np.asarray(height_m, dtype=float), ground_effect.min_height_ratio)
+    """Closed form: the thrust that holds a level hover at rotor height ``height_m`` (m, or an
+    array of heights) over ``m g``."""
+    factor = np.vectorize(lambda h: thrust_factor(vehicle.rotor_radius, h, ground_effect.min_height_ratio))
+    return 1.0 / factor(np.asarray(height_m, dtype=float))
 
 
 @dataclass(frozen=True)
@@ -76,42 +77,9 @@ def hover_curve(heights=HEIGHTS_M, vehicle=DRAGANFLYER_V, weights: str = "thesis
     return points
 
 
-@dataclass(frozen=True)
-class Takeoff:
-    """One flight of a mission that starts on the ground."""
-
-    mission: str
-    ground_effect: bool
-    feedback: str
-    controller: str
-    reached_goal: bool
-    final_error_m: float
-    min_clearance_m: float | None
-    max_tracking_error_m: float
-    climb_overshoot_m: float
-    """Largest height above the reference in the first 3 s (m): the take-off's ground-effect kick."""
-    position_error_rms_m: float | None
-    """The estimate's position error (RMS, m) on sensors, else None."""
-
-    def to_json(self) -> dict:
-        return asdict(self)
-
-
-def takeoffs(mission_ids=GROUND_MISSIONS, feedbacks=FEEDBACKS, seed: int = 0) -> list[Takeoff]:
-    """Each mission flown without and with ground effect, on each feedback (the mission's own
-    controller and the full model, motion capture on sensors)."""
-    rows = []
-    for mission_id in mission_ids:
-        mission = missions.load(mission_id)
-        for on in (False, True):
-            for feedback in feedbacks:
-                overrides = FlightOverrides(feedback=feedback, ground_effect=on)
-                summary, log = fly(mission, model="full", seed=seed, overrides=overrides)
-                early = log.t <= 3.0
-                overshoot = float(np.max(log["x_ref"][early, 2] - log["x"][early, 2]))  # z down: up is -z
-                errors = summary.get("estimation_error")
-                rows.append(Takeoff(mission_id, on, feedback, summary["controller"], bool(summary["reached_goal"]),
-                                    summary["final_position_error_m"], summary["min_clearance_m"],
-                                    summary["max_tracking_error_m"], overshoot,
-                                    None if errors is None else errors["position"]["rms"]))
-    return rows
+def takeoffs(mission_ids=GROUND_MISSIONS, feedbacks=FEEDBACKS, seed: int = 0) -> list[dict]:
+    """Each mission flown without and with ground effect, on each feedback: rows of
+    :func:`~quad_drake.analysis.estimation.feedback_flight`'s metrics with ``mission``,
+    ``feedback`` and ``ground_effect``."""
+    return [{"mission": m, "feedback": f, "ground_effect": on, **feedback_flight(m, f, on, seed)}
+            for m in mission_ids for on in (False, True) for f in feedbacks]

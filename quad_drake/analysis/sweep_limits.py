@@ -16,11 +16,13 @@ from quad_drake.limits import WORKERS
 
 DEFAULT_FUNCTION = "quad_drake.analysis.sweep_flight:sweep_flight"
 REGISTERED_FUNCTIONS = (DEFAULT_FUNCTION, "quad_drake.analysis.ring_check:ring_flight",
-                        "quad_drake.rendezvous.swarm:swarm_rendezvous")
+                        "quad_drake.rendezvous.swarm:swarm_rendezvous",
+                        "quad_drake.analysis.estimation:feedback_flight")
 """The functions a sweep spec may name: the flight of section 4.2.4's robustness studies (what
 the repository's specs, studies, notebooks and benchmarks sweep), the stability envelope's
-ring flight (``quad-drake envelope --nonlinear``, section 4.2.2) and one kinematic rendezvous of
-a random swarm (chapter 6, ``sweeps/rendezvous_swarms.toml``). Any other needs
+ring flight (``quad-drake envelope --nonlinear``, section 4.2.2), one kinematic rendezvous of
+a random swarm (chapter 6, ``sweeps/rendezvous_swarms.toml``) and one mission flown on the
+truth or on the estimate (chapter 7's report, ``report --chapter 7``). Any other needs
 ``allow_callable=True`` (``quad-drake sweep --allow-callable``)."""
 
 MAX_WORKERS = int(WORKERS.hi)
