@@ -42,6 +42,7 @@ def test_with_no_delay_the_loop_is_python_controls_sampled_loop(plant, weights):
     assert spectral_radius(plant, K, T, 0.0) == pytest.approx(expected, rel=1e-9)
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # python-control's gain margin of a channel with no phase crossover
 @pytest.mark.parametrize("weights", ["thesis", "identity"])
 def test_a_fast_loops_margin_is_the_continuous_delay_margin_less_half_a_period(plant, weights):
     """At hover the channels decouple: the continuous delay margin is the smallest phase margin

@@ -32,7 +32,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer
 from scipy.linalg import expm
 
@@ -42,7 +42,7 @@ from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
 from quad_drake.dynamics.operating_point import HOVER_INPUT, hover_state, linearize_system
 from quad_drake.names import MODELS, WEIGHT_SETS
-from quad_drake.simulation import FlightDivergedError, simulate
+from quad_drake.simulation import FlightDivergedError, flight_log, flight_simulator
 from quad_drake.systems.lqr import lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
@@ -52,6 +52,8 @@ DISTURBANCE = 0.05
 """The bracketing flights start this far (its largest entry, m or rad) along the mode that
 crosses the unit circle at the margin, so a slow mode the weights barely control (the thesis
 weights' x, y and yaw, eq. 4.8–4.10) does not hide whether that one decays."""
+DIVERGED_OFFSET = 20.0
+"""A bracketing flight whose offset from hover exceeds this many times :data:`DISTURBANCE` has diverged."""
 HOVER_AT = (0.0, 0.0, -2.0)
 
 
@@ -181,13 +183,29 @@ def latency_margin(weights: str, model: str, period_s: float = 0.05, vehicle: Ve
 def settles(weights: str, model: str, period_s: float, delay_s: float, mode, duration_s: float = 30.0) -> bool:
     """Whether the nonlinear hover loop with measurement delay ``delay_s`` (a whole number of
     periods), started :data:`DISTURBANCE` along ``mode`` (12), returns: its largest offset in the
-    last 5 s below that of the first 5 s (a flight that diverges does not)."""
+    last 5 s below that of the first 5 s. A flight whose offset grows past
+    :data:`DIVERGED_OFFSET` times the start's is stopped there (an oscillation growing without
+    bound makes the error-controlled integrator crawl): it does not return."""
     setpoint = hover_state(HOVER_AT)
     config = LqrConfig(weights=weights, model=model, control_period_s=period_s, delay_s=delay_s,
                        setpoints=((0.0, tuple(setpoint)),), sensors=None)
+    built = build_lqr_diagram(config)
+    simulator = flight_simulator(built, setpoint + DISTURBANCE * np.asarray(mode), 1e-4)
+    plant = built.plant
+
+    def monitor(context):
+        x = plant.GetOutputPort("x").Eval(plant.GetMyContextFromRoot(context))
+        diverged = not np.all(np.abs(x - setpoint) < DIVERGED_OFFSET * DISTURBANCE)
+        return EventStatus.ReachedTermination(plant, "diverged") if diverged else EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
     try:
-        log = simulate(build_lqr_diagram(config), setpoint + DISTURBANCE * np.asarray(mode), duration_s)
-    except FlightDivergedError:
+        status = simulator.AdvanceTo(duration_s)
+        log = flight_log(built, simulator.get_context())
+    except (RuntimeError, FlightDivergedError):
+        return False
+    if status.reason() == status.ReturnReason.kReachedTerminationCondition:
         return False
     offset = np.abs(log["x"] - setpoint).max(axis=1)
     first, last = offset[log.t < 5.0], offset[log.t >= duration_s - 5.0]
