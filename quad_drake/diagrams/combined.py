@@ -53,7 +53,8 @@ def build_combined_diagram(config: LqrConfig, mission, planner, first, first_wor
     def references(builder, plant, measured):
         environment = add_environment(builder, plant, mission, config, online)
         generator = builder.AddNamedSystem("trajectory_generator", TrajectoryGenerator(
-            planner, first, first_world, config.control_period_s, online.latency_s, online.switch.retry_s))
+            planner, first, first_world, config.control_period_s, online.latency_s, online.switch.retry_s,
+            measurement_age_s=config.measurement_age_s))
         switch = builder.AddNamedSystem("update_switch", UpdateSwitch(online.switch))
         ports = connect_outer_loop(builder, measured, environment.GetOutputPort("world"), generator, switch)
         return ports, {"environment": environment, "generator": generator, "switch": switch}

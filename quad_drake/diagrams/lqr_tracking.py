@@ -138,6 +138,15 @@ class LqrConfig:
         for k, (_, x_ref) in enumerate(self.setpoints):
             numbers_of(x_ref, f"setpoints[{k}] state", 12)
 
+    @property
+    def measurement_age_s(self) -> float:
+        """How old the measured state is when a system updated at the control instants reads it
+        (s): the delay plus one period (at an instant it reads the value held since the period
+        before; Drake applies simultaneous updates to the state before them). The Bluetooth
+        link delivers a sample 50 ± 5 ms after it is taken: the one of two periods before is
+        always there."""
+        return self.delay_s + self.control_period_s if self.link == "fixed" else 2 * self.control_period_s
+
 
 @dataclass
 class LqrDiagram:

@@ -33,7 +33,7 @@ def build_mbpc_diagram(config: LqrConfig, mission, planner, first, first_world,
         environment = add_environment(builder, plant, mission, config, online)
         controller = builder.AddNamedSystem("mbpc", MbpcController(
             planner, first, first_world, mission.duration_s, online.mbpc_period_s, online.budget_evaluations,
-            online.budget_s, online.min_horizon_s, online.latency_s))
+            online.budget_s, online.min_horizon_s, online.latency_s, config.measurement_age_s))
         builder.Connect(measured, controller.GetInputPort("x"))
         builder.Connect(environment.GetOutputPort("world"), controller.GetInputPort("world"))
         ports = {name: controller.GetOutputPort(name) for name in ("x_ref", "u_ref")}

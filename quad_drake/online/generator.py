@@ -27,6 +27,10 @@ from quad_drake.planning.problem import PlanFailedError, PlanningError
 from quad_drake.systems.abstract_ports import declare_typed_input, eval_typed
 from quad_drake.vehicle import G
 
+ATTITUDE = [6, 7, 9, 10]
+"""Roll, pitch and their rates in the 12-state (docs/conventions.md): what the inner loop
+tracks of the reference (:meth:`TrajectoryGenerator.measured_start`)."""
+
 
 @dataclass(frozen=True)
 class Active:
@@ -39,7 +43,8 @@ class Active:
     world: object = None
     hover: np.ndarray | None = None
     flown_from: float | None = None
-    """When it took over (after a modelled latency: later than ``start_time``); None: at once."""
+    """When it took over (later than ``start_time`` after a modelled latency, or for a plan posed
+    at the instant its start was measured); None: at ``start_time``."""
     _memo: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     @property
@@ -148,15 +153,23 @@ class TrajectoryGenerator(LeafSystem):
     (s) or ``"measured"`` (the solve's own wall time: not reproducible) delays it, while the old
     reference is flown. ``retry_s``: after a failure the same reason re-plans only after this long.
     ``sample_period_s`` (default ``period_s``): how often the controller samples the references.
+    ``measurement_age_s``: how old the measured state ``x`` is when an update reads it (the
+    loop's measurement delay plus one control period: the value read at an instant is the one
+    held since the period before); a re-plan from it is posed at the instant it was measured
+    (:meth:`_solve`).
     """
 
     def __init__(self, planner, first, first_world, period_s: float = 0.05, latency_s: float | str | None = None,
-                 retry_s: float = 0.5, offset_s: float = 0.0, sample_period_s: float | None = None):
+                 retry_s: float = 0.5, offset_s: float = 0.0, sample_period_s: float | None = None,
+                 measurement_age_s: float = 0.0):
         super().__init__()
         if not period_s > 0:
             raise ValueError(f"generator period must be > 0 s, got {period_s!r}")
         check_latency(latency_s)
+        if not measurement_age_s >= 0:
+            raise ValueError(f"measurement age must be >= 0 s, got {measurement_age_s!r}")
         self.planner, self.period_s, self.latency_s, self.retry_s = planner, float(period_s), latency_s, retry_s
+        self.measurement_age_s = float(measurement_age_s)
         self.sample_period_s = self.period_s if sample_period_s is None else float(sample_period_s)
         self._x = self.DeclareVectorInputPort("x", 12)
         self._world = declare_typed_input(self, "world", World((), None, 0.0))
@@ -239,13 +252,15 @@ class TrajectoryGenerator(LeafSystem):
 
     def _solve(self, context, t, active, world, decision):
         """``(result or None, wall time, message)`` of a re-plan: from the measured state after
-        a drift or a hover (or always, :attr:`from_measured`), else from the reference's own."""
-        measured = None
+        a drift or a hover (or always, :attr:`from_measured`; :meth:`measured_start`), else from
+        the reference's own state at ``t``."""
+        measured, posed = None, t
         if self.from_measured or decision.reason == "drift" or active.plan is None:
-            measured = np.array(self._x.Eval(context))
+            posed = max(t - self.measurement_age_s, 0.0)
+            measured = self.measured_start(np.array(self._x.Eval(context)), active, posed)
         started = time.perf_counter()
         try:
-            result = self.planner.replan(world, t, active.plan, measured=measured,
+            result = self.planner.replan(world, posed, active.plan, measured=measured,
                                          warm=decision.reason != "infeasible")
         except (PlanningError, PlanFailedError, FlatnessSingularityError) as err:
             return None, time.perf_counter() - started, f"not posed: {err}"
@@ -253,6 +268,29 @@ class TrajectoryGenerator(LeafSystem):
 
     from_measured = False
     """Every re-plan starts from the measured state (MBPC closes the loop this way)."""
+
+    @staticmethod
+    def measured_start(x, active: Active, measured_at: float) -> np.ndarray:
+        """The start of a re-plan from the measured state ``x`` (12), posed at ``measured_at``,
+        the instant it was measured (``measurement_age_s`` before the update, not before the
+        flight began: the delay line starts filled with the start): its position, velocity and
+        heading, with the roll, pitch and their rates of the reference being flown (of ``x``
+        while hovering: a hover's attitude is level).
+
+        Both choices keep a re-plan from inheriting what the inner loop is doing. Posed at the
+        update instant, a plan from a state ``age`` old runs ``age`` behind the vehicle; and
+        the measured attitude is the reference's plus the LQR's correction of the tracking
+        error, which the plan (continuous in attitude and rate, roll and pitch accelerations
+        limited to 0.5 rad/s², one polynomial over the horizon) turns into an excursion in the
+        correction's direction: in iii-a's 1 m/s wind, MBPC's plans then flew 9 m backwards
+        and the combined controller's drift re-plan at 0.7 s flew 37 m where the first plan
+        flies 16 (docs/decisions.md, "On-line control")."""
+        if active.plan is None:
+            return x
+        reference, _ = active.states_inputs(measured_at)
+        start = x.copy()
+        start[ATTITUDE] = reference[ATTITUDE]
+        return start
 
     def _accept(self, result, wall_s) -> tuple[bool, str]:
         """Whether a re-plan's result may be flown, and the outcome's name if not."""
@@ -270,8 +308,8 @@ class TrajectoryGenerator(LeafSystem):
             # instead, and plan again from the hover (reason "holding").
             accepted, outcome = False, "hover"
             active = self._hover(context, old.active)
-        elif accepted:
-            fresh = Active(result, t, world)
+        elif accepted:  # it starts when its start was measured and is flown from now
+            fresh = Active(result, float(result.start_time), world, flown_from=t if latency == 0 else None)
             if latency > 0:
                 pending = (ready, fresh)
                 outcome = "new reference (after latency)"
@@ -303,7 +341,10 @@ class MbpcController(TrajectoryGenerator):
     the arrival time (eq. 4.2), warm-started from the previous solution (section 4.1.3). A
     solve that fails, or exceeds the tick's budget, leaves the last feasible reference flown
     (tracked by the LQR inner loop); below ``min_horizon_s`` of time left the last reference is
-    flown to the end, as the thesis does for T < 0.5 s.
+    flown to the end, as the thesis does for T < 0.5 s. Its updates fall at whole multiples of
+    ``period_s`` (the instants of the loop's delay line and controller, in floating point too:
+    an offset of one period plus k periods is not always (k + 1) periods, which made the measured
+    state 0.1 or 0.15 s old by rounding); the first at t = 0 keeps the first plan.
 
     ``budget_evaluations`` (deterministic) and ``budget_s`` (wall time: not reproducible across
     machines) bound a tick's solve; None means no bound.
@@ -313,17 +354,17 @@ class MbpcController(TrajectoryGenerator):
 
     def __init__(self, planner, first, first_world, duration_s: float, period_s: float = 0.1,
                  budget_evaluations: int | None = None, budget_s: float | None = None,
-                 min_horizon_s: float = 0.5, latency_s=None):
+                 min_horizon_s: float = 0.5, latency_s=None, measurement_age_s: float = 0.0):
         self.duration_s = float(duration_s)
         self.budget_evaluations, self.budget_s, self.min_horizon_s = budget_evaluations, budget_s, min_horizon_s
         super().__init__(planner, first, first_world, period_s=period_s, latency_s=latency_s, retry_s=0.0,
-                         offset_s=period_s)
+                         measurement_age_s=measurement_age_s)
 
     def _declare_decision_input(self):
         return None
 
     def decision(self, context, t: float, old: GeneratorState) -> Decision:
-        if self.duration_s - t < self.min_horizon_s - 1e-9:
+        if t < 0.5 * self.period_s or self.duration_s - t < self.min_horizon_s - 1e-9:
             return KEEP
         return Decision("periodic", f"{self.duration_s - t:.1f} s horizon")
 

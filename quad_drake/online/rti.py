@@ -20,7 +20,14 @@ One tick of :meth:`RtiPlanner.replan`:
 3. step ``z ← z + d``; repeat up to ``steps`` times, stopping early once the start rows hold
    to ``start_tolerance``, the node rows hold and the step no longer changes the plan (RMS change
    of the flat outputs below ``step_tolerance``), and up to ``extra_steps`` more while the rows
-   do not hold yet (a large correction: the linearisation's error is second order in the step);
+   do not hold yet (a large correction: the linearisation's error is second order in the step).
+   The extra steps are *projections*: the smallest change of the trajectory (metric ``M``
+   below) onto the linearised rows, without the cost. With the cost, a row of high curvature
+   that is active never settled: each step slid along it by what the cost asked and missed it
+   by the second-order error again (the shaft's rim, whose corner is rounded over 2 cm: iii-a's
+   MBPC ticks failed from 1 s to 10 s with the rim rows 1–3.5 cm short after six steps, where
+   SNOPT planned every one); a projection's step is only as long as the miss, so its error
+   shrinks quadratically;
 4. require the start rows (to ``start_tolerance``) and the node rows within the planner's
    tightened bounds (to ``row_tolerance``), then run the planning core's dense check on the
    reference; a violation between the nodes refines the nodes, as SNOPT's solve loop does, and
@@ -186,7 +193,7 @@ class RtiPlanner:
             return z, value, "the warm start is a flat-map singularity"
         for taken in range(1, self.steps + self.extra_steps + 1):
             built = time.perf_counter()
-            qp = self._update_qp(z, value)
+            qp = self._update_qp(z, value, project=taken > self.steps)
             timing["setup_s"] += time.perf_counter() - built
             solved = time.perf_counter()
             result = self._solver.Solve(qp.prog, None, self._options)
@@ -220,8 +227,9 @@ class RtiPlanner:
             timing["evaluations_s"] += time.perf_counter() - started
         return value
 
-    def _update_qp(self, z, value):
-        """The QP at ``z`` (built when the planner's program changed, else updated in place)."""
+    def _update_qp(self, z, value, project: bool = False):
+        """The QP at ``z`` (built when the planner's program changed, else updated in place);
+        ``project``: the feasibility projection (no cost, the trajectory metric alone)."""
         program = self.planner.program()
         _, grad, g, jac = value
         linear = [b.evaluator() for b in program.linear]
@@ -232,7 +240,10 @@ class RtiPlanner:
         az = np.concatenate([g] + [e.GetDenseA() @ z for e in linear])
         lower = np.concatenate([nonlinear.lower_bound()] + [e.lower_bound() for e in linear]) - az
         upper = np.concatenate([nonlinear.upper_bound()] + [e.upper_bound() for e in linear]) - az
-        hessian = self.planner.cost_hessian(z) + self.damping * self._metric
+        if project:
+            hessian, grad = self._metric, np.zeros_like(grad)
+        else:
+            hessian = self.planner.cost_hessian(z) + self.damping * self._metric
         self._qp.update(hessian, grad, A, lower, upper, z, getattr(program, "box", None))
         return self._qp
 
