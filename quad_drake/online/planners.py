@@ -91,7 +91,10 @@ class FlightPlanner:
     ``method`` is ``"output-space"`` (chapter 3) or ``"direct"`` (chapter 5; None: the mission
     file's); ``options`` are that planner's (default :func:`flight_options` /
     :data:`FLIGHT_DIRECT_PLAN`; options of the other planner are ignored). ``replan_options``
-    (default ``options``) are used in flight, e.g. :func:`tick_options` for MBPC. ``rti``
+    are used in flight (default: ``options`` bounded as an MBPC tick's, :func:`tick_options`,
+    so a re-plan that fails gives up in about the time one that succeeds takes: with the
+    first plan's 500 major iterations, resumption, fallback guesses and 8 refinements, a
+    failing SNOPT fallback of iii-a's combined flight took 0.9–1.5 s). ``rti``
     re-plans output-space flights by real-time iteration
     (:class:`~quad_drake.online.rti.RtiPlanner`; the direct method's re-plans are SNOPT's), whose
     failures SNOPT solves again if ``snopt_fallback``.
@@ -108,7 +111,8 @@ class FlightPlanner:
         else:
             options = options if isinstance(options, PlannerOptions) else flight_options(mission)
         self.mission, self.method, self.options = mission, method, options
-        self.replan_options = options if replan_options is None else replan_options
+        self.replan_options = (tick_options(options, OnlineConfig.tick_iterations) if replan_options is None
+                               else replan_options)
         self._planners: dict = {}
 
     def planner(self, world=None, in_flight: bool = False) -> Planner:
