@@ -389,7 +389,7 @@ def _fly_online(mission, controller, model, seed, out, overrides, plan_options, 
         raise UnsupportedMissionError(f"mission {mission.id!r} is a {mission.kind} mission; the {controller} "
                                       f"controller flies {', '.join(TRAJECTORY_KINDS)} missions")
     if controller == "mbpc":
-        planner = mbpc_planner(mission, method, plan_options, online.tick_iterations, online.rti)
+        planner = mbpc_planner(mission, method, plan_options, online.tick_iterations, online.rti, online.arrival_reserve)
     else:
         planner = FlightPlanner(mission, method, plan_options, rti=online.rti)
     start = mission.start.state() + np.asarray(overrides.start_offset, dtype=float)

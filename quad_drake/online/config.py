@@ -34,6 +34,12 @@ class OnlineConfig:
     """MBPC: a tick's wall-time budget (s; not reproducible); None: none."""
     min_horizon_s: float = 0.5
     """MBPC: below this much time left the last reference is flown (section 4.1.3, T < 0.5 s)."""
+    arrival_reserve: float = 0.1
+    """MBPC (output-space plans): the first plan arrives this fraction of the mission's duration
+    early and every tick arrives when it does, so that the last feasible reference, flown when
+    the late ticks fail, ends before the mission does (docs/decisions.md, "On-line control":
+    iii-a's ticks fail from 13.3 s, its last feasible reference ended 0.35 m from the goal at
+    25 s)."""
     rti: bool = True
     """Output-space re-plans by real-time iteration (``quad_drake.online.rti``, DAQP QP steps;
     docs/decisions.md, "On-line control"): MBPC's ticks without a SNOPT fallback (a failed tick
@@ -50,5 +56,7 @@ class OnlineConfig:
             raise ValueError(f"MBPC tick iterations must be >= 1, got {self.tick_iterations!r}")
         if self.budget_evaluations is not None and self.budget_evaluations < 1:
             raise ValueError(f"MBPC evaluation budget must be >= 1, got {self.budget_evaluations!r}")
+        if not 0.0 <= self.arrival_reserve < 1.0:
+            raise ValueError(f"MBPC arrival reserve must be a fraction in [0, 1), got {self.arrival_reserve!r}")
         if self.min_horizon_s < 0:
             raise ValueError(f"MBPC minimum horizon must be >= 0 s, got {self.min_horizon_s!r}")

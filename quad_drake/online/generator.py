@@ -251,9 +251,14 @@ class TrajectoryGenerator(LeafSystem):
             state.get_mutable_abstract_state(self._state).set_value(new)
 
     def _solve(self, context, t, active, world, decision):
-        """``(result or None, wall time, message)`` of a re-plan: from the measured state after
-        a drift or a hover (or always, :attr:`from_measured`; :meth:`measured_start`), else from
-        the reference's own state at ``t``."""
+        """``(result or None, wall time, message)`` of a re-plan (:meth:`_pose`, arriving when
+        the mission's time says)."""
+        return self._pose(context, t, active, world, decision)
+
+    def _pose(self, context, t, active, world, decision, arrival: float | None = None):
+        """``(result or None, wall time, message)`` of a re-plan arriving at ``arrival`` (None:
+        the mission's end): from the measured state after a drift or a hover (or always,
+        :attr:`from_measured`; :meth:`measured_start`), else from the reference's own state at ``t``."""
         measured, posed = None, t
         if self.from_measured or decision.reason == "drift" or active.plan is None:
             posed = max(t - self.measurement_age_s, 0.0)
@@ -261,7 +266,7 @@ class TrajectoryGenerator(LeafSystem):
         started = time.perf_counter()
         try:
             result = self.planner.replan(world, posed, active.plan, measured=measured,
-                                         warm=decision.reason != "infeasible")
+                                         warm=decision.reason != "infeasible", arrival=arrival)
         except (PlanningError, PlanFailedError, FlatnessSingularityError) as err:
             return None, time.perf_counter() - started, f"not posed: {err}"
         return result, time.perf_counter() - started, result.message
@@ -364,9 +369,24 @@ class MbpcController(TrajectoryGenerator):
         return None
 
     def decision(self, context, t: float, old: GeneratorState) -> Decision:
-        if t < 0.5 * self.period_s or self.duration_s - t < self.min_horizon_s - 1e-9:
+        left = self.arrival(old.active) - t
+        if t < 0.5 * self.period_s or left < self.min_horizon_s - 1e-9:
             return KEEP
-        return Decision("periodic", f"{self.duration_s - t:.1f} s horizon")
+        return Decision("periodic", f"{left:.1f} s horizon")
+
+    def arrival(self, active: Active) -> float:
+        """When the plan being flown arrives (mission time; the mission's end without one, or
+        for a direct-method plan, whose re-plans keep the mission's arrival, eq. 5.49)."""
+        if active.plan is None or getattr(self.planner, "method", None) == "direct":
+            return self.duration_s
+        return min(active.ends_at, self.duration_s)
+
+    def _solve(self, context, t, active, world, decision):
+        """A tick's solve, arriving when the plan being flown does (:meth:`arrival`): the first
+        plan's, which is :attr:`OnlineConfig.arrival_reserve` of the mission early
+        (:func:`~quad_drake.online.planners.mbpc_planner`), so the last feasible reference, flown
+        when the late ticks fail, ends before the mission does (docs/decisions.md, "On-line control")."""
+        return self._pose(context, t, active, world, decision, self.arrival(active))
 
     def _accept(self, result, wall_s):
         if result is None or not result.feasible:

@@ -97,11 +97,13 @@ class FlightPlanner:
     failing SNOPT fallback of iii-a's combined flight took 0.9–1.5 s). ``rti``
     re-plans output-space flights by real-time iteration
     (:class:`~quad_drake.online.rti.RtiPlanner`; the direct method's re-plans are SNOPT's), whose
-    failures SNOPT solves again if ``snopt_fallback``.
+    failures SNOPT solves again if ``snopt_fallback``. ``reserve_s``: the first plan arrives this
+    long before the mission's end (output-space only; MBPC's floating arrival, :func:`mbpc_planner`);
+    re-plans are posed against the mission's own end and arrive when their ``arrival`` says.
     """
 
     def __init__(self, mission, method: str | None = None, options=None, replan_options=None,
-                 rti: bool = OnlineConfig.rti, snopt_fallback: bool = True):
+                 rti: bool = OnlineConfig.rti, snopt_fallback: bool = True, reserve_s: float = 0.0):
         method = mission.planner.method if method is None else method
         if method not in PLAN_METHODS:
             raise UnsupportedMissionError(f"unknown planning method {method!r}; known: {', '.join(PLAN_METHODS)}")
@@ -111,6 +113,9 @@ class FlightPlanner:
         else:
             options = options if isinstance(options, PlannerOptions) else flight_options(mission)
         self.mission, self.method, self.options = mission, method, options
+        if not 0.0 <= reserve_s < mission.duration_s:
+            raise ValueError(f"arrival reserve must be in [0, {mission.duration_s:g}) s, got {reserve_s!r}")
+        self.reserve_s = float(reserve_s) if method == "output-space" else 0.0
         self.replan_options = (tick_options(options, OnlineConfig.tick_iterations) if replan_options is None
                                else replan_options)
         self._planners: dict = {}
@@ -121,6 +126,8 @@ class FlightPlanner:
         key = (world, in_flight)
         if key not in self._planners:
             problem = flight_problem(self.mission, self.method, world)
+            if not in_flight and self.reserve_s > 0:
+                problem = replace(problem, duration=problem.duration - self.reserve_s)
             make = DirectMethodPlanner if self.method == "direct" else OutputSpacePlanner
             options = self.replan_options if in_flight else self.options
             # an older world is never planned again
@@ -151,7 +158,8 @@ class FlightPlanner:
                     result = other
         return result
 
-    def replan(self, world, t_now: float, previous=None, measured=None, warm: bool = True):
+    def replan(self, world, t_now: float, previous=None, measured=None, warm: bool = True,
+               arrival: float | None = None):
         """A plan at ``t_now`` s to the goal of ``world``, arriving when the mission's time says
         (eq. 4.2), warm-started from ``previous`` (the plan being flown, a :class:`PlanResult`)
         unless ``warm`` is false (the old plan runs through a new obstacle: the direct planner's
@@ -160,7 +168,9 @@ class FlightPlanner:
 
         It starts from the ``measured`` 12-state when one is given (MBPC, a drifted vehicle),
         else from ``previous``'s own state at ``t_now``: continuous to the jerk, so the LQR sees
-        no step when the new reference takes over (docs/decisions.md, "On-line control")."""
+        no step when the new reference takes over (docs/decisions.md, "On-line control").
+        ``arrival`` (mission time; output-space only) moves the arrival instant (MBPC's
+        floating arrival, :class:`~quad_drake.online.generator.MbpcController`)."""
         if measured is not None:
             start = np.asarray(measured, dtype=float)
         elif previous is None:
@@ -172,7 +182,10 @@ class FlightPlanner:
                      else reference.states_inputs(local)[0][0])
         # The output-space planner pushes the old path out of new obstacles itself (pushed_clear).
         guess = previous if warm or self.method == "output-space" else None
-        return self.planner(world, in_flight=True).replan(start, t_now, guess)
+        planner = self.planner(world, in_flight=True)
+        if arrival is None or self.method == "direct":
+            return planner.replan(start, t_now, guess)
+        return planner.replan(start, t_now, guess, arrival)
 
 
 def tick_options(options, iterations: int):
@@ -185,12 +198,18 @@ def tick_options(options, iterations: int):
 
 
 def mbpc_planner(mission, method: str | None = None, options=None, tick_iterations: int | None = None,
-                 rti: bool = OnlineConfig.rti) -> FlightPlanner:
+                 rti: bool = OnlineConfig.rti, reserve: float | None = None) -> FlightPlanner:
     """The planner of an MBPC flight: the first plan with ``options`` (SNOPT's), each tick by
     real-time iteration without a SNOPT fallback (``rti``; a failed tick flies the last feasible
     reference) or by SNOPT with :func:`tick_options` (None: :attr:`OnlineConfig.tick_iterations`
-    major iterations)."""
-    planner = FlightPlanner(mission, method, options, rti=rti, snopt_fallback=False)
+    major iterations). The first plan arrives ``reserve`` (a fraction of the mission's duration;
+    None: :attr:`OnlineConfig.arrival_reserve`) before the mission's end, the time the ticks'
+    arrival may slip (:class:`~quad_drake.online.generator.MbpcController`)."""
+    reserve = OnlineConfig.arrival_reserve if reserve is None else float(reserve)
+    if not 0.0 <= reserve < 1.0:
+        raise ValueError(f"arrival reserve must be a fraction in [0, 1), got {reserve!r}")
+    planner = FlightPlanner(mission, method, options, rti=rti, snopt_fallback=False,
+                            reserve_s=reserve * mission.duration_s)
     iterations = OnlineConfig.tick_iterations if tick_iterations is None else tick_iterations
     planner.replan_options = tick_options(planner.options, iterations)
     return planner

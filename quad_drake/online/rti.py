@@ -141,13 +141,16 @@ class RtiPlanner:
         """The first plan: SNOPT's (:meth:`OutputSpacePlanner.solve`)."""
         return self.planner.solve()
 
-    def replan(self, state, t_now: float, previous: PlanResult | None = None) -> RtiResult:
-        """One tick: QP steps from ``previous`` re-posed at ``t_now`` from ``state``; SNOPT's
+    def replan(self, state, t_now: float, previous: PlanResult | None = None,
+               arrival: float | None = None) -> RtiResult:
+        """One tick: QP steps from ``previous`` re-posed at ``t_now`` from ``state`` (arriving at
+        ``arrival``, mission time; None: the problem's own arrival); SNOPT's
         :meth:`OutputSpacePlanner.replan` when there is no previous plan or the steps fail."""
         if previous is None or getattr(previous, "reference", None) is None:
-            return self._fall_back(state, t_now, previous, "no previous plan to linearise", [], 0.0, {}, 0)
+            return self._fall_back(state, t_now, previous, "no previous plan to linearise", [], 0.0, {}, 0,
+                                   arrival=arrival)
         start = time.perf_counter()
-        z = np.asarray(self.planner.restart(state, t_now, previous), dtype=float).ravel()
+        z = np.asarray(self.planner.restart(state, t_now, previous, arrival), dtype=float).ravel()
         timing = {"setup_s": 0.0, "solver_s": 0.0, "evaluations_s": 0.0, "dense_check_s": 0.0}
         attempts, reason, refinements = [], "", 0
         self._evaluations = 0
@@ -176,7 +179,7 @@ class RtiPlanner:
         steps, evaluations = len(attempts), self._evaluations
         if reason:
             return self._fall_back(state, t_now, previous, reason, attempts,
-                                   time.perf_counter() - start, timing, evaluations, refinements, z)
+                                   time.perf_counter() - start, timing, evaluations, refinements, z, arrival)
         return RtiResult(
             success=True, feasible=True, reference=reference, cost=float(value[0]),
             solve_time_s=time.perf_counter() - start, evaluations=evaluations,
@@ -277,7 +280,7 @@ class RtiPlanner:
         return ""
 
     def _fall_back(self, state, t_now, previous, reason, attempts, spent_s, timing, evaluations,
-                   refinements=0, z=None) -> RtiResult:
+                   refinements=0, z=None, arrival=None) -> RtiResult:
         """The planner's SNOPT re-plan, its result marked with why the iteration did not do
         (without :attr:`fallback`: the failure, with the worst constraint where it stopped)."""
         steps = len(attempts)
@@ -291,7 +294,7 @@ class RtiPlanner:
                 refinements=refinements, attempts=list(attempts), timing=timing, start_time=float(t_now),
                 basis=self.planner.options.basis, fallback=reason, qp_steps=steps,
             )  # fmt: skip
-        result = self.planner.replan(state, t_now, previous)
+        result = self.planner.replan(state, t_now, previous, arrival)
         fields = {name: getattr(result, name) for name in OutputSpaceResult.__dataclass_fields__}
         fields.update(
             solve_time_s=result.solve_time_s + spent_s,

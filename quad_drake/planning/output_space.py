@@ -412,6 +412,13 @@ class OutputSpacePlanner:
         tau = np.linspace(0.0, 1.0, samples)
         B = self.basis.matrices(tau * self.problem.duration, self.problem.duration, 0)[0]
         path = B @ a
+        if not any(np.any(o.clearance(path[1:, :3]) < 0.0) for o in self.problem.obstacles):
+            # Not through any obstacle: left as it is. A plan that keeps exactly its margin (the
+            # ground and shaft rim of iii-a, 0.25 m) was otherwise "pushed" to 0.30 m at every
+            # MBPC tick and refitted by positions alone, which broke its start, terminal and
+            # thrust rows (0.3 m, 0.9 m/s² off its own tail): the ticks from 13.4 s of iii-a
+            # failed there (docs/decisions.md, "On-line control").
+            return a.ravel()
         margin = self.options.obstacle_margin + 0.05
         moved = path.copy()
         for k in range(1, samples):  # the start stays where it is
@@ -451,17 +458,20 @@ class OutputSpacePlanner:
         B = self.basis.matrices(tau, 1.0, 0)[0]
         return np.linalg.lstsq(B, path, rcond=None)[0].ravel()
 
-    def replan(self, state, t_now: float, previous: PlanResult | None = None) -> OutputSpaceResult:
+    def replan(self, state, t_now: float, previous: PlanResult | None = None,
+               arrival: float | None = None) -> OutputSpaceResult:
         """Re-solve from the measured ``state`` at ``t_now`` s on the mission clock, arriving at
-        the original arrival instant (the horizon shrinks, eq. 4.2), reusing the program.
+        the original arrival instant (the horizon shrinks, eq. 4.2), or at ``arrival`` (mission
+        time, > ``t_now``) when given, reusing the program.
 
         With ``previous`` (the plan being flown), the initial guess is its trajectory restarted
         at ``t_now`` (re-expressed exactly in the new time window), i.e. a warm start."""
-        result = self._solve(self.restart(state, t_now, previous))
+        result = self._solve(self.restart(state, t_now, previous, arrival))
         result.start_time = float(t_now)
         return result
 
-    def restart(self, state, t_now: float, previous: PlanResult | None = None) -> np.ndarray | None:
+    def restart(self, state, t_now: float, previous: PlanResult | None = None,
+                arrival: float | None = None) -> np.ndarray | None:
         """Pose the re-plan of :meth:`replan` without solving it: the problem starts from the
         measured ``state`` at ``t_now`` with the time left, on ``previous``'s nodes (the options'
         without one; the program's start rows and time scaling updated in place: the re-plan
@@ -471,7 +481,7 @@ class OutputSpacePlanner:
         state = np.asarray(state, dtype=float)
         if state.shape != (12,) or not np.all(np.isfinite(state)):
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
-        duration = time_left(t_now, self.original.duration)
+        duration = time_left(t_now, self.original.duration if arrival is None else float(arrival))
         self.problem = replace(self.problem, start=state, duration=duration)
         nodes = np.asarray(getattr(previous, "tau", ()) or self._base_tau, dtype=float)
         if not np.array_equal(self._tau, nodes):  # the warm start's nodes, whatever was solved before
