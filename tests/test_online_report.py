@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from quad_drake.cli import main
+from quad_drake.online.config import OnlineConfig
 from quad_drake.reports.chapter4_online import CONTROLLERS, QUICK_MISSIONS, control_effort, fly_one
 from quad_drake.vehicle import G
 
@@ -65,7 +66,8 @@ def test_the_numbers_tell_the_thesis_story_on_mission_iv(report):
     # The combined controller re-plans on the event; MBPC re-solves every tick of its period.
     assert combined["replans"] >= 1
     period = report[2]["online"]["mbpc_period_s"]
-    assert mbpc["replan_attempts"] >= 0.9 * (15.0 - 0.5) / period and mbpc["replans"] > 10 * combined["replans"]
+    arrival = (1.0 - OnlineConfig.arrival_reserve) * 15.0  # MBPC's first plan, and so its ticks, arrive early
+    assert mbpc["replan_attempts"] >= 0.9 * (arrival - 0.5) / period and mbpc["replans"] > 10 * combined["replans"]
     assert rows[("i-a", "mbpc")]["replans"] > 10 and rows[("i-a", "lqr")]["replans"] == 0
     # Computation: LQR one solve, combined a few, MBPC many more.
     assert lqr["replan_computation_s"] == 0 and lqr["computation_s"] == pytest.approx(lqr["first_plan_s"])

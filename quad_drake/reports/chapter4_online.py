@@ -391,8 +391,15 @@ def headline(rows: list[dict], period_s: float | None = None) -> list[str]:
     if ticks:
         period = period_s if period_s is not None else OnlineConfig().mbpc_period_s
         late = np.mean(np.array(ticks) > period)
+        verdict = "could not have run in real time" if late > 0 else "it kept its period on this machine"
         out.append(f"- {100 * late:.0f} % of MBPC's {len(ticks)} solves took longer than its {1e3 * period:.0f} ms period "
-                   f"(median {1e3 * np.median(ticks):.0f} ms): on this machine it could not have run in real time.")
+                   f"(median {1e3 * np.median(ticks):.0f} ms, largest {1e3 * np.max(ticks):.0f} ms): "
+                   + (f"on this machine it {verdict}." if late > 0 else f"{verdict}."))
+        others = [(r["mission"], s[0], s[1]) for r in flown if r["controller"] == "combined" for s in r["solves"]]
+        slow = [o for o in others if o[2] > period]
+        if slow:
+            out.append(f"- The combined controller's in-flight solves longer than {1e3 * period:.0f} ms: "
+                       + ", ".join(f"{m} at {t:.2f} s ({1e3 * w:.0f} ms)" for m, t, w in slow) + ".")
     detours = []
     for r in flown:
         lqr = next((q for q in flown if q["mission"] == r["mission"] and q["controller"] == "lqr"), None)
