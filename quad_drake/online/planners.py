@@ -98,7 +98,7 @@ class FlightPlanner:
     re-plans output-space flights by real-time iteration
     (:class:`~quad_drake.online.rti.RtiPlanner`; the direct method's re-plans are SNOPT's), whose
     failures SNOPT solves again if ``snopt_fallback``. ``reserve_s``: the first plan arrives this
-    long before the mission's end (output-space only; MBPC's floating arrival, :func:`mbpc_planner`);
+    long before the mission's end (output-space only; MBPC's, :func:`mbpc_planner`);
     re-plans are posed against the mission's own end and arrive when their ``arrival`` says.
     """
 
@@ -170,7 +170,7 @@ class FlightPlanner:
         else from ``previous``'s own state at ``t_now``: continuous to the jerk, so the LQR sees
         no step when the new reference takes over (docs/decisions.md, "On-line control").
         ``arrival`` (mission time; output-space only) moves the arrival instant (MBPC's
-        floating arrival, :class:`~quad_drake.online.generator.MbpcController`)."""
+        ticks arrive when its first plan does, :class:`~quad_drake.online.generator.MbpcController`)."""
         if measured is not None:
             start = np.asarray(measured, dtype=float)
         elif previous is None:
@@ -203,8 +203,8 @@ def mbpc_planner(mission, method: str | None = None, options=None, tick_iteratio
     real-time iteration without a SNOPT fallback (``rti``; a failed tick flies the last feasible
     reference) or by SNOPT with :func:`tick_options` (None: :attr:`OnlineConfig.tick_iterations`
     major iterations). The first plan arrives ``reserve`` (a fraction of the mission's duration;
-    None: :attr:`OnlineConfig.arrival_reserve`) before the mission's end, the time the ticks'
-    arrival may slip (:class:`~quad_drake.online.generator.MbpcController`)."""
+    None: :attr:`OnlineConfig.arrival_reserve`) before the mission's end, and its ticks arrive
+    then too (:class:`~quad_drake.online.generator.MbpcController`; docs/decisions.md, "On-line control")."""
     reserve = OnlineConfig.arrival_reserve if reserve is None else float(reserve)
     if not 0.0 <= reserve < 1.0:
         raise ValueError(f"arrival reserve must be a fraction in [0, 1), got {reserve!r}")

@@ -404,10 +404,11 @@ class OutputSpacePlanner:
         return OutputSpaceResult.extending(base, basis=self.options.basis, tau=self.tau)
 
     def pushed_clear(self, coefficients, samples: int = 60) -> np.ndarray:
-        """``coefficients`` (M+1, 4) with the path pushed out of every obstacle it comes within
-        the obstacle margin of (each sample moved along the obstacle row's gradient, as
-        :func:`~quad_drake.planning.constraints.clear_goal` moves a goal) and fitted again: the
-        warm start of a re-plan whose old path runs through a newly known obstacle."""
+        """``coefficients`` (M+1, 4), unchanged unless the path runs through an obstacle; then
+        with every sample within the obstacle margin + 5 cm of one moved out to that distance
+        (along the obstacle row's gradient, as :func:`~quad_drake.planning.constraints.clear_goal`
+        moves a goal) and fitted again: the warm start of a re-plan whose old path runs through a
+        newly known obstacle."""
         a = np.asarray(coefficients, dtype=float).reshape(self.n_coef, 4)
         tau = np.linspace(0.0, 1.0, samples)
         B = self.basis.matrices(tau * self.problem.duration, self.problem.duration, 0)[0]
@@ -415,9 +416,9 @@ class OutputSpacePlanner:
         if not any(np.any(o.clearance(path[1:, :3]) < 0.0) for o in self.problem.obstacles):
             # Not through any obstacle: left as it is. A plan that keeps exactly its margin (the
             # ground and shaft rim of iii-a, 0.25 m) was otherwise "pushed" to 0.30 m at every
-            # MBPC tick and refitted by positions alone, which broke its start, terminal and
-            # thrust rows (0.3 m, 0.9 m/s² off its own tail): the ticks from 13.4 s of iii-a
-            # failed there (docs/decisions.md, "On-line control").
+            # re-plan and refitted by positions alone, a warm start 0.3 m and 0.9 m/s² off the
+            # plan being flown, its start and terminal rows broken (docs/decisions.md, "On-line
+            # control").
             return a.ravel()
         margin = self.options.obstacle_margin + 0.05
         moved = path.copy()
