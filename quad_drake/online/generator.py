@@ -265,8 +265,9 @@ class TrajectoryGenerator(LeafSystem):
             measured = self.measured_start(np.array(self._x.Eval(context)), active, posed)
         started = time.perf_counter()
         try:
+            more = {} if arrival is None else {"arrival": arrival}  # a swarm's StepPlanner has none
             result = self.planner.replan(world, posed, active.plan, measured=measured,
-                                         warm=decision.reason != "infeasible", arrival=arrival)
+                                         warm=decision.reason != "infeasible", **more)
         except (PlanningError, PlanFailedError, FlatnessSingularityError) as err:
             return None, time.perf_counter() - started, f"not posed: {err}"
         return result, time.perf_counter() - started, result.message
