@@ -20,7 +20,14 @@ One tick of :meth:`RtiPlanner.replan`:
 3. step ``z ← z + d``; repeat up to ``steps`` times, stopping early once the start rows hold
    to ``start_tolerance``, the node rows hold and the step no longer changes the plan (RMS change
    of the flat outputs below ``step_tolerance``), and up to ``extra_steps`` more while the rows
-   do not hold yet (a large correction: the linearisation's error is second order in the step);
+   do not hold yet (a large correction: the linearisation's error is second order in the step).
+   The extra steps are *projections*: the smallest change of the trajectory (metric ``M``
+   below) onto the linearised rows, without the cost. With the cost, a row of high curvature
+   that is active never settled: each step slid along it by what the cost asked and missed it
+   by the second-order error again (the shaft's rim, whose corner is rounded over 2 cm: iii-a's
+   MBPC ticks failed from 1 s to 10 s with the rim rows 1–3.5 cm short after six steps, where
+   SNOPT planned every one); a projection's step is only as long as the miss, so its error
+   shrinks quadratically;
 4. require the start rows (to ``start_tolerance``) and the node rows within the planner's
    tightened bounds (to ``row_tolerance``), then run the planning core's dense check on the
    reference; a violation between the nodes refines the nodes, as SNOPT's solve loop does, and
@@ -134,13 +141,16 @@ class RtiPlanner:
         """The first plan: SNOPT's (:meth:`OutputSpacePlanner.solve`)."""
         return self.planner.solve()
 
-    def replan(self, state, t_now: float, previous: PlanResult | None = None) -> RtiResult:
-        """One tick: QP steps from ``previous`` re-posed at ``t_now`` from ``state``; SNOPT's
+    def replan(self, state, t_now: float, previous: PlanResult | None = None,
+               arrival: float | None = None) -> RtiResult:
+        """One tick: QP steps from ``previous`` re-posed at ``t_now`` from ``state`` (arriving at
+        ``arrival``, mission time; None: the problem's own arrival); SNOPT's
         :meth:`OutputSpacePlanner.replan` when there is no previous plan or the steps fail."""
         if previous is None or getattr(previous, "reference", None) is None:
-            return self._fall_back(state, t_now, previous, "no previous plan to linearise", [], 0.0, {}, 0)
+            return self._fall_back(state, t_now, previous, "no previous plan to linearise", [], 0.0, {}, 0,
+                                   arrival=arrival)
         start = time.perf_counter()
-        z = np.asarray(self.planner.restart(state, t_now, previous), dtype=float).ravel()
+        z = np.asarray(self.planner.restart(state, t_now, previous, arrival), dtype=float).ravel()
         timing = {"setup_s": 0.0, "solver_s": 0.0, "evaluations_s": 0.0, "dense_check_s": 0.0}
         attempts, reason, refinements = [], "", 0
         self._evaluations = 0
@@ -169,7 +179,7 @@ class RtiPlanner:
         steps, evaluations = len(attempts), self._evaluations
         if reason:
             return self._fall_back(state, t_now, previous, reason, attempts,
-                                   time.perf_counter() - start, timing, evaluations, refinements, z)
+                                   time.perf_counter() - start, timing, evaluations, refinements, z, arrival)
         return RtiResult(
             success=True, feasible=True, reference=reference, cost=float(value[0]),
             solve_time_s=time.perf_counter() - start, evaluations=evaluations,
@@ -186,7 +196,7 @@ class RtiPlanner:
             return z, value, "the warm start is a flat-map singularity"
         for taken in range(1, self.steps + self.extra_steps + 1):
             built = time.perf_counter()
-            qp = self._update_qp(z, value)
+            qp = self._update_qp(z, value, project=taken > self.steps)
             timing["setup_s"] += time.perf_counter() - built
             solved = time.perf_counter()
             result = self._solver.Solve(qp.prog, None, self._options)
@@ -220,8 +230,9 @@ class RtiPlanner:
             timing["evaluations_s"] += time.perf_counter() - started
         return value
 
-    def _update_qp(self, z, value):
-        """The QP at ``z`` (built when the planner's program changed, else updated in place)."""
+    def _update_qp(self, z, value, project: bool = False):
+        """The QP at ``z`` (built when the planner's program changed, else updated in place);
+        ``project``: the feasibility projection (no cost, the trajectory metric alone)."""
         program = self.planner.program()
         _, grad, g, jac = value
         linear = [b.evaluator() for b in program.linear]
@@ -232,7 +243,10 @@ class RtiPlanner:
         az = np.concatenate([g] + [e.GetDenseA() @ z for e in linear])
         lower = np.concatenate([nonlinear.lower_bound()] + [e.lower_bound() for e in linear]) - az
         upper = np.concatenate([nonlinear.upper_bound()] + [e.upper_bound() for e in linear]) - az
-        hessian = self.planner.cost_hessian(z) + self.damping * self._metric
+        if project:
+            hessian, grad = self._metric, np.zeros_like(grad)
+        else:
+            hessian = self.planner.cost_hessian(z) + self.damping * self._metric
         self._qp.update(hessian, grad, A, lower, upper, z, getattr(program, "box", None))
         return self._qp
 
@@ -266,7 +280,7 @@ class RtiPlanner:
         return ""
 
     def _fall_back(self, state, t_now, previous, reason, attempts, spent_s, timing, evaluations,
-                   refinements=0, z=None) -> RtiResult:
+                   refinements=0, z=None, arrival=None) -> RtiResult:
         """The planner's SNOPT re-plan, its result marked with why the iteration did not do
         (without :attr:`fallback`: the failure, with the worst constraint where it stopped)."""
         steps = len(attempts)
@@ -280,7 +294,7 @@ class RtiPlanner:
                 refinements=refinements, attempts=list(attempts), timing=timing, start_time=float(t_now),
                 basis=self.planner.options.basis, fallback=reason, qp_steps=steps,
             )  # fmt: skip
-        result = self.planner.replan(state, t_now, previous)
+        result = self.planner.replan(state, t_now, previous, arrival)
         fields = {name: getattr(result, name) for name in OutputSpaceResult.__dataclass_fields__}
         fields.update(
             solve_time_s=result.solve_time_s + spent_s,
