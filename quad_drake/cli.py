@@ -385,7 +385,7 @@ def cmd_latency(args) -> int:
     weights = WEIGHT_SETS if args.weights is None else (args.weights,)
     models = MODELS if args.model is None else (args.model,)
     cases = latency_study(weights, models, args.period)
-    curves = {f"{c.weights}, {c.model}": radius_curve(c.weights, c.model, c.period_s) for c in cases}
+    curves = {f"{c.weights}, {c.model}": radius_curve(c) for c in cases}
     out.mkdir(parents=True, exist_ok=True)
     figure = plot_latency_margin(out / "latency_margin.png", curves,
                                  {f"{c.weights}, {c.model}": c.margin_s for c in cases}, args.period)

@@ -238,12 +238,13 @@ def margin_table(cases: list[MarginCase]) -> str:
     return "\n".join(lines)
 
 
-def radius_curve(weights: str, model: str, period_s: float = 0.05, points: int = 121) -> tuple[np.ndarray, np.ndarray]:
-    """``(delays, spectral radii)`` from no delay to twice the margin (or :data:`MAX_DELAY_S`)."""
-    margin, _ = latency_margin(weights, model, period_s)
-    plant, K = plant_linearization(model), lqr_gain(weights=weights)
-    delays = np.linspace(0.0, MAX_DELAY_S if margin is None else 2 * max(margin, period_s), points)
-    return delays, np.array([spectral_radius(plant, K, period_s, d) for d in delays])
+def radius_curve(case: MarginCase, points: int = 121) -> tuple[np.ndarray, np.ndarray]:
+    """``(delays, spectral radii)`` of ``case``'s loop from no delay to twice its margin (or
+    :data:`MAX_DELAY_S`)."""
+    plant, K = plant_linearization(case.model), lqr_gain(weights=case.weights)
+    end = MAX_DELAY_S if case.margin_s is None else 2 * max(case.margin_s, case.period_s)
+    delays = np.linspace(0.0, end, points)
+    return delays, np.array([spectral_radius(plant, K, case.period_s, d) for d in delays])
 
 
 def latency_study(weights=WEIGHT_SETS, models=MODELS, period_s: float = 0.05, flights: bool = True,

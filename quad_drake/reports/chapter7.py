@@ -34,7 +34,7 @@ from quad_drake.analysis.ground_effect import GROUND_MISSIONS, HEIGHTS_M, hover_
 from quad_drake.analysis.latency_margin import latency_study, margin_table, radius_curve
 from quad_drake.analysis.sweep import run_sweep
 from quad_drake.atomic import json_safe
-from quad_drake.names import FEEDBACKS, MODELS, WEIGHT_SETS
+from quad_drake.names import FEEDBACKS, MODELS
 from quad_drake.plots import plt, save_figure
 from quad_drake.reports import write_report_files
 from quad_drake.systems.estimator import STATE_GROUPS
@@ -217,7 +217,7 @@ def write_report(out: Path, quick: bool = False, workers: int | None = None) -> 
     notch = notch_comparison(None if quick else {"hover": None, "ii-b": flight.plan_reference(missions.load("ii-b")).reference})
     models = ("control",) if quick else MODELS
     cases = latency_study(models=models)
-    curves = {f"{w}, {m}": radius_curve(w, m) for w in WEIGHT_SETS for m in models[:1]}
+    curves = {f"{c.weights}, {c.model}": radius_curve(c) for c in cases if c.model == models[0]}
     plots.plot_latency_margin(figures_dir / "latency_margin.png", curves,
                               {f"{c.weights}, {c.model}": c.margin_s for c in cases}, 0.05)
     points = [p.to_json() for p in hover_curve(QUICK_HEIGHTS if quick else HEIGHTS_M)]
