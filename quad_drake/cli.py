@@ -122,9 +122,6 @@ def cmd_fly(args) -> int:
     if args.position is not None and args.feedback != "sensors":
         return _fail("fly: --position chooses the position sensor of --feedback sensors; the controller sees "
                      "the true state here (give --feedback sensors)")
-    if args.delay is not None and args.feedback == "sensors":
-        return _fail("fly: --delay sets the truth-fed loop's measurement delay; on --feedback sensors the delay "
-                     "is the Bluetooth link's (section 7.2.3)")
     if args.ground_effect and (args.model or mission.control.model) == "control":
         return _fail("fly: --ground-effect acts on the rotors of the full model; the control model (eq. 2.31) has "
                      "none (give --model full)")
@@ -384,11 +381,15 @@ def cmd_latency(args) -> int:
     out = _output_dir(args, Path(args.out))
     weights = WEIGHT_SETS if args.weights is None else (args.weights,)
     models = MODELS if args.model is None else (args.model,)
-    cases = latency_study(weights, models, args.period)
-    curves = {f"{c.weights}, {c.model}": radius_curve(c) for c in cases}
+    feedbacks = None if args.feedback is None else (args.feedback,)
+    try:
+        cases = latency_study(weights, models, args.period, feedbacks=feedbacks)
+    except ValueError as err:
+        return _fail(f"latency: {err}")
+    curves = {c.label: radius_curve(c) for c in cases}
     out.mkdir(parents=True, exist_ok=True)
-    figure = plot_latency_margin(out / "latency_margin.png", curves,
-                                 {f"{c.weights}, {c.model}": c.margin_s for c in cases}, args.period)
+    figure = plot_latency_margin(out / "latency_margin.png", curves, {c.label: c.margin_s for c in cases},
+                                 args.period)
     if json_path is not None:
         write_json_atomic(json_path, {"cases": [c.to_json() for c in cases]})
     print(margin_table(cases))
@@ -450,8 +451,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="position sensor of --feedback sensors: motion capture (mocap, the default) or "
                           "rangers to the walls of the default room (walls: docs/decisions.md)")
     fly.add_argument("--delay", type=cli_type(DELAY), default=None,
-                     help=f"measurement delay of the truth-fed loop, a whole number of 0.05 s control periods "
-                          f"shorter than the flight ({DELAY}; default: the mission's, normally 0.1 s)")
+                     help=f"measurement-to-control delay, a whole number of 0.05 s control periods shorter than "
+                          f"the flight ({DELAY}): of the true state (default: the mission's, normally 0.1 s), or "
+                          f"with --feedback sensors of the EKF's estimate (default 0: the EKF predicts through "
+                          f"the link's own 50 ms; this is the groundstation's computation and uplink)")
     fly.add_argument("--ground-effect", action="store_true",
                      help="fly the full model in ground effect (Cheeseman-Bennett, section 7.3) over the "
                           "mission's ground: missions with a mineshaft")
@@ -543,6 +546,9 @@ def build_parser() -> argparse.ArgumentParser:
     latency.add_argument("--weights", choices=["thesis", "identity"], default=None,
                          help="LQR weights (default: both)")
     latency.add_argument("--model", choices=["control", "full"], default=None, help="plant (default: both)")
+    latency.add_argument("--feedback", choices=FEEDBACKS, default=None,
+                         help="what the controller sees: the true state, delayed, or the EKF's estimate from the "
+                              "sensors, delayed (default: both at the EKF's 0.05 s period, else truth)")
     latency.add_argument("--period", type=cli_type(MARGIN_PERIOD), default=0.05,
                          help=f"control period (s), {MARGIN_PERIOD} (default 0.05, the 20 Hz loop)")
     latency.add_argument("--json", help="write the cases (margin_s per case, the bracketing flights) as JSON here")

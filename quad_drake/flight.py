@@ -73,7 +73,8 @@ class FlightOverrides:
     weights: str | None = None
     """LQR weight set instead of the mission's."""
     delay_s: float | None = None
-    """Measurement delay instead of the mission's."""
+    """Measurement-to-control delay: truth-fed, the true state's instead of the mission's;
+    sensors-fed, the estimate's (:attr:`~quad_drake.diagrams.lqr_tracking.LqrConfig.estimate_delay_s`, default 0)."""
     form: str = FORMS[0]
     """The loop's form: Drake-compiled (the default) or the readable Python systems (:data:`~quad_drake.names.FORMS`)."""
     feedback: str = FEEDBACKS[0]
@@ -152,7 +153,8 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
     ``ValueError`` (one line) for overrides it cannot fly."""
     vehicle = get_vehicle(mission.vehicle)
     sensing = {}
-    if overrides.feedback == "sensors":
+    on_sensors = overrides.feedback == "sensors"
+    if on_sensors:
         position, sensors = position_sensing(mission, overrides.position)
         sensing = {"position": position, "sensors": sensors}
     wind = mission.wind_config()
@@ -171,7 +173,8 @@ def lqr_config(mission, model: str | None = None, seed: int = 0, reference=None,
         reference=reference,
         wind=wind,
         seed=seed,
-        delay_s=mission.control.delay_s if overrides.delay_s is None else overrides.delay_s,
+        delay_s=mission.control.delay_s if overrides.delay_s is None or on_sensors else overrides.delay_s,
+        estimate_delay_s=(overrides.delay_s or 0.0) if on_sensors else 0.0,
         link=mission.control.link,
         form=overrides.form,
         feedback=overrides.feedback,

@@ -456,7 +456,7 @@ def plot_latency_margin(path: Path, curves: dict, margins: dict, period_s: float
         if margins.get(label) is not None:
             ax.axvline(margins[label], color=line.get_color(), ls=":", lw=1)
     ax.axhline(1.0, color="k", lw=0.8)
-    ax.set_xlabel("measurement delay (s)")
+    ax.set_xlabel("measurement-to-control delay (s): of the true state, or of the estimate")
     ax.set_ylabel("spectral radius of the sampled loop")
     ax.set_title(f"LQR hover loop: latency margin (T = {period_s:g} s; dotted: the margins)")
     ax.legend()

@@ -22,6 +22,7 @@ publishes before the discrete updates of the same instant.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +110,11 @@ class LqrConfig:
     """What the controller sees (:data:`~quad_drake.names.FEEDBACKS`): ``"truth"``, the true
     state through ``link``; ``"sensors"``, the EKF's estimate from ``sensors`` and ``position``
     through chapter 7's Bluetooth link (``delay_s`` and ``link`` then unused)."""
+    estimate_delay_s: float = 0.0
+    """Sensors-fed: how much later than the EKF's update the controller receives its estimate (s,
+    a whole number of control periods): the groundstation's computation and command uplink
+    (section 7.2.2), which the EKF's prediction through the downlink does not see
+    (:mod:`~quad_drake.analysis.latency_margin`); 0 on a truth-fed loop."""
     position: object = field(default_factory=Mocap)
     """The position sensor of a sensors-fed flight (:class:`~quad_drake.systems.position_sensors.Mocap`
     or ``WallRangers``)."""
@@ -136,10 +142,14 @@ class LqrConfig:
             check_vehicle(self.plant_vehicle)
         integer(self.seed, "seed", SEED)
         number(self.control_period_s, "control_period_s", CONTROL_PERIOD)
-        number(self.delay_s, "delay_s", DELAY)
-        if abs(round(self.delay_s / self.control_period_s) * self.control_period_s - self.delay_s) > 1e-9:
-            raise ValueError(f"delay_s = {self.delay_s} s is not a whole number of control periods "
-                             f"({self.control_period_s} s)")
+        for name in ("delay_s", "estimate_delay_s"):
+            value = number(getattr(self, name), name, DELAY)
+            if abs(round(value / self.control_period_s) * self.control_period_s - value) > 1e-9:
+                raise ValueError(f"{name} = {value} s is not a whole number of control periods "
+                                 f"({self.control_period_s} s)")
+        if self.estimate_delay_s and self.feedback != "sensors":
+            raise ValueError("estimate_delay_s delays the EKF's estimate on feedback 'sensors'; a truth-fed loop's "
+                             "delay is delay_s")
         times = [t for t, _ in self.setpoints]
         if not times or any(b < a for a, b in zip(times, times[1:])):
             raise ValueError(f"setpoint times must be non-empty and non-decreasing, got {times}")
@@ -152,8 +162,21 @@ class LqrConfig:
         (s): the delay plus one period (at an instant it reads the value held since the period
         before; Drake applies simultaneous updates to the state before them). The Bluetooth
         link delivers a sample 50 ± 5 ms after it is taken: the one of two periods before is
-        always there."""
-        return self.delay_s + self.control_period_s if self.link == "fixed" else 2 * self.control_period_s
+        always there. Sensors-fed, the hold read a period before the estimate of the EKF's latest
+        update then, predicted to that update's instant (0.094 s with no ``estimate_delay_s``)."""
+        T = self.control_period_s
+        if self.feedback == "sensors":  # the hold sampled, a period before, the EKF's latest update
+            ekf = self.ekf_config
+            t = 1000 * T  # any control instant after the start
+            held = t - T - self.estimate_delay_s
+            update = math.floor((held - ekf.sample_offset_s) / ekf.period_s + 1e-9) * ekf.period_s
+            return round(t - update - ekf.sample_offset_s, 9)
+        return self.delay_s + T if self.link == "fixed" else 2 * T
+
+    @property
+    def ekf_config(self) -> EkfConfig:
+        """The EKF of a sensors-fed loop: on ``sensors``, predicting with the controller's commands."""
+        return EkfConfig(sensors=self.sensors, command_period_s=self.control_period_s, vehicle=self.vehicle)
 
 
 @dataclass
@@ -275,7 +298,8 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
 
     on_sensors = config.feedback == "sensors"
     if on_sensors:  # the estimate, sampled by the digital controller (fed below)
-        delay = builder.AddNamedSystem("estimate_hold", measurement_delay(12, 0.0, config.control_period_s))
+        delay = builder.AddNamedSystem("estimate_hold", measurement_delay(12, config.estimate_delay_s,
+                                                                                config.control_period_s))
     elif config.link == "bluetooth":
         delay = builder.AddNamedSystem("downlink", BluetoothLink(12))
     else:
@@ -326,9 +350,8 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
 
     estimation = None
     if on_sensors:
-        ekf = EkfConfig(sensors=config.sensors, command_period_s=period, vehicle=vehicle)
         estimation = add_estimation(builder, plant, rotor_speeds, mixer.GetOutputPort("voltages"),
-                                    tracker.GetOutputPort("u"), ekf, config.position, vehicle)
+                                    tracker.GetOutputPort("u"), config.ekf_config, config.position, vehicle)
         builder.Connect(estimation.ports["x_hat"], delay.get_input_port(0))
         for name in ("x_hat", "covariance_diag"):
             logged[name] = estimation.ports[name]

@@ -86,6 +86,13 @@ class TrackingNotch(LeafSystem):
         omega = np.mean([rotor_speed(self.config.vehicle, float(v)) for v in voltages])
         return omega / self.config.rate_hz
 
+    def coefficients(self, voltages):
+        """``(b, a)`` of the notch at ``voltages`` (:func:`notch_coefficients`), or None where the
+        EM frequency aliases too near DC and the signal is passed (module doc)."""
+        w0 = self.frequency(voltages)
+        aliased_hz = abs(math.remainder(w0, 2 * math.pi)) * self.config.rate_hz / (2 * math.pi)
+        return None if aliased_hz < self.config.min_offset_hz else notch_coefficients(w0, self.config.pole_radius)
+
     def _sample(self, context, discrete_state):
         x = self._signal.Eval(context)
         memory = context.get_discrete_state(self._memory).value()
@@ -94,12 +101,11 @@ class TrackingNotch(LeafSystem):
             x1 = x2 = y1 = y2 = x
         else:
             x1, x2, y1, y2 = (memory[i * n : (i + 1) * n] for i in range(4))
-        w0 = self.frequency(self._voltages.Eval(context))
-        aliased_hz = abs(math.remainder(w0, 2 * math.pi)) * self.config.rate_hz / (2 * math.pi)
-        if aliased_hz < self.config.min_offset_hz:
+        coefficients = self.coefficients(self._voltages.Eval(context))
+        if coefficients is None:
             y = x
         else:
-            b, a = notch_coefficients(w0, self.config.pole_radius)
+            b, a = coefficients
             y = b[0] * x + b[1] * x1 + b[2] * x2 - a[1] * y1 - a[2] * y2
         discrete_state.set_value(self._output, y)
         discrete_state.set_value(self._memory, np.concatenate([x, x1, y, y1, [1.0]]))

@@ -179,6 +179,13 @@ class SensorSteps:
         self._high = np.repeat([c.gyro_range, c.accel_range_g * G], 3)
         self._tilt_limit = math.cos(c.altitude_max_tilt) - 1e-12
 
+    @property
+    def rigid_body_filter(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(a, b_prev, b_now)`` (6 each: gyro p, q, r, accel x, y, z) of the analogue filters'
+        discrete form on the rigid-body signal, ``y_k = a y_{k-1} + b_prev u_{k-1} + b_now u_k``
+        (module doc, ``filter_hold``)."""
+        return self._a.copy(), self._b_prev.copy(), self._b_now.copy()
+
     def calibration(self, draws) -> tuple[np.ndarray, np.ndarray]:
         """``(accel_scale (..., 3), em_phase (..., 6))`` of the calibration ``draws`` (..., 9),
         uniform in [0, 1): per-axis accelerometer scale factors ``1 + U(-e, e)`` and the EM
