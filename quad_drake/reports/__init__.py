@@ -1,18 +1,98 @@
-"""Written studies and files for people: chapter reports, planner comparisons, plan outputs."""
+"""Written studies and files for people: chapter reports, planner comparisons, plan outputs.
 
+A chapter report is a :class:`Record` of typed study results, each of which renders its own
+markdown rows; :func:`write_report_files` writes its JSON and the markdown rendered from that JSON.
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from dataclasses import dataclass, field, fields, is_dataclass
 from pathlib import Path
 
-from quad_drake.atomic import prune_outputs, write_atomic, write_json_atomic
+from quad_drake.atomic import json_safe, prune_outputs, write_atomic, write_json_atomic
 
-def write_report_files(out: Path, name: str, data: dict, text: str, figures: list[str] | None = None) -> Path:
-    """Write a report's ``<name>.json`` (``data``) and ``<name>.md`` (``text``) atomically into
-    ``out``, after removing the figures in ``out/<name>/`` that an earlier report wrote and
-    ``figures`` no longer lists (e.g. a re-plan figure of a flight that no longer re-plans; a
-    file the report did not write is kept, :func:`quad_drake.atomic.prune_outputs`). Returns the
-    markdown's path. ``figures`` None: the report keeps no figure folder (its figures sit in
-    ``out`` under fixed names)."""
+
+def optional(default=None):
+    """A :class:`Record` field that a result has only sometimes: left out of ``to_json()`` when
+    None (e.g. a plan's sampled numbers when the planner returned no reference)."""
+    return field(default=default, metadata={"optional": True})
+
+
+@dataclass(frozen=True)
+class Record:
+    """A report's result: ``to_json()`` is its fields in order, JSON-safe (numpy to Python, NaN
+    and inf to None; nested results by their own ``to_json()``; :func:`optional` fields left out
+    when None), and ``from_json()`` builds it back from that form, by the fields' types."""
+
+    def to_json(self) -> dict:
+        return {f.name: _json(getattr(self, f.name)) for f in fields(self)
+                if not (f.metadata.get("optional") and getattr(self, f.name) is None)}  # fmt: skip
+
+    @classmethod
+    def from_json(cls, data: dict):
+        return load(cls, data)
+
+
+def _json(value):
+    if hasattr(value, "to_json"):
+        return value.to_json()
+    if isinstance(value, dict):
+        return {str(k): _json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json(v) for v in value]
+    return json_safe(value)
+
+
+def load(cls, data: dict):
+    """The dataclass ``cls`` from its JSON form ``data``: each field read by its type (nested
+    dataclasses, ``tuple[X, ...]``, ``dict[str, X]``, ``X | None``); fields absent take their
+    defaults."""
+    hints = typing.get_type_hints(cls)
+    return cls(**{f.name: _load(hints[f.name], data[f.name]) for f in fields(cls) if f.init and f.name in data})
+
+
+def _load(hint, value):
+    if value is None:
+        return None
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return _load(next(a for a in args if a is not type(None)), value)
+    if is_dataclass(hint):
+        return hint.from_json(value) if hasattr(hint, "from_json") else load(hint, value)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_load(args[0], v) for v in value)
+        return tuple(_load(a, v) for a, v in zip(args, value)) if args else tuple(value)
+    if origin is dict and args:
+        return {k: _load(args[1], v) for k, v in value.items()}
+    return value
+
+
+class Report(typing.Protocol):
+    """What :func:`write_report_files` writes: a :class:`Record` that renders as markdown."""
+
+    def to_json(self) -> dict: ...
+
+    @classmethod
+    def from_json(cls, data: dict) -> Report: ...
+
+    def markdown(self) -> str: ...
+
+
+def write_report_files(out: Path, name: str, report: Report, figures: list[str] | None = None) -> Path:
+    """Write ``report`` as ``<name>.json`` (its ``to_json()``) and ``<name>.md`` (the markdown of
+    the report read back from that JSON, so the .md is exactly what the .json renders to)
+    atomically into ``out``, after removing the figures in ``out/<name>/`` that an earlier report
+    wrote and ``figures`` no longer lists (e.g. a re-plan figure of a flight that no longer
+    re-plans; a file the report did not write is kept, :func:`quad_drake.atomic.prune_outputs`).
+    Returns the markdown's path. ``figures`` None: the report keeps no figure folder (its figures
+    sit in ``out`` under fixed names)."""
     if figures is not None:
         prune_outputs(out / name, figures, f"the {name} report")
+    data = report.to_json()
+    text = type(report).from_json(data).markdown()
     write_json_atomic(out / f"{name}.json", data, indent=1)
     path = out / f"{name}.md"
     write_atomic(path, lambda tmp: Path(tmp).write_text(text))

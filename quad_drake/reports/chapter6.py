@@ -32,7 +32,7 @@ from quad_drake.atomic import json_safe
 from quad_drake.rendezvous import CircumcenterLaw, kinematic_run
 from quad_drake.rendezvous.law import SEPARATION_M
 from quad_drake.rendezvous_flight import fly_rendezvous
-from quad_drake.reports import write_report_files
+from quad_drake.reports import Record, write_report_files
 from quad_drake.reports.rendezvous_files import run_title, write_rendezvous_figures
 
 NAME = "reproduction-ch6"
@@ -67,6 +67,21 @@ THESIS = {  # copied from the thesis, m
 
 
 @dataclass(frozen=True)
+class TableEntry(Record):
+    """One thesis table (or Table 6.7's A or B) beside ours: positions ``[step][vehicle]`` (x, y, z,
+    m) at ``steps``, and the distance between each pair (m)."""
+
+    steps: tuple[int, ...]
+    thesis: list
+    ours: list
+    distance_m: list
+
+    def cells(self, k: int, v: int) -> str:
+        """Thesis, ours and Δ of vehicle ``v`` at the ``k``-th step."""
+        return f"{_p(self.thesis[k][v])} | {_p(self.ours[k][v])} | {self.distance_m[k][v]:.2f} m"
+
+
+@dataclass(frozen=True)
 class Table:
     """A thesis table of positions: ``case``'s run at ``steps`` (one step: the final coordinates)."""
 
@@ -74,6 +89,23 @@ class Table:
     case: str
     steps: tuple[int, ...]
     caption: str
+
+    @property
+    def variants(self) -> tuple[str, ...]:
+        """Table 6.7's A and B (without, with collision avoidance); one for the others."""
+        return tuple("AB") if self.name == "6.7" else ("",)
+
+    def markdown(self, tables: dict[str, TableEntry]) -> list[str]:
+        """This table beside ours (``tables``: of one mode and centre, by table and variant)."""
+        entries = {v: tables[self.name + v] for v in self.variants}
+        head = " | ".join(f"thesis{' ' + v if v else ''} | ours{' ' + v if v else ''} | Δ" for v in entries)
+        L = [f"**Table {self.name}** — {self.caption}.", "", f"| step | vehicle | {head} |",
+             "|---|---|" + "---|---|---|" * len(entries)]
+        for k, step in enumerate(self.steps):
+            for v in range(len(entries[self.variants[0]].ours[k])):
+                cells = " | ".join(e.cells(k, v) for e in entries.values())
+                L.append(f"| {'t' if len(self.steps) > 1 else 'J = '}{step} | v{v + 1} | {cells} |")
+        return L + [""]
 
 
 TABLES = (
@@ -114,35 +146,91 @@ def _runs(quick: bool) -> dict[str, object]:
     return runs
 
 
-def _run_row(key: str, run) -> dict:
-    d_t = run.total_distance()
-    distance, t, i, j = run.min_separation()
-    return {"run": key, "steps": run.steps, "d_t_start_m": d_t[0], "d_t_end_m": d_t[-1],
-            "d_t_floor_m": run.total_distance_floor(SEPARATION_M), "min_separation_m": distance, "min_separation_t_s": t,
-            "min_separation_vehicles": [i + 1, j + 1], "hover_events": len(run.hover_events),
-            "links_lost": len(run.links_lost()), "groups_at_end": len(run.groups(run.steps)),
-            "positions": run.step_positions}
+@dataclass(frozen=True)
+class RunRow(Record):
+    """One run of the report (``mode/case/centre[/A|B]``): the total distance D_t (eq. 6.4) at the
+    start and end and its floor, the closest approach, hovers, lost links, groups, and the
+    positions at every step."""
+
+    run: str
+    steps: int
+    d_t_start_m: float
+    d_t_end_m: float
+    d_t_floor_m: float
+    min_separation_m: float
+    min_separation_t_s: float
+    min_separation_vehicles: tuple[int, int]
+    hover_events: int
+    links_lost: int
+    groups_at_end: int
+    positions: list
+
+    @classmethod
+    def of(cls, key: str, run) -> RunRow:
+        d_t = run.total_distance()
+        distance, t, i, j = run.min_separation()
+        return cls(run=key, steps=run.steps, d_t_start_m=d_t[0], d_t_end_m=d_t[-1],
+                   d_t_floor_m=run.total_distance_floor(SEPARATION_M), min_separation_m=distance,
+                   min_separation_t_s=t, min_separation_vehicles=(i + 1, j + 1), hover_events=len(run.hover_events),
+                   links_lost=len(run.links_lost()), groups_at_end=len(run.groups(run.steps)),
+                   positions=run.step_positions.tolist())  # fmt: skip
+
+    def markdown(self) -> str:
+        i, j = self.min_separation_vehicles
+        return (f"| {self.run} | {self.steps} | {self.d_t_start_m:.1f} m | {self.d_t_end_m:.1f} m | "
+                f"{self.d_t_floor_m:g} m | {self.min_separation_m:.2f} m ({self.min_separation_t_s:g} s, "
+                f"v{i}–v{j}) | {self.hover_events} | {self.links_lost} | {self.groups_at_end} |")
 
 
-def _tables(runs: dict, mode: str, centre: str) -> dict:
+def _runs_markdown(rows) -> list[str]:
+    return [("| run | steps | D_t start | D_t end | D_t floor | min separation (when, vehicles) | hovers | links lost "
+             "| groups at end |"), "|---|---|---|---|---|---|---|---|---|", *[r.markdown() for r in rows], ""]
+
+
+def _tables(runs: dict, mode: str, centre: str) -> dict[str, TableEntry]:
     """Ours beside the thesis for each of :data:`TABLES` (``mode``: kinematic or flown)."""
     out = {}
     for table in TABLES:
-        variants = "AB" if table.name == "6.7" else ("",)
-        for variant in variants:
+        for variant in table.variants:
             key = f"{mode}/{table.case}/{centre}" + (f"/{variant}" if mode == "flown" and variant else "")
             thesis = np.array(THESIS[table.name][variant] if variant else [THESIS[table.name]])
             ours = runs[key].step_positions[list(table.steps)]
-            out[table.name + variant] = {"steps": table.steps, "thesis": thesis, "ours": ours,
-                                         "distance_m": np.linalg.norm(ours - thesis, axis=2)}
+            out[table.name + variant] = TableEntry(steps=table.steps, thesis=thesis.tolist(), ours=ours.tolist(),
+                                                   distance_m=np.linalg.norm(ours - thesis, axis=2).tolist())
     return out
 
 
-def _table_6_6(runs: dict) -> dict:
-    ours = {c: runs[f"kinematic/rendezvous-2/{c}"].step_positions[:6, :, 0].T for c in CENTRE_ORDER}
-    thesis = np.array(THESIS["6.6"], dtype=float)
-    return {"thesis": thesis, "ours": ours, "max_difference_m": {c: float(np.max(np.abs(ours[c] - thesis)))
-                                                                 for c in CENTRE_ORDER}}
+def _tables_markdown(tables: dict[str, TableEntry]) -> list[str]:
+    return [line for table in TABLES for line in table.markdown(tables)]
+
+
+@dataclass(frozen=True)
+class Table66(Record):
+    """Table 6.6, test case 2 by the law alone: x of v1..v5 at J = 0..5, ours per centre and the
+    thesis's, and the largest difference per centre (m)."""
+
+    thesis: list
+    ours: dict[str, list]
+    max_difference_m: dict[str, float]
+
+    @classmethod
+    def of(cls, runs: dict) -> Table66:
+        ours = {c: runs[f"kinematic/rendezvous-2/{c}"].step_positions[:6, :, 0].T for c in CENTRE_ORDER}
+        thesis = np.array(THESIS["6.6"], dtype=float)
+        return cls(thesis=thesis.tolist(), ours={c: v.tolist() for c, v in ours.items()},
+                   max_difference_m={c: float(np.max(np.abs(ours[c] - thesis))) for c in CENTRE_ORDER})
+
+    def markdown(self) -> list[str]:
+        L = ["## Table 6.6 — analytical solution, test case 2 (the law alone)", "",
+             "x of each vehicle at step J, ours (thesis centre / exact centre) and the thesis's:", "",
+             "| | " + " | ".join(f"J = {j}" for j in range(6)) + " |", "|---|" + "---|" * 6]
+        for v in range(5):
+            L.append(f"| v{v + 1} | " + " | ".join(
+                f"{self.ours['thesis'][v][j]:g} / {self.ours['exact'][v][j]:g} ({self.thesis[v][j]:g})"
+                for j in range(6)) + " |")
+        return L + ["", ("Largest difference from the thesis: " + ", ".join(
+            f"{d:g} m ({c} centre)" for c, d in self.max_difference_m.items())
+            + ". On a straight line both centres are the midpoint of the two vehicles furthest apart."), ""]
 
 
 def _p(p) -> str:
@@ -150,87 +238,63 @@ def _p(p) -> str:
     return ", ".join(f"{c:.2f}" if abs(c) >= 0.005 else "0.00" for c in p)
 
 
-def _position_table(name: str, table: Table, entries: dict) -> list[str]:
-    """Markdown rows of one thesis table beside ours (``entries``: variant → :func:`_tables` entry)."""
-    variants = list(entries)
-    head = " | ".join(f"thesis{' ' + v if v else ''} | ours{' ' + v if v else ''} | Δ" for v in variants)
-    L = [f"**Table {name}** — {table.caption}.", "", f"| step | vehicle | {head} |",
-         "|---|---|" + "---|---|---|" * len(variants)]
-    for k, step in enumerate(table.steps):
-        for v in range(len(entries[variants[0]]["ours"][k])):
-            cells = " | ".join(f"{_p(e['thesis'][k][v])} | {_p(e['ours'][k][v])} | {e['distance_m'][k][v]:.2f} m"
-                               for e in entries.values())
-            L.append(f"| {'t' if len(table.steps) > 1 else 'J = '}{step} | v{v + 1} | {cells} |")
-    return L + [""]
+@dataclass(frozen=True)
+class Chapter6Report(Record):
+    """Every table of the report (its JSON adds the thesis's, :data:`THESIS`, after ``runtime_s``):
+    Table 6.6, the kinematic and flown (None in quick mode) tables by centre, the runs and the
+    figures in ``reproduction-ch6/``."""
 
+    mode: str
+    runtime_s: float
+    table_6_6: Table66
+    kinematic: dict[str, dict[str, TableEntry]]
+    flown: dict[str, dict[str, TableEntry]] | None
+    runs: tuple[RunRow, ...]
+    figures: tuple[str, ...]
 
-def _tables_markdown(tables: dict) -> list[str]:
-    L = []
-    for table in TABLES:
-        variants = "AB" if table.name == "6.7" else ("",)
-        L += _position_table(table.name, table, {v: tables[table.name + v] for v in variants})
-    return L
+    def to_json(self) -> dict:
+        data = super().to_json()
+        return {"mode": data.pop("mode"), "runtime_s": data.pop("runtime_s"), "thesis": json_safe(THESIS), **data}
 
-
-def _runs_markdown(rows: list[dict]) -> list[str]:
-    L = [("| run | steps | D_t start | D_t end | D_t floor | min separation (when, vehicles) | hovers | links lost "
-          "| groups at end |"), "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        L.append(f"| {r['run']} | {r['steps']} | {r['d_t_start_m']:.1f} m | {r['d_t_end_m']:.1f} m | "
-                 f"{r['d_t_floor_m']:g} m | {r['min_separation_m']:.2f} m ({r['min_separation_t_s']:g} s, "
-                 f"v{r['min_separation_vehicles'][0]}–v{r['min_separation_vehicles'][1]}) | {r['hover_events']} | "
-                 f"{r['links_lost']} | {r['groups_at_end']} |")
-    return L + [""]
-
-
-def _markdown(data: dict) -> str:
-    t66 = data["table_6_6"]
-    command = "quad-drake report --chapter 6" + (" --quick" if data["mode"] == "quick" else "")
-    L = [f"# Chapter 6 reproduction: rendezvous by the circumcentre law (generated by `{command}`)", "",
-         ("Section 6.5's three test cases (missions `rendezvous-1..3`, Tables 6.1, 6.3, 6.7: five vehicles, "
-          "20 m visibility, 10 s steps, 2 m direct-consequence distance) beside the thesis's tables. Positions "
-          "are (x, y, z) in the thesis's coordinates (the mission files copy them; our z points down, so the "
-          "figures plot altitude −z); Δ is the distance between ours and the thesis's position. Every number "
-          f"comes from the run that wrote this file ({data['runtime_s']:.1f} s in all). One command reruns "
-          "every table: `quad-drake report --chapter 6` (also `quad-drake rendezvous CASE` for one run, with "
-          "its figures and replay)."), "",
-         ("Thesis settings: the thesis's greatest-distances centre (sections 6.2.2, 6.3), each vehicle sent "
-          "straight to its centre (no connectivity constraint), seed 0. The exact centre is the minimum "
-          "enclosing ball, everything else the same (docs/decisions.md, Rendezvous)."), "",
-         "## Table 6.6 — analytical solution, test case 2 (the law alone)", "",
-         "x of each vehicle at step J, ours (thesis centre / exact centre) and the thesis's:", "",
-         "| | " + " | ".join(f"J = {j}" for j in range(6)) + " |", "|---|" + "---|" * 6]
-    for v in range(5):
-        L.append(f"| v{v + 1} | " + " | ".join(
-            f"{t66['ours']['thesis'][v][j]:g} / {t66['ours']['exact'][v][j]:g} ({t66['thesis'][v][j]:g})"
-            for j in range(6)) + " |")
-    L += ["", ("Largest difference from the thesis: " + ", ".join(f"{d:g} m ({c} centre)" for c, d in
-                                                                   t66["max_difference_m"].items())
-               + ". On a straight line both centres are the midpoint of the two vehicles furthest apart."), ""]
-    L += ["## The law alone against Tables 6.2, 6.4, 6.5, 6.7", "",
-          ("Each vehicle jumps to its centre every step (`quad-drake rendezvous CASE --kinematic --law "
-           "unconstrained`). This is not what the thesis tabulates — its vehicles fly, hover on the direct "
-           "consequence measurement and may not reach their centres in 10 s — so the differences measure what "
-           "flight adds to the law. Without collision avoidance the law gathers every vehicle on one point "
-           "(minimum separation 0): Table 6.7's A and B are both compared with the same kinematic run."), ""]
-    for centre in CENTRE_ORDER:
-        L += [f"### {centre.capitalize()} centre", ""]
-        L += _tables_markdown(data["kinematic"][centre])
-    L += ["### Runs", "", *_runs_markdown([r for r in data["runs"] if r["run"].startswith("kinematic")])]
-    L += ["## Flown (section 6.4: direct method, LQR, full model, hovering on the direct consequence measurement)", ""]
-    if data["mode"] == "quick":
-        L += [("Not in this copy: the flown tables are written by the full `quad-drake report --chapter 6`, "
-               "which flies every test case with `quad_drake.rendezvous_flight.fly_rendezvous` (thesis centre, "
-               "then the exact centre; Table 6.7 A with collision avoidance off)."), ""]
-    else:
-        for centre, heading in zip(CENTRE_ORDER, ("Thesis centre and settings", "Exact centre")):
-            L += [f"### {heading}", ""]
-            L += _tables_markdown(data["flown"][centre])
-        L += ["### Runs", "", *_runs_markdown([r for r in data["runs"] if r["run"].startswith("flown")])]
-    L += ["## Figures", "", "Paths (Fig. 6.8, 6.10, 6.14–6.15) and D_t (Fig. 6.9, 6.12, 6.16): the law alone with the "
-          "thesis's centre" + (", then every flown run" if data["mode"] != "quick" else "") + ".", ""]
-    L += [f"![{f.removesuffix('.png')}]({NAME}/{f})" for f in data["figures"]] + [""]
-    return "\n".join(L)
+    def markdown(self) -> str:
+        quick = self.mode == "quick"
+        command = "quad-drake report --chapter 6" + (" --quick" if quick else "")
+        L = [f"# Chapter 6 reproduction: rendezvous by the circumcentre law (generated by `{command}`)", "",
+             ("Section 6.5's three test cases (missions `rendezvous-1..3`, Tables 6.1, 6.3, 6.7: five vehicles, "
+              "20 m visibility, 10 s steps, 2 m direct-consequence distance) beside the thesis's tables. Positions "
+              "are (x, y, z) in the thesis's coordinates (the mission files copy them; our z points down, so the "
+              "figures plot altitude −z); Δ is the distance between ours and the thesis's position. Every number "
+              f"comes from the run that wrote this file ({self.runtime_s:.1f} s in all). One command reruns "
+              "every table: `quad-drake report --chapter 6` (also `quad-drake rendezvous CASE` for one run, with "
+              "its figures and replay)."), "",
+             ("Thesis settings: the thesis's greatest-distances centre (sections 6.2.2, 6.3), each vehicle sent "
+              "straight to its centre (no connectivity constraint), seed 0. The exact centre is the minimum "
+              "enclosing ball, everything else the same (docs/decisions.md, Rendezvous)."), ""]
+        L += self.table_6_6.markdown()
+        L += ["## The law alone against Tables 6.2, 6.4, 6.5, 6.7", "",
+              ("Each vehicle jumps to its centre every step (`quad-drake rendezvous CASE --kinematic --law "
+               "unconstrained`). This is not what the thesis tabulates — its vehicles fly, hover on the direct "
+               "consequence measurement and may not reach their centres in 10 s — so the differences measure what "
+               "flight adds to the law. Without collision avoidance the law gathers every vehicle on one point "
+               "(minimum separation 0): Table 6.7's A and B are both compared with the same kinematic run."), ""]
+        for centre in CENTRE_ORDER:
+            L += [f"### {centre.capitalize()} centre", ""]
+            L += _tables_markdown(self.kinematic[centre])
+        L += ["### Runs", "", *_runs_markdown([r for r in self.runs if r.run.startswith("kinematic")])]
+        L += ["## Flown (section 6.4: direct method, LQR, full model, hovering on the direct consequence measurement)", ""]
+        if quick:
+            L += [("Not in this copy: the flown tables are written by the full `quad-drake report --chapter 6`, "
+                   "which flies every test case with `quad_drake.rendezvous_flight.fly_rendezvous` (thesis centre, "
+                   "then the exact centre; Table 6.7 A with collision avoidance off)."), ""]
+        else:
+            for centre, heading in zip(CENTRE_ORDER, ("Thesis centre and settings", "Exact centre")):
+                L += [f"### {heading}", ""]
+                L += _tables_markdown(self.flown[centre])
+            L += ["### Runs", "", *_runs_markdown([r for r in self.runs if r.run.startswith("flown")])]
+        L += ["## Figures", "", "Paths (Fig. 6.8, 6.10, 6.14–6.15) and D_t (Fig. 6.9, 6.12, 6.16): the law alone with the "
+              "thesis's centre" + (", then every flown run" if not quick else "") + ".", ""]
+        L += [f"![{f.removesuffix('.png')}]({NAME}/{f})" for f in self.figures] + [""]
+        return "\n".join(L)
 
 
 def write_report(out: Path, quick: bool = False) -> Path:
@@ -249,11 +313,9 @@ def write_report(out: Path, quick: bool = False) -> Path:
             prefix = "-".join([mode, case.removeprefix("rendezvous-"), centre, *variant]) + "-"
             figures += [p.name for p in write_rendezvous_figures(figures_dir, run, run_title(case, run), SEPARATION_M,
                                                                  prefix=prefix)]
-    data = json_safe({
-        "mode": "quick" if quick else "full", "runtime_s": time.perf_counter() - start, "thesis": THESIS,
-        "table_6_6": _table_6_6(runs),
-        "kinematic": {c: _tables(runs, "kinematic", c) for c in CENTRE_ORDER},
-        "flown": None if quick else {c: _tables(runs, "flown", c) for c in CENTRE_ORDER},
-        "runs": [_run_row(key, run) for key, run in runs.items()], "figures": figures,
-    })  # fmt: skip
-    return write_report_files(out, NAME, data, _markdown(data), figures)
+    report = Chapter6Report(
+        mode="quick" if quick else "full", runtime_s=time.perf_counter() - start, table_6_6=Table66.of(runs),
+        kinematic={c: _tables(runs, "kinematic", c) for c in CENTRE_ORDER},
+        flown=None if quick else {c: _tables(runs, "flown", c) for c in CENTRE_ORDER},
+        runs=tuple(RunRow.of(key, run) for key, run in runs.items()), figures=tuple(figures))  # fmt: skip
+    return write_report_files(out, NAME, report, figures)

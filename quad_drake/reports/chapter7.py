@@ -24,19 +24,25 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
 from quad_drake import flight, missions, plots
 from quad_drake.analysis.estimation import FLIGHT_FUNCTION, notch_comparison
-from quad_drake.analysis.ground_effect import GROUND_MISSIONS, HEIGHTS_M, hover_curve, normalised_hover_thrust
-from quad_drake.analysis.latency_margin import latency_study, margin_table, radius_curve
+from quad_drake.analysis.ground_effect import (
+    GROUND_MISSIONS,
+    HEIGHTS_M,
+    HoverPoint,
+    hover_curve,
+    normalised_hover_thrust,
+)
+from quad_drake.analysis.latency_margin import MarginCase, latency_study, margin_table, radius_curve
 from quad_drake.analysis.sweep import run_sweep
-from quad_drake.atomic import json_safe
 from quad_drake.names import FEEDBACKS, MODELS
 from quad_drake.plots import plt, save_figure
-from quad_drake.reports import write_report_files
+from quad_drake.reports import Record, write_report_files
 from quad_drake.systems.estimator import STATE_GROUPS
 from quad_drake.vehicle import DRAGANFLYER_V
 
@@ -48,6 +54,8 @@ QUICK_MISSIONS = ("i-a", "ii-b", "iii-a", "iv", "vi")
 QUICK_HEIGHTS = (-0.4, -0.2, 0.0, 0.2, 0.5, 1.0)
 TAKEOFF_S = 5.0
 """Length of the take-off figure (s)."""
+FIGURES = ("latency_margin.png", "ground_effect.png", "takeoff.png")
+"""The report's figures, in its folder."""
 
 
 def _flight_runs(quick: bool) -> list[dict]:
@@ -57,11 +65,11 @@ def _flight_runs(quick: bool) -> list[dict]:
     return runs + [{"mission": m, "feedback": f, "ground_effect": True} for m in ground for f in FEEDBACKS]
 
 
-def fly_all(quick: bool, workers: int | None) -> list[dict]:
-    """Every flight of the report as rows (the run's parameters, ``ok``, ``error`` and
-    :func:`~quad_drake.analysis.estimation.feedback_flight`'s metrics)."""
+def fly_all(quick: bool, workers: int | None) -> list[FeedbackFlight]:
+    """Every flight of the report, one sweep of
+    :func:`~quad_drake.analysis.estimation.feedback_flight` on ``workers`` processes."""
     table = run_sweep(_flight_runs(quick), workers=workers, progress=not quick, function=FLIGHT_FUNCTION)
-    return table.to_dict("records")
+    return [FeedbackFlight.from_json(row) for row in table.to_dict("records")]
 
 
 def _f(value, digits: int = 3) -> str:
@@ -74,64 +82,69 @@ def _yes(value) -> str:
     return "yes" if value else "no"
 
 
-def _twins(rows: list[dict], ground_effect: bool) -> dict:
-    """``{mission: {feedback: row}}`` of the flights with or without ground effect."""
+@dataclass(frozen=True)
+class FeedbackFlight(Record):
+    """One flight of :func:`fly_all`, a row of its sweep: the run's parameters, ``ok``, ``error``,
+    :func:`~quad_drake.analysis.estimation.feedback_flight`'s flat ``metrics`` and ``elapsed_s``
+    (in the JSON: one flat row, as the sweep's table has it)."""
+
+    run: int
+    mission: str
+    feedback: str
+    ground_effect: bool
+    ok: bool
+    error: str
+    metrics: dict
+    elapsed_s: float
+
+    def to_json(self) -> dict:
+        data = super().to_json()
+        return {**{k: v for k, v in data.items() if k not in ("metrics", "elapsed_s")}, **data["metrics"],
+                "elapsed_s": data["elapsed_s"]}
+
+    @classmethod
+    def from_json(cls, data: dict) -> FeedbackFlight:
+        named = [f.name for f in fields(cls) if f.name != "metrics"]
+        return cls(**{k: data[k] for k in named}, metrics={k: v for k, v in data.items() if k not in named})
+
+    def get(self, key: str):
+        """A metric of the flight (None if it has none)."""
+        return self.metrics.get(key)
+
+    def cells(self) -> str:
+        """Its goal, clearance and tracking cells (the failure when it failed)."""
+        if not self.ok:
+            return f"failed: {self.error} | | | "
+        return (f"{_yes(self.get('reached_goal'))} ({_f(self.get('final_position_error_m'))}) | "
+                f"{_f(self.get('min_clearance_m'))} | {_f(self.get('max_tracking_error_m'))} | ")
+
+
+@dataclass(frozen=True)
+class NotchRow(Record):
+    """One row of :func:`~quad_drake.analysis.estimation.notch_comparison` (section 7.2.1)."""
+
+    scenario: str
+    signal: str
+    rc_rms: float
+    rc_notch_rms: float
+
+    def markdown(self) -> str:
+        return (f"| {self.scenario} | {self.signal} | {self.rc_rms:.4g} | {self.rc_notch_rms:.4g} | "
+                f"{self.rc_notch_rms / self.rc_rms:.2f} |")
+
+
+def _twins(flights, ground_effect: bool) -> dict:
+    """``{mission: {feedback: flight}}`` of the flights with or without ground effect."""
     out: dict = {}
-    for r in rows:
-        if bool(r["ground_effect"]) == ground_effect:
-            out.setdefault(r["mission"], {})[r["feedback"]] = r
+    for f in flights:
+        if bool(f.ground_effect) == ground_effect:
+            out.setdefault(f.mission, {})[f.feedback] = f
     return out
 
 
-def _flight_cells(r: dict) -> str:
-    if not r["ok"]:
-        return f"failed: {r['error']} | | | "
-    return (f"{_yes(r['reached_goal'])} ({_f(r['final_position_error_m'])}) | {_f(r['min_clearance_m'])} | "
-            f"{_f(r['max_tracking_error_m'])} | ")
-
-
-def _missions_markdown(rows: list[dict]) -> list[str]:
-    head = " | ".join(f"{g} RMS / worst" for g in STATE_GROUPS)
-    L = ["| mission | controller | truth: reached (final error m) | clearance m | tracking m | sensors: reached "
-         f"(final error m) | clearance m | tracking m | {head} |",
-         "|---|---|---|---|---|---|---|---|" + "---|" * len(STATE_GROUPS)]
-    for mission, twin in _twins(rows, False).items():
-        truth, sensors = twin["truth"], twin["sensors"]
-        errors = " | ".join(f"{_f(sensors.get(f'{g}_rms'), 4)} / {_f(sensors.get(f'{g}_worst'), 4)}"
-                            for g in STATE_GROUPS) if sensors["ok"] else " | ".join("—" for _ in STATE_GROUPS)
-        L.append(f"| {mission} | {truth.get('controller') or '—'} | {_flight_cells(truth)}{_flight_cells(sensors)}"
-                 f"{errors} |")
-    return L + [""]
-
-
-def _takeoff_markdown(rows: list[dict]) -> list[str]:
-    L = ["| mission | ground effect | feedback | reached (final error m) | clearance m | tracking m | climb above "
-         "the reference, first 3 s (m) | position estimate RMS (m) |", "|---|---|---|---|---|---|---|---|"]
-    ground = _twins(rows, True)
-    for mission in ground:
-        for on, twins in ((False, _twins(rows, False)[mission]), (True, ground[mission])):
-            for feedback, r in twins.items():
-                climb = _f(r.get("climb_overshoot_m")) if r["ok"] else "—"
-                L.append(f"| {mission} | {'on' if on else 'off'} | {feedback} | {_flight_cells(r)}{climb} | "
-                         f"{_f(r.get('position_rms'), 4)} |")
-    return L + [""]
-
-
-def _notch_markdown(rows: list[dict]) -> list[str]:
-    L = ["| scenario | signal | RC low-pass alone (RMS) | RC + tracking notch (RMS) | ratio |", "|---|---|---|---|---|"]
-    for r in rows:
-        L.append(f"| {r['scenario']} | {r['signal']} | {r['rc_rms']:.4g} | {r['rc_notch_rms']:.4g} | "
-                 f"{r['rc_notch_rms'] / r['rc_rms']:.2f} |")
-    return L + [""]
-
-
-def _curve_markdown(points: list[dict]) -> list[str]:
-    L = ["| set-point height (m) | settled rotor height (m) | thrust / m g (flight) | 1 − (R/4h)² | difference |",
-         "|---|---|---|---|---|"]
-    for p in points:
-        L.append(f"| {p['setpoint_m']:g} | {p['height_m']:.4f} | {p['thrust']:.5f} | {p['closed_form']:.5f} | "
-                 f"{p['thrust'] - p['closed_form']:.1e} |")
-    return L + [""]
+def _curve_row(p: HoverPoint) -> str:
+    return (f"| {p.setpoint_m:g} | {p.height_m:.4f} | {p.thrust:.5f} | {p.closed_form:.5f} | "
+            f"{p.thrust - p.closed_form:.1e} |")
 
 
 def _takeoff_figure(path: Path) -> Path:
@@ -150,60 +163,117 @@ def _takeoff_figure(path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def _markdown(data: dict) -> str:
-    quick = data["mode"] == "quick"
-    command = "quad-drake report --chapter 7" + (" --quick" if quick else "")
-    R = DRAGANFLYER_V.rotor_radius
-    L = [f"# Chapter 7 in numbers: flying on what the sensors measure (generated by `{command}`)", "",
-         ("Chapter 7 describes the Cranfield instrumentation (gyros, ADXL330 accelerometer, ultrasonic ranger "
-          "sampled at 20 Hz by 12-bit PICs, a 50 ± 5 ms Bluetooth downlink), the electromagnetic noise at the "
-          "rotor frequency, and ground effect (Fig. 7.3), but closes no loop on them. This report closes it in "
-          "simulation: every number comes from the run that wrote this file "
-          f"({data['runtime_s']:.0f} s in all, {data['flight_count']} flights). Choices: docs/decisions.md (Sensors, "
-          "Estimation, Flying on estimates, The latency margin, Ground effect)."), "",
-         "## Every mission flown on the truth and on the estimate", "",
-         ("Full model (Appendix A), each mission's own controller and planner (LQR for i–iii, the combined "
-          "controller for iv–vii and iii-retarget), seed 0. *truth*: the true state delayed 0.1 s. *sensors*: the "
-          "EKF's estimate from gyros, accelerometer, ranger and motion capture through the Bluetooth link "
-          "(`fly MISSION --feedback sensors`). Reached: inside the goal's ±0.25 m box at the end; clearance: "
-          "the smallest exact distance to every obstacle where it really is, over the whole flight (the shaft "
-          "missions start on the ground: 0); tracking: the largest distance from the reference; estimation "
-          "error: the estimate against the true state at the instant it describes (m, m/s, rad, rad/s)."), ""]
-    L += _missions_markdown(data["flights"])
-    reached = [m for m, t in _twins(data["flights"], False).items() if t["sensors"]["ok"] and t["sensors"]["reached_goal"]]
-    missed = [m for m in _twins(data["flights"], False) if m not in reached]
-    L += [f"On the estimate {len(reached)} of {len(reached) + len(missed)} missions reach their goals"
-          + (f"; not: {', '.join(missed)}." if missed else "."), ""]
-    L += ["## The EM-noise notch (section 7.2.1)", "",
-          ("The RC low-pass alone against the RC low-pass followed by a notch that tracks the rotor frequency "
-           "(known from the commanded voltages): RMS error of each gyro and accelerometer channel against the "
-           "truth, and the EKF's RMS error fed each way (the same noise; 10 s, LQR on the control model, "
-           "motion capture)."), ""]
-    L += _notch_markdown(data["notch"])
-    L += ["## The latency margin (section 7.2.2)", "",
-          ("The largest measurement delay that keeps the sampled LQR hover loop stable (the delay as discrete "
-           "state), and the nonlinear flights at the whole control periods on either side."), "",
-          data["latency_table"], "", f"![latency margin]({NAME}/latency_margin.png)", ""]
-    L += ["## Ground effect (section 7.3, Fig. 7.3)", "",
-          (f"Cheeseman–Bennett, rotor by rotor: T_IGE/T_OGE = 1/(1 − (R/4h)²), R = {R} m, h clamped at R/2 "
-           f"= {R / 2:g} m (factor at most 4/3). Fig. 7.3 plots the normalised thrust commanded against the "
-           "measured height near the floor; here the LQR hover loop of the full model (no integral action) is "
-           "set to hover at each height and settles where the commanded thrust times the factor carries the "
-           "weight. The ground cushions it: a set-point at ground level settles "
-           f"{data['cushion_m']:.2f} m up, so lower set-points (below the floor, a landing command) reach the "
-           "low heights."), ""]
-    L += _curve_markdown(data["hover_curve"]) + [f"![ground effect]({NAME}/ground_effect.png)", ""]
-    L += ["### Take-offs from the ground", "",
-          ("The missions whose start lies on their ground (the mineshaft's ground level, z = 0: iii-* and vi; the "
-           "other missions start in free air), flown with and without ground effect, on each feedback "
-           "(`fly MISSION --ground-effect [--feedback sensors]`). The climb column is the take-off's kick: the "
-           "largest height above the reference in the first 3 s. The landing on the shaft's floor floats too: "
-           "the LQR has no integral action to take the cushion out."), ""]
-    L += _takeoff_markdown(data["flights"]) + [f"![take-off]({NAME}/takeoff.png)", ""]
-    if quick:
-        L += [("This is the quick copy: five missions, one take-off, six heights, the notch at hover, the control "
-               "model's margins. The full `quad-drake report --chapter 7` flies all."), ""]
-    return "\n".join(L)
+@dataclass(frozen=True)
+class Chapter7Report(Record):
+    """Every study of the report; its JSON adds ``flight_count``, ``latency_table`` (the margins
+    as :func:`~quad_drake.analysis.latency_margin.margin_table` writes them), ``cushion_m`` (the
+    height a set-point at ground level settles at) and ``figures``."""
+
+    mode: str
+    runtime_s: float
+    flights: tuple[FeedbackFlight, ...]
+    notch: tuple[NotchRow, ...]
+    latency: tuple[MarginCase, ...]
+    hover_curve: tuple[HoverPoint, ...]
+
+    @property
+    def cushion_m(self) -> float:
+        return next(p.height_m for p in self.hover_curve if p.setpoint_m == 0.0)
+
+    def to_json(self) -> dict:
+        data = super().to_json()
+        return {"mode": self.mode, "runtime_s": data["runtime_s"], "flight_count": len(self.flights),
+                "flights": data["flights"], "notch": data["notch"], "latency": data["latency"],
+                "latency_table": margin_table(self.latency), "hover_curve": data["hover_curve"],
+                "cushion_m": self.cushion_m, "figures": list(FIGURES)}  # fmt: skip
+
+    def _missions(self) -> list[str]:
+        """Section 1: every mission on the truth and on the estimate."""
+        head = " | ".join(f"{g} RMS / worst" for g in STATE_GROUPS)
+        L = ["| mission | controller | truth: reached (final error m) | clearance m | tracking m | sensors: reached "
+             f"(final error m) | clearance m | tracking m | {head} |",
+             "|---|---|---|---|---|---|---|---|" + "---|" * len(STATE_GROUPS)]
+        twins = _twins(self.flights, False)
+        for mission, twin in twins.items():
+            truth, sensors = twin["truth"], twin["sensors"]
+            errors = " | ".join(f"{_f(sensors.get(f'{g}_rms'), 4)} / {_f(sensors.get(f'{g}_worst'), 4)}"
+                                for g in STATE_GROUPS) if sensors.ok else " | ".join("—" for _ in STATE_GROUPS)
+            L.append(f"| {mission} | {truth.get('controller') or '—'} | {truth.cells()}{sensors.cells()}{errors} |")
+        reached = [m for m, t in twins.items() if t["sensors"].ok and t["sensors"].get("reached_goal")]
+        missed = [m for m in twins if m not in reached]
+        return L + ["", f"On the estimate {len(reached)} of {len(reached) + len(missed)} missions reach their goals"
+                    + (f"; not: {', '.join(missed)}." if missed else "."), ""]
+
+    def _notch(self) -> list[str]:
+        """Section 2: the EM-noise notch."""
+        return (["| scenario | signal | RC low-pass alone (RMS) | RC + tracking notch (RMS) | ratio |", "|---|---|---|---|---|"]
+                + [row.markdown() for row in self.notch] + [""])
+
+    def _takeoffs(self) -> list[str]:
+        """Section 4's take-offs: each ground mission without and with ground effect, on each feedback."""
+        L = ["| mission | ground effect | feedback | reached (final error m) | clearance m | tracking m | climb above "
+             "the reference, first 3 s (m) | position estimate RMS (m) |", "|---|---|---|---|---|---|---|---|"]
+        ground, free = _twins(self.flights, True), _twins(self.flights, False)
+        for mission in ground:
+            for on, twins in ((False, free[mission]), (True, ground[mission])):
+                for feedback, f in twins.items():
+                    climb = _f(f.get("climb_overshoot_m")) if f.ok else "—"
+                    L.append(f"| {mission} | {'on' if on else 'off'} | {feedback} | {f.cells()}{climb} | "
+                             f"{_f(f.get('position_rms'), 4)} |")
+        return L + [""]
+
+    def markdown(self) -> str:
+        quick = self.mode == "quick"
+        command = "quad-drake report --chapter 7" + (" --quick" if quick else "")
+        R = DRAGANFLYER_V.rotor_radius
+        L = [f"# Chapter 7 in numbers: flying on what the sensors measure (generated by `{command}`)", "",
+             ("Chapter 7 describes the Cranfield instrumentation (gyros, ADXL330 accelerometer, ultrasonic ranger "
+              "sampled at 20 Hz by 12-bit PICs, a 50 ± 5 ms Bluetooth downlink), the electromagnetic noise at the "
+              "rotor frequency, and ground effect (Fig. 7.3), but closes no loop on them. This report closes it in "
+              "simulation: every number comes from the run that wrote this file "
+              f"({self.runtime_s:.0f} s in all, {len(self.flights)} flights). Choices: docs/decisions.md (Sensors, "
+              "Estimation, Flying on estimates, The latency margin, Ground effect)."), "",
+             "## Every mission flown on the truth and on the estimate", "",
+             ("Full model (Appendix A), each mission's own controller and planner (LQR for i–iii, the combined "
+              "controller for iv–vii and iii-retarget), seed 0. *truth*: the true state delayed 0.1 s. *sensors*: the "
+              "EKF's estimate from gyros, accelerometer, ranger and motion capture through the Bluetooth link "
+              "(`fly MISSION --feedback sensors`). Reached: inside the goal's ±0.25 m box at the end; clearance: "
+              "the smallest exact distance to every obstacle where it really is, over the whole flight (the shaft "
+              "missions start on the ground: 0); tracking: the largest distance from the reference; estimation "
+              "error: the estimate against the true state at the instant it describes (m, m/s, rad, rad/s)."), ""]
+        L += self._missions()
+        L += ["## The EM-noise notch (section 7.2.1)", "",
+              ("The RC low-pass alone against the RC low-pass followed by a notch that tracks the rotor frequency "
+               "(known from the commanded voltages): RMS error of each gyro and accelerometer channel against the "
+               "truth, and the EKF's RMS error fed each way (the same noise; 10 s, LQR on the control model, "
+               "motion capture)."), ""]
+        L += self._notch()
+        L += ["## The latency margin (section 7.2.2)", "",
+              ("The largest measurement delay that keeps the sampled LQR hover loop stable (the delay as discrete "
+               "state), and the nonlinear flights at the whole control periods on either side."), "",
+              margin_table(self.latency), "", f"![latency margin]({NAME}/latency_margin.png)", ""]
+        L += ["## Ground effect (section 7.3, Fig. 7.3)", "",
+              (f"Cheeseman–Bennett, rotor by rotor: T_IGE/T_OGE = 1/(1 − (R/4h)²), R = {R} m, h clamped at R/2 "
+               f"= {R / 2:g} m (factor at most 4/3). Fig. 7.3 plots the normalised thrust commanded against the "
+               "measured height near the floor; here the LQR hover loop of the full model (no integral action) is "
+               "set to hover at each height and settles where the commanded thrust times the factor carries the "
+               "weight. The ground cushions it: a set-point at ground level settles "
+               f"{self.cushion_m:.2f} m up, so lower set-points (below the floor, a landing command) reach the "
+               "low heights."), ""]
+        L += ["| set-point height (m) | settled rotor height (m) | thrust / m g (flight) | 1 − (R/4h)² | difference |",
+              "|---|---|---|---|---|", *[_curve_row(p) for p in self.hover_curve], "",
+              f"![ground effect]({NAME}/ground_effect.png)", ""]
+        L += ["### Take-offs from the ground", "",
+              ("The missions whose start lies on their ground (the mineshaft's ground level, z = 0: iii-* and vi; the "
+               "other missions start in free air), flown with and without ground effect, on each feedback "
+               "(`fly MISSION --ground-effect [--feedback sensors]`). The climb column is the take-off's kick: the "
+               "largest height above the reference in the first 3 s. The landing on the shaft's floor floats too: "
+               "the LQR has no integral action to take the cushion out."), ""]
+        L += self._takeoffs() + [f"![take-off]({NAME}/takeoff.png)", ""]
+        if quick:
+            L += [("This is the quick copy: five missions, one take-off, six heights, the notch at hover, the control "
+                   "model's margins. The full `quad-drake report --chapter 7` flies all."), ""]
+        return "\n".join(L)
 
 
 def write_report(out: Path, quick: bool = False, workers: int | None = None) -> Path:
@@ -213,24 +283,21 @@ def write_report(out: Path, quick: bool = False, workers: int | None = None) -> 
     figures_dir = out / NAME
     figures_dir.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    rows = fly_all(quick, workers)
+    flights = fly_all(quick, workers)
     notch = notch_comparison(None if quick else {"hover": None, "ii-b": flight.plan_reference(missions.load("ii-b")).reference})
     models = ("control",) if quick else MODELS
     cases = latency_study(models=models)
     curves = {f"{c.weights}, {c.model}": radius_curve(c) for c in cases if c.model == models[0]}
     plots.plot_latency_margin(figures_dir / "latency_margin.png", curves,
                               {f"{c.weights}, {c.model}": c.margin_s for c in cases}, 0.05)
-    points = [p.to_json() for p in hover_curve(QUICK_HEIGHTS if quick else HEIGHTS_M)]
+    points = hover_curve(QUICK_HEIGHTS if quick else HEIGHTS_M)
     heights = np.linspace(0.02, 1.2, 300)
-    plots.plot_ground_effect(figures_dir / "ground_effect.png", [p["height_m"] for p in points],
-                             [p["thrust"] for p in points], heights, normalised_hover_thrust(heights),
+    plots.plot_ground_effect(figures_dir / "ground_effect.png", [p.height_m for p in points],
+                             [p.thrust for p in points], heights, normalised_hover_thrust(heights),
                              0.5 * DRAGANFLYER_V.rotor_radius)
     _takeoff_figure(figures_dir / "takeoff.png")
-    cushion = next(p["height_m"] for p in points if p["setpoint_m"] == 0.0)
-    data = json_safe({
-        "mode": "quick" if quick else "full", "runtime_s": time.perf_counter() - start, "flight_count": len(rows),
-        "flights": rows, "notch": notch, "latency": [c.to_json() for c in cases],
-        "latency_table": margin_table(cases), "hover_curve": points, "cushion_m": cushion,
-        "figures": ["latency_margin.png", "ground_effect.png", "takeoff.png"],
-    })
-    return write_report_files(out, NAME, data, _markdown(data), data["figures"])
+    report = Chapter7Report(mode="quick" if quick else "full", runtime_s=time.perf_counter() - start,
+                            flights=tuple(flights),
+                            notch=tuple(NotchRow(**row) for row in notch), latency=tuple(cases),
+                            hover_curve=tuple(points))  # fmt: skip
+    return write_report_files(out, NAME, report, list(FIGURES))
