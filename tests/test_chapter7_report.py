@@ -3,9 +3,10 @@
 import json
 
 import pytest
+from rendering import assert_renders_from_json
 
 from quad_drake.cli import main
-from quad_drake.reports.chapter7 import NAME, QUICK_MISSIONS, write_report
+from quad_drake.reports.chapter7 import NAME, QUICK_MISSIONS, Chapter7Report, write_report
 from quad_drake.systems.estimator import STATE_GROUPS
 
 
@@ -28,6 +29,7 @@ def test_the_quick_chapter_7_report(tmp_path):
     assert all(r["rc_notch_rms"] < r["rc_rms"] for r in data["notch"] if not r["signal"].startswith("ekf_"))
     assert all(c["below_settled"] and not c["above_settled"] for c in data["latency"])
     assert all((tmp_path / NAME / f).stat().st_size > 10_000 for f in data["figures"])
+    assert_renders_from_json(tmp_path, NAME, Chapter7Report)
 
 
 def test_workers_belong_to_chapter_7(tmp_path, capsys):

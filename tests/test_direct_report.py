@@ -4,9 +4,10 @@ import json
 import math
 
 import pytest
+from rendering import assert_renders_from_json
 
 from quad_drake.cli import main
-from quad_drake.reports.chapter5 import bang_bang, eq549_optimum, equivalent_w
+from quad_drake.reports.chapter5 import Chapter5Report, bang_bang, eq549_optimum, equivalent_w
 from quad_drake.vehicle import DRAGANFLYER_V
 
 
@@ -43,6 +44,10 @@ def test_quick_report_writes_markdown_json_and_figures(report):
         assert (out / name).stat().st_size > 1000, name
         assert f"({name})" in md
     assert data["mode"] == "quick"
+
+
+def test_the_report_renders_from_its_json(report):
+    assert_renders_from_json(report[0], "report", Chapter5Report)
 
 
 def test_minimum_time_is_within_25_percent_of_bang_bang(report):

@@ -5,10 +5,11 @@ import json
 
 import numpy as np
 import pytest
+from rendering import assert_renders_from_json
 
 from quad_drake.cli import main
 from quad_drake.online.config import OnlineConfig
-from quad_drake.reports.chapter4_online import CONTROLLERS, QUICK_MISSIONS, control_effort, fly_one
+from quad_drake.reports.chapter4_online import NAME, CONTROLLERS, QUICK_MISSIONS, Chapter4Report, control_effort, fly_one
 from quad_drake.vehicle import G
 
 
@@ -54,6 +55,10 @@ def test_one_row_per_mission_and_controller_in_json_and_markdown(report):
     assert "replans-iv.png" in data["figures"]
 
 
+def test_the_report_renders_from_its_json(report):
+    assert_renders_from_json(report[0], NAME, Chapter4Report)
+
+
 def test_the_numbers_tell_the_thesis_story_on_mission_iv(report):
     rows = report[3]
     lqr, mbpc, combined = (rows[("iv", c)] for c in ("lqr", "mbpc", "combined"))
@@ -90,4 +95,4 @@ def test_a_flight_that_cannot_be_planned_is_a_row_not_a_crash(tmp_path):
                        '[goal]\nposition = [3.0, 0.0, 0.0]\n[[obstacles]]\nkind = "sphere"\nname = "rock"\n'
                        'centre = [3.0, 0.0, 0.0]\nradius = 1.0\n')
     flight = fly_one(str(mission), "combined", model="control")
-    assert flight.log is None and flight.row["status"].startswith("PlanFailedError")
+    assert flight.log is None and flight.row.status.startswith("PlanFailedError")

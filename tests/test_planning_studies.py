@@ -2,12 +2,23 @@
 
 import numpy as np
 import pytest
+from rendering import assert_renders_from_json
 
 from quad_drake import missions
 from quad_drake.planning import gradients
 from quad_drake.planning.output_space import OutputSpacePlanner
 from quad_drake.planning.problem import PlanningProblem
-from quad_drake.reports.chapter3 import plot_topology, topology, write_report
+from quad_drake.planning.bases import condition_table
+from quad_drake.reports import write_report_files
+from quad_drake.reports.chapter3 import (
+    Chapter3Report,
+    gradient_study,
+    iterations_table,
+    plot_topology,
+    timing_table,
+    topology,
+    write_report,
+)
 
 
 @pytest.fixture(scope="module")
@@ -38,8 +49,18 @@ def test_topology_figure(tmp_path):
     assert plot_topology(tmp_path / "t.png", "monomial", pairs=((2, 3),), points=5).stat().st_size > 5000
 
 
+def test_the_report_renders_from_its_json(tmp_path):
+    """The report's studies on one basis, written as write_report writes them (no figures)."""
+    cond = condition_table(5, (7.0, 25.0))
+    report = Chapter3Report(iterations_table(("laguerre",)), timing_table(repeats=1), gradient_study(),
+                            {f"{name}|{T}|{'scaled' if scaled else 'raw'}": v for (name, T, scaled), v in cond.items()})
+    write_report_files(tmp_path, "report", report)
+    assert_renders_from_json(tmp_path, "report", Chapter3Report)
+
+
 @pytest.mark.slow
 def test_full_report(tmp_path):
     path = write_report(tmp_path, quick=True)
     text = path.read_text()
     assert "Table 3.1" in text and "Table 3.2" in text and "AutoDiffXd" in text
+    assert_renders_from_json(tmp_path, "report", Chapter3Report)

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from rendering import assert_renders_from_json
 
 from quad_drake.missions import MISSIONS_DIR
 from quad_drake.reports import chapter6
@@ -111,6 +112,7 @@ def test_the_quick_chapter_6_report_has_the_kinematic_tables(cli, tmp_path):
     data = json.loads((tmp_path / "reproduction-ch6.json").read_text())
     assert data["mode"] == "quick" and data["flown"] is None
     assert all((tmp_path / "reproduction-ch6" / f).stat().st_size > 10_000 for f in data["figures"])
+    assert_renders_from_json(tmp_path, chapter6.NAME, chapter6.Chapter6Report)
 
 
 def test_flown_mode_calls_fly_rendezvous(cli, tmp_path, monkeypatch):

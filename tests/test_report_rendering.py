@@ -1,22 +1,21 @@
 """The committed chapter reports re-render from their JSON: ``docs/reproduction-ch4-online``,
 ``-ch6`` and ``-ch7`` (.json and .md, written by ``quad-drake report --chapter N --out docs``)
-are read into their typed results (``from_json``), which give back the JSON byte for byte
-(``to_json``) and render the markdown byte for byte."""
+are read into their typed results, which give back the JSON and render the markdown byte for
+byte. (Chapters 3 and 5 commit no JSON; their quick reports are checked the same way where the
+suite writes them: test_planning_studies.py, test_direct_report.py.)"""
 
-import json
 from pathlib import Path
 
 import pytest
+from rendering import assert_renders_from_json
 
-from quad_drake.reports import chapter6, chapter7
+from quad_drake.reports import chapter4_online, chapter6, chapter7
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-COMMITTED = {chapter6.NAME: chapter6.Chapter6Report, chapter7.NAME: chapter7.Chapter7Report}
+COMMITTED = {chapter4_online.NAME: chapter4_online.Chapter4Report, chapter6.NAME: chapter6.Chapter6Report,
+             chapter7.NAME: chapter7.Chapter7Report}
 
 
 @pytest.mark.parametrize("name", COMMITTED)
 def test_committed_report_round_trips_and_renders_byte_for_byte(name):
-    text = (DOCS / f"{name}.json").read_text()
-    report = COMMITTED[name].from_json(json.loads(text))
-    assert json.dumps(report.to_json(), indent=1) == text
-    assert report.markdown() == (DOCS / f"{name}.md").read_text()
+    assert_renders_from_json(DOCS, name, COMMITTED[name])

@@ -6,6 +6,7 @@ markdown rows; :func:`write_report_files` writes its JSON and the markdown rende
 
 from __future__ import annotations
 
+import dataclasses
 import types
 import typing
 from dataclasses import dataclass, field, fields, is_dataclass
@@ -20,6 +21,12 @@ def optional(default=None):
     return field(default=default, metadata={"optional": True})
 
 
+def flat(default=dataclasses.MISSING):
+    """A :class:`Record` field whose JSON keys sit in the record's own (a nested record, left out
+    when None, or a dict of keys defined elsewhere, e.g. a sweep function's metrics)."""
+    return field(default=default, metadata={"flat": True})
+
+
 @dataclass(frozen=True)
 class Record:
     """A report's result: ``to_json()`` is its fields in order, JSON-safe (numpy to Python, NaN
@@ -27,8 +34,14 @@ class Record:
     when None), and ``from_json()`` builds it back from that form, by the fields' types."""
 
     def to_json(self) -> dict:
-        return {f.name: _json(getattr(self, f.name)) for f in fields(self)
-                if not (f.metadata.get("optional") and getattr(self, f.name) is None)}  # fmt: skip
+        data = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.metadata.get("flat"):
+                data |= {} if value is None else _json(value)
+            elif value is not None or not f.metadata.get("optional"):
+                data[f.name] = _json(value)
+        return data
 
     @classmethod
     def from_json(cls, data: dict):
@@ -50,15 +63,34 @@ def load(cls, data: dict):
     dataclasses, ``tuple[X, ...]``, ``dict[str, X]``, ``X | None``); fields absent take their
     defaults."""
     hints = typing.get_type_hints(cls)
-    return cls(**{f.name: _load(hints[f.name], data[f.name]) for f in fields(cls) if f.init and f.name in data})
+    own = {f.name for f in fields(cls) if not f.metadata.get("flat")}
+    values = {}
+    for f in fields(cls):
+        if f.metadata.get("flat"):
+            hint = _strip_none(hints[f.name])
+            if is_dataclass(hint):
+                keys = {g.name for g in fields(hint)}
+                part = {k: v for k, v in data.items() if k in keys}
+                values[f.name] = _load(hint, part) if part else None
+            else:
+                values[f.name] = {k: v for k, v in data.items() if k not in own}
+        elif f.name in data:
+            values[f.name] = _load(hints[f.name], data[f.name])
+    return cls(**values)
+
+
+def _strip_none(hint):
+    """``X`` of ``X | None``."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return next(a for a in typing.get_args(hint) if a is not type(None))
+    return hint
 
 
 def _load(hint, value):
     if value is None:
         return None
+    hint = _strip_none(hint)
     origin, args = typing.get_origin(hint), typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType):
-        return _load(next(a for a in args if a is not type(None)), value)
     if is_dataclass(hint):
         return hint.from_json(value) if hasattr(hint, "from_json") else load(hint, value)
     if origin is tuple:
@@ -68,6 +100,11 @@ def _load(hint, value):
     if origin is dict and args:
         return {k: _load(args[1], v) for k, v in value.items()}
     return value
+
+
+def report_command(chapter: int, mode: str) -> str:
+    """The command that writes chapter ``chapter``'s report in ``mode`` (``quick`` or ``full``)."""
+    return f"quad-drake report --chapter {chapter}" + (" --quick" if mode == "quick" else "")
 
 
 class Report(typing.Protocol):

@@ -8,18 +8,18 @@ from __future__ import annotations
 
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from quad_drake import missions
-from quad_drake.atomic import json_safe
 from quad_drake.planning import gradients
 from quad_drake.planning.bases import BASES, condition_table, conditioning
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 from quad_drake.plots import plt, save_figure
-from quad_drake.reports import write_report_files
+from quad_drake.reports import Record, write_report_files
 
 MISSIONS = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
 THESIS_ITERATIONS = {  # Table 3.1 (fmincon iterations): columns vertical (i), obstacle (ii), well (iii)
@@ -35,7 +35,26 @@ def _problem(key):
     return PlanningProblem.from_mission(missions.load(MISSIONS[key]))
 
 
-def iterations_table(bases=BASES) -> dict:
+@dataclass(frozen=True)
+class Iterations(Record):
+    """Table 3.1, one basis on one mission: SNOPT's function evaluations, IPOPT's iterations,
+    each solver's success and cost, and the thesis's fmincon iterations."""
+
+    snopt_evaluations: int
+    snopt_success: bool
+    snopt_cost: float
+    snopt_refinements: int
+    ipopt_iterations: int
+    ipopt_success: bool
+    ipopt_cost: float
+    thesis_iterations: int
+
+    def markdown(self) -> str:
+        flag = "" if self.snopt_success and self.ipopt_success else " (failed)"
+        return f"{self.snopt_evaluations} / {self.ipopt_iterations} — thesis {self.thesis_iterations}{flag}"
+
+
+def iterations_table(bases=BASES) -> dict[str, dict[str, Iterations]]:
     """Table 3.1: per basis and mission, SNOPT function evaluations, IPOPT iterations, success."""
     table = {}
     for basis in bases:
@@ -44,16 +63,30 @@ def iterations_table(bases=BASES) -> dict:
             problem = _problem(key)
             snopt = OutputSpacePlanner(problem, PlannerOptions(basis=basis)).solve()
             ipopt = OutputSpacePlanner(problem, PlannerOptions(basis=basis, solver="ipopt")).solve()
-            table[basis][key] = {
-                "snopt_evaluations": snopt.evaluations, "snopt_success": snopt.success,
-                "snopt_cost": snopt.cost, "snopt_refinements": snopt.refinements,
-                "ipopt_iterations": ipopt.iterations, "ipopt_success": ipopt.success,
-                "ipopt_cost": ipopt.cost, "thesis_iterations": THESIS_ITERATIONS[basis][key],
-            }  # fmt: skip
+            table[basis][key] = Iterations(
+                snopt_evaluations=snopt.evaluations, snopt_success=snopt.success,
+                snopt_cost=snopt.cost, snopt_refinements=snopt.refinements,
+                ipopt_iterations=ipopt.iterations, ipopt_success=ipopt.success,
+                ipopt_cost=ipopt.cost, thesis_iterations=THESIS_ITERATIONS[basis][key],
+            )  # fmt: skip
     return table
 
 
-def timing_table(repeats: int = 7) -> dict:
+@dataclass(frozen=True)
+class Timing(Record):
+    """Table 3.2, one mission: median wall time of a whole solve, the thesis's, the speed-up."""
+
+    median_s: float
+    thesis_s: float
+    speedup: float
+    success: bool
+    cost: float
+
+    def markdown(self, key: str) -> str:
+        return f"| {key} | {1e3 * self.median_s:.1f} ms | {self.thesis_s} s | {self.speedup:.0f}× | {self.cost:.4f} |"
+
+
+def timing_table(repeats: int = 7) -> dict[str, Timing]:
     """Table 3.2: median wall time of a whole ``solve()`` (5th-order Laguerre, SNOPT)."""
     table = {}
     for key in MISSIONS:
@@ -65,8 +98,8 @@ def timing_table(repeats: int = 7) -> dict:
             result = planner.solve()
             samples.append(time.perf_counter() - start)
         median = statistics.median(samples)
-        table[key] = {"median_s": median, "thesis_s": THESIS_TIME_S[key], "speedup": THESIS_TIME_S[key] / median,
-                      "success": result.success, "cost": result.cost}
+        table[key] = Timing(median_s=median, thesis_s=THESIS_TIME_S[key], speedup=THESIS_TIME_S[key] / median,
+                            success=result.success, cost=result.cost)
     return table
 
 
@@ -106,46 +139,67 @@ def plot_topology(path: Path, basis: str, **kwargs) -> Path:
     return save_figure(fig, path)
 
 
-def gradient_study() -> dict:
+@dataclass(frozen=True)
+class GradientStudy(Record):
+    """Section 4.4: the three gradient routes at mission ii's optimum (:func:`gradients.study`),
+    beside the thesis's times."""
+
+    rows: int
+    variables: int
+    time_s: dict[str, float]
+    max_difference_from_analytic: dict[str, float]
+    value_check: float
+    thesis_s: dict[str, float]
+
+    def markdown(self) -> list[str]:
+        t, d = self.time_s, self.max_difference_from_analytic
+        return [f"## Section 4.4 — gradient of cost + {self.rows - 1} constraint rows w.r.t. {self.variables} coefficients", "",
+                "| route | time per gradient | max |difference| from analytic |", "|---|---|---|",
+                f"| analytic (chain rule, used by the planner) | {1e3 * t['analytic']:.3f} ms | — |",
+                f"| Drake AutoDiffXd | {1e3 * t['autodiff']:.3f} ms | {d['autodiff']:.1e} |",
+                f"| central finite differences | {1e3 * t['finite_difference']:.3f} ms | {d['finite_difference']:.1e} |",
+                f"| thesis: analytic / MATLAB AD | {1e3 * self.thesis_s['analytic']:.1f} ms / "
+                f"{1e3 * self.thesis_s['matlab_ad']:.1f} ms | — |"]  # fmt: skip
+
+
+def gradient_study() -> GradientStudy:
     """Section 4.4: the three gradient routes at mission ii's optimum."""
     problem = _problem("ii")
     optimum = OutputSpacePlanner(problem).solve().coefficients.ravel()
     result = gradients.study(OutputSpacePlanner(problem), optimum)
-    return {"rows": result.rows, "variables": result.variables, "time_s": result.time_s,
-            "max_difference_from_analytic": result.max_difference, "value_check": result.value_check,
-            "thesis_s": {"analytic": gradients.THESIS_ANALYTIC_S, "matlab_ad": gradients.THESIS_AD_S}}
+    return GradientStudy(rows=result.rows, variables=result.variables, time_s=result.time_s,
+                         max_difference_from_analytic=result.max_difference, value_check=result.value_check,
+                         thesis_s={"analytic": gradients.THESIS_ANALYTIC_S, "matlab_ad": gradients.THESIS_AD_S})
 
 
-def _markdown(data) -> str:
-    lines = ["# Chapter 3 reproduction (generated by `quad-drake report`)", "",
-             "## Table 3.1 — iterations per basis (ours: SNOPT function evaluations / IPOPT iterations; thesis: fmincon iterations)", "",
-             "| basis | vertical (i) | obstacle (ii) | well (iii) |", "|---|---|---|---|"]
-    for basis, row in data["iterations"].items():
-        cells = []
-        for key in MISSIONS:
-            c = row[key]
-            flag = "" if c["snopt_success"] and c["ipopt_success"] else " (failed)"
-            cells.append(f"{c['snopt_evaluations']} / {c['ipopt_iterations']} — thesis {c['thesis_iterations']}{flag}")
-        lines.append(f"| {basis} | " + " | ".join(cells) + " |")
-    lines += ["", "## Table 3.2 — solve time, 5th-order Laguerre (ours: median wall time of a whole solve incl. dense check)", "",
-              "| mission | ours | thesis | speed-up | cost (m/s) |", "|---|---|---|---|---|"]
-    for key, row in data["timing"].items():
-        lines.append(f"| {key} | {1e3 * row['median_s']:.1f} ms | {row['thesis_s']} s | {row['speedup']:.0f}× | {row['cost']:.4f} |")
-    g = data["gradients"]
-    lines += ["", f"## Section 4.4 — gradient of cost + {g['rows'] - 1} constraint rows w.r.t. {g['variables']} coefficients", "",
-              "| route | time per gradient | max |difference| from analytic |", "|---|---|---|",
-              f"| analytic (chain rule, used by the planner) | {1e3 * g['time_s']['analytic']:.3f} ms | — |",
-              f"| Drake AutoDiffXd | {1e3 * g['time_s']['autodiff']:.3f} ms | {g['max_difference_from_analytic']['autodiff']:.1e} |",
-              f"| central finite differences | {1e3 * g['time_s']['finite_difference']:.3f} ms | {g['max_difference_from_analytic']['finite_difference']:.1e} |",
-              f"| thesis: analytic / MATLAB AD | {1e3 * g['thesis_s']['analytic']:.1f} ms / {1e3 * g['thesis_s']['matlab_ad']:.1f} ms | — |",
-              "", "## Conditioning (Fig. 3.5–3.9): condition number of the basis matrix on [0, T]", "",
-              "| basis | T | raw t | scaled |", "|---|---|---|---|"]
-    cond = data["conditioning"]
-    for basis in BASES:
-        for T in (7.0, 25.0):
-            lines.append(f"| {basis} | {T:g} s | {cond[f'{basis}|{T}|raw']:.3g} | {cond[f'{basis}|{T}|scaled']:.3g} |")
-    lines += ["", "Figures: `conditioning.png`, `topology_laguerre.png` (Fig. 3.10), `topology_monomial.png` (Fig. 3.11).", ""]
-    return "\n".join(lines)
+@dataclass(frozen=True)
+class Chapter3Report(Record):
+    """Tables 3.1 (by basis and mission) and 3.2 (by mission), section 4.4's gradients and the
+    condition numbers of Fig. 3.5–3.9 (by ``basis|T|raw`` or ``basis|T|scaled``)."""
+
+    iterations: dict[str, dict[str, Iterations]]
+    timing: dict[str, Timing]
+    gradients: GradientStudy
+    conditioning: dict[str, float]
+
+    def markdown(self) -> str:
+        lines = ["# Chapter 3 reproduction (generated by `quad-drake report`)", "",
+                 "## Table 3.1 — iterations per basis (ours: SNOPT function evaluations / IPOPT iterations; thesis: fmincon iterations)", "",
+                 "| basis | vertical (i) | obstacle (ii) | well (iii) |", "|---|---|---|---|"]
+        lines += [f"| {basis} | " + " | ".join(row[key].markdown() for key in MISSIONS) + " |"
+                  for basis, row in self.iterations.items()]
+        lines += ["", "## Table 3.2 — solve time, 5th-order Laguerre (ours: median wall time of a whole solve incl. dense check)", "",
+                  "| mission | ours | thesis | speed-up | cost (m/s) |", "|---|---|---|---|---|"]
+        lines += [row.markdown(key) for key, row in self.timing.items()]
+        lines += ["", *self.gradients.markdown(),
+                  "", "## Conditioning (Fig. 3.5–3.9): condition number of the basis matrix on [0, T]", "",
+                  "| basis | T | raw t | scaled |", "|---|---|---|---|"]
+        cond = self.conditioning
+        for basis in BASES:
+            for T in (7.0, 25.0):
+                lines.append(f"| {basis} | {T:g} s | {cond[f'{basis}|{T}|raw']:.3g} | {cond[f'{basis}|{T}|scaled']:.3g} |")
+        lines += ["", "Figures: `conditioning.png`, `topology_laguerre.png` (Fig. 3.10), `topology_monomial.png` (Fig. 3.11).", ""]
+        return "\n".join(lines)
 
 
 def write_report(out: Path, quick: bool = False) -> Path:
@@ -153,17 +207,17 @@ def write_report(out: Path, quick: bool = False) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cond = condition_table(5, (7.0, 25.0))
-    data = {
-        "iterations": iterations_table(("laguerre", "monomial") if quick else BASES),
-        "timing": timing_table(repeats=2 if quick else 7),
-        "gradients": gradient_study(),
-        "conditioning": {f"{name}|{T}|{'scaled' if scaled else 'raw'}": v for (name, T, scaled), v in cond.items()},
-    }
+    report = Chapter3Report(
+        iterations=iterations_table(("laguerre", "monomial") if quick else BASES),
+        timing=timing_table(repeats=2 if quick else 7),
+        gradients=gradient_study(),
+        conditioning={f"{name}|{T}|{'scaled' if scaled else 'raw'}": v for (name, T, scaled), v in cond.items()},
+    )
     plot_conditioning(out / "conditioning.png")
     points = 11 if quick else 41
     plot_topology(out / "topology_laguerre.png", "laguerre", points=points)
     plot_topology(out / "topology_monomial.png", "monomial", points=points)
-    return write_report_files(out, "report", json_safe(data), _markdown(data))
+    return write_report_files(out, "report", report)
 
 
 def plot_conditioning(path, order: int = 5, t_values=(1, 2, 3, 4, 5), durations=(7.0, 15.0, 25.0),

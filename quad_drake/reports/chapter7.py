@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +42,7 @@ from quad_drake.analysis.latency_margin import MarginCase, latency_study, margin
 from quad_drake.analysis.sweep import run_sweep
 from quad_drake.names import FEEDBACKS, MODELS
 from quad_drake.plots import plt, save_figure
-from quad_drake.reports import Record, write_report_files
+from quad_drake.reports import Record, report_command, flat, write_report_files
 from quad_drake.systems.estimator import STATE_GROUPS
 from quad_drake.vehicle import DRAGANFLYER_V
 
@@ -94,18 +94,8 @@ class FeedbackFlight(Record):
     ground_effect: bool
     ok: bool
     error: str
-    metrics: dict
+    metrics: dict = flat()
     elapsed_s: float
-
-    def to_json(self) -> dict:
-        data = super().to_json()
-        return {**{k: v for k, v in data.items() if k not in ("metrics", "elapsed_s")}, **data["metrics"],
-                "elapsed_s": data["elapsed_s"]}
-
-    @classmethod
-    def from_json(cls, data: dict) -> FeedbackFlight:
-        named = [f.name for f in fields(cls) if f.name != "metrics"]
-        return cls(**{k: data[k] for k in named}, metrics={k: v for k, v in data.items() if k not in named})
 
     def get(self, key: str):
         """A metric of the flight (None if it has none)."""
@@ -128,9 +118,13 @@ class NotchRow(Record):
     rc_rms: float
     rc_notch_rms: float
 
+    @property
+    def ratio(self) -> float:
+        """RMS error with the notch over without it."""
+        return self.rc_notch_rms / self.rc_rms
+
     def markdown(self) -> str:
-        return (f"| {self.scenario} | {self.signal} | {self.rc_rms:.4g} | {self.rc_notch_rms:.4g} | "
-                f"{self.rc_notch_rms / self.rc_rms:.2f} |")
+        return f"| {self.scenario} | {self.signal} | {self.rc_rms:.4g} | {self.rc_notch_rms:.4g} | {self.ratio:.2f} |"
 
 
 def _twins(flights, ground_effect: bool) -> dict:
@@ -190,7 +184,15 @@ class Chapter7Report(Record):
     def _missions(self) -> list[str]:
         """Section 1: every mission on the truth and on the estimate."""
         head = " | ".join(f"{g} RMS / worst" for g in STATE_GROUPS)
-        L = ["| mission | controller | truth: reached (final error m) | clearance m | tracking m | sensors: reached "
+        L = ["## Every mission flown on the truth and on the estimate", "",
+             ("Full model (Appendix A), each mission's own controller and planner (LQR for i–iii, the combined "
+              "controller for iv–vii and iii-retarget), seed 0. *truth*: the true state delayed 0.1 s. *sensors*: the "
+              "EKF's estimate from gyros, accelerometer, ranger and motion capture through the Bluetooth link "
+              "(`fly MISSION --feedback sensors`). Reached: inside the goal's ±0.25 m box at the end; clearance: "
+              "the smallest exact distance to every obstacle where it really is, over the whole flight (the shaft "
+              "missions start on the ground: 0); tracking: the largest distance from the reference; estimation "
+              "error: the estimate against the true state at the instant it describes (m, m/s, rad, rad/s)."), "",
+             "| mission | controller | truth: reached (final error m) | clearance m | tracking m | sensors: reached "
              f"(final error m) | clearance m | tracking m | {head} |",
              "|---|---|---|---|---|---|---|---|" + "---|" * len(STATE_GROUPS)]
         twins = _twins(self.flights, False)
@@ -205,13 +207,44 @@ class Chapter7Report(Record):
                     + (f"; not: {', '.join(missed)}." if missed else "."), ""]
 
     def _notch(self) -> list[str]:
-        """Section 2: the EM-noise notch."""
-        return (["| scenario | signal | RC low-pass alone (RMS) | RC + tracking notch (RMS) | ratio |", "|---|---|---|---|---|"]
-                + [row.markdown() for row in self.notch] + [""])
+        """Section 2: the EM-noise notch (section 7.2.1)."""
+        return ["## The EM-noise notch (section 7.2.1)", "",
+                ("The RC low-pass alone against the RC low-pass followed by a notch that tracks the rotor frequency "
+                 "(known from the commanded voltages): RMS error of each gyro and accelerometer channel against the "
+                 "truth, and the EKF's RMS error fed each way (the same noise; 10 s, LQR on the control model, "
+                 "motion capture)."), "",
+                "| scenario | signal | RC low-pass alone (RMS) | RC + tracking notch (RMS) | ratio |", "|---|---|---|---|---|",
+                *[row.markdown() for row in self.notch], ""]
 
-    def _takeoffs(self) -> list[str]:
-        """Section 4's take-offs: each ground mission without and with ground effect, on each feedback."""
-        L = ["| mission | ground effect | feedback | reached (final error m) | clearance m | tracking m | climb above "
+    def _latency(self) -> list[str]:
+        """Section 3: the latency margin (section 7.2.2)."""
+        return ["## The latency margin (section 7.2.2)", "",
+                ("The largest measurement delay that keeps the sampled LQR hover loop stable (the delay as discrete "
+                 "state), and the nonlinear flights at the whole control periods on either side."), "",
+                margin_table(self.latency), "", f"![latency margin]({NAME}/latency_margin.png)", ""]
+
+    def _ground_effect(self) -> list[str]:
+        """Section 4: ground effect at hover (Fig. 7.3) and the take-offs, each ground mission without
+        and with it, on each feedback."""
+        R = DRAGANFLYER_V.rotor_radius
+        L = ["## Ground effect (section 7.3, Fig. 7.3)", "",
+             (f"Cheeseman–Bennett, rotor by rotor: T_IGE/T_OGE = 1/(1 − (R/4h)²), R = {R} m, h clamped at R/2 "
+              f"= {R / 2:g} m (factor at most 4/3). Fig. 7.3 plots the normalised thrust commanded against the "
+              "measured height near the floor; here the LQR hover loop of the full model (no integral action) is "
+              "set to hover at each height and settles where the commanded thrust times the factor carries the "
+              "weight. The ground cushions it: a set-point at ground level settles "
+              f"{self.cushion_m:.2f} m up, so lower set-points (below the floor, a landing command) reach the "
+              "low heights."), "",
+             "| set-point height (m) | settled rotor height (m) | thrust / m g (flight) | 1 − (R/4h)² | difference |",
+             "|---|---|---|---|---|", *[_curve_row(p) for p in self.hover_curve], "",
+             f"![ground effect]({NAME}/ground_effect.png)", "",
+             "### Take-offs from the ground", "",
+             ("The missions whose start lies on their ground (the mineshaft's ground level, z = 0: iii-* and vi; the "
+              "other missions start in free air), flown with and without ground effect, on each feedback "
+              "(`fly MISSION --ground-effect [--feedback sensors]`). The climb column is the take-off's kick: the "
+              "largest height above the reference in the first 3 s. The landing on the shaft's floor floats too: "
+              "the LQR has no integral action to take the cushion out."), "",
+             "| mission | ground effect | feedback | reached (final error m) | clearance m | tracking m | climb above "
              "the reference, first 3 s (m) | position estimate RMS (m) |", "|---|---|---|---|---|---|---|---|"]
         ground, free = _twins(self.flights, True), _twins(self.flights, False)
         for mission in ground:
@@ -220,57 +253,18 @@ class Chapter7Report(Record):
                     climb = _f(f.get("climb_overshoot_m")) if f.ok else "—"
                     L.append(f"| {mission} | {'on' if on else 'off'} | {feedback} | {f.cells()}{climb} | "
                              f"{_f(f.get('position_rms'), 4)} |")
-        return L + [""]
+        return L + ["", f"![take-off]({NAME}/takeoff.png)", ""]
 
     def markdown(self) -> str:
-        quick = self.mode == "quick"
-        command = "quad-drake report --chapter 7" + (" --quick" if quick else "")
-        R = DRAGANFLYER_V.rotor_radius
-        L = [f"# Chapter 7 in numbers: flying on what the sensors measure (generated by `{command}`)", "",
+        L = [f"# Chapter 7 in numbers: flying on what the sensors measure (generated by `{report_command(7, self.mode)}`)", "",
              ("Chapter 7 describes the Cranfield instrumentation (gyros, ADXL330 accelerometer, ultrasonic ranger "
               "sampled at 20 Hz by 12-bit PICs, a 50 ± 5 ms Bluetooth downlink), the electromagnetic noise at the "
               "rotor frequency, and ground effect (Fig. 7.3), but closes no loop on them. This report closes it in "
               "simulation: every number comes from the run that wrote this file "
               f"({self.runtime_s:.0f} s in all, {len(self.flights)} flights). Choices: docs/decisions.md (Sensors, "
               "Estimation, Flying on estimates, The latency margin, Ground effect)."), "",
-             "## Every mission flown on the truth and on the estimate", "",
-             ("Full model (Appendix A), each mission's own controller and planner (LQR for i–iii, the combined "
-              "controller for iv–vii and iii-retarget), seed 0. *truth*: the true state delayed 0.1 s. *sensors*: the "
-              "EKF's estimate from gyros, accelerometer, ranger and motion capture through the Bluetooth link "
-              "(`fly MISSION --feedback sensors`). Reached: inside the goal's ±0.25 m box at the end; clearance: "
-              "the smallest exact distance to every obstacle where it really is, over the whole flight (the shaft "
-              "missions start on the ground: 0); tracking: the largest distance from the reference; estimation "
-              "error: the estimate against the true state at the instant it describes (m, m/s, rad, rad/s)."), ""]
-        L += self._missions()
-        L += ["## The EM-noise notch (section 7.2.1)", "",
-              ("The RC low-pass alone against the RC low-pass followed by a notch that tracks the rotor frequency "
-               "(known from the commanded voltages): RMS error of each gyro and accelerometer channel against the "
-               "truth, and the EKF's RMS error fed each way (the same noise; 10 s, LQR on the control model, "
-               "motion capture)."), ""]
-        L += self._notch()
-        L += ["## The latency margin (section 7.2.2)", "",
-              ("The largest measurement delay that keeps the sampled LQR hover loop stable (the delay as discrete "
-               "state), and the nonlinear flights at the whole control periods on either side."), "",
-              margin_table(self.latency), "", f"![latency margin]({NAME}/latency_margin.png)", ""]
-        L += ["## Ground effect (section 7.3, Fig. 7.3)", "",
-              (f"Cheeseman–Bennett, rotor by rotor: T_IGE/T_OGE = 1/(1 − (R/4h)²), R = {R} m, h clamped at R/2 "
-               f"= {R / 2:g} m (factor at most 4/3). Fig. 7.3 plots the normalised thrust commanded against the "
-               "measured height near the floor; here the LQR hover loop of the full model (no integral action) is "
-               "set to hover at each height and settles where the commanded thrust times the factor carries the "
-               "weight. The ground cushions it: a set-point at ground level settles "
-               f"{self.cushion_m:.2f} m up, so lower set-points (below the floor, a landing command) reach the "
-               "low heights."), ""]
-        L += ["| set-point height (m) | settled rotor height (m) | thrust / m g (flight) | 1 − (R/4h)² | difference |",
-              "|---|---|---|---|---|", *[_curve_row(p) for p in self.hover_curve], "",
-              f"![ground effect]({NAME}/ground_effect.png)", ""]
-        L += ["### Take-offs from the ground", "",
-              ("The missions whose start lies on their ground (the mineshaft's ground level, z = 0: iii-* and vi; the "
-               "other missions start in free air), flown with and without ground effect, on each feedback "
-               "(`fly MISSION --ground-effect [--feedback sensors]`). The climb column is the take-off's kick: the "
-               "largest height above the reference in the first 3 s. The landing on the shaft's floor floats too: "
-               "the LQR has no integral action to take the cushion out."), ""]
-        L += self._takeoffs() + [f"![take-off]({NAME}/takeoff.png)", ""]
-        if quick:
+             *self._missions(), *self._notch(), *self._latency(), *self._ground_effect()]
+        if self.mode == "quick":
             L += [("This is the quick copy: five missions, one take-off, six heights, the notch at hover, the control "
                    "model's margins. The full `quad-drake report --chapter 7` flies all."), ""]
         return "\n".join(L)
