@@ -6,10 +6,9 @@ markdown rows; :func:`write_report_files` writes its JSON and the markdown rende
 
 from __future__ import annotations
 
-import dataclasses
 import types
 import typing
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
 
 from quad_drake.atomic import json_safe, prune_outputs, write_atomic, write_json_atomic
@@ -21,7 +20,7 @@ def optional(default=None):
     return field(default=default, metadata={"optional": True})
 
 
-def flat(default=dataclasses.MISSING):
+def flat(default=MISSING):
     """A :class:`Record` field whose JSON keys sit in the record's own (a nested record, left out
     when None, or a dict of keys defined elsewhere, e.g. a sweep function's metrics)."""
     return field(default=default, metadata={"flat": True})
@@ -49,8 +48,8 @@ class Record:
 
 
 def _json(value):
-    if hasattr(value, "to_json"):
-        return value.to_json()
+    if hasattr(value, "to_json"):  # a Record, or an analysis result (e.g. MarginCase)
+        return json_safe(value.to_json())
     if isinstance(value, dict):
         return {str(k): _json(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -96,8 +95,8 @@ def _load(hint, value):
     if origin is tuple:
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_load(args[0], v) for v in value)
-        return tuple(_load(a, v) for a, v in zip(args, value)) if args else tuple(value)
-    if origin is dict and args:
+        return tuple(_load(a, v) for a, v in zip(args, value))
+    if origin is dict:
         return {k: _load(args[1], v) for k, v in value.items()}
     return value
 
