@@ -117,9 +117,24 @@ def test_fly_at_a_chosen_delay(tmp_path):
     assert x[0].shape == x[1].shape and not np.array_equal(*x)
 
 
+def test_fly_on_the_estimate_at_a_chosen_delay(tmp_path):
+    """On the sensors ``--delay`` delays the estimate after the EKF; the truth-fed delay is untouched."""
+    mission = missions.load("step-north")
+    config = lqr_config(mission, overrides=FlightOverrides(delay_s=0.05, feedback="sensors"))
+    assert (config.estimate_delay_s, config.delay_s) == (0.05, mission.control.delay_s)
+    assert config.measurement_age_s == pytest.approx(0.144)
+    assert lqr_config(mission, overrides=FlightOverrides(feedback="sensors")).measurement_age_s == pytest.approx(0.094)
+    runs = {}
+    for name, delay in (("late", "0.05"), ("none", "0")):
+        assert main(["fly", "step-north", "--model", "control", "--feedback", "sensors", "--delay", delay,
+                     "--out", str(tmp_path / name)]) == 0
+        runs[name] = np.load(tmp_path / name / "log.npz")["x"]
+    assert runs["late"].shape == runs["none"].shape and not np.array_equal(runs["late"], runs["none"])
+
+
 @pytest.mark.parametrize("args, words", [
     (["i-a", "--position", "walls"], "--position chooses the position sensor of --feedback sensors"),
-    (["i-a", "--feedback", "sensors", "--delay", "0.2"], "--delay sets the truth-fed loop"),
+    (["i-a", "--feedback", "sensors", "--delay", "0.07"], "estimate_delay_s = 0.07 s is not a whole number"),
     (["i-a", "--delay", "0.07"], "not a whole number of control periods"),
     (["i-a", "--delay", "-0.05"], "--delay"),
     (["i-a", "--delay", "2"], "--delay"),

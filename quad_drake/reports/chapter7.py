@@ -219,8 +219,15 @@ class Chapter7Report(Record):
     def _latency(self) -> list[str]:
         """Section 3: the latency margin (section 7.2.2)."""
         return ["## The latency margin (section 7.2.2)", "",
-                ("The largest measurement delay that keeps the sampled LQR hover loop stable (the delay as discrete "
-                 "state), and the nonlinear flights at the whole control periods on either side."), "",
+                ("The largest measurement-to-control delay that keeps the sampled LQR hover loop stable (the delay "
+                 "as discrete state), and the nonlinear flights at the whole control periods on either side. On the "
+                 "truth the delay is the true state's; on the sensors it is the EKF's estimate's after the EKF "
+                 "(the groundstation's computation and uplink: `fly --feedback sensors --delay`), the EKF "
+                 "having predicted through the downlink's 50 + 5 ms. The EKF fuses each sample at its stamp, "
+                 "but its gyros read through the 5 Hz RC filter (held a sample) and the notch, which it does "
+                 "not model: with ideal gyros the margin would be the truth-fed one less the estimate's 44 ms "
+                 "age (separation), and the filter's lag costs another period (docs/decisions.md, The latency "
+                 "margin)."), "",
                 margin_table(self.latency), "", f"![latency margin]({NAME}/latency_margin.png)", ""]
 
     def _ground_effect(self) -> list[str]:
@@ -281,9 +288,8 @@ def write_report(out: Path, quick: bool = False, workers: int | None = None) -> 
     notch = notch_comparison(None if quick else {"hover": None, "ii-b": flight.plan_reference(missions.load("ii-b")).reference})
     models = ("control",) if quick else MODELS
     cases = latency_study(models=models)
-    curves = {f"{c.weights}, {c.model}": radius_curve(c) for c in cases if c.model == models[0]}
-    plots.plot_latency_margin(figures_dir / "latency_margin.png", curves,
-                              {f"{c.weights}, {c.model}": c.margin_s for c in cases}, 0.05)
+    curves = {c.label: radius_curve(c) for c in cases if c.model == models[0]}
+    plots.plot_latency_margin(figures_dir / "latency_margin.png", curves, {c.label: c.margin_s for c in cases}, 0.05)
     points = hover_curve(QUICK_HEIGHTS if quick else HEIGHTS_M)
     heights = np.linspace(0.02, 1.2, 300)
     plots.plot_ground_effect(figures_dir / "ground_effect.png", [p.height_m for p in points],
