@@ -213,8 +213,9 @@ class ExtendedKalmanFilter(LeafSystem):
     fused) and ``innovation_valid`` (4 + m, 1.0 where fused this update).
 
     At each update: the command is recorded; a new position packet is buffered; if the IMU packet
-    is new, every buffered position packet stamped up to it is fused in stamp order (predict to
-    its stamp, update), then the IMU packet at its stamp; finally the estimate is predicted from
+    is new, every buffered position packet stamped before it is fused in stamp order (predict to
+    its stamp, update), then the IMU packet at its stamp, jointly with a position of that
+    instant (a synchronised motion capture's); finally the estimate is predicted from
     the newest stamp to now (no covariance) with the recorded commands. A position packet older
     than the newest fused stamp is dropped.
     """
@@ -279,8 +280,12 @@ class ExtendedKalmanFilter(LeafSystem):
         if imu[-1] > last_imu and imu[-1] >= t_filter:
             last_imu = stamp_imu = imu[-1]
             due = [i for i in np.argsort(positions[:, -1]) if t_filter <= positions[i, -1] <= stamp_imu]
+            together = None  # a position of the IMU packet's own instant joins its update
             for i in due:
                 reading, valid, stamp = split_packet(positions[i], self._m)
+                if stamp == stamp_imu:
+                    together = self.steps.position_block(reading, valid)
+                    continue
                 x, P = self._predict(x, P, t_filter, stamp, commands)
                 t_filter = stamp
                 x, P, innovation, _ = self.steps.update(x, P, [self.steps.position_block(reading, valid)])
@@ -288,8 +293,11 @@ class ExtendedKalmanFilter(LeafSystem):
             x, P = self._predict(x, P, t_filter, stamp_imu, commands)
             t_filter = stamp_imu
             block = self.steps.imu_block(imu)
-            x, P, innovation, _ = self.steps.update(x, P, [block])
-            innovations[:4], fused[:4] = innovation, block[2]
+            blocks = [block] if together is None else [block, together]
+            x, P, innovation, _ = self.steps.update(x, P, blocks)
+            innovations[:4], fused[:4] = innovation[:4], block[2]
+            if together is not None:
+                innovations[4:], fused[4:] = innovation[4:], together[2]
         positions[positions[:, -1] <= t_filter, -1] = NO_STAMP  # fused or too old
         discrete_state.set_value(self._x_filtered, x)
         discrete_state.set_value(self._P, P.ravel())

@@ -4,8 +4,9 @@ The Cranfield set-up measures no horizontal position (section 7.2.1); section 7.
 to get it, both here as sampled Drake systems with a stated rate, noise, latency and dropout:
 
 * :class:`Mocap`: an indoor motion-capture system of the kind of Valenti et al. (2006), the MIT
-  RAVEN testbed's Vicon cameras on the ground: position and heading, 100 Hz, 1 mm, 10 ms, 1 %
-  of samples lost to occlusion (defaults sourced in docs/decisions.md).
+  RAVEN testbed's Vicon cameras on the ground: position and heading, delivered at the EKF's
+  20 Hz in sync with the onboard sampling, 1 mm, 1 % of samples lost to occlusion (defaults
+  sourced in docs/decisions.md).
 * :class:`WallRangers`: side-mounted ultrasonic rangers measuring the distance to the walls of a
   room of known geometry (after Park et al. 2005), each the downward ranger of
   :class:`~quad_drake.systems.sensors.SensorConfig` turned sideways: 3 cm-5 m, +/-1 cm, 45 deg
@@ -103,14 +104,17 @@ class Mocap:
     """Motion capture on the ground (section 7.1, Valenti et al. 2006): measures position and
     heading ``[x, y, z, psi]`` of the vehicle. Defaults and their sources: docs/decisions.md."""
 
-    rate_hz: float = 100.0
-    """Frame rate (Hz): the RAVEN testbed's Vicon MX system ran at 100 Hz."""
+    rate_hz: float = 20.0
+    """Frames delivered to the groundstation (Hz): the RAVEN testbed's Vicon MX ran at 100 Hz,
+    synchronised here to the instrumentation's 20 Hz clock, the EKF's update rate, which fuses
+    one position per update (docs/decisions.md, Position sensing)."""
     position_std_m: float = 0.001
     """Position noise std per axis (m): millimetre level (Vicon quotes sub-millimetre)."""
     yaw_std_rad: float = math.radians(0.5)
     """Heading noise std (rad)."""
-    latency_s: float = 0.01
-    """Frame to estimator (s): one frame, a whole number of frames."""
+    latency_s: float = 0.0
+    """Frame to estimator (s), a whole number of frames: a Vicon's ~10 ms is inside the 56 ms the
+    EKF waits for the same instant's IMU packet, so it is there when the EKF fuses it."""
     dropout_probability: float = 0.01
     """Probability that a frame is lost (occlusion), whole frames, independent."""
 
