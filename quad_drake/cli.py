@@ -179,6 +179,9 @@ def cmd_rendezvous(args) -> int:
                       [mission.source], RENDEZVOUS)
     spec = mission.rendezvous
     steps = mission.rendezvous_steps(args.steps)
+    if args.kinematic and args.feedback != "truth":
+        return _fail("rendezvous: --kinematic runs the law alone, with no vehicles to sense anything "
+                     "(drop --feedback sensors or --kinematic)")
     if args.kinematic:
         law = CircumcenterLaw(spec.visibility_m, spec.step_s, centre=args.centre, constraint=args.law)
         run = kinematic_run(law, spec.positions, steps)
@@ -190,7 +193,7 @@ def cmd_rendezvous(args) -> int:
         try:
             with _progress_bar(f"{mission.id} flown") as progress:
                 run = fly_rendezvous(mission, centre=args.centre, law=args.law, steps=steps, seed=args.seed,
-                                     progress=progress)
+                                     progress=progress, feedback=args.feedback)
         except (FlightDivergedError, PlanFailedError) as err:
             print(f"quad-drake: {mission.id}: {err}", file=sys.stderr)
             return 1
@@ -571,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
                             help=f"circumcentre steps, {RENDEZVOUS_STEPS} (default: the mission's)")
     rendezvous.add_argument("--seed", type=cli_type(SEED, integer=True), default=0,
                             help=f"seed of a flown run's gusts, each vehicle its own stream; unused with --kinematic ({SEED})")
+    rendezvous.add_argument("--feedback", choices=FEEDBACKS, default=FEEDBACKS[0],
+                            help="what each vehicle's controller sees: its true state (truth, the default) or its "
+                                 "own EKF's estimate from chapter 7's sensors and motion capture (sensors)")
     rendezvous.add_argument("--html", action="store_true", help="also write replay.html, a 3-D replay (Meshcat)")
     rendezvous.add_argument("--out", help="output directory (default out/<mission>-flown or -kinematic)")
     rendezvous.set_defaults(run=cmd_rendezvous)

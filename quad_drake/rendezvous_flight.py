@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from quad_drake.diagrams.swarm import build_swarm_diagram
-from quad_drake.flight import lqr_config
+from quad_drake.flight import FlightOverrides, lqr_config
 from quad_drake.limits import MAX_FLOWN_VEHICLE_SECONDS, MAX_FLOWN_VEHICLES
 from quad_drake.online.planners import FLIGHT_DIRECT_PLAN, UnsupportedMissionError
 from quad_drake.online.rendezvous import GIVE_WAY
@@ -49,19 +49,21 @@ def check_flown_size(vehicles: int, duration_s: float, name: str) -> None:
 
 def fly_rendezvous(mission, *, centre: str = "exact", law: str = "ando", steps: int | None = None, seed: int = 0,
                    model: str | None = None, collision_avoidance: bool = True, progress=None,
-                   form: str = "compiled") -> RendezvousRun:
+                   form: str = "compiled", feedback: str = "truth") -> RendezvousRun:
     """Fly ``mission``'s rendezvous: every vehicle the combined controller of Fig. 6.7 around its
     own plant (``model``: the mission's, full by default), ``steps`` steps of the law (None: the
     mission's), each planned by the direct method; ``collision_avoidance`` turns the direct
     consequence measurement on (Table 6.7 B) or off (A). ``progress(t_s, total_s)`` is called as
-    the simulation advances. Refuses steps beyond the mission's duration and a swarm too large to
+    the simulation advances. ``feedback``: each vehicle flies on the true state or on its own
+    EKF's estimate (chapter 7's sensors, motion capture; its ``extra`` then gives each vehicle's
+    position estimation error, RMS and worst). Refuses steps beyond the mission's duration and a swarm too large to
     fly (:func:`check_flown_size`). Raises :class:`~quad_drake.planning.problem.PlanFailedError` when
     a first step cannot be planned, :class:`FlightDivergedError` when a vehicle diverges."""
     rules = rendezvous_law(mission, centre, law)
     spec = mission.rendezvous
     steps = mission.rendezvous_steps(steps)
     check_flown_size(len(spec.positions), steps * spec.step_s, mission.id)
-    config = replace(lqr_config(mission, model, seed), form=form)
+    config = replace(lqr_config(mission, model, seed, overrides=FlightOverrides(feedback=feedback)), form=form)
     separation = spec.min_separation_m if collision_avoidance else None
     started = time.perf_counter()
     swarm = build_swarm_diagram(config, rules, np.array(spec.positions), steps, FLIGHT_DIRECT_PLAN,
@@ -80,7 +82,8 @@ def fly_rendezvous(mission, *, centre: str = "exact", law: str = "ando", steps: 
     wall = time.perf_counter() - started
     return _read_run(swarm, context, rules, steps, seed, separation,
                      {"model": config.model, "form": form, "collision_avoidance": collision_avoidance,
-                      "wall_time_s": wall, "sim_time_s": total})
+                      "feedback": feedback, "wall_time_s": wall, "sim_time_s": total,
+                      **_estimation_errors(swarm, context)})
 
 
 def _read_run(swarm, context, law, steps, seed, separation_m, extra) -> RendezvousRun:
@@ -101,6 +104,20 @@ def _read_run(swarm, context, law, steps, seed, separation_m, extra) -> Rendezvo
     return RendezvousRun(law, False, step_times, positions[at], np.transpose(np.array(targets, dtype=float), (1, 0, 2)), times,
                          positions, tuple(sorted(hovers, key=lambda e: (e.t_s, e.vehicle))), seed, separation_m,
                          {**extra, "replans": replans})
+
+
+def _estimation_errors(swarm, context) -> dict:
+    """Each vehicle's position estimation error (m: RMS and worst over its EKF's updates) when
+    the swarm flies on its sensors, else nothing."""
+    if swarm.config.feedback != "sensors":
+        return {}
+    rms, worst = [], []
+    for vehicle in swarm.vehicles:
+        estimate, truth = (vehicle.loggers[name].FindLog(context).data()[:3].T for name in ("x_hat", "x_hat_truth"))
+        error = np.linalg.norm(estimate - truth, axis=1)
+        rms.append(float(np.sqrt(np.mean(error**2))))
+        worst.append(float(error.max()))
+    return {"position_estimate_rms_m": rms, "position_estimate_worst_m": worst}
 
 
 def _hover_events(vehicle: int, history) -> list[HoverEvent]:

@@ -86,7 +86,9 @@ def test_a_split_is_exit_1_and_ando_keeps_the_group(cli, tmp_path):
     (["1", "--kinematic", "--steps", "1001"], "--steps: must be in [1, 1000]"),
     (["1", "--kinematic", "--centre", "middle"], "--centre: invalid choice"),
     (["1", "--kinematic", "--law", "fast"], "--law: invalid choice"),
-], ids=["unknown-case", "not-rendezvous", "steps-0", "steps-1001", "centre", "law"])
+    (["1", "--kinematic", "--feedback", "sensors"], "--kinematic runs the law alone"),
+    (["1", "--feedback", "kalman"], "--feedback: invalid choice"),
+], ids=["unknown-case", "not-rendezvous", "steps-0", "steps-1001", "centre", "law", "kinematic-sensors", "feedback"])
 def test_bad_input_exits_2_with_one_line(args, message, cli, tmp_path):
     result = cli("rendezvous", *args, "--out", tmp_path / "run")
     assert result.returncode == 2, result.stderr
@@ -143,3 +145,20 @@ def test_one_flown_step_writes_the_output_set(cli, tmp_path):
     assert s["kinematic"] is False and s["seed"] == 0 and s["steps"] == 1
     assert len(s["total_distance"]["t_s"]) > 2  # dense paths, not only the steps
     assert all((out / f).exists() for f in ("paths3d.png", "total_distance.png", "replay.html"))
+
+
+def test_a_swarm_flies_on_its_sensors(tmp_path):
+    """Issue 22 item 4: every vehicle on its own EKF's estimate (chapter 7's sensors and motion
+    capture); the step ends near the truth-fed swarm's, each estimate within millimetres."""
+    from quad_drake import missions
+    from quad_drake.rendezvous_flight import fly_rendezvous
+
+    mission = missions.load("rendezvous-1")
+    on_sensors = fly_rendezvous(mission, steps=1, feedback="sensors")
+    on_truth = fly_rendezvous(mission, steps=1)
+    assert on_sensors.extra["feedback"] == "sensors" and "position_estimate_rms_m" not in on_truth.extra
+    assert len(on_sensors.extra["position_estimate_rms_m"]) == 5
+    assert max(on_sensors.extra["position_estimate_rms_m"]) < 0.01
+    assert max(on_sensors.extra["position_estimate_worst_m"]) < 0.05
+    final = np.linalg.norm(on_sensors.positions[-1] - on_truth.positions[-1], axis=1)
+    assert final.max() < 0.5 and not np.array_equal(on_sensors.positions, on_truth.positions)

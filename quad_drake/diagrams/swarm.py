@@ -12,7 +12,10 @@ combined controller of Fig. 4.17 around its own plant, sensing the others within
 
 Every vehicle's loop is :func:`~quad_drake.diagrams.lqr_tracking.build_tracking_diagram`'s, with
 its own wind (each random source of the swarm draws its own stream from the one
-``SetRandomContext`` generator); the only coupling is what each senses of the others' true positions.
+``SetRandomContext`` generator); the only coupling is what each senses of the others' true
+positions. With ``feedback="sensors"`` each vehicle flies on its own EKF's estimate from its own
+sensors, motion capture and Bluetooth link (chapter 7): its switch, generator and mission planner
+judge its own state on the estimate, the others' positions on the range sensor as before.
 """
 
 from __future__ import annotations
@@ -78,8 +81,13 @@ class SwarmDiagram:
 
 
 def vehicle_config(config: LqrConfig) -> LqrConfig:
-    """A vehicle's loop: ``config`` without sensor models."""
-    return replace(config, sensors=None)
+    """A vehicle's loop: ``config`` without sensor models unless it flies on them."""
+    return config if config.feedback == "sensors" else replace(config, sensors=None)
+
+
+def vehicle_logs(config: LqrConfig) -> tuple[str, ...]:
+    """What each vehicle logs: its state, and on the sensors its estimate beside the truth it estimates."""
+    return ("x", "x_hat", "x_hat_truth") if config.feedback == "sensors" else ("x",)
 
 
 def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: int, planner_options,
@@ -118,7 +126,7 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
             ports = connect_outer_loop(inner, measured, mission.GetOutputPort("world"), generator, judge)
             return ports, {"generator": generator, "switch": judge, "mission_planner": mission, "sensor": sensor}
 
-        vehicle = build_tracking_diagram(own, references, f"vehicle_{i + 1}", logs=("x",))
+        vehicle = build_tracking_diagram(own, references, f"vehicle_{i + 1}", logs=vehicle_logs(own))
         builder.AddNamedSystem(f"vehicle_{i + 1}", vehicle.diagram)
         builder.Connect(vehicle.diagram.GetOutputPort("position"), positions.get_input_port(i))
         vehicles.append(vehicle)
