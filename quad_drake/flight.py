@@ -242,10 +242,13 @@ def summarise(mission, config: LqrConfig, log: FlightLog, seed: int, controller:
     if "saturated" in log.signals:
         summary["saturation_fraction"] = float(np.mean(log["saturated"].any(axis=1)))
     summary["feedback"] = config.feedback
+    if config.feedback == "truth":
+        summary["delay_s"] = config.delay_s
     if config.ground_effect is not None:
         summary["ground_effect"] = True
     if config.feedback == "sensors":
         summary["position_sensor"] = POSITION_SENSORS[not isinstance(config.position, Mocap)]
+        summary["estimate_delay_s"] = config.estimate_delay_s
         summary["estimation_error"] = group_errors(log["x_hat"] - log["x_hat_truth"])
     return summary
 

@@ -129,6 +129,7 @@ def test_fly_on_the_estimate_at_a_chosen_delay(tmp_path):
         assert main(["fly", "step-north", "--model", "control", "--feedback", "sensors", "--delay", delay,
                      "--out", str(tmp_path / name)]) == 0
         runs[name] = np.load(tmp_path / name / "log.npz")["x"]
+        assert json.loads((tmp_path / name / "summary.json").read_text())["estimate_delay_s"] == float(delay)
     assert runs["late"].shape == runs["none"].shape and not np.array_equal(runs["late"], runs["none"])
 
 
