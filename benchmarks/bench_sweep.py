@@ -19,7 +19,7 @@ FLIGHTS: dict[str, tuple[int, float]] = {}
 
 
 def sweep_runs():
-    from quad_drake.analysis.sweep import design
+    from quad_drake.analysis.sweep_spec import design
 
     return design(SPEC)
 
@@ -68,7 +68,7 @@ MASS_SPEC = SPEC.parent / "mass.toml"
 
 
 def mass_study_runs():
-    from quad_drake.analysis.sweep import design
+    from quad_drake.analysis.sweep_spec import design
     from quad_drake.analysis.sweep_flight import sweep_flight
 
     sweep_flight(mission="ii-b")  # the process's plan and first diagram, as a worker's first run makes them

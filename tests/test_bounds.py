@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from quad_drake import limits
-from quad_drake.analysis.sweep import SweepSpecError, design, load_spec
+from quad_drake.analysis.sweep_spec import SweepSpecError, design, load_spec
 from quad_drake.analysis.sweep_flight import SweepFlightParameters, sweep_flight
 from quad_drake.missions import ControlSpec, MissionError, StartState, load
 from quad_drake.schema import settings
@@ -223,7 +223,7 @@ def test_the_largest_sweep_is_designed_under_4_gb(tmp_path):
     path = spec(tmp_path, '[fixed]\nmission = "ii-b"\n[grid]\ndelay_s = [0.0, 0.5, 1.0, 0.1]\n'
                           '[random]\nruns = 250\nseed = 1\nmass_kg = {uniform = [0.4, 0.5]}\n'
                           'wind_x = {normal = [0.0, 1.0]}\n[seeds]\ncount = 100\n')
-    code = f"from quad_drake.analysis.sweep import design; print(len(design({str(path)!r})))"
+    code = f"from quad_drake.analysis.sweep_spec import design; print(len(design({str(path)!r})))"
     done = subprocess.run([sys.executable, "-c", code], preexec_fn=_capped, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.strip() == str(limits.MAX_RUNS), done.stderr[-2000:]
 

@@ -6,7 +6,8 @@ import pandas as pd
 import pytest
 
 from quad_drake.analysis.swarms import SPEC, law_names, write_figures
-from quad_drake.analysis.sweep import design, load_spec, run_sweep
+from quad_drake.analysis.sweep import run_sweep
+from quad_drake.analysis.sweep_spec import design, load_spec
 from quad_drake.rendezvous import CircumcenterLaw
 from quad_drake.rendezvous.swarm import (
     closest_approach,

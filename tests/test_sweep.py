@@ -17,16 +17,9 @@ import pandas as pd
 import pytest
 from sweep_functions import demo_function
 
-from quad_drake.analysis import sweep
-from quad_drake.analysis.sweep import (
-    SweepSpecError,
-    design,
-    load_spec,
-    main_sweep,
-    run_sweep,
-    validate_spec,
-    write_parquet_atomic,
-)
+from quad_drake.analysis import sweep, sweep_spec
+from quad_drake.analysis.sweep import main_sweep, run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep_spec import SweepSpecError, design, load_spec, validate_spec
 from quad_drake.analysis.sweep_limits import MAX_WORKERS, check_scheduler, check_workers
 from quad_drake.limits import MAX_RUNS
 
@@ -492,7 +485,7 @@ def test_an_allowed_callable_runs_and_is_named_in_the_tables_metadata(tmp_path, 
      f"spec: 1000000000 grid points = 1000000000 runs, more than the limit of {MAX_RUNS}"),
 ], ids=["random-runs", "seeds-count", "product", "grid"])
 def test_sweep_size_is_bounded_before_anything_is_imported_or_drawn(spec, message, monkeypatch):
-    monkeypatch.setattr(sweep, "_import_function", refuse)
+    monkeypatch.setattr(sweep_spec, "import_function", refuse)
     monkeypatch.setattr(np.random, "default_rng", refuse)
     with pytest.raises(SweepSpecError) as info:
         design({"fixed": {"mission": "ii-b"}, **spec})
@@ -507,7 +500,7 @@ def test_the_size_bound_is_inclusive():
 
 
 def test_a_huge_random_count_exits_2_at_once_from_the_command(tmp_path, cli, monkeypatch):
-    monkeypatch.setattr(sweep, "_import_function", refuse)
+    monkeypatch.setattr(sweep_spec, "import_function", refuse)
     spec = tmp_path / "spec.toml"
     spec.write_text('[fixed]\nmission = "ii-b"\n[random]\nruns = 1000000000000\ndx = {uniform = [0, 1]}\n')
     err = one_line(cli("sweep", spec, "--out", tmp_path / "out.parquet"))

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_drake.analysis.sweep import design, packaged_spec, run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep import run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep_spec import design, packaged_spec
 from quad_drake.plots import plt, save_figure
 
 STUDIES = {

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_drake.analysis.sweep import load_spec, packaged_spec, run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep import run_sweep, write_parquet_atomic
+from quad_drake.analysis.sweep_spec import load_spec, packaged_spec
 from quad_drake.plots import plt, save_figure
 
 NAME = "rendezvous_swarms"

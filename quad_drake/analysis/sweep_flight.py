@@ -66,7 +66,7 @@ def _mission_and_plan(mission_id: str):
 class SweepFlightParameters:
     """The parameters of :func:`sweep_flight`, each bounded as the mission-file field it replaces
     (:func:`~quad_drake.schema.setting_like`: one definition of each bound), so a sweep spec is
-    refused exactly as a mission file would be (:mod:`quad_drake.analysis.sweep` reads its values
+    refused exactly as a mission file would be (:mod:`quad_drake.analysis.sweep_spec` reads its values
     with these settings, and :meth:`check` names what the settings cannot say)."""
 
     mission: str = setting(kind="line", doc="a mission id or file flown under LQR: "
@@ -160,4 +160,4 @@ def sweep_flight(mission: str, model: str = "full", seed: int = 0, wind_x: float
 
 
 sweep_flight.parameters = SweepFlightParameters
-"""What a sweep reads each of its parameters as (:mod:`quad_drake.analysis.sweep`)."""
+"""What a sweep reads each of its parameters as (:mod:`quad_drake.analysis.sweep_spec`)."""

@@ -1,8 +1,8 @@
 """What a sweep may call (the registry) and how large it may be (docs/decisions.md, Sweeps).
 
-Apart from :mod:`quad_drake.analysis.sweep` (which imports numpy) so that the ``quad-drake``
-command can print the bounds in its ``--help`` text without importing it. Every check raises
-:class:`SweepSpecError` with one line naming the field.
+Apart from :mod:`quad_drake.analysis.sweep_spec` and :mod:`quad_drake.analysis.sweep` (which
+import numpy) so that the ``quad-drake`` command can print the bounds in its ``--help`` text
+without importing them. Every check raises :class:`SweepSpecError` with one line naming the field.
 """
 
 from __future__ import annotations
