@@ -94,7 +94,8 @@ def _output_file(path, inputs=()) -> Path | None:
 
 
 def cmd_missions(args) -> int:
-    from quad_drake.missions import list_missions, reference_markdown
+    from quad_drake.mission_reference import reference_markdown
+    from quad_drake.missions import list_missions
 
     if args.reference:
         print(reference_markdown())

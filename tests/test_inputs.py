@@ -15,7 +15,8 @@ from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from quad_drake import limits, missions
-from quad_drake.missions import MISSIONS_DIR, MissionError, load, reference_markdown
+from quad_drake.mission_reference import reference_markdown
+from quad_drake.missions import MISSIONS_DIR, MissionError, load
 from quad_drake.schema import MAX_FILE_BYTES, MAX_NESTING, MAX_NUMBER_CHARS, Document, Range, scan
 
 REPO = Path(__file__).resolve().parent.parent
