@@ -15,7 +15,8 @@ from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from quad_drake import limits, missions
-from quad_drake.missions import MISSIONS_DIR, MissionError, load, reference_markdown
+from quad_drake.mission_reference import reference_markdown
+from quad_drake.missions import MISSIONS_DIR, MissionError, load
 from quad_drake.schema import MAX_FILE_BYTES, MAX_NESTING, MAX_NUMBER_CHARS, Document, Range, scan
 
 REPO = Path(__file__).resolve().parent.parent
@@ -133,7 +134,7 @@ def special_file(tmp_path, kind: str) -> Path:
                                                ("loop", "a symbolic link loop")])
 def test_only_regular_files_are_read(tmp_path, cli, kind, problem):
     """Before: a FIFO hung, /dev/zero filled memory, and the rest read "no such mission file"."""
-    from quad_drake.analysis.sweep import SweepSpecError, load_spec
+    from quad_drake.analysis.sweep_spec import SweepSpecError, load_spec
 
     path = special_file(tmp_path, kind)
     with pytest.raises(MissionError, match=f"{problem}, not a regular file"):
@@ -354,7 +355,7 @@ SPECS = sorted((REPO / "sweeps").glob("*.toml"))
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(source=st.sampled_from(SPECS), data=st.data())
 def test_mutated_sweep_specs_load_or_fail_with_one_line(tmp_path, source, data):
-    from quad_drake.analysis.sweep import SweepSpecError, load_spec, validate_spec
+    from quad_drake.analysis.sweep_spec import SweepSpecError, load_spec, validate_spec
     from quad_drake.analysis.sweep_limits import REGISTERED_FUNCTIONS
 
     path = write(tmp_path, _document(_mutated(source, data)), source.name)
@@ -439,7 +440,7 @@ def test_values_that_once_overflowed_are_refused_in_one_line(cli, tmp_path, text
 
 
 def test_an_enormous_seed_count_is_refused_in_one_line(tmp_path):
-    from quad_drake.analysis.sweep import SweepSpecError, load_spec
+    from quad_drake.analysis.sweep_spec import SweepSpecError, load_spec
 
     spec = (REPO / "sweeps" / "gusts.toml").read_text()
     path = write(tmp_path, spec.replace("count = 20", "count = 1" + "0" * 400), "s.toml")
