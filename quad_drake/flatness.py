@@ -122,17 +122,17 @@ def _check_finite(arrays, what: str):
 
 
 def _thrust_geometry(s: np.ndarray, g: float, tol: float, pitch_beyond_90: bool = False):
-    """q, q', q'' (each (3, N)), h = u1 cos(phi), u1 = |q|; raise on singular points.
+    """``Q`` (3, 3, N): q, q', q'' stacked; ``D = h^2``, ``U = u1^2``, ``h = u1 cos(phi)``,
+    ``u1 = |q|`` (each (N,)); raise on singular points.
 
     ``pitch_beyond_90`` skips the pitch check: atan2 is defined past ±90° (only u1 = 0 and
     |phi| = 90° are true singularities of the map), which lets an optimiser's iterates stray there
     while a tilt constraint pulls them back.
     """
     _check_finite([s], "flat map input")
-    q = _SIGN[:, None] * s[2, :3]
-    q[2] += g
-    qd = _SIGN[:, None] * s[3, :3]
-    qdd = _SIGN[:, None] * s[4, :3]
+    Q = _SIGN[None, :, None] * s[2:5, :3]
+    Q[0, 2] = Q[0, 2] + g
+    q = Q[0]
     with np.errstate(over="ignore"):  # accelerations past ~1e154 m/s^2 (a failed plan's): refused below
         D = q[0] * q[0] + q[2] * q[2]  # h^2
         U = D + q[1] * q[1]  # u1^2
@@ -140,94 +140,94 @@ def _thrust_geometry(s: np.ndarray, g: float, tol: float, pitch_beyond_90: bool 
         _check_finite([U], "flat map: u1^2 = |(xdd, ydd, g - zdd)|^2 overflows")
     h = np.sqrt(D)
     u1 = np.sqrt(U)
-    _raise_first(
-        [
-            (u1 < tol, "free fall", lambda i: (
-                f"free fall: u1 = ||(xdd, ydd, g - zdd)|| = {u1[i]:.3g} m/s^2 < {tol:g} "
-                "(thrust must stay positive, eq. 3.6/3.33)")),
-            (h <= tol * u1, "roll", lambda i: (
-                f"|phi| reaches 90 deg: cos(phi) = {h[i] / u1[i]:.3g} <= {tol:g} "
-                f"(ydd = {s[2, 1, i]:.6g} m/s^2 carries all the thrust, eq. 3.31)")),
-            ((q[2] <= tol * h) & (not pitch_beyond_90), "pitch", lambda i: (
-                f"|theta| reaches or exceeds 90 deg: cos(theta) = {q[2, i] / h[i]:.3g} <= {tol:g} "
-                f"(g - zdd = {q[2, i]:.6g} m/s^2, xdd = {s[2, 0, i]:.6g} m/s^2, eq. 3.32)")),
-        ],
-        "flat map",
-    )
-    return q, qd, qdd, D, h, U, u1
+    bad = (u1 < tol) | (h <= tol * u1)
+    if not pitch_beyond_90:
+        bad = bad | (q[2] <= tol * h)
+    if bad.any():
+        _raise_first(
+            [
+                (u1 < tol, "free fall", lambda i: (
+                    f"free fall: u1 = ||(xdd, ydd, g - zdd)|| = {u1[i]:.3g} m/s^2 < {tol:g} "
+                    "(thrust must stay positive, eq. 3.6/3.33)")),
+                (h <= tol * u1, "roll", lambda i: (
+                    f"|phi| reaches 90 deg: cos(phi) = {h[i] / u1[i]:.3g} <= {tol:g} "
+                    f"(ydd = {s[2, 1, i]:.6g} m/s^2 carries all the thrust, eq. 3.31)")),
+                ((q[2] <= tol * h) & (not pitch_beyond_90), "pitch", lambda i: (
+                    f"|theta| reaches or exceeds 90 deg: cos(theta) = {q[2, i] / h[i]:.3g} <= {tol:g} "
+                    f"(g - zdd = {q[2, i]:.6g} m/s^2, xdd = {s[2, 0, i]:.6g} m/s^2, eq. 3.32)")),
+            ],
+            "flat map",
+        )
+    return Q, D, h, U, u1
 
 
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+def _attitude_terms(Q, D, h, U, second: bool = True):
+    """Gradients of theta and phi w.r.t. q and their total time derivatives, stacked by order.
 
-
-def _attitude_terms(q, qd, qdd, D, h, U, second: bool = True):
-    """Gradients of theta and phi w.r.t. q and their 1st and 2nd total time derivatives.
-
-    Returns ``(Gr, Gr1, Gr2, Fr, Fr1, Fr2)``, each (3, N):
-    ``Gr = d theta/dq = (qw, 0, -qx)/D`` and ``Fr = d phi/dq = (-qy qx, D, -qy qw)/(h U)``;
-    ``Gr2`` and ``Fr2`` (needed only by the Jacobian) are ``None`` unless ``second``.
+    Returns ``(Gr, Fr)``, each (3 or 2, 3, N): ``Gr[k]`` is the k-th time derivative of
+    ``d theta/dq = v / D``, ``v = (qw, 0, -qx)``, and ``Fr[k]`` that of
+    ``d phi/dq = w r``, ``w = (-qy qx, D, -qy qw)``, ``r = 1/(h U)``; orders 0..2 (the second only
+    needed by the Jacobian) with ``second``, else 0..1. Each is a product ``vector × scalar``,
+    differentiated by Leibniz: ``(v c)'' = v'' c + 2 v' c' + v c''``.
     """
-    qx, qy, qw = q
-    qxd, qyd, qwd = qd
-    qxdd, qydd, qwdd = qdd
-    P = qx * qxd + qw * qwd  # D'/2
-    S = P + qy * qyd  # U'/2
-    zero = np.zeros_like(qx)
-
-    # theta: v / D with v = (qw, 0, -qx); (v/D)' = v'/D - v D'/D^2,
-    # (v/D)'' = v''/D - 2 v' D'/D^2 + v (2 D'^2/D^3 - D''/D^2).
+    orders = 3 if second else 2
+    qx, qy, qw = Q[0]
+    P = (Q[0, 0] * Q[1, 0] + Q[0, 2] * Q[1, 2])  # D'/2
+    S = P + qy * Q[1, 1]  # U'/2
     iD = 1.0 / D
-    Dd = 2.0 * P
-    v = np.stack([qw, zero, -qx])
-    v1 = np.stack([qwd, zero, -qxd])
-    Gr = v * iD
-    Gr1 = v1 * iD - v * (Dd * iD * iD)
-
-    # phi: w * r with w = (-qy qx, D, -qy qw), r = 1/(h U);
-    # r'/r = -a, a = h'/h + U'/U = P/D + 2S/U; r'' = r (a^2 - a').
-    r = 1.0 / (h * U)
+    # theta: c = 1/D, c' = -D'/D^2, c'' = 2 D'^2/D^3 - D''/D^2
+    v = Q[:orders, ::-1] * _V_SIGN  # (orders, 3, N): (qw, 0, -qx) and its derivatives
+    c0, c1 = iD, -2.0 * P * iD * iD
+    # phi: r = 1/(h U), r'/r = -a with a = P/D + 2S/U; r'' = r (a^2 - a')
+    r0 = 1.0 / (h * U)
     a = P * iD + 2.0 * S / U
-    r1 = -r * a
-    w = np.stack([-qy * qx, D, -qy * qw])
-    w1 = np.stack([-(qyd * qx + qy * qxd), Dd, -(qyd * qw + qy * qwd)])
-    Fr = w * r
-    Fr1 = w1 * r + w * r1
-    if not second:
-        return Gr, Gr1, None, Fr, Fr1, None
+    r1 = -r0 * a
+    # w = (-qy qx, D, -qy qw): (qx, qw) rows are -(qy (qx, qw))^(k), the middle row D^(k)
+    xw = Q[:orders, ::2]  # (orders, 2, N): (qx, qw) and their derivatives
+    qyk = Q[:orders, 1]  # (orders, N)
+    w = np.empty((orders, 3, Q.shape[2]), dtype=Q.dtype)
+    w[0, ::2] = -qy * xw[0]
+    w[0, 1] = D
+    w[1, ::2] = -(qyk[1] * xw[0] + qy * xw[1])
+    w[1, 1] = 2.0 * P
+    Gr = np.empty((orders, 3, Q.shape[2]), dtype=Q.dtype)
+    Fr = np.empty((orders, 3, Q.shape[2]), dtype=Q.dtype)
+    Gr[0] = v[0] * c0
+    Gr[1] = v[1] * c0 + v[0] * c1
+    Fr[0] = w[0] * r0
+    Fr[1] = w[1] * r0 + w[0] * r1
+    if second:
+        P1 = (Q[1, 0] * Q[1, 0] + Q[1, 2] * Q[1, 2] + Q[0, 0] * Q[2, 0] + Q[0, 2] * Q[2, 2])  # D''/2
+        S1 = P1 + Q[1, 1] * Q[1, 1] + qy * Q[2, 1]  # U''/2
+        c2 = (8.0 * P * P * iD - 2.0 * P1) * iD * iD
+        a1 = P1 * iD - 2.0 * P * P * iD * iD + 2.0 * S1 / U - 4.0 * S * S / (U * U)
+        r2 = r0 * (a * a - a1)
+        w[2, ::2] = -(qyk[2] * xw[0] + 2.0 * qyk[1] * xw[1] + qy * xw[2])
+        w[2, 1] = 2.0 * P1
+        Gr[2] = v[2] * c0 + 2.0 * v[1] * c1 + v[0] * c2
+        Fr[2] = w[2] * r0 + 2.0 * w[1] * r1 + w[0] * r2
+    return Gr, Fr
 
-    P1 = qxd * qxd + qwd * qwd + qx * qxdd + qw * qwdd  # D''/2
-    S1 = P1 + qyd * qyd + qy * qydd  # U''/2
-    Ddd = 2.0 * P1
-    v2 = np.stack([qwdd, zero, -qxdd])
-    Gr2 = v2 * iD - 2.0 * v1 * (Dd * iD * iD) + v * (2.0 * Dd * Dd * iD**3 - Ddd * iD * iD)
-    a1 = P1 * iD - 2.0 * P * P * iD * iD + 2.0 * S1 / U - 4.0 * S * S / (U * U)
-    r2 = r * (a * a - a1)
-    w2 = np.stack([
-        -(qydd * qx + 2.0 * qyd * qxd + qy * qxdd),
-        Ddd,
-        -(qydd * qw + 2.0 * qyd * qwd + qy * qwdd),
-    ])
-    Fr2 = w2 * r + 2.0 * w1 * r1 + w * r2
-    return Gr, Gr1, Gr2, Fr, Fr1, Fr2
+
+_V_SIGN = np.array([1.0, 0.0, -1.0])[:, None]
+"""``v = (qw, 0, -qx)`` is ``q`` reversed times this."""
 
 
-def _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1):
+def _assemble(s, Q, h, u1, Gr, Fr):
     """States (N, 12) and inputs (N, 4) from the flat derivatives and attitude terms."""
     n = s.shape[2]
+    qd, qdd = Q[1], Q[2]
     x = np.empty((n, 12), dtype=s.dtype)
     x[:, 0:3] = s[0, :3].T
     x[:, 3:6] = s[1, :3].T
-    x[:, 6] = np.arctan2(q[1], h)
-    x[:, 7] = np.arctan2(q[0], q[2])
+    x[:, 6] = np.arctan2(Q[0, 1], h)
+    x[:, 7] = np.arctan2(Q[0, 0], Q[0, 2])
     x[:, 8] = s[0, 3]
-    x[:, 9] = _dot(Fr, qd)
-    x[:, 10] = _dot(Gr, qd)
+    x[:, 9:11] = (np.stack([Fr[0], Gr[0]]) * qd).sum(axis=1).T  # phid, thetad
     x[:, 11] = s[1, 3]
     u = np.empty((n, 4), dtype=s.dtype)
     u[:, 0] = u1
-    u[:, 1] = _dot(Fr1, qd) + _dot(Fr, qdd)
-    u[:, 2] = _dot(Gr1, qd) + _dot(Gr, qdd)
+    u[:, 1:3] = (np.stack([Fr[1], Gr[1]]) * qd + np.stack([Fr[0], Gr[0]]) * qdd).sum(axis=1).T  # u2, u3
     u[:, 3] = s[2, 3]
     return x, u
 
@@ -242,12 +242,26 @@ def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL, pitch
     input.
     """
     s, single = _as_sigma(sigma)
-    q, qd, qdd, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
-    Gr, Gr1, _, Fr, Fr1, _ = _attitude_terms(q, qd, qdd, D, h, U, second=False)
-    x, u = _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1)
+    Q, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
+    Gr, Fr = _attitude_terms(Q, D, h, U, second=False)
+    x, u = _assemble(s, Q, h, u1, Gr, Fr)
     if single:
         return x[0], u[0]
     return x, u
+
+
+def _jacobian_template() -> tuple[np.ndarray, np.ndarray]:
+    """The constant entries of ``dx`` (12, 5, 4) and ``du`` (4, 5, 4): positions, velocities and
+    the psi terms are identities."""
+    dx, du = np.zeros((12, 5, 4)), np.zeros((4, 5, 4))
+    for j in range(3):
+        dx[j, 0, j] = 1.0
+        dx[3 + j, 1, j] = 1.0
+    dx[8, 0, 3] = dx[11, 1, 3] = du[3, 2, 3] = 1.0
+    return dx, du
+
+
+_DX, _DU = _jacobian_template()
 
 
 def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_TOL,
@@ -264,33 +278,21 @@ def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_T
     Most entries are structurally zero. ``pitch_beyond_90``: see :func:`_thrust_geometry`.
     """
     s, single = _as_sigma(sigma)
-    q, qd, qdd, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
-    Gr, Gr1, Gr2, Fr, Fr1, Fr2 = _attitude_terms(q, qd, qdd, D, h, U)
-    x, u = _assemble(s, q, qd, qdd, h, u1, Gr, Gr1, Fr, Fr1)
+    Q, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
+    Gr, Fr = _attitude_terms(Q, D, h, U)
+    x, u = _assemble(s, Q, h, u1, Gr, Fr)
     n = s.shape[2]
-    sg = _SIGN[None, :]
-    dx = np.zeros((n, 12, 5, 4))
-    du = np.zeros((n, 4, 5, 4))
-    for j in range(3):
-        dx[:, j, 0, j] = 1.0
-        dx[:, 3 + j, 1, j] = 1.0
-    dx[:, 8, 0, 3] = 1.0
-    dx[:, 11, 1, 3] = 1.0
-    du[:, 3, 2, 3] = 1.0
     # derivatives w.r.t. sigma^(k)_j (j < 3) are _SIGN[j] * d/d q^(k-2)_j
-    dx[:, 6, 2, :3] = Fr.T * sg
-    dx[:, 7, 2, :3] = Gr.T * sg
-    dx[:, 9, 2, :3] = Fr1.T * sg
-    dx[:, 9, 3, :3] = dx[:, 6, 2, :3]
-    dx[:, 10, 2, :3] = Gr1.T * sg
-    dx[:, 10, 3, :3] = dx[:, 7, 2, :3]
-    du[:, 0, 2, :3] = (q / u1).T * sg
-    du[:, 1, 2, :3] = Fr2.T * sg
-    du[:, 1, 3, :3] = 2.0 * dx[:, 9, 2, :3]
-    du[:, 1, 4, :3] = dx[:, 6, 2, :3]
-    du[:, 2, 2, :3] = Gr2.T * sg
-    du[:, 2, 3, :3] = 2.0 * dx[:, 10, 2, :3]
-    du[:, 2, 4, :3] = dx[:, 7, 2, :3]
+    FG = np.stack([Fr, Gr], axis=1).transpose(3, 1, 0, 2) * _SIGN  # (N, 2 [phi, theta], 3 [order], 3)
+    dx = np.broadcast_to(_DX, (n, 12, 5, 4)).copy()
+    du = np.broadcast_to(_DU, (n, 4, 5, 4)).copy()
+    dx[:, 6:8, 2, :3] = FG[:, :, 0]
+    dx[:, 9:11, 2, :3] = FG[:, :, 1]
+    dx[:, 9:11, 3, :3] = FG[:, :, 0]
+    du[:, 0, 2, :3] = (Q[0] / u1).T * _SIGN
+    du[:, 1:3, 2, :3] = FG[:, :, 2]
+    du[:, 1:3, 3, :3] = 2.0 * FG[:, :, 1]
+    du[:, 1:3, 4, :3] = FG[:, :, 0]
     if single:
         return x[0], u[0], dx[0], du[0]
     return x, u, dx, du

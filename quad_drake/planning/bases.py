@@ -163,10 +163,12 @@ class Basis:
         m = self.matrices(t, duration, max_derivative)
         if a.ndim == 1:
             return m @ a
-        return np.einsum("dnk,kj->djn", m, a)
+        return (m @ a).transpose(0, 2, 1)
 
+    @lru_cache(maxsize=None)  # noqa: B019 (bases are few and immutable)
     def argument_monomial(self) -> np.ndarray:
-        """``C[j, k]``: coefficient of ``τ^j`` in ``Γ_k(τ)`` (upper triangular, from numpy.polynomial)."""
+        """``C[j, k]``: coefficient of ``τ^j`` in ``Γ_k(τ)`` (upper triangular, from numpy.polynomial;
+        read-only, computed once per basis: every re-plan's :func:`refit` needs it)."""
         n_k = self.order + 1
         c = np.zeros((n_k, n_k))
         for k in range(n_k):
@@ -183,6 +185,7 @@ class Basis:
                 if self.scaled:  # s = 2τ − 1
                     col = _compose(col, -1.0, 2.0)
             c[: col.size, k] = col
+        c.setflags(write=False)
         return c
 
 

@@ -37,7 +37,7 @@ def values(planner, a) -> np.ndarray:
     weights = np.asarray(opts.weights)
     speed = np.sqrt((v * v * weights).sum(axis=1) + opts.speed_smoothing**2)
     cost = planner._quad_weights @ speed
-    x, u = flat_to_state_input(np.einsum("dnk,kj->djn", ev.B, A), pitch_beyond_90=True)
+    x, u = flat_to_state_input((ev.B @ A).transpose(0, 2, 1), pitch_beyond_90=True)
     rows = [x[0, 9:11] - planner.problem.start[9:11]]
     rows += [(x if which == "x" else u)[:, index] for which, index, _, _ in planner._bounded]
     rows += [c.evaluate(x, u).ravel() for c in planner._general]

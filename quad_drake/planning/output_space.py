@@ -131,8 +131,9 @@ class OutputSpaceResult(PlanResult):
 class _Evaluator:
     """States, inputs and their Jacobians w.r.t. the coefficients at the nodes, cached per point.
 
-    ``Jx`` (N, 12, 4(M+1)) and ``Ju`` (N, 4, 4(M+1)) chain the flat map's Jacobian with the
-    basis derivatives once per evaluation; every constraint then needs one batched matmul.
+    ``J`` (N, 16, 4(M+1)) stacks ``dx/da`` and ``du/da``: the flat map's Jacobian times
+    ``d sigma / da`` (constant per node set and duration), one batched matmul per evaluation;
+    every constraint then needs one more.
     """
 
     def __init__(self, basis, n_coef, tau):
@@ -149,13 +150,16 @@ class _Evaluator:
         scale = self.duration ** -np.arange(5.0)
         self.B = self._unit * scale[:, None, None]  # (5, N, M+1) time derivatives
         self.t = self.tau * self.duration
+        # d sigma[d, j](t_n) / d a[k, j'] = B[d, n, k] δ(j, j'), as (N, 5·4, (M+1)·4)
+        n = len(self.tau)
+        self._dsigma = np.einsum("dnk,ij->ndikj", self.B, np.eye(4)).reshape(n, 20, 4 * self.n_coef)
         self._key = None
 
     def sigma(self, a):
-        return np.einsum("dnk,kj->djn", self.B, a.reshape(self.n_coef, 4))
+        return (self.B @ a.reshape(self.n_coef, 4)).transpose(0, 2, 1)
 
     def evaluate(self, a):
-        """``(x, u, Jx, Ju)`` at the nodes, or None at a degenerate point (zero thrust, 90° roll)."""
+        """``(x, u, J)`` at the nodes, or None at a degenerate point (zero thrust, 90° roll)."""
         key = a.tobytes()
         if key != self._key:
             self.calls += 1
@@ -166,9 +170,8 @@ class _Evaluator:
                 self._cache = None
             else:
                 n = len(self.tau)
-                Jx = np.einsum("nidj,dnk->nikj", dx, self.B).reshape(n, 12, -1)
-                Ju = np.einsum("nidj,dnk->nikj", du, self.B).reshape(n, 4, -1)
-                self._cache = (x, u, Jx, Ju)
+                J = np.concatenate([dx.reshape(n, 12, 20), du.reshape(n, 4, 20)], axis=1) @ self._dsigma
+                self._cache = (x, u, J)
         return self._cache
 
 
@@ -188,6 +191,7 @@ class OutputSpacePlanner:
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
+        self._bounded_index = [index + (12 if which == "u" else 0) for which, index, _, _ in self._bounded]
         self._base_tau = np.linspace(0.0, 1.0, options.nodes)
         self._build(self._base_tau)
 
@@ -354,17 +358,16 @@ class OutputSpacePlanner:
         cached = self.evaluator.evaluate(a)
         if cached is None:  # a degenerate iterate (zero thrust or 90° roll): push back hard
             return np.full(self._node_rows, 1e3), np.zeros((self._node_rows, a.size))
-        x, u, Jx, Ju = cached
-        values = [x[0, 9:11] - self.problem.start[9:11]]  # eq. 3.29's nonlinear rows (node 0 is t = 0)
-        jacobians = [Jx[0, 9:11]]
-        for which, index, _, _ in self._bounded:
-            values.append((x if which == "x" else u)[:, index])
-            jacobians.append((Jx if which == "x" else Ju)[:, index, :])
+        x, u, J = cached
+        xu = np.concatenate([x, u], axis=1)
+        index = self._bounded_index
+        values = [x[0, 9:11] - self.problem.start[9:11],  # eq. 3.29's nonlinear rows (node 0 is t = 0)
+                  xu[:, index].T.ravel()]  # the bounded states and inputs, node by node
+        jacobians = [J[0, 9:11], J[:, index].transpose(1, 0, 2).reshape(-1, a.size)]
         for c in self._general:
             g, gx, gu = c.jacobian(x, u)
-            jac = gx @ Jx if not c.uses_input else gx @ Jx + gu @ Ju
             values.append(g.ravel())
-            jacobians.append(jac.reshape(-1, a.size))
+            jacobians.append((np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size))
         if self._obstacles:
             B0 = self._obstacle_B0
             positions = np.zeros((len(B0), 12))
@@ -372,10 +375,10 @@ class OutputSpacePlanner:
             for c in self._obstacles:
                 g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
                 jac = np.zeros((len(B0), c.size, self.n_coef, 4))
-                jac[..., :3] = np.einsum("nmj,nk->nmkj", gx[:, :, :3], B0)
+                jac[..., :3] = gx[:, :, None, :3] * B0[:, None, :, None]
                 values.append(g.ravel())
                 jacobians.append(jac.reshape(-1, a.size))
-        return np.concatenate(values), np.vstack(jacobians)
+        return np.concatenate(values), np.concatenate(jacobians)
 
     # -- solving ---------------------------------------------------------------------------------
     def solve(self, initial_guess=None) -> OutputSpaceResult:

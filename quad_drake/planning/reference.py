@@ -28,7 +28,7 @@ class Reference:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         inside = np.clip(t, 0.0, self.duration)
         matrices = self.basis.matrices(inside, self.duration, 4)  # (5, N, M+1)
-        sigma = np.einsum("dnk,kj->djn", matrices, self.coefficients)
+        sigma = (matrices @ self.coefficients).transpose(0, 2, 1)  # a matmul: einsum is 10x slower here
         after = t > self.duration
         if after.any():
             sigma[1:, :, after] = 0.0

@@ -197,7 +197,7 @@ def evaluate(coefficients, tau, derivatives: int = 4) -> np.ndarray:
     B = basis_matrices(tau, c.shape[0] - 1, derivatives)
     if c.ndim == 1:
         return B @ c
-    return np.einsum("dik,kj->dij", B, c)
+    return B @ c
 
 
 def _check_state(name: str, x, rows: tuple[int, ...]) -> np.ndarray:
