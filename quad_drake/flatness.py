@@ -36,6 +36,11 @@ Singularities (section 3.3, eq. 3.5–3.6, 3.31–3.33): free fall (``u1 -> 0``)
 ±90° (``cos phi -> 0``) and pitch reaching or passing ±90° (``cos theta -> 0``, which includes
 ``g - zdd <= 0``). They raise :class:`FlatnessSingularityError`; non-finite input raises too, so
 no function here returns NaN.
+
+Evaluation: one function, :func:`_flat_map_nodes`, computes a point's states, inputs and
+Jacobian in scalar arithmetic; numba compiles it for float arrays (one pass over the points,
+~25x faster than the numpy expressions it replaced at the planners' 12–20 nodes:
+docs/decisions.md), and arrays of Drake AutoDiffXd scalars run the same function in Python.
 """
 
 from __future__ import annotations
@@ -54,9 +59,6 @@ __all__ = [
 
 SINGULARITY_TOL = 1e-6
 """Default tolerance: raise when ``u1`` (m/s^2), ``cos(phi)`` or ``cos(theta)`` falls below it."""
-
-_SIGN = np.array([-1.0, 1.0, -1.0])
-"""``q^(k) = _SIGN * (x, y, z)^(k+2)`` for the translational components (and ``qw = g - zdd``)."""
 
 
 class FlatnessSingularityError(ValueError):
@@ -87,24 +89,6 @@ def _as_sigma(sigma) -> tuple[np.ndarray, bool]:
     return s, single
 
 
-def _raise_first(conditions, what: str):
-    """Raise for the first time index at which any condition holds.
-
-    ``conditions``: list of ``(mask (N,), name, message(i))`` in priority order.
-    """
-    bad = np.zeros(conditions[0][0].shape, dtype=bool)
-    for mask, _, _ in conditions:
-        bad |= mask
-    if not bad.any():
-        return
-    i = int(np.argmax(bad))
-    for mask, name, message in conditions:
-        if mask[i]:
-            raise FlatnessSingularityError(
-                f"{what} singular at time index {i}: {message(i)}", i, name
-            )
-
-
 def _check_finite(arrays, what: str):
     """Raise on the first time index (last axis) where any array holds a non-finite value."""
     for a in arrays:
@@ -121,115 +105,161 @@ def _check_finite(arrays, what: str):
             )
 
 
-def _thrust_geometry(s: np.ndarray, g: float, tol: float, pitch_beyond_90: bool = False):
-    """``Q`` (3, 3, N): q, q', q'' stacked; ``D = h^2``, ``U = u1^2``, ``h = u1 cos(phi)``,
-    ``u1 = |q|`` (each (N,)); raise on singular points.
+_CONDITIONS = ("", "free fall", "roll", "pitch", "non-finite")
+"""``status`` codes of :func:`_flat_map_nodes`, in the priority order of the checks."""
 
-    ``pitch_beyond_90`` skips the pitch check: atan2 is defined past ±90° (only u1 = 0 and
-    |phi| = 90° are true singularities of the map), which lets an optimiser's iterates stray there
-    while a tilt constraint pulls them back.
+
+def _flat_map_nodes(s, g, tol, pitch_beyond_90, finite_check, x, u, dx, du, status):
+    """The flat map (and, when ``dx`` has the N points, its Jacobian) node by node, into
+    ``x`` (N, 12), ``u`` (N, 4), ``dx`` (N, 12, 5, 4), ``du`` (N, 4, 5, 4) (zeroed by the caller).
+
+    One source for two routes: compiled by numba for float arrays (:func:`_nodes`), run as this
+    Python function on arrays of Drake AutoDiffXd scalars (the gradient study). With
+    ``q = (-xdd, ydd, g - zdd)``, ``D = h^2 = qx^2 + qw^2``, ``U = u1^2 = D + qy^2``::
+
+        theta: d theta/dq = v c,  v = (qw, 0, -qx),      c = 1/D
+        phi:   d phi/dq   = w r,  w = (-qy qx, D, -qy qw), r = 1/(h U)
+
+    and their time derivatives by Leibniz (``(v c)'' = v'' c + 2 v' c' + v c''``), with
+    ``c' = -D'/D^2``, ``c'' = 2 D'^2/D^3 - D''/D^2``, ``r' = -r a``, ``a = h'/h + U'/U``,
+    ``r'' = r (a^2 - a')``. A singular node (free fall, 90° roll, pitch at or past 90° unless
+    ``pitch_beyond_90``, ``u1^2`` overflowing when ``finite_check``) gets its ``status`` code
+    (:data:`_CONDITIONS`) and no values.
     """
-    _check_finite([s], "flat map input")
-    Q = _SIGN[None, :, None] * s[2:5, :3]
-    Q[0, 2] = Q[0, 2] + g
-    q = Q[0]
-    with np.errstate(over="ignore"):  # accelerations past ~1e154 m/s^2 (a failed plan's): refused below
-        D = q[0] * q[0] + q[2] * q[2]  # h^2
-        U = D + q[1] * q[1]  # u1^2
-    if U.dtype != object:  # AutoDiffXd overflows without a warning, into the checks below
-        _check_finite([U], "flat map: u1^2 = |(xdd, ydd, g - zdd)|^2 overflows")
-    h = np.sqrt(D)
-    u1 = np.sqrt(U)
-    bad = (u1 < tol) | (h <= tol * u1)
-    if not pitch_beyond_90:
-        bad = bad | (q[2] <= tol * h)
-    if bad.any():
-        _raise_first(
-            [
-                (u1 < tol, "free fall", lambda i: (
-                    f"free fall: u1 = ||(xdd, ydd, g - zdd)|| = {u1[i]:.3g} m/s^2 < {tol:g} "
-                    "(thrust must stay positive, eq. 3.6/3.33)")),
-                (h <= tol * u1, "roll", lambda i: (
-                    f"|phi| reaches 90 deg: cos(phi) = {h[i] / u1[i]:.3g} <= {tol:g} "
-                    f"(ydd = {s[2, 1, i]:.6g} m/s^2 carries all the thrust, eq. 3.31)")),
-                ((q[2] <= tol * h) & (not pitch_beyond_90), "pitch", lambda i: (
-                    f"|theta| reaches or exceeds 90 deg: cos(theta) = {q[2, i] / h[i]:.3g} <= {tol:g} "
-                    f"(g - zdd = {q[2, i]:.6g} m/s^2, xdd = {s[2, 0, i]:.6g} m/s^2, eq. 3.32)")),
-            ],
-            "flat map",
-        )
-    return Q, D, h, U, u1
-
-
-def _attitude_terms(Q, D, h, U, second: bool = True):
-    """Gradients of theta and phi w.r.t. q and their total time derivatives, stacked by order.
-
-    Returns ``(Gr, Fr)``, each (3 or 2, 3, N): ``Gr[k]`` is the k-th time derivative of
-    ``d theta/dq = v / D``, ``v = (qw, 0, -qx)``, and ``Fr[k]`` that of
-    ``d phi/dq = w r``, ``w = (-qy qx, D, -qy qw)``, ``r = 1/(h U)``; orders 0..2 (the second only
-    needed by the Jacobian) with ``second``, else 0..1. Each is a product ``vector × scalar``,
-    differentiated by Leibniz: ``(v c)'' = v'' c + 2 v' c' + v c''``.
-    """
-    orders = 3 if second else 2
-    qx, qy, qw = Q[0]
-    P = (Q[0, 0] * Q[1, 0] + Q[0, 2] * Q[1, 2])  # D'/2
-    S = P + qy * Q[1, 1]  # U'/2
-    iD = 1.0 / D
-    # theta: c = 1/D, c' = -D'/D^2, c'' = 2 D'^2/D^3 - D''/D^2
-    v = Q[:orders, ::-1] * _V_SIGN  # (orders, 3, N): (qw, 0, -qx) and its derivatives
-    c0, c1 = iD, -2.0 * P * iD * iD
-    # phi: r = 1/(h U), r'/r = -a with a = P/D + 2S/U; r'' = r (a^2 - a')
-    r0 = 1.0 / (h * U)
-    a = P * iD + 2.0 * S / U
-    r1 = -r0 * a
-    # w = (-qy qx, D, -qy qw): (qx, qw) rows are -(qy (qx, qw))^(k), the middle row D^(k)
-    xw = Q[:orders, ::2]  # (orders, 2, N): (qx, qw) and their derivatives
-    qyk = Q[:orders, 1]  # (orders, N)
-    w = np.empty((orders, 3, Q.shape[2]), dtype=Q.dtype)
-    w[0, ::2] = -qy * xw[0]
-    w[0, 1] = D
-    w[1, ::2] = -(qyk[1] * xw[0] + qy * xw[1])
-    w[1, 1] = 2.0 * P
-    Gr = np.empty((orders, 3, Q.shape[2]), dtype=Q.dtype)
-    Fr = np.empty((orders, 3, Q.shape[2]), dtype=Q.dtype)
-    Gr[0] = v[0] * c0
-    Gr[1] = v[1] * c0 + v[0] * c1
-    Fr[0] = w[0] * r0
-    Fr[1] = w[1] * r0 + w[0] * r1
-    if second:
-        P1 = (Q[1, 0] * Q[1, 0] + Q[1, 2] * Q[1, 2] + Q[0, 0] * Q[2, 0] + Q[0, 2] * Q[2, 2])  # D''/2
-        S1 = P1 + Q[1, 1] * Q[1, 1] + qy * Q[2, 1]  # U''/2
+    jacobian = dx.shape[0] > 0
+    for n in range(s.shape[2]):
+        qx, qy, qw = -s[2, 0, n], s[2, 1, n], g - s[2, 2, n]
+        qxd, qyd, qwd = -s[3, 0, n], s[3, 1, n], -s[3, 2, n]
+        qxdd, qydd, qwdd = -s[4, 0, n], s[4, 1, n], -s[4, 2, n]
+        D = qx * qx + qw * qw
+        U = D + qy * qy
+        if finite_check and not np.isfinite(U):
+            status[n] = 4
+            continue
+        h, u1 = np.sqrt(D), np.sqrt(U)
+        if u1 < tol:
+            status[n] = 1
+            continue
+        if h <= tol * u1:
+            status[n] = 2
+            continue
+        if qw <= tol * h and not pitch_beyond_90:
+            status[n] = 3
+            continue
+        P = qx * qxd + qw * qwd  # D'/2
+        S = P + qy * qyd  # U'/2
+        iD = 1.0 / D
+        c1 = -2.0 * P * iD * iD
+        r0 = 1.0 / (h * U)
+        a = P * iD + 2.0 * S / U
+        r1 = -r0 * a
+        # d theta/dq, d phi/dq (order 0) and their first time derivatives, per axis
+        g0x, g0w, g1x, g1w = qw * iD, -qx * iD, qwd * iD + qw * c1, -(qxd * iD + qx * c1)
+        w0x, w0y, w0w = -qy * qx, D, -qy * qw
+        w1x, w1y, w1w = -(qyd * qx + qy * qxd), 2.0 * P, -(qyd * qw + qy * qwd)
+        f0x, f0y, f0w = w0x * r0, w0y * r0, w0w * r0
+        f1x, f1y, f1w = w1x * r0 + w0x * r1, w1y * r0 + w0y * r1, w1w * r0 + w0w * r1
+        for j in range(3):
+            x[n, j] = s[0, j, n]
+            x[n, 3 + j] = s[1, j, n]
+        x[n, 6] = np.arctan2(qy, h)
+        x[n, 7] = np.arctan2(qx, qw)
+        x[n, 8] = s[0, 3, n]
+        x[n, 9] = f0x * qxd + f0y * qyd + f0w * qwd
+        x[n, 10] = g0x * qxd + g0w * qwd
+        x[n, 11] = s[1, 3, n]
+        u[n, 0] = u1
+        u[n, 1] = f1x * qxd + f1y * qyd + f1w * qwd + f0x * qxdd + f0y * qydd + f0w * qwdd
+        u[n, 2] = g1x * qxd + g1w * qwd + g0x * qxdd + g0w * qwdd
+        u[n, 3] = s[2, 3, n]
+        if not jacobian:
+            continue
+        P1 = qxd * qxd + qwd * qwd + qx * qxdd + qw * qwdd  # D''/2
+        S1 = P1 + qyd * qyd + qy * qydd  # U''/2
         c2 = (8.0 * P * P * iD - 2.0 * P1) * iD * iD
         a1 = P1 * iD - 2.0 * P * P * iD * iD + 2.0 * S1 / U - 4.0 * S * S / (U * U)
         r2 = r0 * (a * a - a1)
-        w[2, ::2] = -(qyk[2] * xw[0] + 2.0 * qyk[1] * xw[1] + qy * xw[2])
-        w[2, 1] = 2.0 * P1
-        Gr[2] = v[2] * c0 + 2.0 * v[1] * c1 + v[0] * c2
-        Fr[2] = w[2] * r0 + 2.0 * w[1] * r1 + w[0] * r2
-    return Gr, Fr
+        g2x = qwdd * iD + 2.0 * qwd * c1 + qw * c2
+        g2w = -(qxdd * iD + 2.0 * qxd * c1 + qx * c2)
+        w2x = -(qydd * qx + 2.0 * qyd * qxd + qy * qxdd)
+        w2w = -(qydd * qw + 2.0 * qyd * qwd + qy * qwdd)
+        f2x = w2x * r0 + 2.0 * w1x * r1 + w0x * r2
+        f2y = 2.0 * P1 * r0 + 2.0 * w1y * r1 + w0y * r2
+        f2w = w2w * r0 + 2.0 * w1w * r1 + w0w * r2
+        # d/d sigma^(k)_j = sign_j d/d q^(k-2)_j, sign = (-1, 1, -1); d f^(k)/d q^(i) = C(k, i) (df/dq)^(k-i)
+        for j in range(3):
+            dx[n, j, 0, j] = 1.0
+            dx[n, 3 + j, 1, j] = 1.0
+        dx[n, 8, 0, 3] = dx[n, 11, 1, 3] = du[n, 3, 2, 3] = 1.0
+        for j, sign, f0, f1, f2, g0, g1, g2, q in (
+                (0, -1.0, f0x, f1x, f2x, g0x, g1x, g2x, qx),
+                (1, 1.0, f0y, f1y, f2y, 0.0, 0.0, 0.0, qy),
+                (2, -1.0, f0w, f1w, f2w, g0w, g1w, g2w, qw)):
+            dx[n, 6, 2, j] = dx[n, 9, 3, j] = du[n, 1, 4, j] = sign * f0
+            dx[n, 7, 2, j] = dx[n, 10, 3, j] = du[n, 2, 4, j] = sign * g0
+            dx[n, 9, 2, j] = sign * f1
+            dx[n, 10, 2, j] = sign * g1
+            du[n, 1, 3, j] = 2.0 * sign * f1
+            du[n, 2, 3, j] = 2.0 * sign * g1
+            du[n, 1, 2, j] = sign * f2
+            du[n, 2, 2, j] = sign * g2
+            du[n, 0, 2, j] = sign * q / u1
 
 
-_V_SIGN = np.array([1.0, 0.0, -1.0])[:, None]
-"""``v = (qw, 0, -qx)`` is ``q`` reversed times this."""
+_compiled = []
 
 
-def _assemble(s, Q, h, u1, Gr, Fr):
-    """States (N, 12) and inputs (N, 4) from the flat derivatives and attitude terms."""
+def _nodes():
+    """:func:`_flat_map_nodes` compiled by numba (once per process, cached on disk)."""
+    if not _compiled:
+        import numba
+
+        _compiled.append(numba.njit(cache=True, error_model="numpy")(_flat_map_nodes))
+    return _compiled[0]
+
+
+def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
+    """``(x, u, dx, du)`` (``dx``, ``du`` empty without ``jacobian``) of :func:`_flat_map_nodes`,
+    compiled for floats, raising :class:`FlatnessSingularityError` at the first singular node."""
+    s, single = _as_sigma(sigma)
+    _check_finite([s], "flat map input")
     n = s.shape[2]
-    qd, qdd = Q[1], Q[2]
-    x = np.empty((n, 12), dtype=s.dtype)
-    x[:, 0:3] = s[0, :3].T
-    x[:, 3:6] = s[1, :3].T
-    x[:, 6] = np.arctan2(Q[0, 1], h)
-    x[:, 7] = np.arctan2(Q[0, 0], Q[0, 2])
-    x[:, 8] = s[0, 3]
-    x[:, 9:11] = (np.stack([Fr[0], Gr[0]]) * qd).sum(axis=1).T  # phid, thetad
-    x[:, 11] = s[1, 3]
-    u = np.empty((n, 4), dtype=s.dtype)
-    u[:, 0] = u1
-    u[:, 1:3] = (np.stack([Fr[1], Gr[1]]) * qd + np.stack([Fr[0], Gr[0]]) * qdd).sum(axis=1).T  # u2, u3
-    u[:, 3] = s[2, 3]
-    return x, u
+    x, u = np.empty((n, 12), dtype=s.dtype), np.empty((n, 4), dtype=s.dtype)
+    shape = n if jacobian else 0
+    dx, du = np.zeros((shape, 12, 5, 4), dtype=s.dtype), np.zeros((shape, 4, 5, 4), dtype=s.dtype)
+    status = np.zeros(n, dtype=np.int8)
+    if s.dtype == object:  # Drake AutoDiffXd scalars: the same function, in Python
+        _flat_map_nodes(s, float(g), float(tol), bool(pitch_beyond_90), False, x, u, dx, du, status)
+    else:
+        _nodes()(s, float(g), float(tol), bool(pitch_beyond_90), True, x, u, dx, du, status)
+    if status.any():
+        _raise_singular(s, g, tol, status)
+    if single:
+        return (x[0], u[0], dx[0], du[0]) if jacobian else (x[0], u[0], dx, du)
+    return x, u, dx, du
+
+
+def _raise_singular(s, g, tol, status):
+    """Raise for the first singular node (an overflowing ``u1^2`` first, as a non-finite input)."""
+    overflow = status == 4
+    i = int(np.argmax(overflow if overflow.any() else status > 0))
+    condition = _CONDITIONS[status[i]]
+    qx, qy, qw = -s[2, 0, i], s[2, 1, i], g - s[2, 2, i]
+    h, u1 = np.hypot(qx, qw), np.sqrt(qx * qx + qy * qy + qw * qw)
+    if condition == "non-finite":
+        raise FlatnessSingularityError(
+            f"flat map: u1^2 = |(xdd, ydd, g - zdd)|^2 overflows: non-finite value (NaN or inf) at time index {i}",
+            i, condition)
+    if condition == "free fall":
+        message = (f"free fall: u1 = ||(xdd, ydd, g - zdd)|| = {u1:.3g} m/s^2 < {tol:g} "
+                   "(thrust must stay positive, eq. 3.6/3.33)")
+    elif condition == "roll":
+        message = (f"|phi| reaches 90 deg: cos(phi) = {h / u1:.3g} <= {tol:g} "
+                   f"(ydd = {s[2, 1, i]:.6g} m/s^2 carries all the thrust, eq. 3.31)")
+    else:
+        message = (f"|theta| reaches or exceeds 90 deg: cos(theta) = {qw / h:.3g} <= {tol:g} "
+                   f"(g - zdd = {qw:.6g} m/s^2, xdd = {s[2, 0, i]:.6g} m/s^2, eq. 3.32)")
+    raise FlatnessSingularityError(f"flat map singular at time index {i}: {message}", i, condition)
 
 
 def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL, pitch_beyond_90: bool = False):
@@ -237,31 +267,13 @@ def flat_to_state_input(sigma, g: float = G, tol: float = SINGULARITY_TOL, pitch
 
     ``sigma``: ``(5, 4, N)`` array (or ``(5, 4)`` for one point), orders 0..4 of
     ``(x, y, z, psi)``. Returns ``x`` ``(N, 12)`` and ``u`` ``(N, 4)`` in docs/conventions.md order (``(12,)``
-    and ``(4,)`` for a single ``(5, 4)`` point). Vectorised over N.
+    and ``(4,)`` for a single ``(5, 4)`` point). Compiled, one pass over the N points.
     Raises :class:`FlatnessSingularityError` on free fall, |phi| or |theta| at 90° or non-finite
-    input.
+    input; ``pitch_beyond_90`` skips the pitch check: atan2 is defined past ±90° (only u1 = 0
+    and |phi| = 90° are true singularities of the map), which lets an optimiser's iterates stray
+    there while a tilt constraint pulls them back.
     """
-    s, single = _as_sigma(sigma)
-    Q, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
-    Gr, Fr = _attitude_terms(Q, D, h, U, second=False)
-    x, u = _assemble(s, Q, h, u1, Gr, Fr)
-    if single:
-        return x[0], u[0]
-    return x, u
-
-
-def _jacobian_template() -> tuple[np.ndarray, np.ndarray]:
-    """The constant entries of ``dx`` (12, 5, 4) and ``du`` (4, 5, 4): positions, velocities and
-    the psi terms are identities."""
-    dx, du = np.zeros((12, 5, 4)), np.zeros((4, 5, 4))
-    for j in range(3):
-        dx[j, 0, j] = 1.0
-        dx[3 + j, 1, j] = 1.0
-    dx[8, 0, 3] = dx[11, 1, 3] = du[3, 2, 3] = 1.0
-    return dx, du
-
-
-_DX, _DU = _jacobian_template()
+    return _flat_map(sigma, g, tol, pitch_beyond_90, jacobian=False)[:2]
 
 
 def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_TOL,
@@ -275,27 +287,9 @@ def flat_to_state_input_jacobian(sigma, g: float = G, tol: float = SINGULARITY_T
     ``d thetad/d q = (d theta/dq)'``, ``d u3/d q' = 2 (d theta/dq)'``, ``d u3/d q = (d theta/dq)''``
     (same for phi, phid, u2); ``d u1/dq = q/u1``; positions, velocities and psi terms are
     identities.
-    Most entries are structurally zero. ``pitch_beyond_90``: see :func:`_thrust_geometry`.
+    Most entries are structurally zero. ``pitch_beyond_90``: see :func:`flat_to_state_input`.
     """
-    s, single = _as_sigma(sigma)
-    Q, D, h, U, u1 = _thrust_geometry(s, g, tol, pitch_beyond_90)
-    Gr, Fr = _attitude_terms(Q, D, h, U)
-    x, u = _assemble(s, Q, h, u1, Gr, Fr)
-    n = s.shape[2]
-    # derivatives w.r.t. sigma^(k)_j (j < 3) are _SIGN[j] * d/d q^(k-2)_j
-    FG = np.stack([Fr, Gr], axis=1).transpose(3, 1, 0, 2) * _SIGN  # (N, 2 [phi, theta], 3 [order], 3)
-    dx = np.broadcast_to(_DX, (n, 12, 5, 4)).copy()
-    du = np.broadcast_to(_DU, (n, 4, 5, 4)).copy()
-    dx[:, 6:8, 2, :3] = FG[:, :, 0]
-    dx[:, 9:11, 2, :3] = FG[:, :, 1]
-    dx[:, 9:11, 3, :3] = FG[:, :, 0]
-    du[:, 0, 2, :3] = (Q[0] / u1).T * _SIGN
-    du[:, 1:3, 2, :3] = FG[:, :, 2]
-    du[:, 1:3, 3, :3] = 2.0 * FG[:, :, 1]
-    du[:, 1:3, 4, :3] = FG[:, :, 0]
-    if single:
-        return x[0], u[0], dx[0], du[0]
-    return x, u, dx, du
+    return _flat_map(sigma, g, tol, pitch_beyond_90, jacobian=True)
 
 
 def state_input_to_flat(x, u, u1_dot=None, g: float = G, u4_dot=None):
