@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quad_drake.jit import compiled
 from quad_drake.vehicle import G
 
 __all__ = [
@@ -113,7 +114,7 @@ def _flat_map_nodes(s, g, tol, pitch_beyond_90, finite_check, x, u, dx, du, stat
     """The flat map (and, when ``dx`` has the N points, its Jacobian) node by node, into
     ``x`` (N, 12), ``u`` (N, 4), ``dx`` (N, 12, 5, 4), ``du`` (N, 4, 5, 4) (zeroed by the caller).
 
-    One source for two routes: compiled by numba for float arrays (:func:`_nodes`), run as this
+    One source for two routes: compiled by numba for float arrays (:func:`quad_drake.jit.compiled`), run as this
     Python function on arrays of Drake AutoDiffXd scalars (the gradient study). With
     ``q = (-xdd, ydd, g - zdd)``, ``D = h^2 = qx^2 + qw^2``, ``U = u1^2 = D + qy^2``::
 
@@ -206,16 +207,7 @@ def _flat_map_nodes(s, g, tol, pitch_beyond_90, finite_check, x, u, dx, du, stat
             du[n, 0, 2, j] = sign * q / u1
 
 
-_compiled = []
-
-
-def _nodes():
-    """:func:`_flat_map_nodes` compiled by numba (once per process, cached on disk)."""
-    if not _compiled:
-        import numba
-
-        _compiled.append(numba.njit(cache=True, error_model="numpy")(_flat_map_nodes))
-    return _compiled[0]
+_compiled_nodes = compiled(_flat_map_nodes)
 
 
 def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
@@ -231,7 +223,7 @@ def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
     if s.dtype == object:  # Drake AutoDiffXd scalars: the same function, in Python
         _flat_map_nodes(s, float(g), float(tol), bool(pitch_beyond_90), False, x, u, dx, du, status)
     else:
-        _nodes()(s, float(g), float(tol), bool(pitch_beyond_90), True, x, u, dx, du, status)
+        _compiled_nodes(s, float(g), float(tol), bool(pitch_beyond_90), True, x, u, dx, du, status)
     if status.any():
         _raise_singular(s, g, tol, status)
     if single:

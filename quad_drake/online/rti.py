@@ -154,6 +154,7 @@ class RtiPlanner:
         timing = {"setup_s": 0.0, "solver_s": 0.0, "evaluations_s": 0.0, "dense_check_s": 0.0}
         attempts, reason, refinements = [], "", 0
         self._evaluations = 0
+        self._rows = _Rows(self.planner.program())
         value = self._evaluate(z, timing)
         while True:
             z, value, reason = self._steps(z, value, attempts, timing)
@@ -175,6 +176,7 @@ class RtiPlanner:
                 break
             self.planner.refine(reference, worst)  # corner cut between nodes: more nodes, as SNOPT's loop
             refinements += 1
+            self._rows = _Rows(self.planner.program())
             value = self._evaluate(z, timing)
         steps, evaluations = len(attempts), self._evaluations
         if reason:
@@ -233,41 +235,26 @@ class RtiPlanner:
     def _update_qp(self, z, value, project: bool = False):
         """The QP at ``z`` (built when the planner's program changed, else updated in place);
         ``project``: the feasibility projection (no cost, the trajectory metric alone)."""
-        program = self.planner.program()
+        rows = self._rows
         _, grad, g, jac = value
-        linear = [b.evaluator() for b in program.linear]
-        A = np.vstack([jac] + [e.GetDenseA() for e in linear])
-        if self._qp is None or self._qp.program is not program:
-            self._qp = _Qp(program, z.size, A.shape[0])
-        nonlinear = program.constraint.evaluator()
-        az = np.concatenate([g] + [e.GetDenseA() @ z for e in linear])
-        lower = np.concatenate([nonlinear.lower_bound()] + [e.lower_bound() for e in linear]) - az
-        upper = np.concatenate([nonlinear.upper_bound()] + [e.upper_bound() for e in linear]) - az
+        A = np.vstack([jac, rows.A])
+        if self._qp is None or self._qp.program is not rows.program:
+            self._qp = _Qp(rows.program, z.size, A.shape[0])
+        az = np.concatenate([g, rows.A @ z])
         if project:
             hessian, grad = self._metric, np.zeros_like(grad)
         else:
             hessian = self.planner.cost_hessian(z) + self.damping * self._metric
-        self._qp.update(hessian, grad, A, lower, upper, z, getattr(program, "box", None))
+        self._qp.update(hessian, grad, A, rows.lower - az, rows.upper - az, z, rows.box)
         return self._qp
 
     def _row_violation(self, z, value) -> tuple[float, float]:
         """The start rows' largest residual and the other rows' largest violation of their bounds."""
-        program = self.planner.program()
-        nonlinear = program.constraint.evaluator()
-        g = value[2]
-        lo, hi = nonlinear.lower_bound(), nonlinear.upper_bound()
-        outside = np.maximum(lo - g, g - hi)
-        start_rows = float(np.max(np.abs(outside[:START_ROWS])))
-        others = float(np.max(outside[START_ROWS:], initial=-np.inf))
-        for k, binding in enumerate(program.linear):
-            e = binding.evaluator()
-            az = e.GetDenseA() @ z
-            out = np.maximum(e.lower_bound() - az, az - e.upper_bound())
-            if k == 0:
-                start_rows = max(start_rows, float(np.max(np.abs(out))))
-            else:
-                others = max(others, float(np.max(out)))
-        return start_rows, others
+        rows = self._rows
+        values = np.concatenate([value[2], rows.A @ z])
+        outside = np.maximum(rows.lower - values, values - rows.upper)
+        start = np.abs(outside[rows.start])
+        return float(start.max()), float(np.max(outside[~rows.start], initial=-np.inf))
 
     def _unmet(self, z, value) -> str:
         """Why the last step's point is not a plan of the program (the start rows, or the node rows
@@ -315,6 +302,26 @@ class RtiPlanner:
             except (PlanningError, FlatnessSingularityError):
                 pass
         return Violation(np.inf, None, None, None)
+
+
+class _Rows:
+    """A program's rows as a tick's steps read them (fixed until a refinement rebuilds the
+    program): the linear rows' dense ``A``, the bounds of the nonlinear then the linear rows,
+    which of them are start rows (the first :data:`START_ROWS` nonlinear rows and the first
+    linear binding), and the box."""
+
+    def __init__(self, program):
+        self.program = program
+        nonlinear = program.constraint.evaluator()
+        linear = [b.evaluator() for b in program.linear]
+        self.A = np.vstack([e.GetDenseA() for e in linear])
+        self.lower = np.concatenate([nonlinear.lower_bound()] + [e.lower_bound() for e in linear])
+        self.upper = np.concatenate([nonlinear.upper_bound()] + [e.upper_bound() for e in linear])
+        m = nonlinear.num_constraints()
+        self.start = np.zeros(len(self.lower), dtype=bool)
+        self.start[:START_ROWS] = True
+        self.start[m:m + linear[0].num_constraints()] = True
+        self.box = getattr(program, "box", None)
 
 
 class _Qp:

@@ -56,6 +56,8 @@ import numpy as np
 from numpy.polynomial import chebyshev as _cheb
 from numpy.polynomial import laguerre as _lag
 
+from quad_drake.jit import compiled
+
 BASES = ("monomial", "laguerre", "chebyshev", "taylor")
 
 
@@ -110,49 +112,13 @@ class Basis:
             raise ValueError(f"max_derivative must be >= 0, got {max_derivative}")
         t = np.asarray(t, dtype=float).reshape(-1)
         unit = self.time_unit(duration)
-        tau = t / unit
-        n_d, n_k, n = max_derivative + 1, self.order + 1, t.size
-        g = np.zeros((n_d, n_k, n))  # derivatives w.r.t. the basis argument (τ or s)
-        name = self.name
-        if name in ("monomial", "taylor"):
-            powers = np.empty((n_k, n))
-            powers[0] = 1.0
-            for k in range(1, n_k):
-                powers[k] = powers[k - 1] * tau
-            for d in range(n_d):
-                for k in range(d, n_k):
-                    if name == "monomial":
-                        factor = math.perm(k, d)
-                    else:
-                        factor = 1.0 / math.factorial(k - d)
-                    g[d, k] = factor * powers[k - d]
-            scale = 1.0 / unit
-        elif name == "laguerre":
-            g[0, 0] = 1.0
-            g[0, 1] = 1.0 - tau
-            if n_d > 1:
-                g[1, 1] = -1.0
-            orders = np.arange(1, n_d)[:, None]
-            for k in range(1, n_k - 1):  # all derivative orders at once
-                v = (2 * k + 1 - tau) * g[:, k] - k * g[:, k - 1]
-                v[1:] -= orders * g[:-1, k]
-                g[:, k + 1] = v / (k + 1)
-            scale = 1.0 / unit
-        else:  # chebyshev, first kind
-            s = 2.0 * tau - 1.0 if self.scaled else tau
-            g[0, 0] = 1.0
-            g[0, 1] = s
-            if n_d > 1:
-                g[1, 1] = 1.0
-            orders = np.arange(1, n_d)[:, None]
-            for k in range(1, n_k - 1):  # all derivative orders at once
-                v = 2.0 * s * g[:, k] - g[:, k - 1]
-                v[1:] += 2.0 * orders * g[:-1, k]
-                g[:, k + 1] = v
+        if self.name == "chebyshev":
             scale = (2.0 / unit) if self.scaled else 1.0
-        if scale != 1.0:
-            g *= (scale ** np.arange(n_d))[:, None, None]
-        return np.ascontiguousarray(g.transpose(0, 2, 1))
+        else:
+            scale = 1.0 / unit
+        out = np.zeros((max_derivative + 1, t.size, self.order + 1))
+        _columns(_KINDS.index(self.name), self.scaled, t / unit, scale ** np.arange(max_derivative + 1.0), out)
+        return out
 
     def evaluate(self, t, duration, coefficients, max_derivative: int = 4) -> np.ndarray:
         """``f^{(d)}(t_n)`` for coefficients ``(M+1,)`` → ``(D+1, N)`` or ``(M+1, J)`` → ``(D+1, J, N)``.
@@ -187,6 +153,66 @@ class Basis:
             c[: col.size, k] = col
         c.setflags(write=False)
         return c
+
+
+def _basis_columns(kind, scaled, tau, factors, out):
+    """``out[d, n, k]`` = the d-th derivative of ``Γ_k`` at ``tau[n]`` times ``factors[d]`` (the
+    chain rule's ``(1/T)^d``), for the basis ``_KINDS[kind]``; ``out`` zeroed by the caller.
+    Point by point (compiled: :func:`quad_drake.jit.compiled`): the closed forms of the monomial
+    and Taylor bases, the recurrences of the module docstring for Laguerre and Chebyshev."""
+    n_d, n_k = out.shape[0], out.shape[2]
+    g = np.zeros((n_d, n_k))  # derivatives w.r.t. the basis argument (τ or s) at one point
+    powers = np.empty(n_k)
+    for n in range(tau.size):
+        x = tau[n]
+        g[:] = 0.0
+        if kind <= 1:  # monomial, taylor
+            power = 1.0
+            for k in range(n_k):
+                powers[k] = power
+                power = power * x
+            for d in range(n_d):
+                for k in range(d, n_k):
+                    factor = 1.0
+                    if kind == 0:
+                        for i in range(k - d + 1, k + 1):  # k! / (k - d)!
+                            factor *= i
+                    else:
+                        for i in range(2, k - d + 1):
+                            factor *= i
+                        factor = 1.0 / factor
+                    g[d, k] = factor * powers[k - d]
+        elif kind == 2:  # laguerre
+            g[0, 0] = 1.0
+            g[0, 1] = 1.0 - x
+            if n_d > 1:
+                g[1, 1] = -1.0
+            for k in range(1, n_k - 1):
+                for d in range(n_d - 1, -1, -1):
+                    v = (2 * k + 1 - x) * g[d, k] - k * g[d, k - 1]
+                    if d > 0:
+                        v -= d * g[d - 1, k]
+                    g[d, k + 1] = v / (k + 1)
+        else:  # chebyshev, first kind, of s = 2τ − 1 (scaled) or τ
+            s = 2.0 * x - 1.0 if scaled else x
+            g[0, 0] = 1.0
+            g[0, 1] = s
+            if n_d > 1:
+                g[1, 1] = 1.0
+            for k in range(1, n_k - 1):
+                for d in range(n_d - 1, -1, -1):
+                    v = 2.0 * s * g[d, k] - g[d, k - 1]
+                    if d > 0:
+                        v += 2.0 * d * g[d - 1, k]
+                    g[d, k + 1] = v
+        for d in range(n_d):
+            for k in range(n_k):
+                out[d, n, k] = g[d, k] * factors[d] if d > 0 else g[d, k]
+    return out
+
+
+_columns = compiled(_basis_columns)
+_KINDS = ("monomial", "taylor", "laguerre", "chebyshev")
 
 
 @lru_cache(maxsize=None)

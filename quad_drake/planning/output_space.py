@@ -295,12 +295,10 @@ class OutputSpacePlanner:
         speed = np.sqrt((pv * v).sum(axis=1) + opts.speed_smoothing**2)
         # d²/dv² sqrt(vᵀPv + ε²) = P/s - (Pv)(Pv)ᵀ/s³ at each point, weighted by the quadrature
         w = self._quad_weights / speed
+        c = -(w / speed**2) * pv.T[:, None, :] * pv.T[None, :, :]  # (3, 3, Q)
+        c += np.eye(3)[:, :, None] * (w * weights[:, None])[:, None, :]
         hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
-        for j in range(3):
-            for i in range(j, 3):
-                c = -w * pv[:, j] * pv[:, i] / speed**2 + (w * weights[j] if i == j else 0.0)
-                hessian[:, j, :, i] = block = (B1.T * c) @ B1
-                hessian[:, i, :, j] = block.T
+        hessian[:, :3, :, :3] = ((B1.T * c[:, :, None, :]) @ B1).transpose(2, 0, 3, 1)  # the (3, 3) blocks
         return hessian.reshape(self.n_coef * 4, self.n_coef * 4)
 
     def _initial_linear_rows(self):

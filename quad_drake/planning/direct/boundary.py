@@ -195,8 +195,6 @@ def evaluate(coefficients, tau, derivatives: int = 4) -> np.ndarray:
     """
     c = _check_coefficients(coefficients)
     B = basis_matrices(tau, c.shape[0] - 1, derivatives)
-    if c.ndim == 1:
-        return B @ c
     return B @ c
 
 
