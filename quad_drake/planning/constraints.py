@@ -119,7 +119,7 @@ def _as_points(a, width: int, what: str) -> np.ndarray:
     """``a`` as a float array (N, width) — or an object array of Drake AutoDiffXd scalars, which
     ``evaluate`` propagates (the gradient study) —; a single point (width,) becomes N = 1."""
     a = np.asarray(a)
-    a = a if a.dtype == object else a.astype(float)
+    a = a if a.dtype == object else np.asarray(a, dtype=float)
     if a.ndim == 1:
         a = a[None, :]
     if a.ndim != 2 or a.shape[1] != width:

@@ -17,6 +17,8 @@ and the constraints only, so the same reference gets the same verdict whichever 
 
 from __future__ import annotations
 
+from functools import reduce
+
 import numpy as np
 
 from quad_drake.flatness import FlatnessSingularityError
@@ -52,7 +54,8 @@ def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.
     worst = np.full(x.shape[0], -np.inf)
     for c in constraints:
         if not c.terminal:
-            worst = np.maximum(worst, violations(c, x, u, margin).max(axis=1))
+            worst = reduce(np.maximum, violations(c, x, u, margin).T, worst)  # column by column: numpy's
+            # max over a short last axis is 5x slower
         elif terminal:
             worst[-1] = max(worst[-1], violations(c, x[-1:], u[-1:]).max())
     return worst
