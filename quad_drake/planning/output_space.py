@@ -222,6 +222,9 @@ class OutputSpacePlanner:
         factor = opts.obstacle_factor
         self._obstacle_tau = np.union1d(tau, np.linspace(0.0, 1.0, factor * (len(tau) - 1) + 1))
         self._obstacle_B0 = self.basis.matrices(self._obstacle_tau, 1.0, 0)[0]  # (No, M+1)
+        # d p / d a (No, 3, 4(M+1)): the positions are linear in the coefficients
+        self._obstacle_dp = np.einsum("nk,ij->nikj", self._obstacle_B0, np.eye(4)[:3]).reshape(
+            len(self._obstacle_tau), 3, 4 * self.n_coef)
         lower, upper = self._node_bounds(len(tau))
         self._node_rows = len(lower)
         A0, b0 = self._initial_linear_rows()
@@ -308,27 +311,14 @@ class OutputSpacePlanner:
         x0 = self.problem.start
         scale = self.evaluator.duration ** -np.arange(3.0)
         B = self._start_basis[:3] * scale[:, None]  # (3, M+1): value, d/dt, d²/dt² at t = 0
-        n = self.n_coef * 4
-        rows, rhs = [], []
-
-        def row(order, output, factor=1.0, into=None):
-            r = np.zeros(n) if into is None else into
-            r[output::4] += factor * B[order]
-            return r
-
-        for j in range(3):
-            rows.append(row(0, j)); rhs.append(x0[j])
-            rows.append(row(1, j)); rhs.append(x0[3 + j])
-        rows.append(row(0, 3)); rhs.append(x0[8])
-        rows.append(row(1, 3)); rhs.append(x0[11])
         sf, cf, st, ct = np.sin(x0[6]), np.cos(x0[6]), np.sin(x0[7]), np.cos(x0[7])
-        # -xdd cos θ0 - (g - zdd) sin θ0 = 0
-        r = row(2, 0, -ct)
-        rows.append(row(2, 2, st, into=r)); rhs.append(G * st)
-        # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
-        r = row(2, 1, ct * cf)
-        rows.append(row(2, 2, sf, into=r)); rhs.append(G * sf)
-        return np.array(rows), np.array(rhs)
+        rows = np.zeros((10, self.n_coef, 4))
+        for j in range(4):  # position, velocity (x, y, z), then yaw and yaw rate
+            rows[2 * j, :, j], rows[2 * j + 1, :, j] = B[0], B[1]
+        rows[8, :, 0], rows[8, :, 2] = -ct * B[2], st * B[2]  # -xdd cos θ0 - (g - zdd) sin θ0 = 0
+        rows[9, :, 1], rows[9, :, 2] = ct * cf * B[2], sf * B[2]  # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
+        rhs = np.r_[x0[[0, 3, 1, 4, 2, 5, 8, 11]], G * st, G * sf]
+        return rows.reshape(10, -1), rhs
 
     def _node_bounds(self, n):
         """Bounds of the node rows: state/input boxes, then ``g <= 0`` rows; all tightened by
@@ -367,15 +357,12 @@ class OutputSpacePlanner:
             values.append(g.ravel())
             jacobians.append((np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size))
         if self._obstacles:
-            B0 = self._obstacle_B0
-            positions = np.zeros((len(B0), 12))
-            positions[:, :3] = B0 @ a.reshape(self.n_coef, 4)[:, :3]
+            positions = np.zeros((len(self._obstacle_B0), 12))
+            positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
             for c in self._obstacles:
                 g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                jac = np.zeros((len(B0), c.size, self.n_coef, 4))
-                jac[..., :3] = gx[:, :, None, :3] * B0[:, None, :, None]
                 values.append(g.ravel())
-                jacobians.append(jac.reshape(-1, a.size))
+                jacobians.append((gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size))
         return np.concatenate(values), np.concatenate(jacobians)
 
     # -- solving ---------------------------------------------------------------------------------
