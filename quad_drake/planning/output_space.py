@@ -141,6 +141,8 @@ class _Evaluator:
         self.n_coef = n_coef
         self.tau = np.asarray(tau, dtype=float)
         self._unit = basis.matrices(self.tau, 1.0, 4)  # derivatives w.r.t. tau
+        # d sigma[d, j](t_n) / d a[k, j'] = B[d, n, k] δ(j, j'), as (N, 5·4, (M+1)·4), at T = 1
+        self._unit_dsigma = np.einsum("dnk,ij->ndikj", self._unit, np.eye(4)).reshape(len(self.tau), 20, -1)
         self._key = None
         self.calls = 0
         self.set_duration(1.0)
@@ -150,9 +152,7 @@ class _Evaluator:
         scale = self.duration ** -np.arange(5.0)
         self.B = self._unit * scale[:, None, None]  # (5, N, M+1) time derivatives
         self.t = self.tau * self.duration
-        # d sigma[d, j](t_n) / d a[k, j'] = B[d, n, k] δ(j, j'), as (N, 5·4, (M+1)·4)
-        n = len(self.tau)
-        self._dsigma = np.einsum("dnk,ij->ndikj", self.B, np.eye(4)).reshape(n, 20, 4 * self.n_coef)
+        self._dsigma = self._unit_dsigma * np.repeat(scale, 4)[:, None]
         self._key = None
 
     def sigma(self, a):
