@@ -24,6 +24,7 @@ transcription (coefficients → flat outputs → states, inputs and rows) and th
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 
@@ -175,6 +176,16 @@ class _Evaluator:
         return self._cache
 
 
+@cache
+def _gauss_legendre(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre points and weights on [-1, 1] (read-only; numpy's ``leggauss`` takes
+    0.3 ms, a node refinement builds the program again)."""
+    x, w = np.polynomial.legendre.leggauss(points)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
+
+
 class OutputSpacePlanner:
     """The chapter 3 planner: build once, solve and re-solve (warm start, new start state).
 
@@ -212,7 +223,7 @@ class OutputSpacePlanner:
         self.evaluator = _Evaluator(self.basis, self.n_coef, tau)
         self.evaluator.set_duration(problem.duration)
         self._start_basis = self.basis.matrices(np.zeros(1), 1.0, 4)[:, 0, :]  # (5, M+1) at τ = 0
-        points, weights = np.polynomial.legendre.leggauss(max(2 * len(tau), 32))
+        points, weights = _gauss_legendre(max(2 * len(tau), 32))
         self._quad_velocity = self.basis.matrices((points + 1) / 2, 1.0, 1)[1]
         self._quad_weights = weights / 2
         self._end_basis = self.basis.matrices(np.ones(1), 1.0, 0)[0, 0, :]
@@ -250,11 +261,9 @@ class OutputSpacePlanner:
     def _sparsity(self, n):
         """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
         n_obstacle_rows = len(self._obstacle_tau) * sum(c.size for c in self._obstacles)
-        dense_rows = self._node_rows - n_obstacle_rows
-        position_columns = [k for k in range(n) if k % 4 != 3]
-        pairs = [(r, k) for r in range(dense_rows) for k in range(n)]
-        pairs += [(r, k) for r in range(dense_rows, self._node_rows) for k in position_columns]
-        return pairs
+        used = np.ones((self._node_rows, n), dtype=bool)
+        used[self._node_rows - n_obstacle_rows:, 3::4] = False
+        return list(zip(*(index.tolist() for index in np.nonzero(used))))
 
     def program(self) -> NonlinearProgram:
         """The program of the current nodes (for :func:`~quad_drake.planning.solve.solve_loop`)."""
