@@ -106,7 +106,7 @@ def _check_finite(arrays, what: str):
             )
 
 
-_CONDITIONS = ("", "free fall", "roll", "pitch", "non-finite")
+_CONDITIONS = ("", "free fall", "roll", "pitch", "non-finite", "non-finite")
 """``status`` codes of :func:`_flat_map_nodes`, in the priority order of the checks."""
 
 
@@ -124,11 +124,18 @@ def _flat_map_nodes(s, g, tol, pitch_beyond_90, finite_check, x, u, dx, du, stat
     and their time derivatives by Leibniz (``(v c)'' = v'' c + 2 v' c' + v c''``), with
     ``c' = -D'/D^2``, ``c'' = 2 D'^2/D^3 - D''/D^2``, ``r' = -r a``, ``a = h'/h + U'/U``,
     ``r'' = r (a^2 - a')``. A singular node (free fall, 90° roll, pitch at or past 90° unless
-    ``pitch_beyond_90``, ``u1^2`` overflowing when ``finite_check``) gets its ``status`` code
-    (:data:`_CONDITIONS`) and no values.
+    ``pitch_beyond_90``; with ``finite_check``, ``u1^2`` overflowing (4) or a non-finite input
+    (5)) gets its ``status`` code (:data:`_CONDITIONS`) and no values.
     """
     jacobian = dx.shape[0] > 0
     for n in range(s.shape[2]):
+        if finite_check:
+            for k in range(5):
+                for j in range(4):
+                    if not np.isfinite(s[k, j, n]):
+                        status[n] = 5
+            if status[n]:
+                continue
         qx, qy, qw = -s[2, 0, n], s[2, 1, n], g - s[2, 2, n]
         qxd, qyd, qwd = -s[3, 0, n], s[3, 1, n], -s[3, 2, n]
         qxdd, qydd, qwdd = -s[4, 0, n], s[4, 1, n], -s[4, 2, n]
@@ -214,13 +221,13 @@ def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
     """``(x, u, dx, du)`` (``dx``, ``du`` empty without ``jacobian``) of :func:`_flat_map_nodes`,
     compiled for floats, raising :class:`FlatnessSingularityError` at the first singular node."""
     s, single = _as_sigma(sigma)
-    _check_finite([s], "flat map input")
     n = s.shape[2]
     x, u = np.empty((n, 12), dtype=s.dtype), np.empty((n, 4), dtype=s.dtype)
     shape = n if jacobian else 0
     dx, du = np.zeros((shape, 12, 5, 4), dtype=s.dtype), np.zeros((shape, 4, 5, 4), dtype=s.dtype)
     status = np.zeros(n, dtype=np.int8)
     if s.dtype == object:  # Drake AutoDiffXd scalars: the same function, in Python
+        _check_finite([s], "flat map input")
         _flat_map_nodes(s, float(g), float(tol), bool(pitch_beyond_90), False, x, u, dx, du, status)
     else:
         _compiled_nodes(s, float(g), float(tol), bool(pitch_beyond_90), True, x, u, dx, du, status)
@@ -232,13 +239,21 @@ def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
 
 
 def _raise_singular(s, g, tol, status):
-    """Raise for the first singular node (an overflowing ``u1^2`` first, as a non-finite input)."""
-    overflow = status == 4
-    i = int(np.argmax(overflow if overflow.any() else status > 0))
+    """Raise for the first singular node: a non-finite input first, then an overflowing ``u1^2``,
+    then the singularities."""
+    for code in (5, 4):
+        if (status == code).any():
+            i = int(np.argmax(status == code))
+            break
+    else:
+        i = int(np.argmax(status > 0))
     condition = _CONDITIONS[status[i]]
+    if status[i] == 5:
+        raise FlatnessSingularityError(f"flat map input: non-finite value (NaN or inf) at time index {i}", i,
+                                       condition)
     qx, qy, qw = -s[2, 0, i], s[2, 1, i], g - s[2, 2, i]
     h, u1 = np.hypot(qx, qw), np.sqrt(qx * qx + qy * qy + qw * qw)
-    if condition == "non-finite":
+    if status[i] == 4:
         raise FlatnessSingularityError(
             f"flat map: u1^2 = |(xdd, ydd, g - zdd)|^2 overflows: non-finite value (NaN or inf) at time index {i}",
             i, condition)

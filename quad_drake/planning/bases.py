@@ -161,34 +161,30 @@ def _basis_columns(kind, scaled, tau, factors, out):
     Point by point (compiled: :func:`quad_drake.jit.compiled`): the closed forms of the monomial
     and Taylor bases, the recurrences of the module docstring for Laguerre and Chebyshev."""
     n_d, n_k = out.shape[0], out.shape[2]
-    g = np.zeros((n_d, n_k))  # derivatives w.r.t. the basis argument (τ or s) at one point
-    powers = np.empty(n_k)
     for n in range(tau.size):
         x = tau[n]
-        g[:] = 0.0
-        if kind <= 1:  # monomial, taylor
-            power = 1.0
-            for k in range(n_k):
-                powers[k] = power
-                power = power * x
+        g = out[:, n, :]  # derivatives w.r.t. the basis argument (τ or s), scaled at the end
+        if kind <= 1:  # monomial, taylor: k!/(k-d)! τ^(k-d), τ^(k-d)/(k-d)!
             for d in range(n_d):
+                power = 1.0
                 for k in range(d, n_k):
                     factor = 1.0
                     if kind == 0:
-                        for i in range(k - d + 1, k + 1):  # k! / (k - d)!
+                        for i in range(k - d + 1, k + 1):
                             factor *= i
                     else:
                         for i in range(2, k - d + 1):
                             factor *= i
                         factor = 1.0 / factor
-                    g[d, k] = factor * powers[k - d]
+                    g[d, k] = factor * power
+                    power = power * x
         elif kind == 2:  # laguerre
             g[0, 0] = 1.0
             g[0, 1] = 1.0 - x
             if n_d > 1:
                 g[1, 1] = -1.0
             for k in range(1, n_k - 1):
-                for d in range(n_d - 1, -1, -1):
+                for d in range(n_d):
                     v = (2 * k + 1 - x) * g[d, k] - k * g[d, k - 1]
                     if d > 0:
                         v -= d * g[d - 1, k]
@@ -200,14 +196,14 @@ def _basis_columns(kind, scaled, tau, factors, out):
             if n_d > 1:
                 g[1, 1] = 1.0
             for k in range(1, n_k - 1):
-                for d in range(n_d - 1, -1, -1):
+                for d in range(n_d):
                     v = 2.0 * s * g[d, k] - g[d, k - 1]
                     if d > 0:
                         v += 2.0 * d * g[d - 1, k]
                     g[d, k + 1] = v
-        for d in range(n_d):
+        for d in range(1, n_d):
             for k in range(n_k):
-                out[d, n, k] = g[d, k] * factors[d] if d > 0 else g[d, k]
+                g[d, k] *= factors[d]
     return out
 
 

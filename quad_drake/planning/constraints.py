@@ -127,6 +127,12 @@ def _as_points(a, width: int, what: str) -> np.ndarray:
     return a
 
 
+def _norm3(d) -> np.ndarray:
+    """``|d|`` over the last axis of length 3, summed in numpy's order (its reduction over a
+    short last axis is 2x slower)."""
+    return np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])
+
+
 def _as_positions(p) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     if p.shape[-1:] != (3,):
@@ -386,12 +392,11 @@ class SphereObstacle(ObstacleConstraint):
         self.row_names = ("R - |p - c| <= 0",)
 
     def _g(self, p):
-        d = p - self.centre
-        return self.radius - np.sqrt((d * d).sum(axis=-1))
+        return self.radius - _norm3(p - self.centre)
 
     def _g_grad(self, p):
         d = p - self.centre
-        dist = np.linalg.norm(d, axis=-1)
+        dist = _norm3(d)
         safe = np.where(dist > 0, dist, 1.0)
         grad = np.where((dist > 0)[:, None], -d / safe[:, None], 0.0)
         return self.radius - dist, grad
@@ -399,7 +404,7 @@ class SphereObstacle(ObstacleConstraint):
     def clearance(self, p) -> np.ndarray:
         """``|p - c| - R`` (m) at points ``p`` (..., 3)."""
         p = _as_positions(p)
-        return np.linalg.norm(p - self.centre, axis=-1) - self.radius
+        return _norm3(p - self.centre) - self.radius
 
 
 class BuildingObstacle(ObstacleConstraint):
