@@ -18,6 +18,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from quad_drake.jit import compiled
+
 
 def constant(value, n: int) -> np.ndarray:
     """A jet of ``value`` with a zero gradient in ``n`` variables."""
@@ -133,17 +135,62 @@ def time_derivatives(p, lam):
     """Jets of the time derivatives 0..4 (1+n, 5, ...) from plain τ-derivative jets ``p``
     (1+n, 5, ...) and ``λ, λ′, λ″, λ‴`` (1+n, 4, ...) by the closed forms of eq. 5.16–5.18 and
     the 4th order (the tests derive them independently by applying ``d/dt = λ d/dτ`` to
-    truncated Taylor series)."""
-    l0, l1, l2, l3 = (lam[:, k] for k in range(4))
-    x1, x2, x3, x4 = (p[:, k] for k in range(1, 5))
-    a, b = mul(l0, l0), mul(l0, l1)  # λ², λλ′
-    c, d, e, f = mul(a, l0), mul(a, l1), mul(a, l2), mul(b, l1)  # λ³, λ²λ′, λ²λ″, λλ′²
-    g, h, i, j = mul(a, a), mul(c, l1), mul(b, b), mul(c, l2)  # λ⁴, λ³λ′, λ²λ′², λ³λ″
-    k, m, q = mul(f, l1), mul(d, l2), mul(c, l3)  # λλ′³, λ²λ′λ″, λ³λ‴
-    return np.stack([
-        p[:, 0],
-        mul(l0, x1),
-        mul(a, x2) + mul(b, x1),
-        mul(c, x3) + 3.0 * mul(d, x2) + mul(e + f, x1),
-        mul(g, x4) + 6.0 * mul(h, x3) + mul(7.0 * i + 4.0 * j, x2) + mul(k + 4.0 * m + q, x1),
-    ], axis=1)
+    truncated Taylor series). The trailing axes broadcast; one compiled pass over them
+    (:func:`_time_derivative_columns`)."""
+    p, lam = np.asarray(p, dtype=float), np.asarray(lam, dtype=float)
+    jet = max(p.shape[0], lam.shape[0])
+    trailing = np.broadcast_shapes(p.shape[2:], lam.shape[2:])
+    columns = [np.ascontiguousarray(np.broadcast_to(a, (jet, a.shape[1]) + trailing)).reshape(jet, a.shape[1], -1)
+               for a in (p, lam)]
+    out = np.empty((jet, 5, columns[0].shape[2]))
+    _columns(*columns, out)
+    return out.reshape((jet, 5) + trailing)
+
+
+_LAMBDA_PRODUCTS = ((4, 0, 0), (5, 0, 1),  # λ², λλ′
+                    (6, 4, 0), (7, 4, 1), (8, 4, 2), (9, 5, 1),  # λ³, λ²λ′, λ²λ″, λλ′²
+                    (10, 4, 4), (11, 6, 1), (12, 5, 5), (13, 6, 2),  # λ⁴, λ³λ′, λ²λ′², λ³λ″
+                    (14, 9, 1), (15, 7, 2), (16, 6, 3))  # λλ′³, λ²λ′λ″, λ³λ‴
+"""``(row, left, right)``: row = left · right of the table of λ jets (rows 0–3: λ … λ‴)."""
+_ORDER_PRODUCTS = ((0, 1), (4, 2), (5, 1), (6, 3), (7, 2), (17, 1), (10, 4), (11, 3), (18, 2), (19, 1))
+"""``(row of the λ table, τ-derivative order)`` of the ten products the closed forms sum."""
+
+
+def _time_derivative_columns(p, lam, out):
+    """:func:`time_derivatives` column by column: ``p`` (1+n, 5, M), ``lam`` (1+n, 4, M) into
+    ``out`` (1+n, 5, M), with the products of :func:`mul` (``a b`` and ``a ∇b + b ∇a``) and the
+    sums in the order of the closed forms::
+
+        x′ = λ x₁,   x″ = λ² x₂ + λλ′ x₁,   x‴ = λ³ x₃ + 3 λ²λ′ x₂ + (λ²λ″ + λλ′²) x₁,
+        x⁗ = λ⁴ x₄ + 6 λ³λ′ x₃ + (7 λ²λ′² + 4 λ³λ″) x₂ + (λλ′³ + 4 λ²λ′λ″ + λ³λ‴) x₁
+    """
+    n, m = p.shape[0], p.shape[2]
+    table = np.empty((20, n))
+    t = np.empty((10, n))
+    for col in range(m):
+        for r in range(4):
+            for v in range(n):
+                table[r, v] = lam[v, r, col]
+        for row, a, b in _LAMBDA_PRODUCTS:
+            table[row, 0] = table[a, 0] * table[b, 0]
+            for v in range(1, n):
+                table[row, v] = table[a, 0] * table[b, v] + table[a, v] * table[b, 0]
+        for v in range(n):
+            table[17, v] = table[8, v] + table[9, v]
+            table[18, v] = 7.0 * table[12, v] + 4.0 * table[13, v]
+            table[19, v] = table[14, v] + 4.0 * table[15, v] + table[16, v]
+        for r, (a, order) in enumerate(_ORDER_PRODUCTS):
+            x0 = p[0, order, col]
+            t[r, 0] = table[a, 0] * x0
+            for v in range(1, n):
+                t[r, v] = table[a, 0] * p[v, order, col] + table[a, v] * x0
+        for v in range(n):
+            out[v, 0, col] = p[v, 0, col]
+            out[v, 1, col] = t[0, v]
+            out[v, 2, col] = t[1, v] + t[2, v]
+            out[v, 3, col] = t[3, v] + 3.0 * t[4, v] + t[5, v]
+            out[v, 4, col] = t[6, v] + 6.0 * t[7, v] + t[8, v] + t[9, v]
+    return out
+
+
+_columns = compiled(_time_derivative_columns)
