@@ -114,8 +114,9 @@ def _flat_map_nodes(s, g, tol, pitch_beyond_90, finite_check, x, u, dx, du, stat
     """The flat map (and, when ``dx`` has the N points, its Jacobian) node by node, into
     ``x`` (N, 12), ``u`` (N, 4), ``dx`` (N, 12, 5, 4), ``du`` (N, 4, 5, 4) (zeroed by the caller).
 
-    One source for two routes: compiled by numba for float arrays (:func:`quad_drake.jit.compiled`), run as this
-    Python function on arrays of Drake AutoDiffXd scalars (the gradient study). With
+    One source for two routes: compiled by numba for float arrays
+    (:func:`quad_drake.jit.compiled`), run as this Python function on arrays of Drake AutoDiffXd
+    scalars (the gradient study). With
     ``q = (-xdd, ydd, g - zdd)``, ``D = h^2 = qx^2 + qw^2``, ``U = u1^2 = D + qy^2``::
 
         theta: d theta/dq = v c,  v = (qw, 0, -qx),      c = 1/D
