@@ -252,12 +252,12 @@ def _raise_singular(s, g, tol, status):
     if status[i] == 5:
         raise FlatnessSingularityError(f"flat map input: non-finite value (NaN or inf) at time index {i}", i,
                                        condition)
-    qx, qy, qw = -s[2, 0, i], s[2, 1, i], g - s[2, 2, i]
-    h, u1 = np.hypot(qx, qw), np.sqrt(qx * qx + qy * qy + qw * qw)
     if status[i] == 4:
         raise FlatnessSingularityError(
             f"flat map: u1^2 = |(xdd, ydd, g - zdd)|^2 overflows: non-finite value (NaN or inf) at time index {i}",
             i, condition)
+    qx, qy, qw = -s[2, 0, i], s[2, 1, i], g - s[2, 2, i]
+    h, u1 = np.hypot(qx, qw), np.sqrt(qx * qx + qy * qy + qw * qw)
     if condition == "free fall":
         message = (f"free fall: u1 = ||(xdd, ydd, g - zdd)|| = {u1:.3g} m/s^2 < {tol:g} "
                    "(thrust must stay positive, eq. 3.6/3.33)")
