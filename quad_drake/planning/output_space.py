@@ -24,6 +24,7 @@ transcription (coefficients → flat outputs → states, inputs and rows) and th
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cache
 
 import numpy as np
 
@@ -131,8 +132,9 @@ class OutputSpaceResult(PlanResult):
 class _Evaluator:
     """States, inputs and their Jacobians w.r.t. the coefficients at the nodes, cached per point.
 
-    ``Jx`` (N, 12, 4(M+1)) and ``Ju`` (N, 4, 4(M+1)) chain the flat map's Jacobian with the
-    basis derivatives once per evaluation; every constraint then needs one batched matmul.
+    ``J`` (N, 16, 4(M+1)) stacks ``dx/da`` and ``du/da``: the flat map's Jacobian times
+    ``d sigma / da`` (constant per node set and duration), one batched matmul per evaluation;
+    every constraint then needs one more.
     """
 
     def __init__(self, basis, n_coef, tau):
@@ -140,6 +142,8 @@ class _Evaluator:
         self.n_coef = n_coef
         self.tau = np.asarray(tau, dtype=float)
         self._unit = basis.matrices(self.tau, 1.0, 4)  # derivatives w.r.t. tau
+        # d sigma[d, j](t_n) / d a[k, j'] = B[d, n, k] δ(j, j'), as (N, 5·4, (M+1)·4), at T = 1
+        self._unit_dsigma = np.einsum("dnk,ij->ndikj", self._unit, np.eye(4)).reshape(len(self.tau), 20, -1)
         self._key = None
         self.calls = 0
         self.set_duration(1.0)
@@ -149,13 +153,14 @@ class _Evaluator:
         scale = self.duration ** -np.arange(5.0)
         self.B = self._unit * scale[:, None, None]  # (5, N, M+1) time derivatives
         self.t = self.tau * self.duration
+        self._dsigma = self._unit_dsigma * np.repeat(scale, 4)[:, None]
         self._key = None
 
     def sigma(self, a):
-        return np.einsum("dnk,kj->djn", self.B, a.reshape(self.n_coef, 4))
+        return (self.B @ a.reshape(self.n_coef, 4)).transpose(0, 2, 1)
 
     def evaluate(self, a):
-        """``(x, u, Jx, Ju)`` at the nodes, or None at a degenerate point (zero thrust, 90° roll)."""
+        """``(x, u, J)`` at the nodes, or None at a degenerate point (zero thrust, 90° roll)."""
         key = a.tobytes()
         if key != self._key:
             self.calls += 1
@@ -166,10 +171,19 @@ class _Evaluator:
                 self._cache = None
             else:
                 n = len(self.tau)
-                Jx = np.einsum("nidj,dnk->nikj", dx, self.B).reshape(n, 12, -1)
-                Ju = np.einsum("nidj,dnk->nikj", du, self.B).reshape(n, 4, -1)
-                self._cache = (x, u, Jx, Ju)
+                J = np.concatenate([dx.reshape(n, 12, 20), du.reshape(n, 4, 20)], axis=1) @ self._dsigma
+                self._cache = (x, u, J)
         return self._cache
+
+
+@cache
+def _gauss_legendre(points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Legendre points and weights on [-1, 1] (read-only; numpy's ``leggauss`` takes
+    0.3 ms, a node refinement builds the program again)."""
+    x, w = np.polynomial.legendre.leggauss(points)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
 
 
 class OutputSpacePlanner:
@@ -188,6 +202,7 @@ class OutputSpacePlanner:
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
+        self._bounded_index = [index + (12 if which == "u" else 0) for which, index, _, _ in self._bounded]
         self._base_tau = np.linspace(0.0, 1.0, options.nodes)
         self._build(self._base_tau)
 
@@ -208,7 +223,7 @@ class OutputSpacePlanner:
         self.evaluator = _Evaluator(self.basis, self.n_coef, tau)
         self.evaluator.set_duration(problem.duration)
         self._start_basis = self.basis.matrices(np.zeros(1), 1.0, 4)[:, 0, :]  # (5, M+1) at τ = 0
-        points, weights = np.polynomial.legendre.leggauss(max(2 * len(tau), 32))
+        points, weights = _gauss_legendre(max(2 * len(tau), 32))
         self._quad_velocity = self.basis.matrices((points + 1) / 2, 1.0, 1)[1]
         self._quad_weights = weights / 2
         self._end_basis = self.basis.matrices(np.ones(1), 1.0, 0)[0, 0, :]
@@ -218,6 +233,9 @@ class OutputSpacePlanner:
         factor = opts.obstacle_factor
         self._obstacle_tau = np.union1d(tau, np.linspace(0.0, 1.0, factor * (len(tau) - 1) + 1))
         self._obstacle_B0 = self.basis.matrices(self._obstacle_tau, 1.0, 0)[0]  # (No, M+1)
+        # d p / d a (No, 3, 4(M+1)): the positions are linear in the coefficients
+        self._obstacle_dp = np.einsum("nk,ij->nikj", self._obstacle_B0, np.eye(4)[:3]).reshape(
+            len(self._obstacle_tau), 3, 4 * self.n_coef)
         lower, upper = self._node_bounds(len(tau))
         self._node_rows = len(lower)
         A0, b0 = self._initial_linear_rows()
@@ -243,11 +261,9 @@ class OutputSpacePlanner:
     def _sparsity(self, n):
         """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
         n_obstacle_rows = len(self._obstacle_tau) * sum(c.size for c in self._obstacles)
-        dense_rows = self._node_rows - n_obstacle_rows
-        position_columns = [k for k in range(n) if k % 4 != 3]
-        pairs = [(r, k) for r in range(dense_rows) for k in range(n)]
-        pairs += [(r, k) for r in range(dense_rows, self._node_rows) for k in position_columns]
-        return pairs
+        used = np.ones((self._node_rows, n), dtype=bool)
+        used[self._node_rows - n_obstacle_rows:, 3::4] = False
+        return list(zip(*(index.tolist() for index in np.nonzero(used))))
 
     def program(self) -> NonlinearProgram:
         """The program of the current nodes (for :func:`~quad_drake.planning.solve.solve_loop`)."""
@@ -291,12 +307,10 @@ class OutputSpacePlanner:
         speed = np.sqrt((pv * v).sum(axis=1) + opts.speed_smoothing**2)
         # d²/dv² sqrt(vᵀPv + ε²) = P/s - (Pv)(Pv)ᵀ/s³ at each point, weighted by the quadrature
         w = self._quad_weights / speed
+        c = -(w / speed**2) * pv.T[:, None, :] * pv.T[None, :, :]  # (3, 3, Q)
+        c += np.eye(3)[:, :, None] * (w * weights[:, None])[:, None, :]
         hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
-        for j in range(3):
-            for i in range(j, 3):
-                c = -w * pv[:, j] * pv[:, i] / speed**2 + (w * weights[j] if i == j else 0.0)
-                hessian[:, j, :, i] = block = (B1.T * c) @ B1
-                hessian[:, i, :, j] = block.T
+        hessian[:, :3, :, :3] = ((B1.T * c[:, :, None, :]) @ B1).transpose(2, 0, 3, 1)  # the (3, 3) blocks
         return hessian.reshape(self.n_coef * 4, self.n_coef * 4)
 
     def _initial_linear_rows(self):
@@ -306,27 +320,14 @@ class OutputSpacePlanner:
         x0 = self.problem.start
         scale = self.evaluator.duration ** -np.arange(3.0)
         B = self._start_basis[:3] * scale[:, None]  # (3, M+1): value, d/dt, d²/dt² at t = 0
-        n = self.n_coef * 4
-        rows, rhs = [], []
-
-        def row(order, output, factor=1.0, into=None):
-            r = np.zeros(n) if into is None else into
-            r[output::4] += factor * B[order]
-            return r
-
-        for j in range(3):
-            rows.append(row(0, j)); rhs.append(x0[j])
-            rows.append(row(1, j)); rhs.append(x0[3 + j])
-        rows.append(row(0, 3)); rhs.append(x0[8])
-        rows.append(row(1, 3)); rhs.append(x0[11])
         sf, cf, st, ct = np.sin(x0[6]), np.cos(x0[6]), np.sin(x0[7]), np.cos(x0[7])
-        # -xdd cos θ0 - (g - zdd) sin θ0 = 0
-        r = row(2, 0, -ct)
-        rows.append(row(2, 2, st, into=r)); rhs.append(G * st)
-        # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
-        r = row(2, 1, ct * cf)
-        rows.append(row(2, 2, sf, into=r)); rhs.append(G * sf)
-        return np.array(rows), np.array(rhs)
+        rows = np.zeros((10, self.n_coef, 4))
+        for j in range(4):  # position, velocity (x, y, z), then yaw and yaw rate
+            rows[2 * j, :, j], rows[2 * j + 1, :, j] = B[0], B[1]
+        rows[8, :, 0], rows[8, :, 2] = -ct * B[2], st * B[2]  # -xdd cos θ0 - (g - zdd) sin θ0 = 0
+        rows[9, :, 1], rows[9, :, 2] = ct * cf * B[2], sf * B[2]  # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
+        rhs = np.r_[x0[[0, 3, 1, 4, 2, 5, 8, 11]], G * st, G * sf]
+        return rows.reshape(10, -1), rhs
 
     def _node_bounds(self, n):
         """Bounds of the node rows: state/input boxes, then ``g <= 0`` rows; all tightened by
@@ -354,28 +355,24 @@ class OutputSpacePlanner:
         cached = self.evaluator.evaluate(a)
         if cached is None:  # a degenerate iterate (zero thrust or 90° roll): push back hard
             return np.full(self._node_rows, 1e3), np.zeros((self._node_rows, a.size))
-        x, u, Jx, Ju = cached
-        values = [x[0, 9:11] - self.problem.start[9:11]]  # eq. 3.29's nonlinear rows (node 0 is t = 0)
-        jacobians = [Jx[0, 9:11]]
-        for which, index, _, _ in self._bounded:
-            values.append((x if which == "x" else u)[:, index])
-            jacobians.append((Jx if which == "x" else Ju)[:, index, :])
+        x, u, J = cached
+        xu = np.concatenate([x, u], axis=1)
+        index = self._bounded_index
+        values = [x[0, 9:11] - self.problem.start[9:11],  # eq. 3.29's nonlinear rows (node 0 is t = 0)
+                  xu[:, index].T.ravel()]  # the bounded states and inputs, node by node
+        jacobians = [J[0, 9:11], J[:, index].transpose(1, 0, 2).reshape(-1, a.size)]
         for c in self._general:
             g, gx, gu = c.jacobian(x, u)
-            jac = gx @ Jx if not c.uses_input else gx @ Jx + gu @ Ju
             values.append(g.ravel())
-            jacobians.append(jac.reshape(-1, a.size))
+            jacobians.append((np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size))
         if self._obstacles:
-            B0 = self._obstacle_B0
-            positions = np.zeros((len(B0), 12))
-            positions[:, :3] = B0 @ a.reshape(self.n_coef, 4)[:, :3]
+            positions = np.zeros((len(self._obstacle_B0), 12))
+            positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
             for c in self._obstacles:
                 g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                jac = np.zeros((len(B0), c.size, self.n_coef, 4))
-                jac[..., :3] = np.einsum("nmj,nk->nmkj", gx[:, :, :3], B0)
                 values.append(g.ravel())
-                jacobians.append(jac.reshape(-1, a.size))
-        return np.concatenate(values), np.vstack(jacobians)
+                jacobians.append((gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size))
+        return np.concatenate(values), np.concatenate(jacobians)
 
     # -- solving ---------------------------------------------------------------------------------
     def solve(self, initial_guess=None) -> OutputSpaceResult:
