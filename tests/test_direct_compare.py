@@ -65,6 +65,16 @@ def test_summary_table_and_files(rows, tmp_path):
     assert len(data["rows"]) == len(rows) and "summary" in data
 
 
+def test_a_comparison_without_poor_guesses_writes_dashes_not_nan(rows, tmp_path):
+    """No poor guesses: the rates are NaN in the summary, None in the JSON, ``—`` in the markdown
+    (the .md is rendered from the JSON by the one report writer)."""
+    defaults = [r for r in rows if r["kind"] == "default"]
+    md, js = write_comparison(tmp_path / "none", rows=defaults)
+    assert json.loads(js.read_text())["summary"]["per_planner"]["ii-b/direct"]["poor_success_rate"] is None
+    text = md.read_text()
+    assert "nan" not in text and "| ii-b | direct | — | — |" in text
+
+
 def test_poor_guesses_are_seeded_and_differ_from_the_default():
     planner = DirectMethodPlanner(missions.load("ii-b"))
     a = direct_poor_guess(planner, np.random.default_rng(3))

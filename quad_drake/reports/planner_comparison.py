@@ -43,17 +43,19 @@ from __future__ import annotations
 import math
 import statistics
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from quad_drake import missions as _missions
-from quad_drake.atomic import write_atomic, write_json_atomic
 from quad_drake.planning.direct.planner import DirectMethodPlanner, DirectOptions
 from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
+from quad_drake.reports import Record, write_report_files
 
-__all__ = ["DEFAULT_MISSIONS", "compare_planners", "markdown_table", "summarise", "write_comparison"]
+__all__ = ["DEFAULT_MISSIONS", "PlannerComparison", "compare_planners", "markdown_table", "summarise",
+           "write_comparison"]
 
 DEFAULT_MISSIONS = ("i-min-time", "ii-b", "iii-b")
 JERK_FACTOR = (-2.0, 3.0)
@@ -219,6 +221,15 @@ def summarise(rows) -> dict:
             "claim_holds": bool(holds) and all(holds), "claim_holds_on": sum(holds), "missions": len(holds)}
 
 
+def _share(value) -> str:
+    """A rate as a percentage; ``—`` where there is none (no poor guesses: NaN, or None in JSON)."""
+    return "—" if value is None or not math.isfinite(value) else f"{value:.0%}"
+
+
+def _number(value, fmt: str) -> str:
+    return "—" if value is None or not math.isfinite(value) else format(value, fmt)
+
+
 def markdown_table(rows, summary: dict | None = None) -> str:
     """The rows (and the summary, if given) as markdown."""
     lines = [("| mission | planner | guess | success | from guess | evaluations | refinements | cost | t_f (s) "
@@ -231,10 +242,10 @@ def markdown_table(rows, summary: dict | None = None) -> str:
         lines += ["", ("| mission | planner | poor: success | poor: from guess | evals default → poor (median) "
                        "| time poor / default | max cost gap (rel.) |"), "|---|---|---:|---:|---:|---:|---:|"]
         for s in summary["per_planner"].values():
-            lines.append(f"| {s['mission']} | {s['planner']} | {s['poor_success_rate']:.0%} "
-                         f"| {s['poor_from_guess_rate']:.0%} | {s['default_evaluations']} → "
-                         f"{s['poor_median_evaluations']:g} | {s['poor_time_ratio']:.2f} "
-                         f"| {s['poor_max_cost_gap']:.3g} |")
+            lines.append(f"| {s['mission']} | {s['planner']} | {_share(s['poor_success_rate'])} "
+                         f"| {_share(s['poor_from_guess_rate'])} | {s['default_evaluations']} → "
+                         f"{_number(s['poor_median_evaluations'], 'g')} | {_number(s['poor_time_ratio'], '.2f')} "
+                         f"| {_number(s['poor_max_cost_gap'], '.3g')} |")
         lines += ["", (f"Thesis claim (direct method converges better and depends less on the guess) holds on "
                        f"{summary['claim_holds_on']} of {summary['missions']} missions: "
                        f"{'yes' if summary['claim_holds'] else 'NO'}.")]
@@ -245,22 +256,25 @@ def markdown_table(rows, summary: dict | None = None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _finite(value):
-    """NaN/inf → None, recursively (strict JSON)."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+@dataclass(frozen=True)
+class PlannerComparison(Record):
+    """The comparison as written: the settings it ran with, its rows (:func:`compare_planners`)
+    and their :func:`summarise`."""
+
+    settings: dict
+    rows: tuple[dict, ...]
+    summary: dict
+
+    def markdown(self) -> str:
+        return "# Direct method vs output-space planner\n\n" + markdown_table(self.rows, self.summary)
 
 
 def write_comparison(out: Path, rows: list[dict] | None = None, **kwargs) -> tuple[Path, Path]:
     """Write the comparison as ``<out>.md`` (markdown tables and the verdict) and ``<out>.json``
-    (settings, rows, summary) — ``out`` a file name, any suffix dropped, or a directory (then
-    ``direct_vs_output_space.{md,json}`` in it). ``rows``: from an earlier
-    :func:`compare_planners`, else it runs with ``kwargs``. Returns the two paths."""
+    (settings, rows, summary) through :func:`~quad_drake.reports.write_report_files` — ``out`` a
+    file name, any suffix dropped, or a directory (then ``direct_vs_output_space.{md,json}`` in
+    it). ``rows``: from an earlier :func:`compare_planners`, else it runs with ``kwargs``.
+    Returns the two paths."""
     out = Path(out)
     if out.suffix in (".md", ".json"):
         stem = out.with_suffix("")
@@ -270,16 +284,8 @@ def write_comparison(out: Path, rows: list[dict] | None = None, **kwargs) -> tup
         stem = out.with_suffix("")
     if rows is None:
         rows = compare_planners(**kwargs)
-    summary = summarise(rows)
-    text = markdown_table(rows, summary)
-    md = stem.with_suffix(".md")
     settings = {k: (list(v) if isinstance(v, tuple) else v) for k, v in kwargs.items()
                 if isinstance(v, (int, float, str, tuple, list))}
-
-    def write_md(tmp):
-        Path(tmp).write_text("# Direct method vs output-space planner\n\n" + text, encoding="utf-8")
-
-    write_atomic(md, write_md)
-    js = write_json_atomic(stem.with_suffix(".json"),
-                           _finite({"settings": settings, "rows": rows, "summary": summary}), indent=2)
-    return md, js
+    report = PlannerComparison(settings, tuple(rows), summarise(rows))
+    md = write_report_files(stem.parent, stem.name, report)
+    return md, stem.with_suffix(".json")
