@@ -156,11 +156,12 @@ def headline(rows: list[FlightRow], period_s: float | None = None) -> list[str]:
     ticks = [s[1] for r in flown if r.controller == "mbpc" for s in r.flown.solves]
     if ticks:
         period = period_s if period_s is not None else OnlineConfig().mbpc_period_s
-        late = np.mean(np.array(ticks) > period)
-        verdict = "could not have run in real time" if late > 0 else "it kept its period on this machine"
-        out.append(f"- {100 * late:.0f} % of MBPC's {len(ticks)} solves took longer than its {1e3 * period:.0f} ms period "
-                   f"(median {1e3 * np.median(ticks):.0f} ms, largest {1e3 * np.max(ticks):.0f} ms): "
-                   + (f"on this machine it {verdict}." if late > 0 else f"{verdict}."))
+        late = int(np.sum(np.array(ticks) > period))
+        share = f" ({100 * late / len(ticks):.1f} %)" if late else ""
+        verdict = ("on this machine it could not have kept its period every time" if late
+                   else "it kept its period on this machine")
+        out.append(f"- {late} of MBPC's {len(ticks)} solves{share} took longer than its {1e3 * period:.0f} ms period "
+                   f"(median {1e3 * np.median(ticks):.0f} ms, largest {1e3 * np.max(ticks):.0f} ms): {verdict}.")
         others = [(r.mission, s[0], s[1]) for r in flown if r.controller == "combined" for s in r.flown.solves]
         slow = [o for o in others if o[2] > period]
         if slow:
