@@ -3,6 +3,9 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 # pytest workers: one per core (pytest-xdist); `make test WORKERS=0` runs in one process
 WORKERS ?= auto
+# one BLAS thread per test process: the workers already fill the cores (two BLAS threads per
+# worker on 2 cores made the eigenvalue-heavy tests ~25 % slower)
+SINGLE_BLAS := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 
 .PHONY: demo test test-slow bench diagrams clean
 
@@ -19,10 +22,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -q -n $(WORKERS) --dist worksteal --durations=15
+	$(SINGLE_BLAS) $(PY) -m pytest -q -n $(WORKERS) --dist worksteal --durations=15
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -n $(WORKERS) -m slow --durations=15
+	$(SINGLE_BLAS) $(PY) -m pytest -q -n $(WORKERS) -m slow --durations=15
 
 bench: $(STAMP)
 	$(VENV)/bin/quad-drake bench

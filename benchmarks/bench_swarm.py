@@ -4,9 +4,9 @@
   full-model vehicles, each the combined controller with the direct consequence measurement,
   5 steps, 50 s simulated, the default law (exact centre, Ando's constraint): ≤ 10 s wall. Its
   ratio to ``sim_drake_cpp_15s`` is reported beside it.
-* ``swarm_scaling_5`` / ``_10`` / ``_20``: the swarm diagram of N vehicles (on a lattice 8 m apart,
+* ``swarm_scaling_5`` / ``_10`` / ``_20`` / ``_50``: the swarm diagram of N vehicles (on a lattice 8 m apart,
   one connected group) flying one 10 s step: the cost per vehicle (``per_vehicle_s``) must not
-  grow with N — at most 1.25× the 5-vehicle swarm's for 10 and 20 — so the swarm's cost grows at
+  grow with N — at most 1.25× the 5-vehicle swarm's for 10, 20 and 50 (issue 21) — so the swarm's cost grows at
   most linearly with its size.
 """
 
@@ -24,7 +24,7 @@ from quad_drake.rendezvous_flight import fly_rendezvous
 from quad_drake.simulation import flight_simulator
 
 CASE_1 = missions.load("rendezvous-1")
-SCALING = (5, 10, 20)
+SCALING = (5, 10, 20, 50)
 PER_VEHICLE_GROWTH = 1.25
 LATTICE_M = 8.0
 
