@@ -357,6 +357,18 @@ def _hermite(n_start, n_end, n_free):
     return Mb, Mf
 
 
+@dataclass(frozen=True)
+class RowBlock:
+    """One named block of the direct method's constraint rows at a node set: its place in the
+    rows (``rows``) and its bounds, ``lower <= g[rows] <= upper``. :meth:`DirectMethodPlanner._rows`
+    fills the blocks by name, so rows and bounds cannot fall out of step."""
+
+    name: str
+    rows: slice
+    lower: np.ndarray
+    upper: np.ndarray
+
+
 @dataclass
 class _Structure:
     """Everything that depends only on (order, speed_free, rest ends, nodes, grids)."""
@@ -502,6 +514,7 @@ class DirectMethodPlanner:
             self.scale[self.i_speed] = 10.0
         else:
             self.scale[self.i_speed] = 1.0 / self.expected_time() if self.arrival > 0 else 1.0
+        self.blocks = self._row_blocks()
         self._program = None
 
     def expected_time(self, speed: float | None = None) -> float:
@@ -676,25 +689,23 @@ class DirectMethodPlanner:
         return (1.0 - self.w) * jets.div(path, tf) + time_term
 
     def _rows(self, ev):
-        """Constraint values and Jacobians (rows, n) — the order matches :meth:`_bounds`."""
+        """Constraint values and Jacobians (rows, n), block by block of :attr:`blocks`."""
         S = self.S
         x, u, Jx, Ju = ev["x"], ev["u"], ev["Jx"], ev["Ju"]
-        vals, jacs = [], []
+        filled = {}
         for which, index, _, _ in self.bounded:
-            vals.append((x if which == "x" else u)[:, index])
-            jacs.append((Jx if which == "x" else Ju)[:, index, :])
-        for c in self.general:
+            filled[f"{which}[{index}]"] = ((x if which == "x" else u)[:, index],
+                                           (Jx if which == "x" else Ju)[:, index, :])
+        for k, c in enumerate(self.general):
             g, gx, gu = c.jacobian(x, u)
-            jacs.append((gx @ Jx + gu @ Ju).reshape(-1, self.n_var))
-            vals.append(g.ravel())
+            filled[f"general {k}"] = g.ravel(), (gx @ Jx + gu @ Ju).reshape(-1, self.n_var)
         if self.obstacles:
             pos = S.Fp @ ev["C"][:, :, :3]
             p12 = np.zeros((pos.shape[1], 12))
             p12[:, :3] = pos[0]
-            for c in self.obstacles:
+            for k, c in enumerate(self.obstacles):
                 g, gx, _ = c.jacobian(p12, None)
-                vals.append(g.ravel())
-                jacs.append(np.einsum("fmj,gfj->fmg", gx[:, :, :3], pos[1:]).reshape(-1, self.n_var))
+                filled[f"obstacle {k}"] = g.ravel(), np.einsum("fmj,gfj->fmg", gx[:, :, :3], pos[1:]).reshape(-1, self.n_var)
         vt = ev["Vt"] @ S.Pv.T  # V > 0 (low degree: a few points suffice), |Q| > 0 at the nodes
         q = S.Pq @ ev["Q"]
         qq = sum(jets.square(q[..., j]) for j in range(3))
@@ -705,32 +716,50 @@ class DirectMethodPlanner:
         # 10⁻³ on mission iii-retarget (docs/decisions.md)
         qs = max(self.distance, 0.1) ** 2
         tangent = -jets.div(qq, qq + np.eye(1 + self.n_var)[0][:, None] * qs)
-        for jet in (-vt, tangent):
-            vals.append(jet[0])
-            jacs.append(jet[1:].T)
-        vals.append(ev["t"][:1, -1])
-        jacs.append(ev["t"][1:, -1][None, :])
+        filled["speed > 0"] = -vt[0], -vt[1:].T
+        filled["|Q| > 0"] = tangent[0], tangent[1:].T
+        filled["t_f <= duration"] = ev["t"][:1, -1], ev["t"][1:, -1][None, :]
+        vals, jacs = [], []
+        for block in self.blocks:
+            value, jacobian = filled.pop(block.name)
+            if len(value) != block.rows.stop - block.rows.start:
+                raise AssertionError(f"row block {block.name!r}: {len(value)} rows, its bounds have "
+                                     f"{block.rows.stop - block.rows.start}")
+            vals.append(value)
+            jacs.append(jacobian)
+        if filled:
+            raise AssertionError(f"rows without bounds: {', '.join(filled)}")
         return np.concatenate(vals), np.vstack(jacs)
 
-    def _bounds(self):
+    def _row_blocks(self) -> tuple[RowBlock, ...]:
+        """The constraint rows of the current nodes, block by block, with their bounds: input
+        and tilt limits (two-sided, at the nodes), the general constraints and the obstacles
+        (``g <= 0``, the obstacles on the fine grid), V > 0, |Q| > 0 and ``t_f`` within the
+        time budget."""
         o, S = self.options, self.S
-        lb, ub = [], []
+        blocks = []
         # at node 0 a measured (moving) state is what it is; its inputs still depend on the snap,
         # which is free, so they keep their limits (without the margin)
         free_state = np.inf if self.start.moving else 0.0
-        for which, _, lo, hi in self.bounded:
+
+        def add(name, lower, upper):
+            start = blocks[-1].rows.stop if blocks else 0
+            upper = np.asarray(upper, dtype=float).ravel()
+            lower = np.full(len(upper), -np.inf) if lower is None else np.asarray(lower, dtype=float).ravel()
+            blocks.append(RowBlock(name, slice(start, start + len(upper)), lower, upper))
+
+        for which, index, lo, hi in self.bounded:
             m = o.margin * (hi - lo)
             rows_lo, rows_hi = np.full(self.nodes, lo + m), np.full(self.nodes, hi - m)
             free = free_state if which == "x" else 0.0
             rows_lo[0], rows_hi[0] = lo - free, hi + free
-            lb.append(rows_lo)
-            ub.append(rows_hi)
-        for c in self.general:
+            add(f"{which}[{index}]", rows_lo, rows_hi)
+        for k, c in enumerate(self.general):
             rows = np.full((self.nodes, c.size), -o.margin)
             rows[0] = 0.0 if c.uses_input else free_state
-            ub.append(rows.ravel())
+            add(f"general {k}", None, rows)
         sf = S.s_fine
-        for c in self.obstacles:
+        for k, c in enumerate(self.obstacles):
             # An end on an obstacle's boundary (mission iii's ground, a shaft's floor) leaves it
             # like s³ at rest (P′ = P″ = 0): the margin ramps in over the first/last 20 % there.
             ramp = np.ones_like(sf)
@@ -741,12 +770,15 @@ class DirectMethodPlanner:
                     ramp = np.minimum(ramp, np.minimum(1.0, dist / 0.2) ** 3)
             rows = np.repeat((-o.obstacle_margin * ramp)[:, None], c.size, axis=1)
             rows[[0, -1]] = np.inf  # the ends' positions are boundary conditions, not variables
-            ub.append(rows.ravel())
-        ub += [np.full(len(S.Pv), -1e-6), np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)),
-               [self.problem.duration]]
-        ub = np.concatenate(ub)
-        lb = np.concatenate(lb + [np.full(len(ub) - sum(map(len, lb)), -np.inf)])
-        return lb, ub
+            add(f"obstacle {k}", None, rows)
+        add("speed > 0", None, np.full(len(S.Pv), -1e-6))
+        add("|Q| > 0", None, np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)))
+        add("t_f <= duration", None, [self.problem.duration])
+        return tuple(blocks)
+
+    def _bounds(self):
+        """``(lower, upper)`` of every row, in :attr:`blocks` order."""
+        return (np.concatenate([b.lower for b in self.blocks]), np.concatenate([b.upper for b in self.blocks]))
 
     def evaluate(self, z):
         """``(cost, gradient (n,), rows (m,), Jacobian (m, n))`` at scaled ``z``, exact, for :class:`~quad_drake.planning.program.NonlinearProgram`."""
