@@ -96,11 +96,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from functools import lru_cache
 from typing import Callable
 
 import numpy as np
-from numpy.polynomial import polynomial as npoly
 
 from quad_drake.flatness import (
     FlatnessSingularityError,
@@ -129,17 +127,9 @@ from quad_drake.planning.constraints import (
     split_constraints,
 )
 from quad_drake.planning.direct import jets
-from quad_drake.planning.direct.boundary import (
-    basis_weight,
-    boundary_coefficients,
-    n_conditions,
-)
-from quad_drake.planning.direct.plan import (
-    GL_W,
-    DirectReference,
-    VirtualPlan,
-    gauss_points,
-)
+from quad_drake.planning.direct.guesses import Guesses
+from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan
+from quad_drake.planning.direct.structure import structure
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.result import PlanResult
@@ -298,65 +288,6 @@ class DirectResult(PlanResult):
         return float(np.sum(2.0 * chord / (speed[1:] + speed[:-1])))
 
 
-# ---------------------------------------------------------------------------------------------
-def _monomial_weights(n):
-    return np.array([basis_weight(k) for k in range(n)])
-
-
-def _derivative_matrix(n):
-    """(n−1, n): monomial coefficients of the derivative."""
-    D = np.zeros((max(n - 1, 1), n))
-    for k in range(1, n):
-        D[k - 1, k] = k
-    return D
-
-
-def _division_matrix(n, r0, rf):
-    """Linear map of a degree n−1 polynomial with double roots at 0 (``r0``) and 1 (``rf``) to its
-    quotient by ``s^{2r0} (1 − s)^{2rf}`` (exact for such polynomials; least squares otherwise)."""
-    d = np.array([1.0])
-    if r0:
-        d = npoly.polymul(d, [0.0, 0.0, 1.0])
-    if rf:
-        d = npoly.polymul(d, [1.0, -2.0, 1.0])
-    m = len(d) - 1
-    nq = n - m
-    Mul = np.zeros((n, nq))
-    for i in range(nq):
-        Mul[i:i + m + 1, i] = d
-    return np.linalg.pinv(Mul)
-
-
-def _eval_matrices(n, s, k):
-    """(k+1, len(s), n): derivatives 0..k of the monomials s^0..s^{n−1} at ``s``."""
-    out = np.zeros((k + 1, len(s), n))
-    for m in range(n):
-        c = np.zeros(n)
-        c[m] = 1.0
-        out[:, :, m] = np.array([npoly.polyval(s, npoly.polyder(c, d)) if d < n else 0 * s for d in range(k + 1)])
-    return out
-
-
-def _hermite(n_start, n_end, n_free):
-    """Speed polynomial: monomial coefficients = Mb @ [start derivs 0..n_start−1, end derivs] +
-    Mf @ free (the top ``n_free`` coefficients), in s."""
-    n = n_start + n_end + n_free
-    E = np.zeros((n_start + n_end, n))
-    for d in range(n_start):
-        E[d, d] = math.factorial(d)
-    for d in range(n_end):
-        for m in range(d, n):
-            E[n_start + d, m] = math.factorial(m) / math.factorial(m - d)
-    low, high = E[:, : n_start + n_end], E[:, n_start + n_end :]
-    inv = np.linalg.inv(low)
-    Mb = np.zeros((n, n_start + n_end))
-    Mf = np.zeros((n, n_free))
-    Mb[: n_start + n_end] = inv
-    Mf[: n_start + n_end] = -inv @ high
-    Mf[n_start + n_end :] = np.eye(n_free)
-    return Mb, Mf
-
-
 @dataclass(frozen=True)
 class RowBlock:
     """One named block of the direct method's constraint rows at a node set: its place in the
@@ -364,84 +295,16 @@ class RowBlock:
     fills the blocks by name, so rows and bounds cannot fall out of step."""
 
     name: str
+    kind: str
+    """``limit`` (an input or tilt limit at the nodes), ``general``, ``obstacle``, ``speed``
+    (V > 0), ``tangent`` (|Q| > 0) or ``time`` (t_f within the budget)."""
     rows: slice
     lower: np.ndarray
     upper: np.ndarray
 
 
-@dataclass
-class _Structure:
-    """Everything that depends only on (order, speed_free, rest ends, nodes, grids)."""
-
-    nb: int
-    n_pf: int
-    Mb: np.ndarray  # (M+1, 2nb) boundary → path coefficients (monomial in s)
-    Mf: np.ndarray  # (M+1, n_pf)
-    VMb: np.ndarray
-    VMf: np.ndarray
-    DQ: np.ndarray  # path coefficients → Q coefficients
-    DV: np.ndarray  # V → Ṽ
-    s_nodes: np.ndarray
-    Bp: np.ndarray  # (5, N, M+1)
-    Bq: np.ndarray  # (4, N, nq)
-    Bv: np.ndarray  # (4, N, nv)
-    Gq: np.ndarray  # time quadrature points between nodes
-    Gv: np.ndarray
-    g_half: np.ndarray
-    Lp: np.ndarray  # path length quadrature (first derivative of P)
-    l_half: np.ndarray
-    s_fine: np.ndarray
-    Fp: np.ndarray
-    Pq: np.ndarray  # positivity checks of |Q| and of Ṽ / λ
-    Pv: np.ndarray
-
-    def __post_init__(self):
-        self.Bp2 = self.Bp.reshape(-1, self.Bp.shape[-1])  # (5N, M+1), derivative-major
-        self.Bq2 = self.Bq.reshape(-1, self.Bq.shape[-1])
-        self.Bv2 = self.Bv.reshape(-1, self.Bv.shape[-1])
-
-
-@lru_cache(maxsize=64)
-def _structure(order, speed_free, rest0, restf, s_nodes: tuple, obstacle_factor, speed: str) -> _Structure:
-    nb = n_conditions(order)
-    n_pf = order + 1 - 2 * nb
-    n_coef = order + 1
-    w = _monomial_weights(n_coef)
-    Mb = np.zeros((n_coef, 2 * nb))
-    for i in range(2 * nb):
-        e = np.zeros(2 * nb)
-        e[i] = 1.0
-        Mb[:, i] = boundary_coefficients(e[:nb], e[nb:], 1.0, order) * w
-    Mf = np.zeros((n_coef, n_pf))
-    for i in range(n_pf):
-        f = np.zeros(n_pf)
-        f[i] = 1.0
-        Mf[:, i] = boundary_coefficients(np.zeros(nb), np.zeros(nb), 1.0, order, f) * w
-    if speed == "V":  # V: V = V′ = 0 at rest, V, V′, V″ at a moving end; Ṽ = V / D
-        VMb, VMf = _hermite(2 if rest0 else 3, 2 if restf else 3, speed_free)
-        DV = _division_matrix(VMb.shape[0], rest0, restf)
-    else:  # λ itself: free at a rest end, λ = 1/τ_f, λ′ = λ″ = 0 at a moving end
-        VMb, VMf = _hermite(0 if rest0 else 3, 0 if restf else 3, speed_free)
-        DV = np.eye(VMb.shape[0])
-    DQ = _division_matrix(order, rest0, restf) @ _derivative_matrix(n_coef)
-    nq, nv = DQ.shape[0], DV.shape[0]
-    s = np.asarray(s_nodes, dtype=float)
-    pts, g_half = gauss_points(s)
-    lpts, l_half = gauss_points(np.linspace(0.0, 1.0, 33))
-    sub = np.linspace(0.0, 1.0, obstacle_factor + 1)[:-1]
-    fine = np.append((s[:-1, None] + np.diff(s)[:, None] * sub[None, :]).ravel(), 1.0)
-    return _Structure(
-        nb=nb, n_pf=n_pf, Mb=Mb, Mf=Mf, VMb=VMb, VMf=VMf, DQ=DQ, DV=DV, s_nodes=s,
-        Bp=_eval_matrices(n_coef, s, 4), Bq=_eval_matrices(nq, s, 3), Bv=_eval_matrices(nv, s, 3),
-        Gq=_eval_matrices(nq, pts.ravel(), 0)[0], Gv=_eval_matrices(nv, pts.ravel(), 0)[0], g_half=g_half,
-        Lp=_eval_matrices(n_coef, lpts.ravel(), 1)[1], l_half=l_half, s_fine=fine,
-        Fp=_eval_matrices(n_coef, fine, 0)[0], Pq=_eval_matrices(nq, s, 0)[0],
-        Pv=_eval_matrices(nv, np.linspace(0.0, 1.0, max(2 * nv + 1, 9)), 0)[0],
-    )  # fmt: skip
-
-
 # ---------------------------------------------------------------------------------------------
-class DirectMethodPlanner:
+class DirectMethodPlanner(Guesses):
     """The chapter 5 planner: ``DirectMethodPlanner(mission_or_problem, options).solve()``.
 
     ``start``/``end`` (:class:`Boundary`) override the problem's start state / hover at the goal;
@@ -487,7 +350,7 @@ class DirectMethodPlanner:
         o = self.options
         self.s_nodes = np.asarray(s_nodes, dtype=float)
         self.nodes = len(self.s_nodes)
-        self.S = _structure(o.order, o.speed_free, not self.start.moving, not self.end.moving,
+        self.S = structure(o.order, o.speed_free, not self.start.moving, not self.end.moving,
                             tuple(self.s_nodes), o.obstacle_factor, o.speed)
         jerk_free = self.S.nb == 4
         i = 0
@@ -742,22 +605,22 @@ class DirectMethodPlanner:
         # which is free, so they keep their limits (without the margin)
         free_state = np.inf if self.start.moving else 0.0
 
-        def add(name, lower, upper):
+        def add(name, kind, lower, upper):
             start = blocks[-1].rows.stop if blocks else 0
             upper = np.asarray(upper, dtype=float).ravel()
             lower = np.full(len(upper), -np.inf) if lower is None else np.asarray(lower, dtype=float).ravel()
-            blocks.append(RowBlock(name, slice(start, start + len(upper)), lower, upper))
+            blocks.append(RowBlock(name, kind, slice(start, start + len(upper)), lower, upper))
 
         for which, index, lo, hi in self.bounded:
             m = o.margin * (hi - lo)
             rows_lo, rows_hi = np.full(self.nodes, lo + m), np.full(self.nodes, hi - m)
             free = free_state if which == "x" else 0.0
             rows_lo[0], rows_hi[0] = lo - free, hi + free
-            add(f"{which}[{index}]", rows_lo, rows_hi)
+            add(f"{which}[{index}]", "limit", rows_lo, rows_hi)
         for k, c in enumerate(self.general):
             rows = np.full((self.nodes, c.size), -o.margin)
             rows[0] = 0.0 if c.uses_input else free_state
-            add(f"general {k}", None, rows)
+            add(f"general {k}", "general", None, rows)
         sf = S.s_fine
         for k, c in enumerate(self.obstacles):
             # An end on an obstacle's boundary (mission iii's ground, a shaft's floor) leaves it
@@ -770,11 +633,15 @@ class DirectMethodPlanner:
                     ramp = np.minimum(ramp, np.minimum(1.0, dist / 0.2) ** 3)
             rows = np.repeat((-o.obstacle_margin * ramp)[:, None], c.size, axis=1)
             rows[[0, -1]] = np.inf  # the ends' positions are boundary conditions, not variables
-            add(f"obstacle {k}", None, rows)
-        add("speed > 0", None, np.full(len(S.Pv), -1e-6))
-        add("|Q| > 0", None, np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)))
-        add("t_f <= duration", None, [self.problem.duration])
+            add(f"obstacle {k}", "obstacle", None, rows)
+        add("speed > 0", "speed", None, np.full(len(S.Pv), -1e-6))
+        add("|Q| > 0", "tangent", None, np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)))
+        add("t_f <= duration", "time", None, [self.problem.duration])
         return tuple(blocks)
+
+    def blocks_of(self, kind: str) -> tuple[RowBlock, ...]:
+        """The row blocks of one ``kind`` (:class:`RowBlock`), in row order."""
+        return tuple(b for b in self.blocks if b.kind == kind)
 
     def _bounds(self):
         """``(lower, upper)`` of every row, in :attr:`blocks` order."""
@@ -871,150 +738,6 @@ class DirectMethodPlanner:
             return float(grid[min(max(err.index - 1, 1), points - 2)])
         return 0.5
 
-    # -- guesses ------------------------------------------------------------------------------
-    def initial_guess(self, remaining: float | None = None, speed: float | None = None) -> np.ndarray:
-        """Scaled variables: jerks along the flight direction, τ_f and the speed from a cruise
-        estimate, or from the ``remaining`` flight time of an earlier plan (:meth:`replan`)."""
-        t_guess = max(remaining, 0.5) if remaining is not None else self.expected_time(speed)
-        zp = self._straight(t_guess)
-        # speed: least squares on the free coefficients towards a target profile with the right t_f
-        s = np.linspace(0.0, 1.0, 41)
-        V0 = self._speed_basis(zp, s)
-        if self.options.speed == "lambda":  # uniform progress: t(s) = s t_guess
-            target = np.full_like(s, 1.0 / t_guess)
-        else:  # a bump of the right mean speed on top of the boundary speeds
-            length = max(self.plan_of(zp / self.scale).length(), 1e-3)
-            target = np.maximum(V0[0], 0.0) + 16.0 * s**2 * (1 - s) ** 2 * 1.875 * length / t_guess
-        A = V0[1]
-        zp[self.i_speed] = np.linalg.lstsq(A, target - V0[0], rcond=None)[0]
-        z = zp / self.scale
-        try:  # rescale the free speed part to the intended flight time
-            t = self.plan_of(z).cumulative_time(np.linspace(0.0, 1.0, 9))[-1]
-            if np.isfinite(t) and t > 0 and not (self.start.moving or self.end.moving):
-                z[self.i_speed] *= t / t_guess
-        except (FloatingPointError, ValueError, ZeroDivisionError):
-            pass
-        return z
-
-    def time_scaled(self, z, steps: int = 6) -> np.ndarray:
-        """``z`` with λ scaled by the largest factor k (bisection on log k) that keeps the node
-        limits, 3 % inside: the same path flown as fast as the limits allow. Scaling λ by k scales
-        the m-th time derivative by k^m (eq. 5.16–5.18), so each trial is one flat map at the
-        nodes. Only for rest-to-rest flights with the λ parametrisation (λ is linear in its
-        coefficients there); ``z`` unchanged when no factor is feasible."""
-        if self.options.speed != "lambda" or self.start.moving or self.end.moving:
-            return z
-        plan = self.plan_of(z)
-        sigma = plan.flat(self.s_nodes)
-        t_final = plan.cumulative_time(self.s_nodes)[-1]
-        powers = np.arange(5.0)[:, None, None]
-        # the optimiser's own node bounds (:meth:`_bounds`): the bounded rows, then the general ones
-        lb, ub = self._bounds()
-        n_bounded = len(self.bounded) * self.nodes
-        lo_b = lb[:n_bounded].reshape(len(self.bounded), self.nodes).T
-        hi_b = ub[:n_bounded].reshape(len(self.bounded), self.nodes).T
-        general_ub = ub[n_bounded:n_bounded + sum(c.size for c in self.general) * self.nodes]
-        rows = np.array([(12 if which == "u" else 0) + i for which, i, _, _ in self.bounded], dtype=int)
-
-        def feasible(k):
-            if t_final / k > self.problem.duration:
-                return False
-            try:
-                x, u = flat_to_state_input(sigma * k**powers, pitch_beyond_90=True)
-            except FlatnessSingularityError:
-                return False
-            v = np.hstack([x, u])[:, rows]
-            if np.any(v < lo_b) or np.any(v > hi_b):
-                return False
-            g = [c.evaluate(x, u).ravel() for c in self.general]
-            return not g or bool(np.all(np.concatenate(g) <= general_ub))
-
-        lo, hi = None, 1.0
-        for _ in range(8):  # a feasible factor, slowing down if need be
-            if feasible(hi):
-                lo = hi
-                break
-            hi *= 0.5
-        if lo is None:
-            return z
-        hi = 2.0 * lo
-        while feasible(hi) and hi < 256.0 * lo:
-            lo, hi = hi, 2.0 * hi
-        for _ in range(steps):
-            mid = math.sqrt(lo * hi)
-            lo, hi = (mid, hi) if feasible(mid) else (lo, mid)
-        out = z.copy()
-        out[self.i_speed] *= 0.97 * lo  # just inside the limits
-        return out
-
-    def _straight(self, t_guess):
-        """Physical variables of the straight line: τ_f = ``t_guess``, rest-end jerks along the
-        line, zero speed and path coefficients."""
-        zp = np.zeros(self.n_var)
-        delta = self.end.flat[0, :3] - self.start.flat[0, :3]
-        if self.i_tau is not None:
-            zp[self.i_tau] = t_guess
-        for sl in (self.i_j0, self.i_jf):
-            if sl is not None:
-                zp[sl] = 30.0 * delta if self.distance > 1e-6 else 0.0
-        return zp
-
-    def guess_through(self, waypoints, speed: float | None = None) -> np.ndarray:
-        """:meth:`initial_guess` with the free path variables (rest-end jerks, higher
-        coefficients) fitted by least squares to the polyline start → ``waypoints`` → goal,
-        parametrised by arc length (e.g. above a shaft's mouth, mission iii)."""
-        z = self.initial_guess(speed=speed)
-        pts = np.vstack([self.start.flat[0, :3], np.atleast_2d(np.asarray(waypoints, float)), self.end.flat[0, :3]])
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-        knots = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-9)
-        s = np.linspace(0.0, 1.0, 61)
-        return self._fit_path(z, s, np.stack([np.interp(s, knots, pts[:, j]) for j in range(3)], axis=1))
-
-    def guess_from(self, reference: DirectReference, t: float) -> np.ndarray:
-        """Warm start for a re-plan at time ``t`` on an earlier plan ``reference``: τ_f, the path
-        and the speed profile fitted by least squares to that plan's remainder, re-parametrised
-        to ``s_new = (s − s_t)/(1 − s_t)`` (τ_f = (1 − s_t)/λ_s(s_t) makes λ = 1 at the start)."""
-        s_t = float(reference.virtual(t)[0])
-        width = max(1.0 - s_t, 1e-6)
-        old = reference.plan
-        zp = self._straight(max(reference.duration - t, 0.5))
-        if self.i_tau is not None:
-            zp[self.i_tau] = width / old.lam(np.array([s_t]), 0)[0, 0]
-        z = zp / self.scale
-        s = np.linspace(0.0, 1.0, 61)
-        z = self._fit_path(z, s, old.positions(s_t + width * s))
-        zp = z * self.scale
-        base, A = self._speed_basis(zp, s)
-        if self.options.speed == "lambda":
-            target = old.lam(s_t + width * s, 0)[0] / width
-        else:
-            target = old.speed_at(s_t + width * s)
-        zp[self.i_speed] = np.linalg.lstsq(A, target - base, rcond=None)[0]
-        return zp / self.scale
-
-    def _fit_path(self, z, s, target):
-        """``z`` with the free path variables (rest-end jerks, higher coefficients) fitted by least
-        squares to the positions ``target`` (len(s), 3) at ``s``."""
-        free = [sl for sl in (self.i_j0, self.i_jf, self.i_path) if sl is not None and sl.stop > sl.start]
-        if not free:
-            return z
-        idx = np.concatenate([np.arange(sl.start, sl.stop) for sl in free])
-        C, _, _, _ = self._coefficient_jets(z * self.scale)
-        B = _eval_matrices(C.shape[1], s, 0)[0]
-        base = B @ C[0, :, :3]
-        A = np.stack([(B @ C[1 + i, :, :3]).ravel() for i in idx], axis=1)  # d positions / d z_i
-        z = z.copy()
-        z[idx] += np.linalg.lstsq(A, (target - base).ravel(), rcond=None)[0]
-        return z
-
-    def _speed_basis(self, zp, s):
-        """V(s) with zero free coefficients and the matrix of V(s) per free coefficient."""
-        C, Vt, Q, Vc = self._coefficient_jets(zp)
-        base = npoly.polyval(s, Vc[0])
-        A = np.stack([npoly.polyval(s, Vc[1 + self.i_speed.start + c]) / self.scale[self.i_speed.start + c]
-                      for c in range(self.options.speed_free)], axis=1)
-        return base, A
-
     # -- solving ------------------------------------------------------------------------------
     def solve(self, initial_guess=None) -> DirectResult:
         """Solve from ``initial_guess`` (scaled variables; default: the straight line, or round the
@@ -1080,75 +803,6 @@ class DirectMethodPlanner:
                              "the straight line, which crosses an obstacle (use order >= 7)")
         return DirectResult.extending(base, variables=z, tau_f=self.tau_f(z), s_nodes=self.s_nodes,
                                       speed=o.speed, speed_free=o.speed_free, order=o.order)
-
-    def detour_waypoints(self) -> list:
-        """Waypoints that take the straight start–goal line round the obstacles it crosses: beside
-        a sphere or a building (horizontally, 0.5 m beyond it), 1 m above a shaft's mouth."""
-        return list(self._detours)
-
-    def _find_detours(self) -> list:
-        p0, p1 = self.start.flat[0, :3], self.end.flat[0, :3]
-        line = p0 + np.linspace(0.0, 1.0, 101)[:, None] * (p1 - p0)[None, :]
-        d = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)
-        side = np.cross(d, (0.0, 0.0, 1.0))
-        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else np.array([0.0, 1.0, 0.0])
-        points = []
-        for c in self.obstacles:
-            if hasattr(c, "bottom_z"):
-                points.append((0.5, np.asarray(c.top, float) - (0.0, 0.0, 1.0)))
-                continue
-            clear = c.clearance(line)
-            if clear.min() >= self.options.obstacle_margin:
-                continue
-            k = int(np.argmin(clear))
-            centre = np.append(c.centre[:2], line[k, 2]) if len(c.centre) == 2 else np.asarray(c.centre, float)
-            away = line[k] - centre
-            away -= (away @ d) * d
-            away[2] = 0.0
-            n = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-3 else side
-            reach = c.radius if isinstance(c, SphereObstacle) else float(np.hypot(*c.half_width))
-            points.append((k / 100.0, centre + n * (reach + 0.5)))
-        return [p for _, p in sorted(points, key=lambda item: item[0])]
-
-    def guess_violation(self, z) -> tuple[float, float]:
-        """How far scaled ``z`` is from feasible, as the optimiser's rows see it (margins
-        included, natural units): ``(worst obstacle row, worst row)``, the first clipped at 0;
-        compared in that order, since SNOPT recovers from an input limit by slowing down but from
-        a path through an obstacle only by moving it across. ``(inf, inf)`` where the flight would
-        stop midway or the flat map is singular."""
-        ev = self._evaluate_flying(z)
-        if ev is None:
-            return (float("inf"), float("inf"))
-        g, _ = self._rows(ev)
-        lb, ub = self._bounds()
-        excess = np.maximum(g - ub, lb - g)
-        n_obstacle = sum(c.size for c in self.obstacles) * len(self.S.s_fine)
-        first = (len(self.bounded) + sum(c.size for c in self.general)) * self.nodes
-        obstacle = excess[first:first + n_obstacle]
-        return (float(max(obstacle.max(initial=0.0), 0.0)), float(excess.max(initial=0.0)))
-
-    def default_guess(self) -> np.ndarray:
-        """The straight line, or round the obstacles it crosses (:meth:`detour_waypoints`); for a
-        re-plan (``previous``), the least violating (:meth:`guess_violation`) of that and the
-        remainder of the plan being flown (:meth:`guess_from`): a plan made for another world (a
-        new obstacle across it, a goal that moved) can be far from any feasible point, and SNOPT
-        then spends hundreds of evaluations on getting back (docs/decisions.md)."""
-        waypoints = self.detour_waypoints()
-        cold = self.guess_through(waypoints) if waypoints else self.initial_guess()
-        if self.previous is None:
-            return cold
-        warm = self.guess_from(*self.previous)
-        return min((warm, cold), key=self.guess_violation)  # the warm guess on a tie
-
-    def _fallbacks(self, caller_guess: bool):
-        """Guesses tried after a solver failure: the default guess (after a caller's guess), the
-        straight line (when the default went round obstacles), then a slower cruise."""
-        out = [("slow cruise", lambda: self.initial_guess(speed=0.5))]
-        if self.detour_waypoints():
-            out.insert(0, ("straight line", self.initial_guess))
-        if caller_guess:
-            out.insert(0, ("default", self.default_guess))
-        return lambda: list(out)
 
     def replan(self, state, t_now: float, previous: PlanResult | None = None) -> DirectResult:
         """Plan again from ``state`` at ``t_now`` s on the mission clock to the same goal under the
