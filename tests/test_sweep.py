@@ -367,12 +367,21 @@ def test_the_1000_flight_study_with_a_worker_killed_mid_run_yields_1000_rows():
     killed = []
 
     def kill_a_worker():
-        time.sleep(90.0)  # the workers have started and flown a good number of flights
+        """Kill the first worker (not the forkserver) that has worked two CPU seconds (its imports
+        and its first flights): mid-run on any machine, the 1000 flights taking each worker ten
+        CPU seconds or more here (a fixed 90 s wait outlived the whole sweep once it got faster)."""
         me = os.getpid()
-        workers = [p for p in psutil.Process(me).children(recursive=True) if p.ppid() != me]  # not the forkserver
-        if workers:
-            workers[0].send_signal(signal.SIGKILL)
-            killed.append(workers[0].pid)
+        for _ in range(3000):
+            for worker in (p for p in psutil.Process(me).children(recursive=True) if p.ppid() != me):
+                try:
+                    busy = sum(worker.cpu_times()[:2]) >= 2.0
+                except psutil.NoSuchProcess:
+                    continue
+                if busy:
+                    worker.send_signal(signal.SIGKILL)
+                    killed.append(worker.pid)
+                    return
+            time.sleep(0.1)
 
     killer = threading.Thread(target=kill_a_worker, daemon=True)
     killer.start()
