@@ -343,16 +343,16 @@ def test_the_row_blocks_name_every_row_and_bound_it():
     """The constraint rows are filled block by block of one registry (issue 21 item 1), so rows
     and bounds cannot fall out of step: a block whose bounds no longer fit its rows is named."""
     planner = DirectMethodPlanner(missions.load("iii-retarget"))
-    blocks = planner.blocks
+    blocks = list(planner.blocks)
     assert blocks[0].rows.start == 0 and all(a.rows.stop == b.rows.start for a, b in zip(blocks, blocks[1:]))
     names = [b.name for b in blocks]
     assert len(set(names)) == len(names) and names[-1] == "t_f <= duration"
-    assert any(n.startswith("obstacle") for n in names) and any(n.startswith("u[") for n in names)
+    assert planner.blocks.of("obstacle") and any(n.startswith("u[") for n in names)
     z = planner.default_guess()
     _, _, g, jac = planner.evaluate(z)
     lower, upper = planner._bounds()
-    assert len(g) == jac.shape[0] == len(lower) == len(upper) == blocks[-1].rows.stop
+    assert len(g) == jac.shape[0] == len(lower) == len(upper) == len(planner.blocks)
     last = blocks[-1]
-    planner.blocks = blocks[:-1] + (replace(last, rows=slice(last.rows.start, last.rows.stop + 1)),)
+    planner.blocks.blocks = tuple(blocks[:-1]) + (replace(last, rows=slice(last.rows.start, last.rows.stop + 1)),)
     with pytest.raises(AssertionError, match="row block 't_f <= duration': 1 rows, its bounds have 2"):
         planner.evaluate(z)

@@ -148,3 +148,20 @@ def test_bad_problem_is_refused():
         PlannerOptions(solver="cplex")
     with pytest.raises(PlanningError, match="start"):
         PlanningProblem(start=np.full(12, np.nan), goal=np.zeros(3), duration=5.0, constraints=())
+
+
+def test_the_node_rows_are_named_blocks_with_their_bounds():
+    """The output-space planner's node rows come from one registry of row blocks, shared with the
+    direct method (quad_drake.planning.rows): rows and bounds in step, the obstacle rows (and only
+    they) free of the yaw coefficients."""
+    planner = OutputSpacePlanner(PlanningProblem.from_mission(missions.load("iii-a")))
+    kinds = [b.kind for b in planner.blocks]
+    assert kinds[0] == "start" and "limit" in kinds and kinds[-1] == "obstacle"
+    a = planner.zero_guess()
+    values, jacobian = planner._node_constraints(a)
+    program = planner.program()
+    assert len(values) == jacobian.shape[0] == len(planner.blocks)
+    lower, upper = planner.blocks.bounds()
+    assert (upper >= lower).all() and len(lower) == len(values)
+    obstacle_rows = np.concatenate([np.arange(b.rows.start, b.rows.stop) for b in planner.blocks.of("obstacle")])
+    assert not np.any(jacobian[obstacle_rows][:, 3::4]) and program is not None

@@ -47,6 +47,7 @@ from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.reference import Reference
 from quad_drake.planning.result import PlanResult
+from quad_drake.planning.rows import RowBlocks
 from quad_drake.planning.solve import solve_loop, time_left
 from quad_drake.schema import flag, integer, number, numbers_of
 from quad_drake.vehicle import G
@@ -236,8 +237,8 @@ class OutputSpacePlanner:
         # d p / d a (No, 3, 4(M+1)): the positions are linear in the coefficients
         self._obstacle_dp = np.einsum("nk,ij->nikj", self._obstacle_B0, np.eye(4)[:3]).reshape(
             len(self._obstacle_tau), 3, 4 * self.n_coef)
-        lower, upper = self._node_bounds(len(tau))
-        self._node_rows = len(lower)
+        self.blocks = self._node_blocks(len(tau))
+        lower, upper = self.blocks.bounds()
         A0, b0 = self._initial_linear_rows()
         linear = [(A0, b0, b0)]
         # Terminal box (eq. 3.42) and final yaw: linear in the coefficients.
@@ -260,9 +261,9 @@ class OutputSpacePlanner:
 
     def _sparsity(self, n):
         """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
-        n_obstacle_rows = len(self._obstacle_tau) * sum(c.size for c in self._obstacles)
-        used = np.ones((self._node_rows, n), dtype=bool)
-        used[self._node_rows - n_obstacle_rows:, 3::4] = False
+        used = np.ones((len(self.blocks), n), dtype=bool)
+        for block in self.blocks.of("obstacle"):
+            used[block.rows, 3::4] = False
         return list(zip(*(index.tolist() for index in np.nonzero(used))))
 
     def program(self) -> NonlinearProgram:
@@ -329,50 +330,47 @@ class OutputSpacePlanner:
         rhs = np.r_[x0[[0, 3, 1, 4, 2, 5, 8, 11]], G * st, G * sf]
         return rows.reshape(10, -1), rhs
 
-    def _node_bounds(self, n):
-        """Bounds of the node rows: state/input boxes, then ``g <= 0`` rows; all tightened by
-        ``margin`` except at the start node (the start state is given and may sit on a boundary,
-        like mission iii's ground)."""
+    def _node_blocks(self, n) -> RowBlocks:
+        """The node rows (:mod:`~quad_drake.planning.rows`; kinds in brackets): the initial roll
+        and pitch rates (``start``, equalities), the state/input boxes (``limit``), then the
+        ``g <= 0`` rows (``general``, ``obstacle``, the obstacles on their finer grid); all
+        tightened by ``margin`` except at the start node (the start state is given and may sit on
+        a boundary, like mission iii's ground)."""
         margin = np.where(np.arange(n) == 0, 0.0, self.options.margin)
-        lower, upper = [np.zeros(2)], [np.zeros(2)]  # the initial-rate rows
-        for _, _, lo, hi in self._bounded:
-            lower.append(lo + margin)
-            upper.append(hi - margin)
-        for c in self._general:
-            lower.append(np.full(n * c.size, -np.inf))
-            upper.append(-np.repeat(margin, c.size))
+        blocks = RowBlocks()
+        blocks.add("start rates", "start", np.zeros(2), np.zeros(2))
+        for which, index, lo, hi in self._bounded:
+            blocks.add(f"{which}[{index}]", "limit", hi - margin, lo + margin)
+        for k, c in enumerate(self._general):
+            blocks.add(f"general {k}", "general", -np.repeat(margin, c.size))
         n_obstacle = len(self._obstacle_tau)
         # The start and the end are boundary conditions: a mission may start on the ground or
         # end on a shaft's floor, so they are held to g <= 0 without the safety margin.
         ends = (np.arange(n_obstacle) == 0) | (np.arange(n_obstacle) == n_obstacle - 1)
         obstacle_margin = np.where(ends, 0.0, self.options.obstacle_margin)
-        for c in self._obstacles:
-            lower.append(np.full(n_obstacle * c.size, -np.inf))
-            upper.append(-np.repeat(obstacle_margin, c.size))
-        return np.concatenate(lower), np.concatenate(upper)
+        for k, c in enumerate(self._obstacles):
+            blocks.add(f"obstacle {k}", "obstacle", -np.repeat(obstacle_margin, c.size))
+        return blocks
 
     def _node_constraints(self, a):
         cached = self.evaluator.evaluate(a)
         if cached is None:  # a degenerate iterate (zero thrust or 90° roll): push back hard
-            return np.full(self._node_rows, 1e3), np.zeros((self._node_rows, a.size))
+            return np.full(len(self.blocks), 1e3), np.zeros((len(self.blocks), a.size))
         x, u, J = cached
         xu = np.concatenate([x, u], axis=1)
-        index = self._bounded_index
-        values = [x[0, 9:11] - self.problem.start[9:11],  # eq. 3.29's nonlinear rows (node 0 is t = 0)
-                  xu[:, index].T.ravel()]  # the bounded states and inputs, node by node
-        jacobians = [J[0, 9:11], J[:, index].transpose(1, 0, 2).reshape(-1, a.size)]
-        for c in self._general:
+        filled = {"start rates": (x[0, 9:11] - self.problem.start[9:11], J[0, 9:11])}  # eq. 3.29's nonlinear rows
+        for (which, index, _, _), column in zip(self._bounded, self._bounded_index):
+            filled[f"{which}[{index}]"] = xu[:, column], J[:, column]
+        for k, c in enumerate(self._general):
             g, gx, gu = c.jacobian(x, u)
-            values.append(g.ravel())
-            jacobians.append((np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size))
+            filled[f"general {k}"] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
         if self._obstacles:
             positions = np.zeros((len(self._obstacle_B0), 12))
             positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
-            for c in self._obstacles:
+            for k, c in enumerate(self._obstacles):
                 g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                values.append(g.ravel())
-                jacobians.append((gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size))
-        return np.concatenate(values), np.concatenate(jacobians)
+                filled[f"obstacle {k}"] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
+        return self.blocks.assemble(filled)
 
     # -- solving ---------------------------------------------------------------------------------
     def solve(self, initial_guess=None) -> OutputSpaceResult:

@@ -61,10 +61,10 @@ class Guesses:
         t_final = plan.cumulative_time(self.s_nodes)[-1]
         powers = np.arange(5.0)[:, None, None]
         # the optimiser's own node bounds (its row blocks): the limits, then the general rows
-        limits = self.blocks_of("limit")
+        limits = self.blocks.of("limit")
         lo_b = np.column_stack([b.lower for b in limits]) if limits else np.zeros((self.nodes, 0))
         hi_b = np.column_stack([b.upper for b in limits]) if limits else np.zeros((self.nodes, 0))
-        general_ub = np.concatenate([b.upper for b in self.blocks_of("general")] or [np.zeros(0)])
+        general_ub = np.concatenate([b.upper for b in self.blocks.of("general")] or [np.zeros(0)])
         rows = np.array([(12 if which == "u" else 0) + i for which, i, _, _ in self.bounded], dtype=int)
 
         def feasible(k):
@@ -207,7 +207,7 @@ class Guesses:
         g, _ = self._rows(ev)
         lb, ub = self._bounds()
         excess = np.maximum(g - ub, lb - g)
-        obstacle = np.concatenate([excess[b.rows] for b in self.blocks_of("obstacle")] or [np.zeros(0)])
+        obstacle = np.concatenate([excess[b.rows] for b in self.blocks.of("obstacle")] or [np.zeros(0)])
         return (float(max(obstacle.max(initial=0.0), 0.0)), float(excess.max(initial=0.0)))
 
     def default_guess(self) -> np.ndarray:

@@ -133,6 +133,7 @@ from quad_drake.planning.direct.structure import structure
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
 from quad_drake.planning.result import PlanResult
+from quad_drake.planning.rows import RowBlocks
 from quad_drake.planning.solve import solve_loop, time_left
 from quad_drake.schema import integer, number, numbers_of
 from quad_drake.vehicle import G
@@ -286,21 +287,6 @@ class DirectResult(PlanResult):
         chord = np.linalg.norm(np.diff(plan.positions(self.s_nodes), axis=0), axis=1)
         speed = np.maximum(plan.speed_at(self.s_nodes), 1e-12)
         return float(np.sum(2.0 * chord / (speed[1:] + speed[:-1])))
-
-
-@dataclass(frozen=True)
-class RowBlock:
-    """One named block of the direct method's constraint rows at a node set: its place in the
-    rows (``rows``) and its bounds, ``lower <= g[rows] <= upper``. :meth:`DirectMethodPlanner._rows`
-    fills the blocks by name, so rows and bounds cannot fall out of step."""
-
-    name: str
-    kind: str
-    """``limit`` (an input or tilt limit at the nodes), ``general``, ``obstacle``, ``speed``
-    (V > 0), ``tangent`` (|Q| > 0) or ``time`` (t_f within the budget)."""
-    rows: slice
-    lower: np.ndarray
-    upper: np.ndarray
 
 
 # ---------------------------------------------------------------------------------------------
@@ -582,45 +568,30 @@ class DirectMethodPlanner(Guesses):
         filled["speed > 0"] = -vt[0], -vt[1:].T
         filled["|Q| > 0"] = tangent[0], tangent[1:].T
         filled["t_f <= duration"] = ev["t"][:1, -1], ev["t"][1:, -1][None, :]
-        vals, jacs = [], []
-        for block in self.blocks:
-            value, jacobian = filled.pop(block.name)
-            if len(value) != block.rows.stop - block.rows.start:
-                raise AssertionError(f"row block {block.name!r}: {len(value)} rows, its bounds have "
-                                     f"{block.rows.stop - block.rows.start}")
-            vals.append(value)
-            jacs.append(jacobian)
-        if filled:
-            raise AssertionError(f"rows without bounds: {', '.join(filled)}")
-        return np.concatenate(vals), np.vstack(jacs)
+        return self.blocks.assemble(filled)
 
-    def _row_blocks(self) -> tuple[RowBlock, ...]:
-        """The constraint rows of the current nodes, block by block, with their bounds: input
-        and tilt limits (two-sided, at the nodes), the general constraints and the obstacles
-        (``g <= 0``, the obstacles on the fine grid), V > 0, |Q| > 0 and ``t_f`` within the
-        time budget."""
+    def _row_blocks(self) -> RowBlocks:
+        """The constraint rows of the current nodes, block by block, with their bounds (kinds in
+        brackets): the input and tilt limits, two-sided at the nodes (``limit``), the general
+        constraints and the obstacles, ``g <= 0``, the obstacles on the fine grid (``general``,
+        ``obstacle``), V > 0 (``speed``), |Q| > 0 (``tangent``) and ``t_f`` within the time
+        budget (``time``)."""
         o, S = self.options, self.S
-        blocks = []
+        blocks = RowBlocks()
         # at node 0 a measured (moving) state is what it is; its inputs still depend on the snap,
         # which is free, so they keep their limits (without the margin)
         free_state = np.inf if self.start.moving else 0.0
-
-        def add(name, kind, lower, upper):
-            start = blocks[-1].rows.stop if blocks else 0
-            upper = np.asarray(upper, dtype=float).ravel()
-            lower = np.full(len(upper), -np.inf) if lower is None else np.asarray(lower, dtype=float).ravel()
-            blocks.append(RowBlock(name, kind, slice(start, start + len(upper)), lower, upper))
 
         for which, index, lo, hi in self.bounded:
             m = o.margin * (hi - lo)
             rows_lo, rows_hi = np.full(self.nodes, lo + m), np.full(self.nodes, hi - m)
             free = free_state if which == "x" else 0.0
             rows_lo[0], rows_hi[0] = lo - free, hi + free
-            add(f"{which}[{index}]", "limit", rows_lo, rows_hi)
+            blocks.add(f"{which}[{index}]", "limit", rows_hi, rows_lo)
         for k, c in enumerate(self.general):
             rows = np.full((self.nodes, c.size), -o.margin)
             rows[0] = 0.0 if c.uses_input else free_state
-            add(f"general {k}", "general", None, rows)
+            blocks.add(f"general {k}", "general", rows)
         sf = S.s_fine
         for k, c in enumerate(self.obstacles):
             # An end on an obstacle's boundary (mission iii's ground, a shaft's floor) leaves it
@@ -633,19 +604,15 @@ class DirectMethodPlanner(Guesses):
                     ramp = np.minimum(ramp, np.minimum(1.0, dist / 0.2) ** 3)
             rows = np.repeat((-o.obstacle_margin * ramp)[:, None], c.size, axis=1)
             rows[[0, -1]] = np.inf  # the ends' positions are boundary conditions, not variables
-            add(f"obstacle {k}", "obstacle", None, rows)
-        add("speed > 0", "speed", None, np.full(len(S.Pv), -1e-6))
-        add("|Q| > 0", "tangent", None, np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)))
-        add("t_f <= duration", "time", None, [self.problem.duration])
-        return tuple(blocks)
-
-    def blocks_of(self, kind: str) -> tuple[RowBlock, ...]:
-        """The row blocks of one ``kind`` (:class:`RowBlock`), in row order."""
-        return tuple(b for b in self.blocks if b.kind == kind)
+            blocks.add(f"obstacle {k}", "obstacle", rows)
+        blocks.add("speed > 0", "speed", np.full(len(S.Pv), -1e-6))
+        blocks.add("|Q| > 0", "tangent", np.full(len(S.Pq), -_TANGENT_MIN**2 / (1.0 + _TANGENT_MIN**2)))
+        blocks.add("t_f <= duration", "time", [self.problem.duration])
+        return blocks
 
     def _bounds(self):
         """``(lower, upper)`` of every row, in :attr:`blocks` order."""
-        return (np.concatenate([b.lower for b in self.blocks]), np.concatenate([b.upper for b in self.blocks]))
+        return self.blocks.bounds()
 
     def evaluate(self, z):
         """``(cost, gradient (n,), rows (m,), Jacobian (m, n))`` at scaled ``z``, exact, for :class:`~quad_drake.planning.program.NonlinearProgram`."""
