@@ -75,6 +75,14 @@ def test_a_comparison_without_poor_guesses_writes_dashes_not_nan(rows, tmp_path)
     assert "nan" not in text and "| ii-b | direct | — | — |" in text
 
 
+def test_a_failed_solve_is_written_with_dashes(rows, tmp_path):
+    """A row whose solve failed has no cost or final time (NaN; None in the JSON the markdown
+    is rendered from): the table shows a dash."""
+    failed = [dict(rows[0], cost=float("nan"), t_final=float("nan"), success=False)] + rows[1:]
+    md, _ = write_comparison(tmp_path / "failed", rows=failed)
+    assert "| NO |" in md.read_text() and "nan" not in md.read_text()
+
+
 def test_poor_guesses_are_seeded_and_differ_from_the_default():
     planner = DirectMethodPlanner(missions.load("ii-b"))
     a = direct_poor_guess(planner, np.random.default_rng(3))

@@ -11,7 +11,7 @@ from scipy.integrate import solve_ivp
 
 from quad_drake import missions
 from quad_drake.dynamics.control_model import control_model_derivatives
-from quad_drake.planning.constraints import worst_violation
+from quad_drake.planning.constraints import InputLimits, worst_violation
 from quad_drake.planning.direct import jets
 from quad_drake.planning.direct.planner import (
     Boundary,
@@ -21,6 +21,7 @@ from quad_drake.planning.direct.planner import (
     ZeroSpeedError,
 )
 from quad_drake.reports.plan_files import plan_json
+from quad_drake.planning.output_space import OutputSpacePlanner
 from quad_drake.planning.problem import PlanningProblem
 from quad_drake.vehicle import DRAGANFLYER_V, G
 
@@ -347,12 +348,26 @@ def test_the_row_blocks_name_every_row_and_bound_it():
     assert blocks[0].rows.start == 0 and all(a.rows.stop == b.rows.start for a, b in zip(blocks, blocks[1:]))
     names = [b.name for b in blocks]
     assert len(set(names)) == len(names) and names[-1] == "t_f <= duration"
-    assert planner.blocks.of("obstacle") and any(n.startswith("u[") for n in names)
+    assert planner.blocks.of("obstacle") and any("u[0]" in b.name for b in planner.blocks.of("limit"))
     z = planner.default_guess()
     _, _, g, jac = planner.evaluate(z)
     lower, upper = planner._bounds()
-    assert len(g) == jac.shape[0] == len(lower) == len(upper) == len(planner.blocks)
+    assert len(g) == jac.shape[0] == len(lower) == len(upper) == planner.blocks.rows
     last = blocks[-1]
     planner.blocks.blocks = tuple(blocks[:-1]) + (replace(last, rows=slice(last.rows.start, last.rows.stop + 1)),)
     with pytest.raises(AssertionError, match="row block 't_f <= duration': 1 rows, its bounds have 2"):
         planner.evaluate(z)
+
+
+def test_two_limits_on_one_input_are_two_row_blocks():
+    """A limit declared twice (a stricter one beside the vehicle's) is two blocks, not a clash
+    of names; the output-space planner's node rows alike."""
+    problem = PlanningProblem.from_mission(missions.load("i-a"))
+    limits = next(c for c in problem.constraints if isinstance(c, InputLimits))
+    doubled = replace(problem, constraints=tuple(problem.constraints) + (limits,))
+    single, planner = DirectMethodPlanner(problem), DirectMethodPlanner(doubled)
+    _, _, g, _ = planner.evaluate(planner.default_guess())
+    assert len(g) == planner.blocks.rows and len(planner.blocks.of("limit")) > len(single.blocks.of("limit"))
+    output_space = OutputSpacePlanner(doubled)
+    values, _ = output_space._node_constraints(output_space.zero_guess())
+    assert len(values) == output_space.blocks.rows

@@ -160,7 +160,7 @@ def test_the_node_rows_are_named_blocks_with_their_bounds():
     a = planner.zero_guess()
     values, jacobian = planner._node_constraints(a)
     program = planner.program()
-    assert len(values) == jacobian.shape[0] == len(planner.blocks)
+    assert len(values) == jacobian.shape[0] == planner.blocks.rows
     lower, upper = planner.blocks.bounds()
     assert (upper >= lower).all() and len(lower) == len(values)
     obstacle_rows = np.concatenate([np.arange(b.rows.start, b.rows.stop) for b in planner.blocks.of("obstacle")])

@@ -32,15 +32,18 @@ and the controller receives that estimate ``d`` later (the groundstation's compu
 command uplink, which no stamp records: :attr:`~quad_drake.diagrams.lqr_tracking.LqrConfig.estimate_delay_s`).
 At hover the EKF is the steady-state Kalman filter of its hover model (Drake's
 ``DiscreteTimeSteadyStateKalmanFilter``, :func:`~quad_drake.systems.estimator.hover_kalman_gain`;
-the analysis fuses one motion-capture sample per period where the EKF fuses every one
-delivered), and the loop over ``[x[k], x[k-1], x_f[k-2], u[k-1], u[k-2], e[k-2], ..., e[k-2-j]]``
-(true state, filtered estimate, commands, the predicted estimates on their way) is again a
-companion matrix. A controller sampling at ``k T`` reads the estimate of update ``k - 2 - j``,
+one motion-capture frame and one IMU packet fused per period, at the same stamp, as flown), the
+gyros read through the flown RC filter and notch (:class:`GyroChain`), and the loop over ``[x[k],
+x[k-1], x_f[k-2], u[k-1], u[k-2], r[k-1], r[k-2], y[k-1], y[k-2], e[k-2], ..., e[k-2-j]]`` (true
+state, filtered estimate, commands, the gyro chain's RC and notch outputs, the predicted
+estimates on their way) is again a companion matrix. A controller sampling at ``k T`` reads the estimate of update ``k - 2 - j``,
 ``j`` the whole periods the delay passes beyond the estimate's age ``2 T - o`` (44 ms): the loop
 changes only there, and the margin is ``2 T - o + (j* - 1) T`` for the first unstable ``j*``.
-By the separation principle (the EKF's model is the plant's linearisation) the loop's spectrum
-is the truth-fed loop's at the delay ``2 T - o + j T`` together with the filter error's: the
-prediction removes the link's delay, and what is left is the estimate's age.
+With ideal gyros (:meth:`GyroChain.ideal`) the separation principle holds (the EKF's model is
+the plant's linearisation): the loop's spectrum is the truth-fed loop's at the estimate's whole
+age ``2 T - o + j T`` together with the filter error's, so the loop is stable while that age is
+below the truth-fed margin — the prediction removes the link's delay, and what is left is the
+estimate's age. The flown gyro chain, which the EKF does not model, breaks it and costs a period.
 """
 
 from __future__ import annotations

@@ -163,7 +163,9 @@ class LqrConfig:
         before; Drake applies simultaneous updates to the state before them). The Bluetooth
         link delivers a sample 50 ± 5 ms after it is taken: the one of two periods before is
         always there. Sensors-fed, the hold read a period before the estimate of the EKF's latest
-        update then, predicted to that update's instant (0.094 s with no ``estimate_delay_s``)."""
+        update then, predicted to that update's instant (0.094 s with no ``estimate_delay_s``; the
+        same at every control instant when the control period is a multiple of the EKF's, as
+        flown: 0.05 s both)."""
         T = self.control_period_s
         if self.feedback == "sensors":  # the hold sampled, a period before, the EKF's latest update
             ekf = self.ekf_config

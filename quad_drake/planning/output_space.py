@@ -261,7 +261,7 @@ class OutputSpacePlanner:
 
     def _sparsity(self, n):
         """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
-        used = np.ones((len(self.blocks), n), dtype=bool)
+        used = np.ones((self.blocks.rows, n), dtype=bool)
         for block in self.blocks.of("obstacle"):
             used[block.rows, 3::4] = False
         return list(zip(*(index.tolist() for index in np.nonzero(used))))
@@ -339,8 +339,8 @@ class OutputSpacePlanner:
         margin = np.where(np.arange(n) == 0, 0.0, self.options.margin)
         blocks = RowBlocks()
         blocks.add("start rates", "start", np.zeros(2), np.zeros(2))
-        for which, index, lo, hi in self._bounded:
-            blocks.add(f"{which}[{index}]", "limit", hi - margin, lo + margin)
+        for k, (which, index, lo, hi) in enumerate(self._bounded):
+            blocks.add(f"limit {k}: {which}[{index}]", "limit", hi - margin, lo + margin)
         for k, c in enumerate(self._general):
             blocks.add(f"general {k}", "general", -np.repeat(margin, c.size))
         n_obstacle = len(self._obstacle_tau)
@@ -355,12 +355,12 @@ class OutputSpacePlanner:
     def _node_constraints(self, a):
         cached = self.evaluator.evaluate(a)
         if cached is None:  # a degenerate iterate (zero thrust or 90° roll): push back hard
-            return np.full(len(self.blocks), 1e3), np.zeros((len(self.blocks), a.size))
+            return np.full(self.blocks.rows, 1e3), np.zeros((self.blocks.rows, a.size))
         x, u, J = cached
         xu = np.concatenate([x, u], axis=1)
         filled = {"start rates": (x[0, 9:11] - self.problem.start[9:11], J[0, 9:11])}  # eq. 3.29's nonlinear rows
-        for (which, index, _, _), column in zip(self._bounded, self._bounded_index):
-            filled[f"{which}[{index}]"] = xu[:, column], J[:, column]
+        for k, ((which, index, _, _), column) in enumerate(zip(self._bounded, self._bounded_index)):
+            filled[f"limit {k}: {which}[{index}]"] = xu[:, column], J[:, column]
         for k, c in enumerate(self._general):
             g, gx, gu = c.jacobian(x, u)
             filled[f"general {k}"] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)

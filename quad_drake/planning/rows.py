@@ -39,7 +39,10 @@ class RowBlocks:
         self.blocks: tuple[RowBlock, ...] = ()
 
     def add(self, name: str, kind: str, upper, lower=None) -> None:
-        """Append a block with bounds ``lower`` (None: unbounded below) and ``upper``."""
+        """Append a block with bounds ``upper`` and ``lower`` (None: unbounded below); its name
+        must be new (the evaluation fills the blocks by name)."""
+        if any(b.name == name for b in self.blocks):
+            raise ValueError(f"row block {name!r} is declared twice")
         start = self.blocks[-1].rows.stop if self.blocks else 0
         upper = np.asarray(upper, dtype=float).ravel()
         lower = np.full(len(upper), -np.inf) if lower is None else np.asarray(lower, dtype=float).ravel()
@@ -50,7 +53,9 @@ class RowBlocks:
     def __iter__(self):
         return iter(self.blocks)
 
-    def __len__(self) -> int:
+    @property
+    def rows(self) -> int:
+        """How many rows the blocks hold."""
         return self.blocks[-1].rows.stop if self.blocks else 0
 
     def of(self, kind: str) -> tuple[RowBlock, ...]:

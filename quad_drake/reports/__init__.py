@@ -131,5 +131,5 @@ def write_report_files(out: Path, name: str, report: Report, figures: list[str] 
     text = type(report).from_json(data).markdown()
     write_json_atomic(out / f"{name}.json", data, indent=1)
     path = out / f"{name}.md"
-    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
     return path

@@ -225,9 +225,10 @@ class Chapter7Report(Record):
                  "(the groundstation's computation and uplink: `fly --feedback sensors --delay`), the EKF "
                  "having predicted through the downlink's 50 + 5 ms. The EKF fuses each sample at its stamp, "
                  "but its gyros read through the 5 Hz RC filter (held a sample) and the notch, which it does "
-                 "not model: with ideal gyros the margin would be the truth-fed one less the estimate's 44 ms "
-                 "age (separation), and the filter's lag costs another period (docs/decisions.md, The latency "
-                 "margin)."), "",
+                 "not model: with ideal gyros the loop would stay stable while the estimate's age (44 ms plus the "
+                 "whole periods the delay passes) is below the truth-fed margin (separation), and the filters' lag "
+                 "costs another period. On the sensors rows the margin and the flights' delays are the delay after "
+                 "the EKF; \"no delay\" means none added (docs/decisions.md, The latency margin)."), "",
                 margin_table(self.latency), "", f"![latency margin]({NAME}/latency_margin.png)", ""]
 
     def _ground_effect(self) -> list[str]:

@@ -222,7 +222,8 @@ def summarise(rows) -> dict:
 
 
 def _share(value) -> str:
-    """A rate as a percentage; ``—`` where there is none (no poor guesses: NaN, or None in JSON)."""
+    """A rate as a percentage; ``—`` where there is none (no poor guesses, a failed solve: NaN,
+    or None in JSON)."""
     return "—" if value is None or not math.isfinite(value) else f"{value:.0%}"
 
 
@@ -237,7 +238,8 @@ def markdown_table(rows, summary: dict | None = None) -> str:
     for r in rows:
         lines.append(f"| {r['mission']} | {r['planner']} | {r['guess']} | {'yes' if r['success'] else 'NO'} "
                      f"| {'yes' if r['from_guess'] else 'no'} | {r['evaluations']} | {r['refinements']} "
-                     f"| {r['cost']:.4g} | {r['t_final']:.3f} | {1e3 * r['median_solve_s']:.1f} |")
+                     f"| {_number(r['cost'], '.4g')} | {_number(r['t_final'], '.3f')} "
+                     f"| {_number(None if r['median_solve_s'] is None else 1e3 * r['median_solve_s'], '.1f')} |")
     if summary is not None:
         lines += ["", ("| mission | planner | poor: success | poor: from guess | evals default → poor (median) "
                        "| time poor / default | max cost gap (rel.) |"), "|---|---|---:|---:|---:|---:|---:|"]

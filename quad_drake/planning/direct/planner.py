@@ -542,9 +542,9 @@ class DirectMethodPlanner(Guesses):
         S = self.S
         x, u, Jx, Ju = ev["x"], ev["u"], ev["Jx"], ev["Ju"]
         filled = {}
-        for which, index, _, _ in self.bounded:
-            filled[f"{which}[{index}]"] = ((x if which == "x" else u)[:, index],
-                                           (Jx if which == "x" else Ju)[:, index, :])
+        for k, (which, index, _, _) in enumerate(self.bounded):
+            filled[f"limit {k}: {which}[{index}]"] = ((x if which == "x" else u)[:, index],
+                                                      (Jx if which == "x" else Ju)[:, index, :])
         for k, c in enumerate(self.general):
             g, gx, gu = c.jacobian(x, u)
             filled[f"general {k}"] = g.ravel(), (gx @ Jx + gu @ Ju).reshape(-1, self.n_var)
@@ -582,12 +582,12 @@ class DirectMethodPlanner(Guesses):
         # which is free, so they keep their limits (without the margin)
         free_state = np.inf if self.start.moving else 0.0
 
-        for which, index, lo, hi in self.bounded:
+        for k, (which, index, lo, hi) in enumerate(self.bounded):
             m = o.margin * (hi - lo)
             rows_lo, rows_hi = np.full(self.nodes, lo + m), np.full(self.nodes, hi - m)
             free = free_state if which == "x" else 0.0
             rows_lo[0], rows_hi[0] = lo - free, hi + free
-            blocks.add(f"{which}[{index}]", "limit", rows_hi, rows_lo)
+            blocks.add(f"limit {k}: {which}[{index}]", "limit", rows_hi, rows_lo)
         for k, c in enumerate(self.general):
             rows = np.full((self.nodes, c.size), -o.margin)
             rows[0] = 0.0 if c.uses_input else free_state
@@ -618,7 +618,7 @@ class DirectMethodPlanner(Guesses):
         """``(cost, gradient (n,), rows (m,), Jacobian (m, n))`` at scaled ``z``, exact, for :class:`~quad_drake.planning.program.NonlinearProgram`."""
         ev = self._evaluate(z)
         if ev is None:  # a degenerate iterate (zero thrust, 90° roll): push back hard
-            rows = len(self._bounds()[1])
+            rows = self.blocks.rows
             return 1e6, np.zeros(self.n_var), np.full(rows, 1e3), np.zeros((rows, self.n_var))
         cost = self._cost(z, ev)
         g, jac = self._rows(ev)
