@@ -294,3 +294,26 @@ def test_the_notch_reduces_the_em_noise_error_at_hover():
     for row in channels:
         assert row["rc_notch_rms"] < (0.8 if row["signal"].startswith("gyro") else 0.4) * row["rc_rms"], row
     assert {row["signal"] for row in rows} >= {"ekf_position", "ekf_velocity", "ekf_angles", "ekf_rates"}
+
+
+def test_a_frame_a_rounding_off_the_imu_stamp_is_fused_with_it():
+    """A 100 Hz motion capture's stamps (k x 0.01 s) land on the IMU's (k x 0.05 s) only to a
+    rounding (15 x 0.01 = 3 x 0.05 - 3e-17): the frame of the IMU packet's instant is still fused
+    with it, in one joint update."""
+    from quad_drake.systems.estimator import EkfConfig, ExtendedKalmanFilter
+
+    ekf = ExtendedKalmanFilter(EkfConfig(), Mocap(rate_hz=100.0, latency_s=0.01))
+    context = ekf.CreateDefaultContext()
+    ekf.set_state(context, np.zeros(12))
+    stamp_imu, stamp_frame = 3 * 0.05, 15 * 0.01
+    assert stamp_frame != stamp_imu
+    context.SetTime(stamp_imu + 0.056)
+    ekf.GetInputPort("imu_packet").FixValue(context, np.r_[np.zeros(6), 0.5, 1.0, stamp_imu])
+    ekf.GetInputPort("position_packet").FixValue(context, np.r_[0.0, 0.0, -0.5, 0.0, np.ones(4), stamp_frame])
+    ekf.GetInputPort("u").FixValue(context, [9.81, 0.0, 0.0, 0.0])
+    updates = []
+    update = ekf.steps.update
+    ekf.steps.update = lambda x, P, blocks: updates.append(len(blocks)) or update(x, P, blocks)
+    fused = ekf.EvalUniquePeriodicDiscreteUpdate(context).get_vector(4).CopyToVector()
+    assert updates == [2]  # one update, the IMU and the frame together
+    np.testing.assert_array_equal(fused, np.ones(8))  # gyros, ranger, then x, y, z, psi

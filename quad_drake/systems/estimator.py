@@ -55,6 +55,10 @@ def group_errors(error) -> dict:
     return {group: {"rms": float(np.sqrt(np.mean(error[:, cut] ** 2))), "worst": float(np.abs(error[:, cut]).max())}
             for group, cut in STATE_GROUPS.items()}  # fmt: skip
 
+SAME_INSTANT_S = 1e-9
+"""Stamps closer than this (s) name one instant: an IMU packet's ``k T`` and a motion-capture
+frame's ``k' T'`` are products of different periods and may differ by a rounding."""
+
 
 class EstimateLostError(RuntimeError):
     """The estimate (or its covariance) became non-finite, or left every physical range
@@ -279,11 +283,11 @@ class ExtendedKalmanFilter(LeafSystem):
         innovations, fused = np.zeros(self.innovation_size), np.zeros(self.innovation_size)
         if imu[-1] > last_imu and imu[-1] >= t_filter:
             last_imu = stamp_imu = imu[-1]
-            due = [i for i in np.argsort(positions[:, -1]) if t_filter <= positions[i, -1] <= stamp_imu]
+            due = [i for i in np.argsort(positions[:, -1]) if t_filter <= positions[i, -1] <= stamp_imu + SAME_INSTANT_S]
             together = None  # a position of the IMU packet's own instant joins its update
             for i in due:
                 reading, valid, stamp = split_packet(positions[i], self._m)
-                if stamp == stamp_imu:
+                if abs(stamp - stamp_imu) <= SAME_INSTANT_S:  # stamps of two clocks (k T, k T')
                     together = self.steps.position_block(reading, valid)
                     continue
                 x, P = self._predict(x, P, t_filter, stamp, commands)
