@@ -324,7 +324,7 @@ def test_time_scaled_guess_flies_the_path_at_the_limits():
     fast = p.time_scaled(z)
     k = fast[p.i_speed][0] / z[p.i_speed][0]
     assert k > 1.0  # the cruise guess was slower than the limits allow
-    lb, ub = p._bounds()
+    lb, ub = p.blocks.bounds()
 
     def inside(zz):
         g = p._rows(p._evaluate(zz))[0]
@@ -351,7 +351,7 @@ def test_the_row_blocks_name_every_row_and_bound_it():
     assert planner.blocks.of("obstacle") and any("u[0]" in b.name for b in planner.blocks.of("limit"))
     z = planner.default_guess()
     _, _, g, jac = planner.evaluate(z)
-    lower, upper = planner._bounds()
+    lower, upper = planner.blocks.bounds()
     assert len(g) == jac.shape[0] == len(lower) == len(upper) == planner.blocks.rows
     last = blocks[-1]
     planner.blocks.blocks = tuple(blocks[:-1]) + (replace(last, rows=slice(last.rows.start, last.rows.stop + 1)),)

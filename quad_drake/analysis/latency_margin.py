@@ -147,9 +147,15 @@ def _loop_matrix(plant: PlantLinearization, K, period_s: float, delay_s: float) 
     return M
 
 
+def _radius(M) -> float:
+    """The largest eigenvalue magnitude of ``M``."""
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
 def spectral_radius(plant: PlantLinearization, K, period_s: float, delay_s: float) -> float:
     """The largest eigenvalue magnitude of the sampled loop with measurement delay ``delay_s``."""
-    return float(np.max(np.abs(np.linalg.eigvals(_loop_matrix(plant, K, period_s, delay_s)))))
+    return _radius(_loop_matrix(plant, K, period_s, delay_s))
+
 
 @dataclass(frozen=True)
 class GyroChain:
@@ -259,7 +265,7 @@ def estimate_periods(delay_s: float, age_s: float, period_s: float) -> int:
 def filter_error_radius(estimator: EstimatorLinearization) -> float:
     """The spectral radius of the steady-state filter's error, ``(I - Lf C) F``."""
     e = estimator
-    return float(np.max(np.abs(np.linalg.eigvals((np.eye(12) - e.Lf @ e.C) @ e.F))))
+    return _radius((np.eye(12) - e.Lf @ e.C) @ e.F)
 
 
 class HoverLoop:
@@ -282,7 +288,7 @@ class HoverLoop:
         return _sensors_loop_matrix(self.plant, self.K, self.estimator, self.period_s, periods)
 
     def radius(self, delay_s: float) -> float:
-        return float(np.max(np.abs(np.linalg.eigvals(self.matrix(delay_s)))))
+        return _radius(self.matrix(delay_s))
 
     def mode(self, delay_s: float) -> np.ndarray:
         """The state part (12, largest entry 1) of the least stable mode at ``delay_s``."""

@@ -711,6 +711,12 @@ UNBINDING_TILT = math.radians(80.0)
 """A tilt limit this wide cannot bind before the flat map turns singular at 90°."""
 
 
+def xu_column(which: str, index: int) -> int:
+    """The column of a bounded row (``which`` ``"x"`` or ``"u"``, :func:`split_constraints`) in
+    the nodes' ``[x (12), u (4)]``."""
+    return index + (12 if which == "u" else 0)
+
+
 def split_constraints(constraints, steady_yaw: bool = False):
     """The optimiser's rows of ``constraints``, shared by both planners.
 

@@ -41,7 +41,7 @@ from quad_drake.limits import (
     SPEED_SMOOTHING,
 )
 from quad_drake.planning.bases import make_basis, refit
-from quad_drake.planning.constraints import Violation, clear_goal, split_constraints
+from quad_drake.planning.constraints import Violation, clear_goal, split_constraints, xu_column
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, worst_per_point
 from quad_drake.planning.problem import PlanningError, PlanningProblem
 from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
@@ -203,7 +203,7 @@ class OutputSpacePlanner:
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
-        self._bounded_index = [index + (12 if which == "u" else 0) for which, index, _, _ in self._bounded]
+        self._bounded_index = [xu_column(which, index) for which, index, _, _ in self._bounded]
         self._base_tau = np.linspace(0.0, 1.0, options.nodes)
         self._build(self._base_tau)
 

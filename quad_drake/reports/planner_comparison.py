@@ -227,8 +227,9 @@ def _share(value) -> str:
     return "—" if value is None or not math.isfinite(value) else f"{value:.0%}"
 
 
-def _number(value, fmt: str) -> str:
-    return "—" if value is None or not math.isfinite(value) else format(value, fmt)
+def _number(value, fmt: str, scale: float = 1.0) -> str:
+    """``scale × value`` in ``fmt``; ``—`` where there is none (NaN, or None in JSON)."""
+    return "—" if value is None or not math.isfinite(value) else format(scale * value, fmt)
 
 
 def markdown_table(rows, summary: dict | None = None) -> str:
@@ -239,7 +240,7 @@ def markdown_table(rows, summary: dict | None = None) -> str:
         lines.append(f"| {r['mission']} | {r['planner']} | {r['guess']} | {'yes' if r['success'] else 'NO'} "
                      f"| {'yes' if r['from_guess'] else 'no'} | {r['evaluations']} | {r['refinements']} "
                      f"| {_number(r['cost'], '.4g')} | {_number(r['t_final'], '.3f')} "
-                     f"| {_number(None if r['median_solve_s'] is None else 1e3 * r['median_solve_s'], '.1f')} |")
+                     f"| {_number(r['median_solve_s'], '.1f', 1e3)} |")
     if summary is not None:
         lines += ["", ("| mission | planner | poor: success | poor: from guess | evals default → poor (median) "
                        "| time poor / default | max cost gap (rel.) |"), "|---|---|---:|---:|---:|---:|---:|"]

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.polynomial import polynomial as npoly
 
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input
-from quad_drake.planning.constraints import SphereObstacle
+from quad_drake.planning.constraints import SphereObstacle, xu_column
 from quad_drake.planning.direct.plan import DirectReference
 from quad_drake.planning.direct.structure import eval_matrices
 
@@ -65,7 +65,7 @@ class Guesses:
         lo_b = np.column_stack([b.lower for b in limits]) if limits else np.zeros((self.nodes, 0))
         hi_b = np.column_stack([b.upper for b in limits]) if limits else np.zeros((self.nodes, 0))
         general_ub = np.concatenate([b.upper for b in self.blocks.of("general")] or [np.zeros(0)])
-        rows = np.array([(12 if which == "u" else 0) + i for which, i, _, _ in self.bounded], dtype=int)
+        rows = np.array([xu_column(which, i) for which, i, _, _ in self.bounded], dtype=int)
 
         def feasible(k):
             if t_final / k > self.problem.duration:
@@ -205,7 +205,7 @@ class Guesses:
         if ev is None:
             return (float("inf"), float("inf"))
         g, _ = self._rows(ev)
-        lb, ub = self._bounds()
+        lb, ub = self.blocks.bounds()
         excess = np.maximum(g - ub, lb - g)
         obstacle = np.concatenate([excess[b.rows] for b in self.blocks.of("obstacle")] or [np.zeros(0)])
         return (float(max(obstacle.max(initial=0.0), 0.0)), float(excess.max(initial=0.0)))

@@ -610,10 +610,6 @@ class DirectMethodPlanner(Guesses):
         blocks.add("t_f <= duration", "time", [self.problem.duration])
         return blocks
 
-    def _bounds(self):
-        """``(lower, upper)`` of every row, in :attr:`blocks` order."""
-        return self.blocks.bounds()
-
     def evaluate(self, z):
         """``(cost, gradient (n,), rows (m,), Jacobian (m, n))`` at scaled ``z``, exact, for :class:`~quad_drake.planning.program.NonlinearProgram`."""
         ev = self._evaluate(z)
@@ -644,7 +640,7 @@ class DirectMethodPlanner(Guesses):
         """The program of the current nodes, built once per node set."""
         if self._program is None:
             o = self.options
-            lb, ub = self._bounds()
+            lb, ub = self.blocks.bounds()
             box = None
             if self.i_tau is not None:
                 lo, hi = np.full(self.n_var, -np.inf), np.full(self.n_var, np.inf)
