@@ -17,7 +17,7 @@ _HOMES = {
                             "NotAnEquilibriumError"),
     "quad_drake.dynamics.compiled": ("CompiledControlModel", "CompiledFullModel", "CompiledMixer"),
     "quad_drake.flatness": ("flat_to_state_input", "state_input_to_flat"),
-    "quad_drake.systems.lqr": ("LqrTracker", "CompiledLqrTracker", "lqr_gain"),
+    "quad_drake.systems.lqr": ("LqrTracker", "lqr_gain"),
     "quad_drake.systems.noise": ("randomize",),
     "quad_drake.systems.wind": ("WindConfig", "WindSource"),
     "quad_drake.systems.latency": ("measurement_delay", "BluetoothLink"),

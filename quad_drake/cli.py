@@ -443,8 +443,8 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--model", choices=["control", "full"], default=None,
                      help="plant (default: the mission's, normally full)")
     fly.add_argument("--form", choices=FORMS, default=FORMS[0],
-                     help="evaluate the loop in Drake's C++ (compiled, the default) or in the readable "
-                          "Python systems (python); both fly the same flight")
+                     help="evaluate the loop's equations compiled (Drake's C++ and compiled kernels; the default) "
+                          "or in the readable Python systems (python); both fly the same flight")
     fly.add_argument("--seed", type=cli_type(SEED, integer=True), default=0,
                      help=f"seed of gusts, sensor noise and link jitter ({SEED})")
     fly.add_argument("--feedback", choices=FEEDBACKS, default=FEEDBACKS[0],

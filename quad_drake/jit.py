@@ -11,7 +11,9 @@ is, e.g. on arrays of Drake AutoDiffXd scalars.
 
 from __future__ import annotations
 
+import math
 import os
+import sys
 from functools import cache
 
 
@@ -36,8 +38,126 @@ def compiled(kernel):
         finally:
             config.CACHE_DIR = own
 
+    target = None
+
     def call(*args):
-        return build()(*args)
+        nonlocal target
+        if target is None:
+            target = build()
+        return target(*args)
 
     call.__doc__, call.__name__ = kernel.__doc__, kernel.__name__
     return call
+
+
+_COMPARISONS = {"gt": ">", "lt": "<", "ge": ">=", "le": "<=", "eq": "==", "ne": "!="}
+_FUNCTIONS = {"sin": "math.sin", "cos": "math.cos", "tan": "math.tan", "asin": "math.asin", "acos": "math.acos",
+              "atan": "math.atan", "atan2": "math.atan2", "sinh": "math.sinh", "cosh": "math.cosh",
+              "tanh": "math.tanh", "exp": "math.exp", "log": "math.log", "sqrt": "math.sqrt", "abs": "abs",
+              "max": "max", "min": "min", "ceil": "math.ceil", "floor": "math.floor"}
+"""Drake symbolic functions (by ``Unapply``'s name) and the Python that computes each on floats."""
+
+
+class _Emitter:
+    """Straight-line Python for Drake symbolic expressions: one temporary per distinct
+    subexpression (keyed on its code over its operands' temporaries), so shared parts are computed once."""
+
+    def __init__(self, arguments):
+        self.names = {}
+        for i, variables in enumerate(arguments):
+            for j, v in enumerate(variables):
+                self.names[v.get_id()] = f"a{i}[{j}]"
+        self.lines: list[str] = []
+        self._temporaries: dict[str, str] = {}
+
+    def value(self, e) -> str:
+        from pydrake.symbolic import Expression, Formula, Variable
+
+        if isinstance(e, Variable):
+            e = Expression(e)
+        if not isinstance(e, (Expression, Formula)):
+            return repr(float(e))
+        function, args = e.Unapply()
+        if function.__name__ == "Expression":  # a constant or a variable: used in place
+            return self._leaf(args[0])
+        code = self._code(function.__name__, [self.value(a) for a in args])
+        if code not in self._temporaries:
+            self._temporaries[code] = f"t{len(self.lines)}"
+            self.lines.append(f"    {self._temporaries[code]} = {code}")
+        return self._temporaries[code]
+
+    def _leaf(self, leaf) -> str:
+        from pydrake.symbolic import Variable
+
+        if isinstance(leaf, Variable):
+            if leaf.get_id() not in self.names:
+                raise ValueError(f"expression kernel: variable {leaf.get_name()!r} is not an argument")
+            return self.names[leaf.get_id()]
+        if not math.isfinite(leaf):
+            return f"float('{leaf}')"
+        return repr(float(leaf)) if leaf >= 0 else f"({float(leaf)!r})"
+
+    @staticmethod
+    def _code(kind: str, values: list[str]) -> str:
+        if kind == "_reduce_add":
+            return " + ".join(values)
+        if kind == "_reduce_mul":
+            return " * ".join(values)
+        if kind == "truediv":
+            return f"{values[0]} / {values[1]}"
+        if kind == "pow":
+            return f"{values[0]} * {values[0]}" if values[1] == "2.0" else f"{values[0]} ** {values[1]}"
+        if kind == "if_then_else":
+            return f"{values[1]} if {values[0]} else {values[2]}"
+        if kind in _COMPARISONS:
+            return f"{values[0]} {_COMPARISONS[kind]} {values[1]}"
+        if kind in _FUNCTIONS:
+            return f"{_FUNCTIONS[kind]}({', '.join(values)})"
+        raise ValueError(f"expression kernel: no float form for Drake's {kind!r}")
+
+
+def kernel_source(name: str, arguments, expressions) -> str:
+    """The source of ``name(out, a0, a1, ...)``, which writes ``expressions`` (Drake symbolic, of
+    the variables in the vectors ``arguments``) at floats into ``out``."""
+    emitter = _Emitter(arguments)
+    results = [emitter.value(e) for e in expressions]
+    body = emitter.lines + [f"    out[{k}] = {r}" for k, r in enumerate(results)]
+    signature = ", ".join(["out", *(f"a{i}" for i in range(len(arguments)))])
+    return "\n".join(["import math", "", "", f"def {name}({signature}):", *body, ""])
+
+
+def expression_kernel(name: str, arguments, expressions):
+    """``expressions`` (Drake symbolic) of the variable vectors ``arguments`` as a compiled
+    ``kernel(out, a0, a1, ...)`` on float arrays: Drake's expressions written out as straight-line
+    Python (:func:`kernel_source`) and compiled by numba (:func:`compiled`), so a system evaluates
+    the very equations its symbolic form holds at machine speed. The source is kept in the cache
+    folder under its content's digest (numba's cache is keyed on the file), or, where that cannot
+    be written, compiled in memory each process."""
+    import hashlib
+    import importlib.util
+
+    source = kernel_source(name, arguments, expressions)
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    path = os.path.join(_cache_dir(), "kernels", f"{name}_{digest}.py")
+    try:
+        if not os.path.exists(path):
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            temporary = f"{path}.{os.getpid()}.tmp"
+            with open(temporary, "w", encoding="utf-8") as handle:
+                handle.write(source)
+            os.replace(temporary, path)
+        spec = importlib.util.spec_from_file_location(f"quad_drake_kernel_{name}_{digest}", path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module  # numba's cache finds a kernel's module by its name
+        spec.loader.exec_module(module)
+        return compiled(getattr(module, name))
+    except OSError:
+        namespace: dict = {}
+        exec(compile(source, f"<kernel {name}>", "exec"), namespace)  # noqa: S102 (our own generated source)
+        return _compiled_in_memory(namespace[name])
+
+
+def _compiled_in_memory(kernel):
+    import numba
+
+    return numba.njit(cache=False, error_model="numpy")(kernel)

@@ -9,8 +9,8 @@ INPUT_NAMES = ("u1", "u2", "u3", "u4")
 MODELS = ("control", "full")
 """Plants: the control model (eq. 2.31) and the full model (Appendix A)."""
 FORMS = ("compiled", "python")
-"""Forms of the loop's equations: evaluated by Drake's C++ (the default) or the readable Python
-``LeafSystem``s (docs/decisions.md, Compiled forms)."""
+"""Forms of the loop's equations: evaluated by compiled code, Drake's C++ and compiled kernels of
+the equations (the default), or the readable Python ``LeafSystem``s (docs/decisions.md, Compiled forms)."""
 LINKS = ("fixed", "bluetooth")
 """Measurement links: a fixed delay, or chapter 7's Bluetooth downlink."""
 FEEDBACKS = ("truth", "sensors")

@@ -17,7 +17,7 @@ from quad_drake.dynamics.full_model import FullModel
 from quad_drake.dynamics.mixer import Mixer
 from quad_drake.planning.direct.planner import DirectOptions
 from quad_drake.planning.output_space import PlannerOptions
-from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
+from quad_drake.systems.lqr import LqrTracker, lqr_gain
 from quad_drake.vehicle import DRAGANFLYER_V, ControlLimits
 
 TIMEOUT_S = 90
@@ -76,10 +76,9 @@ def test_set_state_refuses_a_wrong_state(plant, x, names):
     one_line_value_error(lambda: system.set_state(system.CreateDefaultContext(), x), *names)
 
 
-@pytest.mark.parametrize("tracker", [LqrTracker, CompiledLqrTracker])
 @pytest.mark.parametrize("K", [np.zeros(3), np.zeros((12, 4)), "K", np.full((4, 12), np.nan)])
-def test_an_lqr_gain_of_the_wrong_shape_or_type_is_refused(tracker, K):
-    one_line_value_error(lambda: tracker(K), "K")
+def test_an_lqr_gain_of_the_wrong_shape_or_type_is_refused(K):
+    one_line_value_error(lambda: LqrTracker(K), "K")
 
 
 @pytest.mark.parametrize("options, field", [

@@ -1,6 +1,6 @@
-"""Compiled forms (quad_drake.dynamics.compiled, the C++ loop) against the readable Python LeafSystems:
-derivatives, outputs, flights and linearisations on random cases, both vehicles, both models, with
-and without wind."""
+"""Compiled forms (quad_drake.dynamics.compiled: the equations as compiled kernels) against the
+readable Python LeafSystems: derivatives, outputs, flights and linearisations on random cases, both
+vehicles, both models, with and without wind."""
 
 import numpy as np
 import pytest
@@ -18,7 +18,6 @@ from quad_drake.dynamics.compiled import (
 )
 from quad_drake.flight import plan_reference
 from quad_drake.simulation import simulate
-from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
 from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
 from quad_drake.systems.wind import WindConfig
 from quad_drake.vehicle import DRAGANFLYER_V, XPRO, G
@@ -140,13 +139,16 @@ def test_compiled_plant_linearises_autodiffs_and_converts_to_symbolic(model):
     np.testing.assert_allclose([v.value() for v in values[:12]], expected, rtol=1e-12, atol=1e-12)
     jacobian = ExtractGradient(values)[:12, :12]
     np.testing.assert_allclose(jacobian, blocks[0][0], rtol=1e-9, atol=1e-9)
-    symbolic = plant.ToSymbolic()
-    context = symbolic.CreateDefaultContext()
-    context.SetContinuousState(state)
-    symbolic.GetInputPort(u_port).FixValue(context, u)
-    symbolic.GetInputPort("wind").FixValue(context, wind)
-    values = Evaluate(symbolic.EvalTimeDerivatives(context).CopyToVector()[:12].reshape(-1, 1)).ravel()
-    np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-12)
+    # The symbolic conversion is the readable form's: the control model has one, the full model none.
+    symbolic = plant.ToSymbolicMaybe()
+    assert (symbolic is None) == (python_type().ToSymbolicMaybe() is None)
+    if symbolic is not None:
+        context = symbolic.CreateDefaultContext()
+        context.SetContinuousState(state)
+        symbolic.GetInputPort(u_port).FixValue(context, u)
+        symbolic.GetInputPort("wind").FixValue(context, wind)
+        values = Evaluate(symbolic.EvalTimeDerivatives(context).CopyToVector()[:12].reshape(-1, 1)).ravel()
+        np.testing.assert_allclose(values, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_drake_linearize_of_the_compiled_control_model_at_hover_is_eq_2_42():
@@ -160,19 +162,6 @@ def test_drake_linearize_of_the_compiled_control_model_at_hover_is_eq_2_42():
     hover = hover_linearization()
     np.testing.assert_allclose(np.asarray(lin.A()), hover.A, atol=1e-12)
     np.testing.assert_allclose(np.asarray(lin.B()), hover.B, atol=1e-12)
-
-
-def test_compiled_lqr_tracker_gives_the_python_control():
-    K = lqr_gain(weights="thesis")
-    rng = np.random.default_rng(5)
-    x, x_ref, u_ref = rng.normal(size=12), rng.normal(size=12), rng.normal(size=4)
-    outputs = []
-    for tracker in (CompiledLqrTracker(K), LqrTracker(K=K)):
-        context = tracker.CreateDefaultContext()
-        for name, value in (("x", x), ("x_ref", x_ref), ("u_ref", u_ref)):
-            tracker.GetInputPort(name).FixValue(context, value)
-        outputs.append(tracker.GetOutputPort("u").Eval(context))
-    np.testing.assert_allclose(outputs[0], outputs[1], rtol=1e-12, atol=1e-12)
 
 
 def test_sampled_reference_equals_the_flat_map_at_every_sample(planned_ii_b):

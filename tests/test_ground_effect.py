@@ -61,7 +61,7 @@ def test_the_compiled_form_gives_the_python_derivatives_and_outputs_in_ground_ef
 def test_off_by_default_and_far_from_the_ground_nothing_changes():
     assert LqrConfig().ground_effect is None and FlightOverrides().ground_effect is False
     assert FullModel().CreateDefaultContext().num_numeric_parameter_groups() == 1
-    assert not CompiledFullModel().HasSubsystemNamed("ground_effect")
+    assert CompiledFullModel().CreateDefaultContext().num_numeric_parameter_groups() == 1
     rng = np.random.default_rng(4)
     x, volts = near_ground(rng, DRAGANFLYER_V)
     x[2] = -200.0

@@ -54,7 +54,7 @@ from quad_drake.schema import integer, number, numbers_of
 from quad_drake.systems.abstract_ports import check_abstract_connections
 from quad_drake.systems.estimator import EkfConfig
 from quad_drake.systems.latency import BluetoothLink, measurement_delay
-from quad_drake.systems.lqr import CompiledLqrTracker, LqrTracker, lqr_gain
+from quad_drake.systems.lqr import LqrTracker, lqr_gain
 from quad_drake.systems.position_sensors import Mocap
 from quad_drake.systems.reference_source import ReferenceSource, SampledReferenceSource
 from quad_drake.systems.sensors import (
@@ -84,9 +84,10 @@ class LqrConfig:
     model: str = ControlSpec.model
     """Plant: ``"control"`` (eq. 2.31) or ``"full"`` (Appendix A, flown through the mixer)."""
     form: str = FORMS[0]
-    """``"compiled"``: plant, mixer, LQR and a planned reference evaluated by Drake's C++
-    (:mod:`quad_drake.dynamics.compiled`); ``"python"``: the readable LeafSystems. Both fly the
-    same flight (to rounding)."""
+    """``"compiled"``: the plant and mixer evaluated by compiled code (Drake's C++ for the control
+    model, compiled kernels of the equations for the full model and mixer:
+    :mod:`quad_drake.dynamics.compiled`) and a planned reference by Drake's C++; ``"python"``:
+    the readable LeafSystems. Both fly the same flight (to rounding)."""
     weights: str = ControlSpec.weights
     """LQR weight set (``"thesis"``: eq. 4.8–4.10, ``"identity"``: Q = I, R = I); the default is
     a mission file's."""
@@ -314,7 +315,7 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
 
     period = config.control_period_s
     gain = lqr_gain(vehicle, config.weights)
-    tracker = builder.AddNamedSystem("lqr", CompiledLqrTracker(gain) if compiled else LqrTracker(K=gain))
+    tracker = builder.AddNamedSystem("lqr", LqrTracker(K=gain))
     builder.Connect(measured, tracker.GetInputPort("x"))
     # The controller is digital: it samples its references at its own rate, like the state.
     holds = []

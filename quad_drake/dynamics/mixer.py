@@ -13,6 +13,7 @@ from quad_drake.dynamics import kinematics as kin
 from quad_drake.dynamics.ports import VehicleParameter
 from quad_drake.dynamics.powerplant import torque_per_thrust
 from quad_drake.dynamics.scalar import clip, outside, sqrt_positive
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
 
@@ -102,11 +103,15 @@ def Mixer_(T):
             self._declare_vehicle(T, vehicle)
             self._u = self.DeclareVectorInputPort("u", 4)
             self._x = self.DeclareVectorInputPort("x", 12)
-            self.DeclareVectorOutputPort("voltages", 4, self._calc_voltages)
-            self.DeclareVectorOutputPort("saturated", 4, self._calc_saturated)
+            # The voltages change only with the inputs and the vehicle (held between samples).
+            needs = {self.all_input_ports_ticket(), self.all_parameters_ticket()}
+            self.DeclareVectorOutputPort("voltages", 4, self._calc_voltages, prerequisites_of_calc=needs)
+            self.DeclareVectorOutputPort("saturated", 4, self._calc_saturated, prerequisites_of_calc=needs)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.vehicle, converter=converter)
+
+        DoCalcTimeDerivatives = WithoutContinuousState.DoCalcTimeDerivatives  # no state: see the mixin
 
         def _demands(self, context, vehicle):
             return mixer_demands(vehicle, self._u.Eval(context), self._x.Eval(context))

@@ -1,6 +1,8 @@
 """What every vehicle system declares: the state outputs of the plants, so a controller never cares
 which plant it flies, and the vehicle's physical constants as a numeric parameter of the Context."""
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector_
 
@@ -26,7 +28,7 @@ def finite_input(port, context):
     """``port``'s value in ``context``; on floats, a ``ValueError`` naming the port when it is not
     finite: Drake's integrator never returns from a step with NaN derivatives."""
     value = port.Eval(context)
-    if value.dtype == float and not np.all(np.isfinite(value)):
+    if value.dtype == float and not math.isfinite(value.sum()) and not np.isfinite(value).all():  # sum: fast path
         system = port.get_system()
         raise ValueError(f"{system.get_name() or type(system).__name__}: input {port.get_name()!r} must be finite, "
                          f"got {value}")

@@ -20,6 +20,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from quad_drake.flatness import FlatnessSingularityError
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.limits import LATENCY
 from quad_drake.online.switch import KEEP, Decision
 from quad_drake.online.world import World
@@ -142,7 +143,7 @@ def check_latency(latency_s) -> None:
         raise ValueError(f"latency must be None, a time {LATENCY} or 'measured', got {latency_s!r}")
 
 
-class TrajectoryGenerator(LeafSystem):
+class TrajectoryGenerator(WithoutContinuousState, LeafSystem):
     """Outer loop of Fig. 4.17. Inputs ``x`` (12, the measured state), ``world`` and, for the
     combined controller, ``decision`` (the :class:`~quad_drake.online.switch.UpdateSwitch`'s);
     outputs ``x_ref`` (12), ``u_ref`` (4) and ``active`` (the :class:`Active` reference).

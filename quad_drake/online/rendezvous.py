@@ -26,6 +26,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.primitives import MatrixGain
 
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.online.generator import (
     Active,
     GeneratorState,
@@ -118,7 +119,7 @@ def step_world(goal, step: int, t_s: float) -> World:
     return World((), goal, 0.0, version=int(step), changes=((float(t_s), text),))
 
 
-class MissionPlanner(LeafSystem):
+class MissionPlanner(WithoutContinuousState, LeafSystem):
     """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``view`` (3 N, its
     :func:`range_sensor`'s); output ``world`` (a :class:`World`). Every ``law.step_s`` from the
     first step on it sets the goal to ``law.move`` of what is in range; ``first`` is the world of

@@ -26,6 +26,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.online.world import World
 from quad_drake.planning.feasibility import TOLERANCE, dense_samples, violations
 from quad_drake.systems.abstract_ports import declare_typed_input, eval_typed
@@ -71,7 +72,7 @@ class Decision:
 KEEP = Decision()
 
 
-class UpdateSwitch(LeafSystem):
+class UpdateSwitch(WithoutContinuousState, LeafSystem):
     """Section 4.3.1's switch. Inputs ``x`` (12, measured state), ``x_ref`` (12, the
     generator's), ``world`` (a :class:`~quad_drake.online.world.World`) and ``active`` (the
     generator's :class:`~quad_drake.online.generator.Active`); output ``decision`` (a

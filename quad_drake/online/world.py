@@ -23,6 +23,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.planning.constraints import flight_constraints, obstacle_constraint
 
 
@@ -106,7 +107,7 @@ def _vec(v) -> str:
     return "(" + ", ".join(f"{float(c):g}" for c in v) + ")"
 
 
-class Environment(LeafSystem):
+class Environment(WithoutContinuousState, LeafSystem):
     """The world known at time t as an abstract output ``world`` (a :class:`World`).
 
     Input ``position`` (3, the measured position; used only with a sensing range). The world is

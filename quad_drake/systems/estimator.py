@@ -36,6 +36,7 @@ from scipy.linalg import expm
 from quad_drake.dynamics.control_model import control_model_derivatives
 from quad_drake.dynamics.kinematics import body_rates_zxy, euler_rates_zxy
 from quad_drake.dynamics.linear import hover_linearization
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.limits import DIVERGENCE_LIMIT, NOISE, SENSOR_RATE
 from quad_drake.systems.position_sensors import NO_STAMP, Mocap, split_packet
 from quad_drake.systems.sensors import SensorConfig
@@ -65,7 +66,7 @@ class EstimateLostError(RuntimeError):
     (:data:`~quad_drake.limits.DIVERGENCE_LIMIT`): a flight on it has lost its feedback."""
 
 
-class ImuPacker(LeafSystem):
+class ImuPacker(WithoutContinuousState, LeafSystem):
     """Stamps the :class:`SensorModel` readings for the downlink (the PIC's sample counter).
 
     Inputs ``gyro`` (3), ``accel`` (3), ``altitude`` (1), ``altitude_valid`` (1); output ``packet``
@@ -205,7 +206,7 @@ class EkfSteps:
         return p.measure, reading, valid, p.std, p.angle_channels
 
 
-class ExtendedKalmanFilter(LeafSystem):
+class ExtendedKalmanFilter(WithoutContinuousState, LeafSystem):
     """Extended Kalman filter on eq. 2.31 at the groundstation (module doc).
 
     Inputs: ``imu_packet`` (9, :data:`IMU_PACKET`, from the downlink), ``position_packet``
@@ -386,7 +387,7 @@ class ComplementaryConfig:
         NOISE.require(self.sample_offset_s, "ComplementaryConfig.sample_offset_s")
 
 
-class ComplementaryFilter(LeafSystem):
+class ComplementaryFilter(WithoutContinuousState, LeafSystem):
     """Attitude from the IMU packets alone: the classic complementary filter (8.7.2's "attitude
     determination from onboard sensors through a suitable filter", simplest form).
 

@@ -16,6 +16,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
 
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.systems.noise import noise_source
 
 
@@ -103,7 +104,7 @@ class BluetoothLink(Diagram):
         self.slots = self.sampler.slots
 
 
-class BluetoothSampler(LeafSystem):
+class BluetoothSampler(WithoutContinuousState, LeafSystem):
     """The link of :class:`BluetoothLink` without its random source.
 
     Inputs ``measured_in`` (size) and ``jitter`` (1, uniform in [0, 1)); output ``delivered``

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.controllers import LinearQuadraticRegulator
-from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import MatrixGain, Multiplexer
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from quad_drake.dynamics.linear import hover_linearization
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.names import DEFAULT_WEIGHTS, WEIGHT_SETS
 from quad_drake.schema import show_value
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
@@ -71,10 +71,14 @@ def LqrTracker_(T):
             self._x = self.DeclareVectorInputPort("x", 12)
             self._x_ref = self.DeclareVectorInputPort("x_ref", 12)
             self._u_ref = self.DeclareVectorInputPort("u_ref", 4)
-            self.DeclareVectorOutputPort("u", 4, self._calc_u)
+            # u changes only with the inputs: between samples a held reference and measurement
+            # leave it cached through the integrator's stages.
+            self.DeclareVectorOutputPort("u", 4, self._calc_u, prerequisites_of_calc={self.all_input_ports_ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other.K, converter=converter)
+
+        DoCalcTimeDerivatives = WithoutContinuousState.DoCalcTimeDerivatives  # no state: see the mixin
 
         def _calc_u(self, context, output):
             x = self._x.Eval(context)
@@ -88,21 +92,3 @@ def LqrTracker_(T):
 
 LqrTracker = LqrTracker_[None]
 """Default (double) instantiation of :func:`LqrTracker_`."""
-
-
-class CompiledLqrTracker(Diagram):
-    """:class:`LqrTracker` in C++: one ``MatrixGain`` ``[-K, K, I]`` on the stacked inputs
-    ``[x; x_ref; u_ref]`` (eq. 4.7). Same ports: inputs ``x``, ``x_ref``, ``u_ref``; output ``u``."""
-
-    def __init__(self, K):
-        super().__init__()
-        self.K = check_gain(K)
-        builder = DiagramBuilder()
-        stack = builder.AddNamedSystem("stack_x_x_ref_u_ref", Multiplexer([12, 12, 4]))
-        gain = builder.AddNamedSystem("feedback", MatrixGain(np.hstack([-self.K, self.K, np.eye(4)])))
-        builder.Connect(stack.get_output_port(0), gain.get_input_port(0))
-        for i, name in enumerate(("x", "x_ref", "u_ref")):
-            builder.ExportInput(stack.get_input_port(i), name)
-        builder.ExportOutput(gain.get_output_port(0), "u")
-        builder.BuildInto(self)
-        self.set_name("compiled_lqr")

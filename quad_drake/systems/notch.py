@@ -27,6 +27,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from quad_drake.dynamics.powerplant import rotor_speed
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.limits import NOISE, SENSOR_RATE
 from quad_drake.vehicle import DRAGANFLYER_V, Vehicle
 
@@ -63,7 +64,7 @@ def notch_coefficients(w0: float, r: float):
     return b * a.sum() / b.sum(), a
 
 
-class TrackingNotch(LeafSystem):
+class TrackingNotch(WithoutContinuousState, LeafSystem):
     """The rotor-tracking notch on ``size`` channels (module doc).
 
     Inputs ``signal`` (size; e.g. gyro and accelerometer readings) and ``voltages`` (4, the

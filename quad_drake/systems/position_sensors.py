@@ -30,6 +30,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from quad_drake.dynamics.kinematics import dcm_zxy
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.limits import DROPOUT, NOISE, SENSOR_RATE
 from quad_drake.systems.noise import noise_source
 from quad_drake.systems.sensors import SensorConfig, quantise
@@ -252,7 +253,7 @@ class WallRangers:
         return np.where(valid, reading, 0.0), valid.astype(float)
 
 
-class PositionSampler(LeafSystem):
+class PositionSampler(WithoutContinuousState, LeafSystem):
     """Samples a position ``sensor`` (:class:`Mocap` or :class:`WallRangers`) at its rate.
 
     Inputs ``x`` (12, true state), ``noise`` (size: the sensor's draws) and ``dropout`` (1 for

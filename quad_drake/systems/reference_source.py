@@ -14,8 +14,10 @@ from pydrake.systems.framework import (
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from quad_drake.leaf_systems import WithoutContinuousState
 
-class ReferenceSource(LeafSystem):
+
+class ReferenceSource(WithoutContinuousState, LeafSystem):
     """Outputs ``x_ref`` (12) and ``u_ref`` (4) of a :class:`quad_drake.planning.reference.Reference`
     at the context time (Fig. 1.5's "trajectory generation" block).
 

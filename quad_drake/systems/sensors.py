@@ -48,6 +48,7 @@ from pydrake.common import RandomDistribution
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
 from quad_drake.dynamics.kinematics import body_rates_zxy
+from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.systems.noise import noise_source, once_source
 from quad_drake.vehicle import G
 
@@ -325,7 +326,7 @@ class SensorModel(Diagram):
         return self.sampler.steps.calibration(draws)
 
 
-class SensorSampler(LeafSystem):
+class SensorSampler(WithoutContinuousState, LeafSystem):
     """Gyros, accelerometer and ultrasonic ranger of section 7.2.1, sampled at 20 Hz
     (:class:`SensorSteps` at each sample instant).
 
