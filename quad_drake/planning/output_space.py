@@ -383,7 +383,7 @@ class OutputSpacePlanner:
             self._build(self._base_tau)
         return self._solve(initial_guess)
 
-    def _solve(self, initial_guess) -> OutputSpaceResult:
+    def _solve(self, initial_guess, warm: bool = False) -> OutputSpaceResult:
         blocked = self.problem.blocked()
         if blocked:
             return self._failure(blocked)
@@ -395,7 +395,8 @@ class OutputSpacePlanner:
             return [("zeros", self.zero_guess), ("line", self.line_guess)] if self.options.retries else []
 
         base, _ = solve_loop(self, self.problem.constraints, guess, fallbacks, self.options.max_refinements,
-                             "default" if initial_guess is None else "caller", resume=self.options.retries)
+                             "default" if initial_guess is None else ("warm" if warm else "caller"),
+                             resume=self.options.retries)
         return OutputSpaceResult.extending(base, basis=self.options.basis, tau=self.tau)
 
     def pushed_clear(self, coefficients, samples: int = 60) -> np.ndarray:
@@ -462,7 +463,7 @@ class OutputSpacePlanner:
 
         With ``previous`` (the plan being flown), the initial guess is its trajectory restarted
         at ``t_now`` (re-expressed exactly in the new time window), i.e. a warm start."""
-        result = self._solve(self.restart(state, t_now, previous, arrival))
+        result = self._solve(self.restart(state, t_now, previous, arrival), warm=previous is not None)
         result.start_time = float(t_now)
         return result
 

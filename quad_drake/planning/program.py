@@ -42,6 +42,9 @@ class SolverSettings:
     optimality_tolerance: float = 1e-4
     count_iterations: bool = False
     """Read IPOPT's iteration count from its output file (~1 ms)."""
+    working_set: bool = True
+    """SNOPT solves a warm guess with the nonlinear rows that can bind only
+    (:meth:`NonlinearProgram.solve`); False: with every row."""
 
     def options(self, print_path: str | None = None) -> SolverOptions:
         options = SolverOptions()
@@ -104,8 +107,13 @@ class NonlinearProgram:
         prog.AddCost(self._cost, self.z)
         self.constraint = prog.AddConstraint(self._constraints, np.asarray(lower, float),
                                              np.asarray(upper, float), self.z)
+        self._sparsity = None if sparsity is None else list(sparsity)
         if sparsity is not None:
-            self.constraint.evaluator().SetGradientSparsityPattern(list(sparsity))
+            self.constraint.evaluator().SetGradientSparsityPattern(self._sparsity)
+        self._active = np.zeros(len(np.atleast_1d(lower)), dtype=bool)
+        """The rows that bound the last solution (seed the next solve's working set)."""
+        self._working = None
+        """``(rows key, program, variables, box, linear bindings)`` of the last working set."""
         self.prog = prog
         self.solver = SnoptSolver() if settings.solver == "snopt" else IpoptSolver()
         self._options = settings.options()
@@ -133,13 +141,70 @@ class NonlinearProgram:
         _, _, g, jac = self._cached(ExtractValue(z).ravel())
         return InitializeAutoDiff(g, jac @ ExtractGradient(z))[:, 0]
 
+    def _rows(self, z):
+        """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
+        return self._cached(np.asarray(z, dtype=float))[2]
+
+    def _binding(self, g, rows) -> np.ndarray:
+        """Which rows (bool, m) are within :data:`WORKING_MARGIN` of a bound at the values ``g``,
+        or outside one (rows with no finite bound never)."""
+        e = self.constraint.evaluator()
+        lower, upper = e.lower_bound(), e.upper_bound()
+        scale = np.maximum.reduce([np.abs(g), np.where(np.isfinite(lower), np.abs(lower), 0.0),
+                                   np.where(np.isfinite(upper), np.abs(upper), 0.0), np.full(g.shape, 1e-3)])
+        near = (g > upper - WORKING_MARGIN * scale) | (g < lower + WORKING_MARGIN * scale)
+        return rows | near
+
+    def _working_program(self, rows: np.ndarray):
+        """A program with the nonlinear rows ``rows`` only, the cost, and the box and linear rows
+        as they are now (kept for the next solve with the same rows, its bounds refreshed)."""
+        key = rows.tobytes()
+        if self._working is None or self._working[0] != key:
+            self._working = (key, *self._build_working(rows))
+        _, prog, z, box, linear = self._working
+        if box is not None:
+            e = self.box.evaluator()
+            box.evaluator().set_bounds(e.lower_bound(), e.upper_bound())
+        for mine, theirs in zip(linear, self.linear):
+            e = theirs.evaluator()
+            mine.evaluator().UpdateCoefficients(e.GetDenseA(), e.lower_bound(), e.upper_bound())
+        return prog, z
+
+    def _build_working(self, rows: np.ndarray):
+        prog = MathematicalProgram()
+        z = prog.NewContinuousVariables(len(self.z), "z")
+        box = prog.AddBoundingBoxConstraint(np.full(len(z), -np.inf), np.full(len(z), np.inf), z) \
+            if hasattr(self, "box") else None
+        linear = [prog.AddLinearConstraint(b.evaluator().GetDenseA(), b.evaluator().lower_bound(),
+                                           b.evaluator().upper_bound(), z) for b in self.linear]
+        prog.AddCost(self._cost, z)
+        index = np.flatnonzero(rows)
+        e = self.constraint.evaluator()
+
+        def constraints(x):
+            if x.dtype != object:
+                return self._cached(x)[2][index]
+            _, _, g, jac = self._cached(ExtractValue(x).ravel())
+            return InitializeAutoDiff(g[index], jac[index] @ ExtractGradient(x))[:, 0]
+
+        binding = prog.AddConstraint(constraints, e.lower_bound()[index], e.upper_bound()[index], z)
+        if self._sparsity is not None:
+            position = np.full(len(rows), -1)
+            position[index] = np.arange(len(index))
+            binding.evaluator().SetGradientSparsityPattern(
+                [(int(position[r]), c) for r, c in self._sparsity if position[r] >= 0])
+        return prog, z, box, linear
+
     def set_bounds(self, lower, upper) -> None:
         """New bounds of the nonlinear rows (same count), in place."""
         self.constraint.evaluator().UpdateLowerBound(np.asarray(lower, float))
         self.constraint.evaluator().UpdateUpperBound(np.asarray(upper, float))
+        self._working = None  # its rows' bounds were these
 
-    def solve(self, guess) -> SolveStats:
-        """Run the solver from ``guess``; the statistics cover this run only."""
+    def solve(self, guess, warm: bool = False) -> SolveStats:
+        """Run the solver from ``guess``; the statistics cover this run only. A ``warm`` guess
+        (near a solution: a re-plan's, a refinement's) is solved on its working set
+        (:meth:`_solve_working_set`, SNOPT and ``settings.working_set``); a cold one on every row."""
         guess = np.asarray(guess, dtype=float)
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
         print_path = None
@@ -150,20 +215,63 @@ class NonlinearProgram:
             options = self.settings.options(print_path)
         try:
             start = time.perf_counter()
-            result = self.solver.Solve(self.prog, guess, options)
+            if warm and self.settings.working_set and self.settings.solver == "snopt":
+                result, solution = self._solve_working_set(guess, options)
+            else:
+                result = self.solver.Solve(self.prog, guess, options)
+                solution = result.GetSolution(self.z)
             elapsed = time.perf_counter() - start
             iterations = _read_iterations(print_path) if print_path else None
         finally:
             if print_path and os.path.exists(print_path):
                 os.unlink(print_path)
         return SolveStats(
-            solution=result.GetSolution(self.z), converged=result.is_success(),
+            solution=solution, converged=result.is_success(),
             status=_status(result, self.settings.solver),
             iteration_limit=result.get_solution_result() == SolutionResult.kIterationLimit,
             cost=float(result.get_optimal_cost()),
             evaluations=self.evaluations, solver_s=elapsed, evaluations_s=self.evaluations_s,
             iterations=iterations,
         )  # fmt: skip
+
+
+    def _solve_working_set(self, guess, options):
+        """SNOPT on the rows that can bind: those within :data:`WORKING_MARGIN` of a bound at the
+        guess, with those that bound the last solution; then every row at the solution, and again
+        from it with the rows it violates or nears added, until none is violated (at most
+        :data:`WORKING_ROUNDS` times, then with every row). A row left out binds nowhere on the
+        way, so the solution is one of the whole program's; a working set SNOPT cannot solve goes
+        to the whole program from the same guess. SNOPT's cost grows with the rows it
+        factorises (a dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with
+        the 18 near its solution; docs/decisions.md)."""
+        start = guess
+        rows = self._binding(self._rows(guess), self._active)
+        e = self.constraint.evaluator()
+        lower, upper = e.lower_bound(), e.upper_bound()
+        tolerance = 10 * self.settings.feasibility_tolerance
+        for _ in range(WORKING_ROUNDS):
+            prog, z = self._working_program(rows)
+            result = self.solver.Solve(prog, guess, options)
+            solution = result.GetSolution(z)
+            if not result.is_success():  # the whole program decides, from the same start
+                guess = start
+                break
+            g = self._rows(solution)
+            scale = np.maximum(1.0, np.abs(g))
+            violated = ~rows & ((g > upper + tolerance * scale) | (g < lower - tolerance * scale))
+            if not violated.any():
+                self._active = self._binding(g, np.zeros_like(rows)) & rows
+                return result, solution
+            rows, guess = self._binding(g, rows | violated), solution
+        result = self.solver.Solve(self.prog, guess, options)
+        return result, result.GetSolution(self.z)
+
+
+WORKING_MARGIN = 0.25
+"""A nonlinear row is in the working set when its value is within this fraction of its scale (the
+larger of the value's and the bound's magnitudes) of a bound."""
+WORKING_ROUNDS = 4
+"""Working-set solves before one with every row."""
 
 
 def _status(result, solver) -> str:

@@ -65,6 +65,14 @@ class Transcription(Protocol):
     def refine(self, reference, violation: Violation) -> None: ...
 
 
+WARM_GUESSES = ("warm",)
+"""Guesses the program solves on their working set: a re-plan's warm start (the plan being flown,
+restarted: near a solution of the program it was made by). Every other guess (the planners' own,
+a caller's, the fallbacks, a refinement's) is solved on every row: a working set's solution of a
+far guess is another point of the program than SNOPT's on every row, and a constructed guess
+through mission iii-a's shaft then led its MBPC plan to a node set SNOPT could not solve."""
+
+
 def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list], max_refinements: int,
                guess_name: str = "default", resume: bool = True) -> tuple[PlanResult, np.ndarray]:
     """Run the loop of the module docstring; returns the result and the last solution ``z``.
@@ -84,7 +92,7 @@ def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list],
         built = time.perf_counter()
         program = transcription.program()
         timing["setup_s"] += time.perf_counter() - built
-        stats = program.solve(guess)
+        stats = program.solve(guess, warm=guess_name in WARM_GUESSES)
         timing["solver_s"] += stats.solver_s
         timing["evaluations_s"] += stats.evaluations_s
         if stats.iterations is not None:
