@@ -19,6 +19,7 @@ from quad_drake.simulation import (
     DIVERGENCE_LIMIT,
     FlightDivergedError,
     flight_simulator,
+    frozen_heap,
 )
 
 CHUNK_S = 1.0
@@ -72,11 +73,12 @@ def fly_rendezvous(mission, *, centre: str = "exact", law: str = "ando", steps: 
     context = simulator.get_mutable_context()
     total = steps * rules.step_s
     try:
-        simulator.Initialize()
-        for t in np.append(np.arange(CHUNK_S, total, CHUNK_S), total):
-            simulator.AdvanceTo(float(t))
-            if progress is not None:
-                progress(float(t), total)
+        with frozen_heap():
+            simulator.Initialize()
+            for t in np.append(np.arange(CHUNK_S, total, CHUNK_S), total):
+                simulator.AdvanceTo(float(t))
+                if progress is not None:
+                    progress(float(t), total)
     except RuntimeError as err:
         raise FlightDivergedError(f"rendezvous simulation failed at t = {context.get_time():.3f} s: {err}") from None
     wall = time.perf_counter() - started

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,11 +105,25 @@ def simulate(system, x0, duration_s: float, accuracy: float = 1e-4, seed: int | 
         simulator.set_monitor(_monitor(progress, duration_s))
     start = time.perf_counter()
     try:
-        simulator.Initialize()
-        sampled = flight.advance(simulator, duration_s) if flight is not system else simulator.AdvanceTo(duration_s)
+        with frozen_heap():
+            simulator.Initialize()
+            sampled = flight.advance(simulator, duration_s) if flight is not system else simulator.AdvanceTo(duration_s)
     except RuntimeError as err:
         raise FlightDivergedError(f"simulation failed at t = {root.get_time():.3f} s: {err}") from None
     return flight_log(flight, root, time.perf_counter() - start, sampled)
+
+
+@contextmanager
+def frozen_heap():
+    """Python's garbage collector leaves the objects made before the flight alone during it
+    (``gc.freeze``, undone after): a full collection then scans the flight's own objects only, not
+    a report's or a notebook's whole heap. Measured: one full collection inside an MBPC tick of
+    ``report --chapter 4`` (mission v, t = 2.1 s) took 174 ms of a tick that takes 5 ms alone."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def flight_log(built, context, wall_time_s: float = 0.0, sampled=None) -> FlightLog:

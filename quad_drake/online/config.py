@@ -26,7 +26,7 @@ class OnlineConfig:
     """Obstacles are known only within this distance (m) of the vehicle; None: from their time on."""
     mbpc_period_s: float = 0.1
     """MBPC's re-solve period (s), section 4.1.5's 10 Hz."""
-    tick_iterations: int = 40
+    tick_iterations: int = 20
     """MBPC: SNOPT major iterations a tick's solve may take (deterministic; output-space planner)."""
     budget_evaluations: int | None = None
     """MBPC: a tick's solve may take at most this many evaluations, else the last reference is kept."""
