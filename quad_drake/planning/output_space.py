@@ -264,7 +264,7 @@ class OutputSpacePlanner:
         used = np.ones((self.blocks.rows, n), dtype=bool)
         for block in self.blocks.of("obstacle"):
             used[block.rows, 3::4] = False
-        return list(zip(*(index.tolist() for index in np.nonzero(used))))
+        return used
 
     def program(self) -> NonlinearProgram:
         """The program of the current nodes (for :func:`~quad_drake.planning.solve.solve_loop`)."""

@@ -87,8 +87,9 @@ class NonlinearProgram:
     """``min cost(z)`` s.t. ``lower <= g(z) <= upper``, linear rows and a box on ``z``.
 
     ``evaluate(z) -> (cost, gradient (n,), g (m,), jacobian (m, n))`` is called at most once per
-    distinct point. ``sparsity``: the (row, column) pairs of the Jacobian that can be non-zero
-    (None: dense). ``linear``: ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``.
+    distinct point. ``sparsity``: which entries of the Jacobian can be non-zero ((m, n) bool;
+    None: dense), declared to the solver before its first solve (a real-time iteration, which
+    reads the rows and never calls the solver, does not pay for it). ``linear``: ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``.
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
@@ -107,9 +108,9 @@ class NonlinearProgram:
         prog.AddCost(self._cost, self.z)
         self.constraint = prog.AddConstraint(self._constraints, np.asarray(lower, float),
                                              np.asarray(upper, float), self.z)
-        self._sparsity = None if sparsity is None else list(sparsity)
-        if sparsity is not None:
-            self.constraint.evaluator().SetGradientSparsityPattern(self._sparsity)
+        self._sparsity_mask = sparsity
+        self._sparsity = None
+        """The mask's (row, column) pairs, once declared (:meth:`_declare_sparsity`)."""
         self._active = np.zeros(len(np.atleast_1d(lower)), dtype=bool)
         """The rows that bound the last solution (seed the next solve's working set)."""
         self._working = None
@@ -140,6 +141,11 @@ class NonlinearProgram:
             return self._cached(z)[2]
         _, _, g, jac = self._cached(ExtractValue(z).ravel())
         return InitializeAutoDiff(g, jac @ ExtractGradient(z))[:, 0]
+
+    def _declare_sparsity(self) -> None:
+        if self._sparsity_mask is not None and self._sparsity is None:
+            self._sparsity = _pairs(self._sparsity_mask)
+            self.constraint.evaluator().SetGradientSparsityPattern(self._sparsity)
 
     def _rows(self, z):
         """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
@@ -188,11 +194,8 @@ class NonlinearProgram:
             return InitializeAutoDiff(g[index], jac[index] @ ExtractGradient(x))[:, 0]
 
         binding = prog.AddConstraint(constraints, e.lower_bound()[index], e.upper_bound()[index], z)
-        if self._sparsity is not None:
-            position = np.full(len(rows), -1)
-            position[index] = np.arange(len(index))
-            binding.evaluator().SetGradientSparsityPattern(
-                [(int(position[r]), c) for r, c in self._sparsity if position[r] >= 0])
+        if self._sparsity_mask is not None:
+            binding.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask[index]))
         return prog, z, box, linear
 
     def set_bounds(self, lower, upper) -> None:
@@ -206,6 +209,7 @@ class NonlinearProgram:
         (near a solution: a re-plan's, a refinement's) is solved on its working set
         (:meth:`_solve_working_set`, SNOPT and ``settings.working_set``); a cold one on every row."""
         guess = np.asarray(guess, dtype=float)
+        self._declare_sparsity()
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
         print_path = None
         options = self._options
@@ -265,6 +269,11 @@ class NonlinearProgram:
             rows, guess = self._binding(g, rows | violated), solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
+
+
+def _pairs(mask) -> list:
+    """The (row, column) pairs where ``mask`` (2-D bool) is true, as Drake's sparsity pattern."""
+    return list(zip(*(index.tolist() for index in np.nonzero(mask))))
 
 
 WORKING_MARGIN = 0.25
