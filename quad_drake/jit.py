@@ -11,9 +11,12 @@ is, e.g. on arrays of Drake AutoDiffXd scalars.
 
 from __future__ import annotations
 
+import hashlib
+import importlib.util
 import math
 import os
 import sys
+import tempfile
 from functools import cache
 
 
@@ -76,7 +79,7 @@ class _Emitter:
         if isinstance(e, Variable):
             e = Expression(e)
         if not isinstance(e, (Expression, Formula)):
-            return repr(float(e))
+            return self._leaf(float(e))
         function, args = e.Unapply()
         if function.__name__ == "Expression":  # a constant or a variable: used in place
             return self._leaf(args[0])
@@ -94,8 +97,8 @@ class _Emitter:
                 raise ValueError(f"expression kernel: variable {leaf.get_name()!r} is not an argument")
             return self.names[leaf.get_id()]
         if not math.isfinite(leaf):
-            return f"float('{leaf}')"
-        return repr(float(leaf)) if leaf >= 0 else f"({float(leaf)!r})"
+            return f"float('{float(leaf)}')"
+        return repr(float(leaf)) if math.copysign(1.0, leaf) > 0 else f"({float(leaf)!r})"
 
     @staticmethod
     def _code(kind: str, values: list[str]) -> str:
@@ -133,19 +136,12 @@ def expression_kernel(name: str, arguments, expressions):
     the very equations its symbolic form holds at machine speed. The source is kept in the cache
     folder under its content's digest (numba's cache is keyed on the file), or, where that cannot
     be written, compiled in memory each process."""
-    import hashlib
-    import importlib.util
-
     source = kernel_source(name, arguments, expressions)
     digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-    path = os.path.join(_cache_dir(), "kernels", f"{name}_{digest}.py")
+    folder = os.path.join(os.environ.get("NUMBA_CACHE_DIR") or _cache_dir(), "kernels")
+    path = os.path.join(folder, f"{name}_{digest}.py")
     try:
-        if not os.path.exists(path):
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            temporary = f"{path}.{os.getpid()}.tmp"
-            with open(temporary, "w", encoding="utf-8") as handle:
-                handle.write(source)
-            os.replace(temporary, path)
+        _write_once(path, source)
         spec = importlib.util.spec_from_file_location(f"quad_drake_kernel_{name}_{digest}", path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[spec.name] = module  # numba's cache finds a kernel's module by its name
@@ -155,6 +151,27 @@ def expression_kernel(name: str, arguments, expressions):
         namespace: dict = {}
         exec(compile(source, f"<kernel {name}>", "exec"), namespace)  # noqa: S102 (our own generated source)
         return _compiled_in_memory(namespace[name])
+
+
+def _write_once(path: str, source: str) -> None:
+    """``source`` at ``path``, written whole (a temporary file renamed into place) unless the file
+    there already holds it: rewriting an unchanged file would change its time, which numba's
+    cache index is keyed on."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            if handle.read() == source:
+                return
+    except FileNotFoundError:
+        pass
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fd, temporary = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(source)
+        os.replace(temporary, path)
+    except BaseException:
+        os.unlink(temporary)
+        raise
 
 
 def _compiled_in_memory(kernel):

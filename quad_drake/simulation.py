@@ -119,6 +119,9 @@ def frozen_heap():
     (``gc.freeze``, undone after): a full collection then scans the flight's own objects only, not
     a report's or a notebook's whole heap. Measured: one full collection inside an MBPC tick of
     ``report --chapter 4`` (mission v, t = 2.1 s) took 174 ms of a tick that takes 5 ms alone."""
+    if gc.get_freeze_count():  # a caller froze it (a flight inside a flight): theirs to undo
+        yield
+        return
     gc.freeze()
     try:
         yield

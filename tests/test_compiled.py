@@ -5,7 +5,7 @@ vehicles, both models, with and without wind."""
 import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
-from pydrake.symbolic import Evaluate
+from pydrake.symbolic import Evaluate, MakeVectorVariable
 from pydrake.systems.primitives import FirstOrderTaylorApproximation, Linearize
 
 from quad_drake import missions
@@ -207,3 +207,53 @@ def test_compiled_and_python_forms_track_a_plan_the_same(planned_ii_b):
 def test_form_is_checked():
     with pytest.raises(ValueError, match="unknown form 'fortran'; known: compiled, python"):
         LqrConfig(form="fortran")
+
+
+_KERNEL_SOURCES = """
+import hashlib, sys
+from pydrake.symbolic import MakeVectorVariable
+if sys.argv[1] == "others first":  # variables made before the library's, in another order
+    MakeVectorVariable(40, "user")
+import quad_drake.dynamics.compiled as compiled
+import quad_drake.jit as jit
+sources = {}
+compiled.expression_kernel = lambda name, arguments, expressions: sources.setdefault(
+    name, jit.kernel_source(name, arguments, expressions))
+if sys.argv[1] == "others first":
+    compiled._mixer_kernel(); compiled._full_model_kernels(False); compiled._full_model_kernels(True)
+else:
+    compiled._full_model_kernels(True); compiled._full_model_kernels(False); compiled._mixer_kernel()
+print(sorted((name, hashlib.sha256(text.encode()).hexdigest()) for name, text in sources.items()))
+"""
+
+
+def test_the_kernels_are_the_same_source_whatever_a_process_builds_first():
+    """Drake orders a sum's terms by variable ID: the kernels' variables are made at import in one
+    order, so every process compiles (and rounds) the same kernels."""
+    import subprocess
+    import sys
+
+    runs = [subprocess.run([sys.executable, "-c", _KERNEL_SOURCES, order], capture_output=True, text=True,
+                           check=True).stdout for order in ("others first", "full model first")]
+    assert runs[0] == runs[1] and "mixer_voltages_and_flags" in runs[0]
+
+
+def test_an_expression_kernel_computes_drakes_expressions():
+    from pydrake.symbolic import Expression, if_then_else, max as symbolic_max, pow as symbolic_pow, sqrt
+
+    from quad_drake.jit import expression_kernel
+
+    x = MakeVectorVariable(3, "k")
+    expressions = [-2.0 * x[0] ** 3 + x[1] / x[2], if_then_else(x[0] > 0.5, sqrt(symbolic_max(x[1], 0.0)), -0.0),
+                   symbolic_pow(Expression(-1.5), x[2]) + x[0] ** 2, abs(x[1] - x[2])]
+    kernel = expression_kernel("test_kernel", [x], expressions)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        value = rng.uniform(-2, 2, 3)
+        value[2] = round(value[2])  # an integer power of a negative base
+        if value[2] == 0:
+            value[2] = 1.0
+        out = np.empty(len(expressions))
+        kernel(out, value)
+        env = dict(zip(x, value))
+        np.testing.assert_allclose(out, [e.Evaluate(env) for e in expressions], rtol=1e-14, atol=1e-14)

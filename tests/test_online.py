@@ -345,7 +345,7 @@ def test_mbpc_is_deterministic_and_its_budget_discards_long_solves(tmp_path):
     # Arriving at the mission's end (no reserve), the last ticks of this short climb are hard
     # enough to overrun the budgets; the reserve of MBPC's first plan (tests/test_mbpc_missions.py) spares them.
     for online in (OnlineConfig(budget_evaluations=4, arrival_reserve=0.0),
-                   OnlineConfig(rti=False, budget_evaluations=40, arrival_reserve=0.0)):
+                   OnlineConfig(rti=False, budget_evaluations=24, arrival_reserve=0.0)):
         budget = online.budget_evaluations  # RTI ticks take 1 + steps + refinements, SNOPT's dozens
         summary, log = fly(mission, controller="mbpc", model="control", online=online)
         again, log2 = fly(mission, controller="mbpc", model="control", online=online)

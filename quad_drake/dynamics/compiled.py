@@ -52,6 +52,15 @@ def variable(size: int, name: str):
     return MakeVectorVariable(size, name)
 
 
+KERNEL_VARIABLES = (("s", 12), ("u", 4), ("wind", 3), ("voltages", 4), ("x", 12),
+                    ("vehicle", len(VehicleParameters._fields)), ("ground_effect", len(GROUND_EFFECT_FIELDS)))
+"""Every symbolic vector of the kernels, made at import in this order: Drake orders a sum's and
+a product's terms by their variables' IDs, so a fixed order of creation gives every process the
+same kernel source (and the same rounding) whichever system it builds first."""
+for _name, _size in KERNEL_VARIABLES:
+    variable(_size, _name)
+
+
 def _vehicle_variables():
     """The vehicle's physical constants (a Context's numeric parameter 0) as symbolic variables."""
     return variable(len(VehicleParameters._fields), "vehicle")

@@ -241,28 +241,28 @@ class NonlinearProgram:
 
     def _solve_working_set(self, guess, options):
         """SNOPT on the rows that can bind: those within :data:`WORKING_MARGIN` of a bound at the
-        guess, with those that bound the last solution; then every row at the solution, and again
-        from it with the rows it violates or nears added, until none is violated (at most
-        :data:`WORKING_ROUNDS` times, then with every row). A row left out binds nowhere on the
-        way, so the solution is one of the whole program's; a working set SNOPT cannot solve goes
-        to the whole program from the same guess. SNOPT's cost grows with the rows it
-        factorises (a dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with
+        guess, with those that bound the last solution; then every row at the solution (to the
+        feasibility tolerance on the bound's scale; a NaN row is violated), and again from it with
+        the rows it violates or nears added, until none is violated (at most
+        :data:`WORKING_ROUNDS` runs, then one with every row from the last solution). A row left out
+        binds nowhere on the way, so the solution is one of the whole program's; a run that fails
+        is the re-plan's failure (each run has the settings' major iterations: a failing re-plan
+        stops within one run's). SNOPT's cost grows with the rows it factorises (a dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with
         the 18 near its solution; docs/decisions.md)."""
-        start = guess
         rows = self._binding(self._rows(guess), self._active)
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
-        tolerance = 10 * self.settings.feasibility_tolerance
+        tolerance = self.settings.feasibility_tolerance
+        slack_low = tolerance * np.maximum(1.0, np.where(np.isfinite(lower), np.abs(lower), 0.0))
+        slack_high = tolerance * np.maximum(1.0, np.where(np.isfinite(upper), np.abs(upper), 0.0))
         for _ in range(WORKING_ROUNDS):
             prog, z = self._working_program(rows)
             result = self.solver.Solve(prog, guess, options)
             solution = result.GetSolution(z)
-            if not result.is_success():  # the whole program decides, from the same start
-                guess = start
-                break
+            if not result.is_success():  # a failed re-plan fails within its run's iterations
+                return result, solution
             g = self._rows(solution)
-            scale = np.maximum(1.0, np.abs(g))
-            violated = ~rows & ((g > upper + tolerance * scale) | (g < lower - tolerance * scale))
+            violated = ~rows & ~((g >= lower - slack_low) & (g <= upper + slack_high))  # NaN: violated
             if not violated.any():
                 self._active = self._binding(g, np.zeros_like(rows)) & rows
                 return result, solution
@@ -279,8 +279,8 @@ def _pairs(mask) -> list:
 WORKING_MARGIN = 0.25
 """A nonlinear row is in the working set when its value is within this fraction of its scale (the
 larger of the value's and the bound's magnitudes) of a bound."""
-WORKING_ROUNDS = 4
-"""Working-set solves before one with every row."""
+WORKING_ROUNDS = 3
+"""Working-set runs before one with every row."""
 
 
 def _status(result, solver) -> str:
