@@ -10,6 +10,7 @@ benchmark reports ``over_snopt_floor``, its median over :data:`SNOPT_FLOOR`'s).
 
 from __future__ import annotations
 
+import gc
 import importlib.util
 import statistics
 import sys
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Callable
 
 from quad_drake.atomic import write_json_atomic
+from quad_drake.simulation import frozen_heap
 
 BENCHMARKS_DIR = Path(__file__).resolve().parents[1] / "benchmarks"
 SNOPT_FLOOR = "snopt_floor"
@@ -111,18 +113,22 @@ run times (linear interpolation between order statistics, as numpy's default).""
 
 def time_benchmark(bench: Benchmark, alongside: Benchmark | None = None) -> dict:
     """Median, min and max wall time of ``bench`` over its repeats (after one warm-up run), and
-    the 99th percentile ``p99_s`` with at least :data:`P99_MIN_RUNS` runs.
+    the 99th percentile ``p99_s`` with at least :data:`P99_MIN_RUNS` runs. The heap made before
+    (the benchmarks run earlier in the process) is frozen for it (``simulation.frozen_heap``):
+    measured, plan ii took 19 ms run after the MBPC and re-plan benchmarks, 10 ms alone.
 
     With ``alongside`` (its baseline), each run of ``bench`` follows one run of the baseline and
     the baseline's median over those runs is ``<baseline>_alongside_s``: the ratio of the two
     then holds while the machine's speed drifts."""
-    if bench.warmup:
-        bench.run(bench.setup())
-    times, beside = [], []
-    for _ in range(bench.repeats):
-        if alongside is not None:
-            beside.append(_timed(alongside))
-        times.append(_timed(bench))
+    gc.collect()  # the benchmarks before leave their garbage out of this one's collections
+    with frozen_heap():
+        if bench.warmup:
+            bench.run(bench.setup())
+        times, beside = [], []
+        for _ in range(bench.repeats):
+            if alongside is not None:
+                beside.append(_timed(alongside))
+            times.append(_timed(bench))
     out = {"median_s": statistics.median(times), "min_s": min(times), "max_s": max(times), "runs": len(times)}
     if len(times) >= P99_MIN_RUNS:
         out["p99_s"] = statistics.quantiles(times, n=100, method="inclusive")[98]
