@@ -9,7 +9,7 @@ metrics and ``elapsed_s`` (time of the call, measured in the worker); the table'
 (kept in its Parquet file) are ``function`` (``"module:function"``) and ``allowed_callable``
 (True when it is not registered and ran by ``allow_callable``). Both back-ends are one
 :class:`concurrent.futures.Executor` path, one run per task: a bounded number of runs is in
-flight (one per local worker, two per Dask worker thread), the next ones submitted in design
+flight (two per local worker, two per Dask worker thread), the next ones submitted in design
 order as others finish, so the futures held and the scheduler's tasks stay bounded however many
 runs there are; a ``tqdm`` progress bar on stderr shows the runs done, their rate (runs per second),
 and how many failed or were re-submitted. A run that raises becomes an error row. A run whose
@@ -210,16 +210,23 @@ def _pool_context(mp_context: str | None = None):
     return multiprocessing.get_context(mp_context)
 
 
+LOCAL_RUNS_PER_WORKER = 2
+"""Runs in flight per local worker: the next run waits in the pool's queue while one flies, so a
+worker does not idle through the round trip of a result and the next submission (measured on
+``sweep_1000_2workers``, flights of ~14 ms: see docs/decisions.md)."""
+
+
 def _run_local(function, runs, workers, mp_context, results, bar) -> None:
-    """A local ProcessPoolExecutor with one run in flight per worker (a fresh pool after a worker
-    died: a broken pool cannot be reused)."""
+    """A local ProcessPoolExecutor of ``workers`` processes with :data:`LOCAL_RUNS_PER_WORKER`
+    runs in flight per worker (a fresh pool after a worker died: a broken pool cannot be reused)."""
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
     context = _pool_context(mp_context)
-    slots = min(workers, len(runs))
-    _run_executor(function, runs, results, bar, lambda: ProcessPoolExecutor(max_workers=slots, mp_context=context),
-                  lost=(BrokenProcessPool,), slots=slots, isolate=True)
+    processes = min(workers, len(runs))
+    _run_executor(function, runs, results, bar,
+                  lambda: ProcessPoolExecutor(max_workers=processes, mp_context=context),
+                  lost=(BrokenProcessPool,), slots=LOCAL_RUNS_PER_WORKER * processes, isolate=True)
 
 
 DASK_RUNS_PER_THREAD = 2
