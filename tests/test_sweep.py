@@ -220,7 +220,7 @@ def test_progress_shows_runs_done_failed_resubmitted_and_rate(tmp_path, capsys):
     final = err.replace("\r", "\n").strip().splitlines()[-1]
     assert final.startswith("sweep: 100%") and " 8/8 " in final, final
     assert "run/s" in final and "1 failed" in final, final  # run 3 raised
-    assert re.search(r", [12] re-submitted", final), final  # run 5 and perhaps the run beside it
+    assert re.search(r", [1-4] re-submitted", final), final  # run 5 and the runs in flight beside it (two a worker)
     run_sweep(spec, workers=2, progress=False, allow_callable=True)
     assert capsys.readouterr().err == ""
 
