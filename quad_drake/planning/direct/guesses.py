@@ -216,12 +216,25 @@ class Guesses:
         remainder of the plan being flown (:meth:`guess_from`): a plan made for another world (a
         new obstacle across it, a goal that moved) can be far from any feasible point, and SNOPT
         then spends hundreds of evaluations on getting back (docs/decisions.md)."""
+        return self.named_default_guess()[1]
+
+    def named_default_guess(self) -> tuple[str, np.ndarray]:
+        """:meth:`default_guess` and its name: ``"warm"`` when it is the plan being flown's
+        remainder (:data:`~quad_drake.planning.solve.WARM_GUESSES`), else ``"default"``. A warm
+        guess that violates no row wins without the cold one being made (it would lose the tie)."""
         waypoints = self.detour_waypoints()
-        cold = self.guess_through(waypoints) if waypoints else self.initial_guess()
+
+        def cold():
+            return self.guess_through(waypoints) if waypoints else self.initial_guess()
+
         if self.previous is None:
-            return cold
+            return "default", cold()
         warm = self.guess_from(*self.previous)
-        return min((warm, cold), key=self.guess_violation)  # the warm guess on a tie
+        violation = self.guess_violation(warm)
+        if violation == (0.0, 0.0):
+            return "warm", warm
+        other = cold()
+        return ("warm", warm) if violation <= self.guess_violation(other) else ("default", other)
 
     def _fallbacks(self, caller_guess: bool):
         """Guesses tried after a solver failure: the default guess (after a caller's guess), the

@@ -748,16 +748,15 @@ class DirectMethodPlanner(Guesses):
     def _solve(self, initial_guess=None, fallbacks: bool = True) -> DirectResult:
         o = self.options
         if initial_guess is None:
-            z = self.default_guess()
+            name, z = self.named_default_guess()
             if self.arrival == 0.0 and self.w > 0.0:  # time is costed: start at the limits
-                z = self.time_scaled(z)
+                name, z = "default", self.time_scaled(z)
         else:
-            z = np.asarray(initial_guess, dtype=float)
+            name, z = "caller", np.asarray(initial_guess, dtype=float)
         if z.shape != (self.n_var,):
             raise PlanningError(f"initial guess must have {self.n_var} variables, got {z.shape}")
         fallbacks = self._fallbacks(caller_guess=initial_guess is not None) if fallbacks else list
-        base, z = solve_loop(self, self.problem.constraints, z, fallbacks, o.max_refinements,
-                             "default" if initial_guess is None else "caller")
+        base, z = solve_loop(self, self.problem.constraints, z, fallbacks, o.max_refinements, name)
         blocked = None if base.success else self.problem.blocked()
         if blocked:
             base.message = f"{blocked}; {base.message}"
