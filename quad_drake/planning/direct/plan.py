@@ -20,6 +20,7 @@ from numpy.polynomial import polynomial as npoly
 from scipy.interpolate import PchipInterpolator
 
 from quad_drake.flatness import flat_to_state_input
+from quad_drake.jit import compiled
 from quad_drake.planning.direct import jets
 
 GL_X, GL_W = np.polynomial.legendre.leggauss(5)
@@ -122,23 +123,52 @@ class VirtualPlan:
 
     def zero_speed(self):
         """``(s, what)`` of the first zero of V or of the path tangent inside (0, 1), else None."""
-        grid = np.linspace(0.0, 1.0, 201)  # the exact roots and critical points are added below
-        qq_poly = sum(npoly.polymul(self.Q[:, j], self.Q[:, j]) for j in range(3))
-        cand = [grid]
-        for c in (self.Vt, npoly.polyder(qq_poly)):
-            c = np.trim_zeros(np.asarray(c, dtype=float), "b")
+        qq_poly = sum(np.convolve(self.Q[:, j], self.Q[:, j]) for j in range(3))  # = npoly.polymul
+        cand = [ZERO_SPEED_GRID]  # the exact roots and critical points are added below
+        for c in (self.Vt, qq_poly[1:] * np.arange(1.0, len(qq_poly))):  # the second: d|Q|²/ds
+            c = np.asarray(c, dtype=float)
+            nonzero = np.flatnonzero(c)
+            c = c[:nonzero[-1] + 1] if nonzero.size else c[:0]
             if len(c) > 1:
                 r = npoly.polyroots(c)
                 cand.append(r.real[(np.abs(r.imag) < 1e-9) & (r.real >= 0) & (r.real <= 1)])
         s = np.sort(np.concatenate(cand))
-        vt, qq = npoly.polyval(s, self.Vt), npoly.polyval(s, qq_poly)
-        bad_v = vt <= 1e-10 * max(np.abs(vt).max(), 1e-300)
-        bad_q = qq <= 1e-12 * max(qq.max(), 1e-300)
-        bad = bad_v | bad_q
-        if not bad.any():
+        i, speed = _first_zero_speed(s, np.asarray(self.Vt, dtype=float), qq_poly)
+        if i < 0:
             return None
-        i = int(np.argmax(bad))
-        return float(s[i]), ("speed V" if bad_v[i] else "path tangent |P′|")
+        return float(s[i]), ("speed V" if speed else "path tangent |P′|")
+
+
+ZERO_SPEED_GRID = np.linspace(0.0, 1.0, 201)
+"""Where :meth:`VirtualPlan.zero_speed` looks for a zero speed, besides the exact roots."""
+
+
+def _first_zero_speed_kernel(s, vt_c, qq_c):
+    """The first index of ``s`` where V (``vt_c``) or |Q|² (``qq_c``, monomial coefficients) is
+    zero to 1e-10 / 1e-12 of its largest magnitude on ``s`` (Horner, as ``numpy.polynomial``),
+    and whether it is V; (-1, False) when there is none."""
+    n = s.shape[0]
+    vt = np.empty(n)
+    qq = np.empty(n)
+    for k in range(n):
+        x = s[k]
+        v = vt_c[-1] + 0.0 * x
+        for i in range(2, vt_c.shape[0] + 1):
+            v = vt_c[-i] + v * x
+        q = qq_c[-1] + 0.0 * x
+        for i in range(2, qq_c.shape[0] + 1):
+            q = qq_c[-i] + q * x
+        vt[k], qq[k] = v, q
+    v_scale = max(np.abs(vt).max(), 1e-300)
+    q_scale = max(qq.max(), 1e-300)
+    for k in range(n):
+        bad_v = vt[k] <= 1e-10 * v_scale
+        if bad_v or qq[k] <= 1e-12 * q_scale:
+            return k, bad_v
+    return -1, False
+
+
+_first_zero_speed = compiled(_first_zero_speed_kernel)
 
 
 @dataclass
