@@ -79,6 +79,14 @@ def _symbolic(build):
 
 
 @_symbolic
+def _control_model():
+    """eq. 2.31's state, input and wind variables and its derivatives: one set of expression trees
+    for every :class:`CompiledControlModel` of the process."""
+    s, u, wind = variable(12, "s"), variable(4, "u"), variable(3, "wind")
+    return s, u, wind, control_model_derivatives(s, u, wind)
+
+
+@_symbolic
 def _full_model_kernels(ground_effect: bool):
     """The full model's derivatives of ``(s, voltages, wind, vehicle[, ground])``, its ``x`` of
     ``(s, wind)`` and its rotor signals (thrusts, speeds, specific force) of ``(voltages,
@@ -128,9 +136,7 @@ class CompiledControlModel(Diagram):
         super().__init__()
         self.vehicle = check_vehicle(vehicle)
         """The vehicle modelled (eq. 2.31 has no vehicle constants: see ``ControlModel``)."""
-        s, u, wind = variable(12, "s"), variable(4, "u"), variable(3, "wind")
-        with np.errstate(invalid="ignore"):
-            derivatives = control_model_derivatives(s, u, wind)
+        s, u, wind, derivatives = _control_model()
         builder = DiagramBuilder()
         inputs = builder.AddNamedSystem("stack_u_wind", Multiplexer([4, 3]))
         dynamics = builder.AddNamedSystem("dynamics", SymbolicVectorSystem(

@@ -89,7 +89,8 @@ class NonlinearProgram:
     ``evaluate(z) -> (cost, gradient (n,), g (m,), jacobian (m, n))`` is called at most once per
     distinct point. ``sparsity``: which entries of the Jacobian can be non-zero ((m, n) bool;
     None: dense), declared to the solver before its first solve (a real-time iteration, which
-    reads the rows and never calls the solver, does not pay for it). ``linear``: ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``.
+    reads the rows and never calls the solver, does not pay for it). ``linear``:
+    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``.
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
@@ -109,8 +110,7 @@ class NonlinearProgram:
         self.constraint = prog.AddConstraint(self._constraints, np.asarray(lower, float),
                                              np.asarray(upper, float), self.z)
         self._sparsity_mask = sparsity
-        self._sparsity = None
-        """The mask's (row, column) pairs, once declared (:meth:`_declare_sparsity`)."""
+        self._sparsity_declared = False
         self._active = np.zeros(len(np.atleast_1d(lower)), dtype=bool)
         """The rows that bound the last solution (seed the next solve's working set)."""
         self._working = None
@@ -143,9 +143,9 @@ class NonlinearProgram:
         return InitializeAutoDiff(g, jac @ ExtractGradient(z))[:, 0]
 
     def _declare_sparsity(self) -> None:
-        if self._sparsity_mask is not None and self._sparsity is None:
-            self._sparsity = _pairs(self._sparsity_mask)
-            self.constraint.evaluator().SetGradientSparsityPattern(self._sparsity)
+        if self._sparsity_mask is not None and not self._sparsity_declared:
+            self.constraint.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask))
+            self._sparsity_declared = True
 
     def _rows(self, z):
         """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
@@ -156,8 +156,7 @@ class NonlinearProgram:
         or outside one (rows with no finite bound never)."""
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
-        scale = np.maximum.reduce([np.abs(g), np.where(np.isfinite(lower), np.abs(lower), 0.0),
-                                   np.where(np.isfinite(upper), np.abs(upper), 0.0), np.full(g.shape, 1e-3)])
+        scale = np.maximum.reduce([np.abs(g), _magnitude(lower), _magnitude(upper), np.full(g.shape, 1e-3)])
         near = (g > upper - WORKING_MARGIN * scale) | (g < lower + WORKING_MARGIN * scale)
         return rows | near
 
@@ -206,8 +205,9 @@ class NonlinearProgram:
 
     def solve(self, guess, warm: bool = False) -> SolveStats:
         """Run the solver from ``guess``; the statistics cover this run only. A ``warm`` guess
-        (near a solution: a re-plan's, a refinement's) is solved on its working set
-        (:meth:`_solve_working_set`, SNOPT and ``settings.working_set``); a cold one on every row."""
+        (a re-plan's, near the last solution: :data:`~quad_drake.planning.solve.WARM_GUESSES`) is
+        solved on its working set (:meth:`_solve_working_set`, SNOPT and ``settings.working_set``);
+        any other on every row."""
         guess = np.asarray(guess, dtype=float)
         self._declare_sparsity()
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
@@ -238,7 +238,6 @@ class NonlinearProgram:
             iterations=iterations,
         )  # fmt: skip
 
-
     def _solve_working_set(self, guess, options):
         """SNOPT on the rows that can bind: those within :data:`WORKING_MARGIN` of a bound at the
         guess, with those that bound the last solution; then every row at the solution (to the
@@ -247,14 +246,15 @@ class NonlinearProgram:
         :data:`WORKING_ROUNDS` runs, then one with every row from the last solution). A row left out
         binds nowhere on the way, so the solution is one of the whole program's; a run that fails
         is the re-plan's failure (each run has the settings' major iterations: a failing re-plan
-        stops within one run's). SNOPT's cost grows with the rows it factorises (a dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with
-        the 18 near its solution; docs/decisions.md)."""
+        stops within one run's). SNOPT's cost grows with the rows it factorises (a dense 24 × 112
+        problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its solution;
+        docs/decisions.md)."""
         rows = self._binding(self._rows(guess), self._active)
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         tolerance = self.settings.feasibility_tolerance
-        slack_low = tolerance * np.maximum(1.0, np.where(np.isfinite(lower), np.abs(lower), 0.0))
-        slack_high = tolerance * np.maximum(1.0, np.where(np.isfinite(upper), np.abs(upper), 0.0))
+        slack_low = tolerance * np.maximum(1.0, _magnitude(lower))
+        slack_high = tolerance * np.maximum(1.0, _magnitude(upper))
         for _ in range(WORKING_ROUNDS):
             prog, z = self._working_program(rows)
             result = self.solver.Solve(prog, guess, options)
@@ -269,6 +269,11 @@ class NonlinearProgram:
             rows, guess = self._binding(g, rows | violated), solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
+
+
+def _magnitude(bound) -> np.ndarray:
+    """``|bound|`` where it is finite, else 0 (an absent bound sets no scale)."""
+    return np.where(np.isfinite(bound), np.abs(bound), 0.0)
 
 
 def _pairs(mask) -> list:
