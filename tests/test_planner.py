@@ -89,6 +89,20 @@ def test_warm_replan_after_a_shift_continues_the_plan(laguerre_plans):
     assert again.cost == pytest.approx(first.cost, rel=0.05)
 
 
+def test_a_warm_replan_depends_on_its_arguments_not_on_the_solves_before(laguerre_plans):
+    """Re-plans solve on their working set (planning/program.py): the same re-plan after another
+    gives the same plan, so one diagram flown twice flies one flight."""
+    problem, first = laguerre_plans["ii-b"]
+    planner = OutputSpacePlanner(problem)
+    (x_a, x_b), _ = first.reference.states_inputs([0.1, 2.0])
+    once = planner.replan(x_a, 0.1, previous=first)
+    planner.replan(x_b, 2.0, previous=first)
+    again = planner.replan(x_a, 0.1, previous=first)
+    assert once.success and again.success
+    assert again.evaluations == once.evaluations
+    np.testing.assert_array_equal(again.reference.coefficients, once.reference.coefficients)
+
+
 def test_snopt_and_ipopt_agree_on_mission_ii(laguerre_plans):
     _, snopt = laguerre_plans["ii-b"]
     _, ipopt = plan("ii-b", solver="ipopt")

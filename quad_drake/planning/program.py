@@ -111,8 +111,6 @@ class NonlinearProgram:
                                              np.asarray(upper, float), self.z)
         self._sparsity_mask = sparsity
         self._sparsity_declared = False
-        self._active = np.zeros(len(np.atleast_1d(lower)), dtype=bool)
-        """The rows that bound the last solution (seed the next solve's working set)."""
         self._working = None
         """``(rows key, program, variables, box, linear bindings)`` of the last working set."""
         self.prog = prog
@@ -151,14 +149,13 @@ class NonlinearProgram:
         """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
         return self._cached(np.asarray(z, dtype=float))[2]
 
-    def _binding(self, g, rows) -> np.ndarray:
+    def _binding(self, g) -> np.ndarray:
         """Which rows (bool, m) are within :data:`WORKING_MARGIN` of a bound at the values ``g``,
         or outside one (rows with no finite bound never)."""
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         scale = np.maximum.reduce([np.abs(g), _magnitude(lower), _magnitude(upper), np.full(g.shape, 1e-3)])
-        near = (g > upper - WORKING_MARGIN * scale) | (g < lower + WORKING_MARGIN * scale)
-        return rows | near
+        return (g > upper - WORKING_MARGIN * scale) | (g < lower + WORKING_MARGIN * scale)
 
     def _working_program(self, rows: np.ndarray):
         """A program with the nonlinear rows ``rows`` only, the cost, and the box and linear rows
@@ -240,7 +237,8 @@ class NonlinearProgram:
 
     def _solve_working_set(self, guess, options):
         """SNOPT on the rows that can bind: those within :data:`WORKING_MARGIN` of a bound at the
-        guess, with those that bound the last solution; then every row at the solution (to the
+        guess (the guess alone: a re-plan depends on its arguments, not on what the program solved
+        before, so one diagram flown twice flies one flight); then every row at the solution (to the
         feasibility tolerance on the bound's scale; a NaN row is violated), and again from it with
         the rows it violates or nears added, until none is violated (at most
         :data:`WORKING_ROUNDS` runs, then one with every row from the last solution). A row left out
@@ -249,7 +247,7 @@ class NonlinearProgram:
         stops within one run's). SNOPT's cost grows with the rows it factorises (a dense 24 × 112
         problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its solution;
         docs/decisions.md)."""
-        rows = self._binding(self._rows(guess), self._active)
+        rows = self._binding(self._rows(guess))
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         tolerance = self.settings.feasibility_tolerance
@@ -264,9 +262,8 @@ class NonlinearProgram:
             g = self._rows(solution)
             violated = ~rows & ~((g >= lower - slack_low) & (g <= upper + slack_high))  # NaN: violated
             if not violated.any():
-                self._active = self._binding(g, np.zeros_like(rows)) & rows
                 return result, solution
-            rows, guess = self._binding(g, rows | violated), solution
+            rows, guess = rows | violated | self._binding(g), solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
 
