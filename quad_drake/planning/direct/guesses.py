@@ -18,7 +18,6 @@ from numpy.polynomial import polynomial as npoly
 from quad_drake.flatness import FlatnessSingularityError, flat_to_state_input
 from quad_drake.planning.constraints import SphereObstacle, xu_column
 from quad_drake.planning.direct.plan import DirectReference
-from quad_drake.planning.direct.structure import eval_matrices
 
 
 class Guesses:
@@ -151,9 +150,9 @@ class Guesses:
             return z
         idx = np.concatenate([np.arange(sl.start, sl.stop) for sl in free])
         C, _, _, _ = self._coefficient_jets(z * self.scale)
-        B = eval_matrices(C.shape[1], s, 0)[0]
+        B = np.vander(s, C.shape[1], increasing=True)
         base = B @ C[0, :, :3]
-        A = np.stack([(B @ C[1 + i, :, :3]).ravel() for i in idx], axis=1)  # d positions / d z_i
+        A = (B @ C[1 + idx, :, :3]).reshape(len(idx), -1).T  # d positions / d z_i
         z = z.copy()
         z[idx] += np.linalg.lstsq(A, (target - base).ravel(), rcond=None)[0]
         return z
@@ -172,6 +171,8 @@ class Guesses:
         return list(self._detours)
 
     def _find_detours(self) -> list:
+        if not self.obstacles:
+            return []
         p0, p1 = self.start.flat[0, :3], self.end.flat[0, :3]
         line = p0 + np.linspace(0.0, 1.0, 101)[:, None] * (p1 - p0)[None, :]
         d = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-9)

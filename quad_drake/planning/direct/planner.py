@@ -365,6 +365,7 @@ class DirectMethodPlanner(Guesses):
             self.scale[self.i_speed] = 1.0 / self.expected_time() if self.arrival > 0 else 1.0
         self.blocks = self._row_blocks()
         self._program = None
+        self._last_evaluation = (None, None)
 
     def expected_time(self, speed: float | None = None) -> float:
         """The flight time the guesses aim at (s): the arrival time T, else the distance at a
@@ -410,21 +411,18 @@ class DirectMethodPlanner(Guesses):
             else:
                 if jerk is not None:
                     b[0, row0 + 3, :3] = zp[jerk]
-                    for c in range(3):
-                        b[1 + jerk.start + c, row0 + 3, c] = sc[jerk.start + c]
+                    b[1 + np.arange(jerk.start, jerk.stop), row0 + 3, :3] = np.diag(sc[jerk])
                 iv += 2 if self.options.speed == "V" else 0
         C = S.Mb @ b
         if S.n_pf:
             pf = jets.constant(np.zeros((S.n_pf, 4)), n)
             pf[0, :, :3] = zp[self.i_path].reshape(S.n_pf, 3)
             idx = np.arange(self.i_path.start, self.i_path.stop).reshape(S.n_pf, 3)
-            for r in range(S.n_pf):
-                for c in range(3):
-                    pf[1 + idx[r, c], r, c] = sc[idx[r, c]]
+            r, c = np.indices(idx.shape)
+            pf[1 + idx, r, c] = sc[idx]
             C = C + S.Mf @ pf
         fv = jets.constant(zp[self.i_speed], n)
-        for c in range(self.options.speed_free):
-            fv[1 + self.i_speed.start + c, c] = sc[self.i_speed.start + c]
+        fv[1 + np.arange(self.i_speed.start, self.i_speed.stop), np.arange(self.options.speed_free)] = sc[self.i_speed]
         Vc = vb @ S.VMb.T + fv @ S.VMf.T
         Vt = Vc @ S.DV.T
         Q = S.DQ @ C[:, :, :3]
@@ -469,7 +467,16 @@ class DirectMethodPlanner(Guesses):
         return self._user_cost(z, ev) if callable(self.options.cost) else self._cost_jet(ev)
 
     def _evaluate(self, z):
-        """Node states/inputs with Jacobians, times, cost and constraint rows for scaled ``z``."""
+        """Node states/inputs with Jacobians, times, cost and constraint rows for scaled ``z``
+        (the last point's kept: a re-plan's warm guess is judged (:meth:`guess_violation`), then
+        solved from)."""
+        z = np.asarray(z, dtype=float)
+        key = (z.tobytes(), self.nodes)
+        if self._last_evaluation[0] != key:
+            self._last_evaluation = (key, self._evaluate_at(z))
+        return self._last_evaluation[1]
+
+    def _evaluate_at(self, z):
         S, n = self.S, self.n_var
         zp = np.asarray(z, dtype=float) * self.scale
         C, Vt, Q, _ = self._coefficient_jets(zp)
