@@ -109,3 +109,22 @@ def test_replan_from_moving_state_is_continuous_to_jerk(name):
     x0, _ = first.reference.states_inputs([t])
     x1, _ = again.reference.states_inputs([0.0])
     np.testing.assert_allclose(x1[0], x0[0], atol=1e-6)  # the 12 states agree too
+
+
+def test_a_replan_depends_on_its_arguments_not_on_the_replans_before():
+    """Re-plans share their planner's programs (planning/program.py ProgramCache, rebound to
+    each re-plan's rows and bounds): a re-plan after others of the same shape, and the same
+    re-plan by a new planner, give the same plan, so one diagram flown twice flies one flight."""
+    mission = missions.load("ii-b")
+    planner = DirectMethodPlanner(mission)
+    first = planner.solve()
+    (x_a, x_b), _ = first.reference.states_inputs([1.0, 3.0])
+    once = planner.replan(x_a, 1.0, previous=first)
+    other = planner.replan(x_b, 3.0, previous=first)
+    again = planner.replan(x_a, 1.0, previous=first)
+    fresh = DirectMethodPlanner(mission).replan(x_a, 1.0, previous=first)
+    assert once.success and other.success and other.nodes == once.nodes
+    assert other.t_final != once.t_final  # another problem of the same shape came between
+    for result in (again, fresh):
+        assert result.evaluations == once.evaluations
+        np.testing.assert_array_equal(result.variables, once.variables)

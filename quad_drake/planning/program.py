@@ -163,13 +163,16 @@ class NonlinearProgram:
         key = rows.tobytes()
         if self._working is None or self._working[0] != key:
             self._working = (key, *self._build_working(rows))
-        _, prog, z, box, linear = self._working
+        _, prog, z, box, linear, nonlinear = self._working
         if box is not None:
             e = self.box.evaluator()
             box.evaluator().set_bounds(e.lower_bound(), e.upper_bound())
         for mine, theirs in zip(linear, self.linear):
             e = theirs.evaluator()
             mine.evaluator().UpdateCoefficients(e.GetDenseA(), e.lower_bound(), e.upper_bound())
+        e, index = self.constraint.evaluator(), np.flatnonzero(rows)
+        nonlinear.evaluator().UpdateLowerBound(e.lower_bound()[index])
+        nonlinear.evaluator().UpdateUpperBound(e.upper_bound()[index])
         return prog, z
 
     def _build_working(self, rows: np.ndarray):
@@ -192,13 +195,20 @@ class NonlinearProgram:
         binding = prog.AddConstraint(constraints, e.lower_bound()[index], e.upper_bound()[index], z)
         if self._sparsity_mask is not None:
             binding.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask[index]))
-        return prog, z, box, linear
+        return prog, z, box, linear, binding
 
-    def set_bounds(self, lower, upper) -> None:
-        """New bounds of the nonlinear rows (same count), in place."""
+    def rebind(self, evaluate, lower, upper, linear=(), box=None) -> None:
+        """This program for another problem of its shape (:class:`ProgramCache`): the evaluation,
+        the rows' bounds, the linear rows and the box replaced in place; Drake's programs (this
+        one and its working sets) are kept. A program holds nothing of its solves (SNOPT starts
+        from the guess each time), so a rebound program solves as a new one."""
+        self._evaluate, self._key = evaluate, None
         self.constraint.evaluator().UpdateLowerBound(np.asarray(lower, float))
         self.constraint.evaluator().UpdateUpperBound(np.asarray(upper, float))
-        self._working = None  # its rows' bounds were these
+        for binding, (A, lo, hi) in zip(self.linear, linear):
+            binding.evaluator().UpdateCoefficients(np.atleast_2d(A), lo, hi)
+        if box is not None:
+            self.box.evaluator().set_bounds(box[0], box[1])
 
     def solve(self, guess, warm: bool = False) -> SolveStats:
         """Run the solver from ``guess``; the statistics cover this run only. A ``warm`` guess
@@ -266,6 +276,31 @@ class NonlinearProgram:
             rows, guess = rows | violated | self._binding(g), solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
+
+
+class ProgramCache:
+    """Programs by shape (variables, rows, linear rows, box, settings) for planners built again and again (a
+    planner's re-plans, each a new planner of the same shape): building a program and its
+    working set costs more than rebinding one (~0.2 ms of a 3 ms re-plan; docs/decisions.md)."""
+
+    SHAPES = 8
+    """Shapes kept, the most recently used (refinements add nodes: a long flight meets many)."""
+
+    def __init__(self):
+        self._programs = {}
+
+    def program(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None) -> NonlinearProgram:
+        """A program of this shape, rebound to ``evaluate`` and these bounds, or a new one."""
+        key = (n, len(lower), tuple(np.shape(np.atleast_2d(A)) for A, _, _ in linear), box is not None, settings)
+        program = self._programs.pop(key, None)
+        if program is None:
+            program = NonlinearProgram(n, evaluate, lower, upper, settings, linear, box)
+        else:
+            program.rebind(evaluate, lower, upper, linear, box)
+        self._programs[key] = program  # the most recent last
+        while len(self._programs) > self.SHAPES:
+            del self._programs[next(iter(self._programs))]
+        return program
 
 
 def _magnitude(bound) -> np.ndarray:

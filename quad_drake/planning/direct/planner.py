@@ -131,7 +131,7 @@ from quad_drake.planning.direct.guesses import Guesses
 from quad_drake.planning.direct.plan import GL_W, DirectReference, VirtualPlan
 from quad_drake.planning.direct.structure import structure
 from quad_drake.planning.problem import PlanningError, PlanningProblem
-from quad_drake.planning.program import SOLVERS, NonlinearProgram, SolverSettings
+from quad_drake.planning.program import SOLVERS, NonlinearProgram, ProgramCache, SolverSettings
 from quad_drake.planning.result import PlanResult
 from quad_drake.planning.rows import RowBlocks
 from quad_drake.planning.solve import solve_loop, time_left
@@ -294,11 +294,13 @@ class DirectMethodPlanner(Guesses):
     """The chapter 5 planner: ``DirectMethodPlanner(mission_or_problem, options).solve()``.
 
     ``start``/``end`` (:class:`Boundary`) override the problem's start state / hover at the goal;
-    :meth:`replan` starts again from a state in flight, reusing the structure.
+    :meth:`replan` starts again from a state in flight, reusing the structure and, through
+    ``programs`` (shared with the planners it makes), the solver's programs.
     """
 
     def __init__(self, mission_or_problem, options: DirectOptions = DirectOptions(),
-                 start: Boundary | None = None, end: Boundary | None = None, previous=None):
+                 start: Boundary | None = None, end: Boundary | None = None, previous=None,
+                 programs: ProgramCache | None = None):
         if isinstance(mission_or_problem, PlanningProblem):
             problem = mission_or_problem
         else:
@@ -313,6 +315,7 @@ class DirectMethodPlanner(Guesses):
                                 problem.goal_yaw)
         self.end = end
         self.previous = previous
+        self._programs = programs if programs is not None else ProgramCache()
         """``(reference, t)``: the plan being flown and the time on it at this plan's start (a
         re-plan): :meth:`default_guess` also fits its remainder (:meth:`guess_from`)."""
         self.distance = float(np.linalg.norm(self.end.flat[0, :3] - self.start.flat[0, :3]))
@@ -364,7 +367,6 @@ class DirectMethodPlanner(Guesses):
         else:
             self.scale[self.i_speed] = 1.0 / self.expected_time() if self.arrival > 0 else 1.0
         self.blocks = self._row_blocks()
-        self._program = None
         self._last_evaluation = (None, None)
 
     def expected_time(self, speed: float | None = None) -> float:
@@ -644,19 +646,18 @@ class DirectMethodPlanner(Guesses):
         return out
 
     def program(self) -> NonlinearProgram:
-        """The program of the current nodes, built once per node set."""
-        if self._program is None:
-            o = self.options
-            lb, ub = self.blocks.bounds()
-            box = None
-            if self.i_tau is not None:
-                lo, hi = np.full(self.n_var, -np.inf), np.full(self.n_var, np.inf)
-                lo[self.i_tau], hi[self.i_tau] = 1e-2, 1e3
-                box = (lo, hi)
-            settings = SolverSettings(o.solver, major_iterations=o.max_iterations, ipopt_iteration_factor=3)
-            self._program = NonlinearProgram(self.n_var, self.evaluate, lb, ub, settings, box=box,
-                                             linear=self._leaving_rows())
-        return self._program
+        """The program of the current nodes, from the planner's :class:`ProgramCache`, which its
+        re-plans share (each a new planner of the same shape)."""
+        o = self.options
+        lb, ub = self.blocks.bounds()
+        box = None
+        if self.i_tau is not None:
+            lo, hi = np.full(self.n_var, -np.inf), np.full(self.n_var, np.inf)
+            lo[self.i_tau], hi[self.i_tau] = 1e-2, 1e3
+            box = (lo, hi)
+        settings = SolverSettings(o.solver, major_iterations=o.max_iterations, ipopt_iteration_factor=3)
+        return self._programs.program(self.n_var, self.evaluate, lb, ub, settings, box=box,
+                                      linear=self._leaving_rows())
 
     def _leaving_rows(self) -> list:
         """A rest end on an obstacle's surface (mission iii's start on the ground) leaves it like
@@ -734,7 +735,7 @@ class DirectMethodPlanner(Guesses):
             options = replace(o, speed=speed, speed_free=free, order=order, moving_order=None, escalation=(),
                               w=self.w, arrival=self.arrival)
             escalated = DirectMethodPlanner(self.problem, options, start=self.start, end=self.end,
-                                            previous=self.previous)._solve(None)
+                                            previous=self.previous, programs=self._programs)._solve(None)
             escalated.attempts = [replace(a, guess=f"{label(speed, free, order)} {a.guess}")
                                   for a in escalated.attempts]
             attempts.append(escalated)
@@ -793,6 +794,7 @@ class DirectMethodPlanner(Guesses):
         warm = None
         if previous is not None and previous.reference is not None:
             warm = (previous.reference, t_now - previous.start_time)
-        result = DirectMethodPlanner(problem, options, start=start, end=self.end, previous=warm).solve()
+        result = DirectMethodPlanner(problem, options, start=start, end=self.end, previous=warm,
+                                     programs=self._programs).solve()
         result.start_time = t_now
         return result
