@@ -257,7 +257,7 @@ class OutputSpacePlanner:
         # One vectorised constraint for everything evaluated through the flat map at the nodes:
         # the initial roll and pitch rates (equalities), then the limits, then the obstacles.
         self._program = NonlinearProgram(n, self.evaluate, lower, upper, opts.settings, linear=linear,
-                                         sparsity=self._sparsity(n), name="a")
+                                         sparsity=self._sparsity(n), name="a", kept=self._kept_rows())
 
     def _sparsity(self, n):
         """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
@@ -265,6 +265,14 @@ class OutputSpacePlanner:
         for block in self.blocks.of("obstacle"):
             used[block.rows, 3::4] = False
         return used
+
+    def _kept_rows(self) -> np.ndarray:
+        """The obstacle rows: a cold guess's working set holds them all (a guess's distance to an
+        obstacle says nothing about where the path will go; :data:`~quad_drake.planning.solve.COLD_GUESSES`)."""
+        kept = np.zeros(self.blocks.rows, dtype=bool)
+        for block in self.blocks.of("obstacle"):
+            kept[block.rows] = True
+        return kept
 
     def program(self) -> NonlinearProgram:
         """The program of the current nodes (for :func:`~quad_drake.planning.solve.solve_loop`)."""

@@ -43,8 +43,8 @@ class SolverSettings:
     count_iterations: bool = False
     """Read IPOPT's iteration count from its output file (~1 ms)."""
     working_set: bool = True
-    """SNOPT solves a warm guess with the nonlinear rows that can bind only
-    (:meth:`NonlinearProgram.solve`); False: with every row."""
+    """SNOPT solves a warm guess (and a cold one, for a program with ``kept`` rows) with the
+    nonlinear rows that can bind only (:meth:`NonlinearProgram.solve`); False: with every row."""
 
     def options(self, print_path: str | None = None) -> SolverOptions:
         options = SolverOptions()
@@ -90,11 +90,12 @@ class NonlinearProgram:
     distinct point. ``sparsity``: which entries of the Jacobian can be non-zero ((m, n) bool;
     None: dense), declared to the solver before its first solve (a real-time iteration, which
     reads the rows and never calls the solver, does not pay for it). ``linear``:
-    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``.
+    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``. ``kept``: the rows ((m,)
+    bool) a cold guess's working set always holds (None: a cold guess is solved on every row).
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
-                 sparsity=None, name="z"):
+                 sparsity=None, name="z", kept=None):
         start = time.perf_counter()
         self.settings = settings
         self._evaluate = evaluate
@@ -111,6 +112,7 @@ class NonlinearProgram:
                                              np.asarray(upper, float), self.z)
         self._sparsity_mask = sparsity
         self._sparsity_declared = False
+        self._kept = None if kept is None else np.asarray(kept, dtype=bool)
         self._working = None
         """``(rows key, program, variables, box, linear bindings)`` of the last working set."""
         self.prog = prog
@@ -200,11 +202,13 @@ class NonlinearProgram:
         self.constraint.evaluator().UpdateUpperBound(np.asarray(upper, float))
         self._working = None  # its rows' bounds were these
 
-    def solve(self, guess, warm: bool = False) -> SolveStats:
-        """Run the solver from ``guess``; the statistics cover this run only. A ``warm`` guess
-        (a re-plan's, near the last solution: :data:`~quad_drake.planning.solve.WARM_GUESSES`) is
-        solved on its working set (:meth:`_solve_working_set`, SNOPT and ``settings.working_set``);
-        any other on every row."""
+    def solve(self, guess, kind: str = "all") -> SolveStats:
+        """Run the solver from ``guess``; the statistics cover this run only. ``kind`` says what
+        the guess is (:mod:`~quad_drake.planning.solve`): ``"warm"`` (a re-plan's, near the last
+        solution) is solved on its working set, the rows near a bound at the guess
+        (:meth:`_solve_working_set`); ``"cold"`` (a planner's own first guess or a refinement's)
+        on that working set plus the program's ``kept`` rows when it has them, else on every
+        row; ``"all"`` on every row. A working set needs SNOPT and ``settings.working_set``."""
         guess = np.asarray(guess, dtype=float)
         self._declare_sparsity()
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
@@ -216,8 +220,9 @@ class NonlinearProgram:
             options = self.settings.options(print_path)
         try:
             start = time.perf_counter()
-            if warm and self.settings.working_set and self.settings.solver == "snopt":
-                result, solution = self._solve_working_set(guess, options)
+            rows = self._working_rows(guess, kind)
+            if rows is not None:
+                result, solution = self._solve_working_set(guess, rows, options, kind == "cold")
             else:
                 result = self.solver.Solve(self.prog, guess, options)
                 solution = result.GetSolution(self.z)
@@ -235,35 +240,49 @@ class NonlinearProgram:
             iterations=iterations,
         )  # fmt: skip
 
-    def _solve_working_set(self, guess, options):
-        """SNOPT on the rows that can bind: those within :data:`WORKING_MARGIN` of a bound at the
-        guess (the guess alone: a re-plan depends on its arguments, not on what the program solved
-        before, so one diagram flown twice flies one flight); then every row at the solution (to the
-        feasibility tolerance on the bound's scale; a NaN row is violated), and again from it with
-        the rows it violates or nears added, until none is violated (at most
-        :data:`WORKING_ROUNDS` runs, then one with every row from the last solution). A row left out
-        binds nowhere on the way, so the solution is one of the whole program's; a run that fails
-        is the re-plan's failure (each run has the settings' major iterations: a failing re-plan
-        stops within one run's). SNOPT's cost grows with the rows it factorises (a dense 24 × 112
-        problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its solution;
-        docs/decisions.md)."""
-        rows = self._binding(self._rows(guess))
+    def _working_rows(self, guess, kind: str):
+        """The first working set of a solve from a ``kind`` of ``guess`` (:meth:`solve`), or None
+        for every row."""
+        if kind == "all" or not (self.settings.working_set and self.settings.solver == "snopt"):
+            return None
+        if kind == "warm":
+            return self._binding(self._rows(guess))
+        if kind == "cold" and self._kept is not None:
+            return self._binding(self._rows(guess)) | self._kept
+        return None
+
+    def _solve_working_set(self, guess, rows, options, cold: bool):
+        """SNOPT on the rows that can bind, ``rows`` (those within :data:`WORKING_MARGIN` of a
+        bound at the guess, and a cold guess's ``kept`` rows: the guess alone, so a re-plan
+        depends on its arguments and not on what the program solved before, and one diagram
+        flown twice flies one flight), then every row at the solution (to the feasibility
+        tolerance on the bound's scale; a NaN row is violated). A row left out binds nowhere on
+        the way, so the solution is one of the whole program's. A warm guess is solved again from
+        the solution with the rows it violates or nears added, until none is violated (at most
+        :data:`WORKING_ROUNDS` runs, then one with every row from the last solution), and a run
+        that fails is the re-plan's failure (each run has the settings' major iterations: a
+        failing re-plan stops within one run's). A cold guess whose run fails or violates a row
+        is solved on every row from the guess, as without a working set (from a far guess each
+        new round restarts SNOPT's Hessian). SNOPT's cost grows with the rows it factorises (a
+        dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its
+        solution; docs/decisions.md)."""
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         tolerance = self.settings.feasibility_tolerance
         slack_low = tolerance * np.maximum(1.0, _magnitude(lower))
         slack_high = tolerance * np.maximum(1.0, _magnitude(upper))
-        for _ in range(WORKING_ROUNDS):
+        start = guess
+        for _ in range(1 if cold else WORKING_ROUNDS):
             prog, z = self._working_program(rows)
             result = self.solver.Solve(prog, guess, options)
             solution = result.GetSolution(z)
-            if not result.is_success():  # a failed re-plan fails within its run's iterations
+            if not result.is_success() and not cold:  # a failed re-plan fails within its run's iterations
                 return result, solution
             g = self._rows(solution)
             violated = ~rows & ~((g >= lower - slack_low) & (g <= upper + slack_high))  # NaN: violated
-            if not violated.any():
+            if result.is_success() and not violated.any():
                 return result, solution
-            rows, guess = rows | violated | self._binding(g), solution
+            rows, guess = rows | violated | self._binding(g), start if cold else solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
 

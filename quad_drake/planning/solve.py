@@ -67,10 +67,21 @@ class Transcription(Protocol):
 
 WARM_GUESSES = ("warm",)
 """Guesses the program solves on their working set: a re-plan's warm start (the plan being flown,
-restarted: near a solution of the program it was made by). Every other guess (the planners' own,
-a caller's, the fallbacks, a refinement's) is solved on every row: a working set's solution of a
-far guess is another point of the program than SNOPT's on every row, and a constructed guess
-through mission iii-a's shaft then led its MBPC plan to a node set SNOPT could not solve."""
+restarted: near a solution of the program it was made by)."""
+COLD_GUESSES = ("default", "refined")
+"""Guesses solved on their working set plus the program's ``kept`` rows
+(:meth:`~quad_drake.planning.program.NonlinearProgram.solve`; every row for a program without
+them): a planner's own first guess and a refinement's (the last solution). The output-space
+planner keeps its obstacle rows: the guess's distance to an obstacle says nothing about where
+the path will go (from the zero guess, mission ii's sphere rows are far from their bound; without
+them the working set grew three times, 80 evaluations against 16). Every other guess (a caller's,
+the fallbacks) is solved on every row: a constructed guess through mission iii-a's shaft once led
+its MBPC plan to a node set SNOPT could not solve."""
+
+
+def _kind(guess_name: str) -> str:
+    """How the program solves a guess of this name (:meth:`NonlinearProgram.solve`'s ``kind``)."""
+    return "warm" if guess_name in WARM_GUESSES else "cold" if guess_name in COLD_GUESSES else "all"
 
 
 def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list], max_refinements: int,
@@ -92,7 +103,7 @@ def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list],
         built = time.perf_counter()
         program = transcription.program()
         timing["setup_s"] += time.perf_counter() - built
-        stats = program.solve(guess, warm=guess_name in WARM_GUESSES)
+        stats = program.solve(guess, kind=_kind(guess_name))
         timing["solver_s"] += stats.solver_s
         timing["evaluations_s"] += stats.evaluations_s
         if stats.iterations is not None:
