@@ -131,3 +131,16 @@ def test_a_replan_outside_the_problem_s_time_is_refused(name, t_now):
     problem = PlanningProblem.from_mission(missions.load("i-b"))  # 7 s
     with pytest.raises(PlanningError, match="t_now"):
         PLANNERS[name](problem).replan(problem.start, t_now)
+
+
+@pytest.mark.parametrize("mission_id", MISSIONS)
+def test_a_cold_solve_on_its_working_set_plans_what_every_row_plans(mission_id, monkeypatch):
+    """The zero guess and each refinement are solved on the rows near a bound plus every obstacle
+    row (docs/decisions.md, a cold solve's working set): the same Laguerre plan as every row's."""
+    problem = PlanningProblem.from_mission(missions.load(mission_id))
+    working = OutputSpacePlanner(problem).solve()
+    monkeypatch.setattr(OutputSpacePlanner, "_kept_rows", lambda self: None)  # cold guesses: every row
+    every = OutputSpacePlanner(problem).solve()
+    assert working.success and every.success
+    assert working.nodes == every.nodes and working.refinements == every.refinements
+    assert working.cost == pytest.approx(every.cost, rel=1e-7)

@@ -227,6 +227,8 @@ class OutputSpacePlanner:
         points, weights = _gauss_legendre(max(2 * len(tau), 32))
         self._quad_velocity = self.basis.matrices((points + 1) / 2, 1.0, 1)[1]
         self._quad_weights = weights / 2
+        # B1[q, k] B1[q, l] at unit duration (Q, (M+1)²): the Hessian's blocks in one matmul
+        self._quad_outer = (self._quad_velocity[:, :, None] * self._quad_velocity[:, None, :]).reshape(len(points), -1)
         self._end_basis = self.basis.matrices(np.ones(1), 1.0, 0)[0, 0, :]
         n = self.n_coef * 4
         # Obstacles need only positions, linear in the coefficients (no flat map): check them on
@@ -318,8 +320,9 @@ class OutputSpacePlanner:
         w = self._quad_weights / speed
         c = -(w / speed**2) * pv.T[:, None, :] * pv.T[None, :, :]  # (3, 3, Q)
         c += np.eye(3)[:, :, None] * (w * weights[:, None])[:, None, :]
+        blocks = (c.reshape(9, -1) @ self._quad_outer).reshape(3, 3, self.n_coef, self.n_coef)  # at T = 1
         hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
-        hessian[:, :3, :, :3] = ((B1.T * c[:, :, None, :]) @ B1).transpose(2, 0, 3, 1)  # the (3, 3) blocks
+        hessian[:, :3, :, :3] = blocks.transpose(2, 0, 3, 1) / self.evaluator.duration**2  # the (3, 3) blocks
         return hessian.reshape(self.n_coef * 4, self.n_coef * 4)
 
     def _initial_linear_rows(self):
