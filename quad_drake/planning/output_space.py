@@ -259,14 +259,7 @@ class OutputSpacePlanner:
         # One vectorised constraint for everything evaluated through the flat map at the nodes:
         # the initial roll and pitch rates (equalities), then the limits, then the obstacles.
         self._program = NonlinearProgram(n, self.evaluate, lower, upper, opts.settings, linear=linear,
-                                         sparsity=self._sparsity(n), name="a", kept=self._kept_rows())
-
-    def _sparsity(self, n):
-        """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
-        used = np.ones((self.blocks.rows, n), dtype=bool)
-        for block in self.blocks.of("obstacle"):
-            used[block.rows, 3::4] = False
-        return used
+                                         name="a", kept=self._kept_rows())
 
     def _kept_rows(self) -> np.ndarray:
         """The obstacle rows: a cold guess's working set holds them all (a guess's distance to an

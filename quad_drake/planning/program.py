@@ -3,8 +3,7 @@
 A planner hands over one function of its decision variables ``z`` that returns the cost, its
 gradient, the nonlinear constraint rows and their Jacobian together (one flat-map pass per
 point). The bridge makes that one vectorised cost and one vectorised constraint (values read
-with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call, the Jacobian's sparsity
-declared), puts rows that are linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in
+with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call), puts rows that are linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in
 its constant matrix), caches the evaluation per point, and calls the solver's ``Solve``
 directly. The program is built once per node set; bounds and linear rows are updated in place.
 """
@@ -87,15 +86,14 @@ class NonlinearProgram:
     """``min cost(z)`` s.t. ``lower <= g(z) <= upper``, linear rows and a box on ``z``.
 
     ``evaluate(z) -> (cost, gradient (n,), g (m,), jacobian (m, n))`` is called at most once per
-    distinct point. ``sparsity``: which entries of the Jacobian can be non-zero ((m, n) bool;
-    None: dense), declared to the solver before its first solve (a real-time iteration, which
-    reads the rows and never calls the solver, does not pay for it). ``linear``:
+    distinct point (its Jacobian goes to the solver dense: declaring a sparsity pattern cost more
+    than it saved, docs/decisions.md). ``linear``:
     ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``. ``kept``: the rows ((m,)
     bool) a cold guess's working set always holds (None: a cold guess is solved on every row).
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
-                 sparsity=None, name="z", kept=None):
+                 name="z", kept=None):
         start = time.perf_counter()
         self.settings = settings
         self._evaluate = evaluate
@@ -110,8 +108,6 @@ class NonlinearProgram:
         prog.AddCost(self._cost, self.z)
         self.constraint = prog.AddConstraint(self._constraints, np.asarray(lower, float),
                                              np.asarray(upper, float), self.z)
-        self._sparsity_mask = sparsity
-        self._sparsity_declared = False
         self._kept = None if kept is None else np.asarray(kept, dtype=bool)
         self._working = None
         """``(rows key, program, variables, box, linear bindings)`` of the last working set."""
@@ -141,11 +137,6 @@ class NonlinearProgram:
             return self._cached(z)[2]
         _, _, g, jac = self._cached(ExtractValue(z).ravel())
         return InitializeAutoDiff(g, jac @ ExtractGradient(z))[:, 0]
-
-    def _declare_sparsity(self) -> None:
-        if self._sparsity_mask is not None and not self._sparsity_declared:
-            self.constraint.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask))
-            self._sparsity_declared = True
 
     def _rows(self, z):
         """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
@@ -191,9 +182,7 @@ class NonlinearProgram:
             _, _, g, jac = self._cached(ExtractValue(x).ravel())
             return InitializeAutoDiff(g[index], jac[index] @ ExtractGradient(x))[:, 0]
 
-        binding = prog.AddConstraint(constraints, e.lower_bound()[index], e.upper_bound()[index], z)
-        if self._sparsity_mask is not None:
-            binding.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask[index]))
+        prog.AddConstraint(constraints, e.lower_bound()[index], e.upper_bound()[index], z)
         return prog, z, box, linear
 
     def set_bounds(self, lower, upper) -> None:
@@ -210,7 +199,6 @@ class NonlinearProgram:
         on that working set plus the program's ``kept`` rows when it has them, else on every
         row; ``"all"`` on every row. A working set needs SNOPT and ``settings.working_set``."""
         guess = np.asarray(guess, dtype=float)
-        self._declare_sparsity()
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
         print_path = None
         options = self._options
@@ -290,11 +278,6 @@ class NonlinearProgram:
 def _magnitude(bound) -> np.ndarray:
     """``|bound|`` where it is finite, else 0 (an absent bound sets no scale)."""
     return np.where(np.isfinite(bound), np.abs(bound), 0.0)
-
-
-def _pairs(mask) -> list:
-    """The (row, column) pairs where ``mask`` (2-D bool) is true, as Drake's sparsity pattern."""
-    return list(zip(*(index.tolist() for index in np.nonzero(mask))))
 
 
 WORKING_MARGIN = 0.25
