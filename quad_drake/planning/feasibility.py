@@ -63,9 +63,22 @@ def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.
 
 def dense_samples(reference, from_time: float = 0.0):
     """The dense check's grid of ``reference``'s parameter (after ``from_time`` s of it) and
-    ``(t, x, u)`` on it."""
+    ``(t, x, u)`` on it (read-only arrays). The last reference's are kept (:data:`_last_samples`):
+    a node refinement samples again the plan the dense check has just judged."""
+    global _last_samples
+    if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
+        return _last_samples[2]
     grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
-    return (grid, *reference.samples_at(grid))
+    samples = (grid, *reference.samples_at(grid))
+    for array in samples:
+        array.setflags(write=False)
+    _last_samples = (reference, from_time, samples)
+    return samples
+
+
+_last_samples = None
+"""``(reference, from_time, samples)`` of the last :func:`dense_samples` call: a memo of a pure
+function of an immutable reference (held, so its identity cannot be reused), not state."""
 
 
 def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 0.0) -> Violation:
