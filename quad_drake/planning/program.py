@@ -42,8 +42,8 @@ class SolverSettings:
     count_iterations: bool = False
     """Read IPOPT's iteration count from its output file (~1 ms)."""
     working_set: bool = True
-    """SNOPT solves a warm guess (and a cold one, for a program with ``kept`` rows) with the
-    nonlinear rows that can bind only (:meth:`NonlinearProgram.solve`); False: with every row."""
+    """SNOPT solves a warm guess (and a planner's first or a refinement's, for a program with
+    ``kept`` rows) with the nonlinear rows that can bind only (:meth:`NonlinearProgram.solve`); False: with every row."""
 
     def options(self, print_path: str | None = None) -> SolverOptions:
         options = SolverOptions()
@@ -89,7 +89,8 @@ class NonlinearProgram:
     distinct point (its Jacobian goes to the solver dense: declaring a sparsity pattern cost more
     than it saved, docs/decisions.md). ``linear``:
     ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``. ``kept``: the rows ((m,)
-    bool) a cold guess's working set always holds (None: a cold guess is solved on every row).
+    bool) the working set of a planner's first or a refinement's guess always holds (None: they
+    are solved on every row).
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
@@ -142,13 +143,14 @@ class NonlinearProgram:
         """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
         return self._cached(np.asarray(z, dtype=float))[2]
 
-    def _binding(self, g) -> np.ndarray:
-        """Which rows (bool, m) are within :data:`WORKING_MARGIN` of a bound at the values ``g``,
-        or outside one (rows with no finite bound never)."""
+    def _binding(self, g, margin: float | None = None) -> np.ndarray:
+        """Which rows (bool, m) are within ``margin`` (None: :data:`WORKING_MARGIN`) of a bound at
+        the values ``g``, or outside one (rows with no finite bound never)."""
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         scale = np.maximum.reduce([np.abs(g), _magnitude(lower), _magnitude(upper), np.full(g.shape, 1e-3)])
-        return (g > upper - WORKING_MARGIN * scale) | (g < lower + WORKING_MARGIN * scale)
+        margin = WORKING_MARGIN if margin is None else margin
+        return (g > upper - margin * scale) | (g < lower + margin * scale)
 
     def _working_program(self, rows: np.ndarray):
         """A program with the nonlinear rows ``rows`` only, the cost, and the box and linear rows
@@ -195,9 +197,11 @@ class NonlinearProgram:
         """Run the solver from ``guess``; the statistics cover this run only. ``kind`` says what
         the guess is (:mod:`~quad_drake.planning.solve`): ``"warm"`` (a re-plan's, near the last
         solution) is solved on its working set, the rows near a bound at the guess
-        (:meth:`_solve_working_set`); ``"cold"`` (a planner's own first guess or a refinement's)
-        on that working set plus the program's ``kept`` rows when it has them, else on every
-        row; ``"all"`` on every row. A working set needs SNOPT and ``settings.working_set``."""
+        (:meth:`_solve_working_set`); ``"refined"`` (a refinement's, the last solution) on that
+        working set plus the program's ``kept`` rows, and ``"cold"`` (a planner's own first
+        guess) on the rows within :data:`COLD_MARGIN` of a bound plus the ``kept`` rows, both on
+        every row for a program without ``kept`` rows; ``"all"`` on every row. A working set
+        needs SNOPT and ``settings.working_set``."""
         guess = np.asarray(guess, dtype=float)
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
         print_path = None
@@ -210,7 +214,7 @@ class NonlinearProgram:
             start = time.perf_counter()
             rows = self._working_rows(guess, kind)
             if rows is not None:
-                result, solution = self._solve_working_set(guess, rows, options, kind == "cold")
+                result, solution = self._solve_working_set(guess, rows, options, kind != "warm")
             else:
                 result = self.solver.Solve(self.prog, guess, options)
                 solution = result.GetSolution(self.z)
@@ -235,13 +239,14 @@ class NonlinearProgram:
             return None
         if kind == "warm":
             return self._binding(self._rows(guess))
-        if kind == "cold" and self._kept is not None:
-            return self._binding(self._rows(guess)) | self._kept
-        return None
+        if self._kept is None:
+            return None
+        return self._binding(self._rows(guess), COLD_MARGIN if kind == "cold" else None) | self._kept
 
-    def _solve_working_set(self, guess, rows, options, cold: bool):
+    def _solve_working_set(self, guess, rows, options, once: bool):
         """SNOPT on the rows that can bind, ``rows`` (those within :data:`WORKING_MARGIN` of a
-        bound at the guess, and a cold guess's ``kept`` rows: the guess alone, so a re-plan
+        bound at the guess, a cold guess's within :data:`COLD_MARGIN`, and for both a cold and a
+        refined guess the ``kept`` rows: the guess alone, so a re-plan
         depends on its arguments and not on what the program solved before, and one diagram
         flown twice flies one flight), then every row at the solution (to the feasibility
         tolerance on the bound's scale; a NaN row is violated). A row left out binds nowhere on
@@ -249,7 +254,7 @@ class NonlinearProgram:
         the solution with the rows it violates or nears added, until none is violated (at most
         :data:`WORKING_ROUNDS` runs, then one with every row from the last solution), and a run
         that fails is the re-plan's failure (each run has the settings' major iterations: a
-        failing re-plan stops within one run's). A cold guess whose run fails or violates a row
+        failing re-plan stops within one run's). Any other guess whose run fails or violates a row
         is solved on every row from the guess, as without a working set (from a far guess each
         new round restarts SNOPT's Hessian). SNOPT's cost grows with the rows it factorises (a
         dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its
@@ -260,17 +265,17 @@ class NonlinearProgram:
         slack_low = tolerance * np.maximum(1.0, _magnitude(lower))
         slack_high = tolerance * np.maximum(1.0, _magnitude(upper))
         start = guess
-        for _ in range(1 if cold else WORKING_ROUNDS):
+        for _ in range(1 if once else WORKING_ROUNDS):
             prog, z = self._working_program(rows)
             result = self.solver.Solve(prog, guess, options)
             solution = result.GetSolution(z)
-            if not result.is_success() and not cold:  # a failed re-plan fails within its run's iterations
+            if not result.is_success() and not once:  # a failed re-plan fails within its run's iterations
                 return result, solution
             g = self._rows(solution)
             violated = ~rows & ~((g >= lower - slack_low) & (g <= upper + slack_high))  # NaN: violated
             if result.is_success() and not violated.any():
                 return result, solution
-            rows, guess = rows | violated | self._binding(g), start if cold else solution
+            rows, guess = rows | violated | self._binding(g), start if once else solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
 
@@ -283,6 +288,12 @@ def _magnitude(bound) -> np.ndarray:
 WORKING_MARGIN = 0.25
 """A nonlinear row is in the working set when its value is within this fraction of its scale (the
 larger of the value's and the bound's magnitudes) of a bound."""
+COLD_MARGIN = 0.1
+"""The margin of a planner's own first guess's working set (besides its ``kept`` rows): the zero
+guess hovers at the start, where the thrust is 80 % of its limit (9.81 of 12.18 m/s²), within
+:data:`WORKING_MARGIN` of it although 2.4 m/s² away, and hover is no solution's thrust (a
+refinement's guess, the last solution, keeps the warm margin); a row the solution then violates
+sends the guess to every row."""
 WORKING_ROUNDS = 3
 """Working-set runs before one with every row."""
 

@@ -68,9 +68,9 @@ class Transcription(Protocol):
 WARM_GUESSES = ("warm",)
 """Guesses the program solves on their working set: a re-plan's warm start (the plan being flown,
 restarted: near a solution of the program it was made by)."""
-COLD_GUESSES = ("default", "refined")
-"""Guesses solved on their working set plus the program's ``kept`` rows
-(:meth:`~quad_drake.planning.program.NonlinearProgram.solve`; every row for a program without
+COLD_GUESSES = {"default": "cold", "refined": "refined"}
+"""Guesses solved on their working set plus the program's ``kept`` rows, by the kind of guess they
+are (:meth:`~quad_drake.planning.program.NonlinearProgram.solve`; every row for a program without
 them): a planner's own first guess and a refinement's (the last solution). The output-space
 planner keeps its obstacle rows: the guess's distance to an obstacle says nothing about where
 the path will go (from the zero guess, mission ii's sphere rows are far from their bound; without
@@ -81,7 +81,7 @@ its MBPC plan to a node set SNOPT could not solve."""
 
 def _kind(guess_name: str) -> str:
     """How the program solves a guess of this name (:meth:`NonlinearProgram.solve`'s ``kind``)."""
-    return "warm" if guess_name in WARM_GUESSES else "cold" if guess_name in COLD_GUESSES else "all"
+    return "warm" if guess_name in WARM_GUESSES else COLD_GUESSES.get(guess_name, "all")
 
 
 def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list], max_refinements: int,
