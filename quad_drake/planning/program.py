@@ -3,9 +3,9 @@
 A planner hands over one function of its decision variables ``z`` that returns the cost, its
 gradient, the nonlinear constraint rows and their Jacobian together (one flat-map pass per
 point). The bridge makes that one vectorised cost and one vectorised constraint (values read
-with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call), puts rows that are linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in
-its constant matrix), caches the evaluation per point, and calls the solver's ``Solve``
-directly. The program is built once per node set; bounds and linear rows are updated in place.
+with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call), puts rows that are
+linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in its constant matrix), caches
+the evaluation per point, and calls the solver's ``Solve`` directly. The program is built once per node set; bounds and linear rows are updated in place.
 """
 
 from __future__ import annotations
@@ -43,7 +43,8 @@ class SolverSettings:
     """Read IPOPT's iteration count from its output file (~1 ms)."""
     working_set: bool = True
     """SNOPT solves a warm guess (and a planner's first or a refinement's, for a program with
-    ``kept`` rows) with the nonlinear rows that can bind only (:meth:`NonlinearProgram.solve`); False: with every row."""
+    ``kept`` rows) with the nonlinear rows that can bind only (:meth:`NonlinearProgram.solve`);
+    False: with every row."""
 
     def options(self, print_path: str | None = None) -> SolverOptions:
         options = SolverOptions()
@@ -246,9 +247,9 @@ class NonlinearProgram:
     def _solve_working_set(self, guess, rows, options, once: bool):
         """SNOPT on the rows that can bind, ``rows`` (those within :data:`WORKING_MARGIN` of a
         bound at the guess, a cold guess's within :data:`COLD_MARGIN`, and for both a cold and a
-        refined guess the ``kept`` rows: the guess alone, so a re-plan
-        depends on its arguments and not on what the program solved before, and one diagram
-        flown twice flies one flight), then every row at the solution (to the feasibility
+        refined guess the ``kept`` rows: the guess alone, so a re-plan depends on its arguments
+        and not on what the program solved before, and one diagram flown twice flies one
+        flight), then every row at the solution (to the feasibility
         tolerance on the bound's scale; a NaN row is violated). A row left out binds nowhere on
         the way, so the solution is one of the whole program's. A warm guess is solved again from
         the solution with the rows it violates or nears added, until none is violated (at most
@@ -264,18 +265,21 @@ class NonlinearProgram:
         tolerance = self.settings.feasibility_tolerance
         slack_low = tolerance * np.maximum(1.0, _magnitude(lower))
         slack_high = tolerance * np.maximum(1.0, _magnitude(upper))
-        start = guess
         for _ in range(1 if once else WORKING_ROUNDS):
             prog, z = self._working_program(rows)
             result = self.solver.Solve(prog, guess, options)
             solution = result.GetSolution(z)
-            if not result.is_success() and not once:  # a failed re-plan fails within its run's iterations
-                return result, solution
+            if not result.is_success():
+                if once:
+                    break  # every row from the guess, as without a working set
+                return result, solution  # a failed re-plan fails within its run's iterations
             g = self._rows(solution)
             violated = ~rows & ~((g >= lower - slack_low) & (g <= upper + slack_high))  # NaN: violated
-            if result.is_success() and not violated.any():
+            if not violated.any():
                 return result, solution
-            rows, guess = rows | violated | self._binding(g), start if once else solution
+            if once:
+                break
+            rows, guess = rows | violated | self._binding(g), solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
 
