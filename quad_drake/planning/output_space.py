@@ -262,9 +262,9 @@ class OutputSpacePlanner:
                                          name="a", kept=self._kept_rows())
 
     def _kept_rows(self) -> np.ndarray:
-        """The obstacle rows: the working set of the zero guess and of a refinement's holds them all
-        (a guess's distance to an obstacle says nothing about where the path will go;
-        :data:`~quad_drake.planning.solve.COLD_GUESSES`)."""
+        """The obstacle rows (distances, m): the zero guess's working set holds them all (its
+        distance to an obstacle says nothing about where the path will go), a refinement's those
+        near their bound (:data:`~quad_drake.planning.solve.COLD_GUESSES`)."""
         kept = np.zeros(self.blocks.rows, dtype=bool)
         for block in self.blocks.of("obstacle"):
             kept[block.rows] = True

@@ -89,9 +89,10 @@ class NonlinearProgram:
     ``evaluate(z) -> (cost, gradient (n,), g (m,), jacobian (m, n))`` is called at most once per
     distinct point (its Jacobian goes to the solver dense: declaring a sparsity pattern cost more
     than it saved, docs/decisions.md). ``linear``:
-    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``. ``kept``: the rows ((m,)
-    bool) the working set of a planner's first or a refinement's guess always holds (None: they
-    are solved on every row).
+    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``. ``kept``: rows ((m,) bool)
+    whose values are distances (m), which the working set of a planner's first guess always
+    holds and a refinement's when within :data:`KEPT_REACH` of a bound (None: both are solved
+    on every row).
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
@@ -199,9 +200,9 @@ class NonlinearProgram:
         the guess is (:mod:`~quad_drake.planning.solve`): ``"warm"`` (a re-plan's, near the last
         solution) is solved on its working set, the rows near a bound at the guess
         (:meth:`_solve_working_set`); ``"refined"`` (a refinement's, the last solution) on that
-        working set plus the program's ``kept`` rows, and ``"cold"`` (a planner's own first
-        guess) on the rows within :data:`COLD_MARGIN` of a bound plus the ``kept`` rows, both on
-        every row for a program without ``kept`` rows; ``"all"`` on every row. A working set
+        working set plus the program's ``kept`` rows within :data:`KEPT_REACH` of a bound, and
+        ``"cold"`` (a planner's own first guess) on the rows within :data:`COLD_MARGIN` of a bound
+        plus every ``kept`` row, both on every row for a program without ``kept`` rows; ``"all"`` on every row. A working set
         needs SNOPT and ``settings.working_set``."""
         guess = np.asarray(guess, dtype=float)
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
@@ -242,12 +243,17 @@ class NonlinearProgram:
             return self._binding(self._rows(guess))
         if self._kept is None:
             return None
-        return self._binding(self._rows(guess), COLD_MARGIN if kind == "cold" else None) | self._kept
+        g = self._rows(guess)
+        if kind == "cold":
+            return self._binding(g, COLD_MARGIN) | self._kept
+        e = self.constraint.evaluator()  # a refinement's: the kept rows within reach of a bound
+        near = (g > e.upper_bound() - KEPT_REACH) | (g < e.lower_bound() + KEPT_REACH)
+        return self._binding(g) | (self._kept & near)
 
     def _solve_working_set(self, guess, rows, options, once: bool):
         """SNOPT on the rows that can bind, ``rows`` (those within :data:`WORKING_MARGIN` of a
-        bound at the guess, a cold guess's within :data:`COLD_MARGIN`, and for both a cold and a
-        refined guess the ``kept`` rows: the guess alone, so a re-plan depends on its arguments
+        bound at the guess, a cold guess's within :data:`COLD_MARGIN`, a cold guess's ``kept``
+        rows and a refined guess's within :data:`KEPT_REACH`: the guess alone, so a re-plan depends on its arguments
         and not on what the program solved before, and one diagram flown twice flies one
         flight), then every row at the solution (to the feasibility
         tolerance on the bound's scale; a NaN row is violated). A row left out binds nowhere on
@@ -298,6 +304,11 @@ guess hovers at the start, where the thrust is 80 % of its limit (9.81 of 12.18 
 :data:`WORKING_MARGIN` of it although 2.4 m/s² away, and hover is no solution's thrust (a
 refinement's guess, the last solution, keeps the warm margin); a row the solution then violates
 sends the guess to every row."""
+KEPT_REACH = 0.5
+"""A refinement's working set holds the ``kept`` rows (distances, m) within this of a bound at its
+guess, the solution on the nodes before: the refinement moves the path by centimetres where it
+cut a corner, and a row left out that the solution violates sends the guess to every row
+(mission iii-b's refinements: 14 % faster, the same plan, against every shaft row)."""
 WORKING_ROUNDS = 3
 """Working-set runs before one with every row."""
 

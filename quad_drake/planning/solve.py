@@ -72,9 +72,10 @@ COLD_GUESSES = {"default": "cold", "refined": "refined"}
 """Guesses solved on their working set plus the program's ``kept`` rows, by the kind of guess they
 are (:meth:`~quad_drake.planning.program.NonlinearProgram.solve`; every row for a program without
 them): a planner's own first guess and a refinement's (the last solution). The output-space
-planner keeps its obstacle rows: the guess's distance to an obstacle says nothing about where
-the path will go (from the zero guess, mission ii's sphere rows are far from their bound; without
-them the working set grew three times, 80 evaluations against 16). Every other guess (a caller's,
+planner keeps its obstacle rows: the zero guess's distance to an obstacle says nothing about
+where the path will go (from it, mission ii's sphere rows are far from their bound; without them
+the working set grew three times, 80 evaluations against 16); a refinement's guess holds those
+within half a metre of their bound. Every other guess (a caller's,
 the fallbacks) is solved on every row: a constructed guess through mission iii-a's shaft once led
 its MBPC plan to a node set SNOPT could not solve."""
 
