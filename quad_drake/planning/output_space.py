@@ -204,6 +204,10 @@ class OutputSpacePlanner:
         self.n_coef = self.basis.n_coefficients
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
         self._bounded_index = [xu_column(which, index) for which, index, _, _ in self._bounded]
+        self._names = ([f"limit {k}: {which}[{index}]" for k, (which, index, _, _) in enumerate(self._bounded)],
+                       [f"general {k}" for k in range(len(self._general))],
+                       [f"obstacle {k}" for k in range(len(self._obstacles))])
+        """The row blocks' names (:meth:`_node_blocks`): limits, general constraints, obstacles."""
         self._base_tau = np.linspace(0.0, 1.0, options.nodes)
         self._build(self._base_tau)
 
@@ -344,17 +348,18 @@ class OutputSpacePlanner:
         margin = np.where(np.arange(n) == 0, 0.0, self.options.margin)
         blocks = RowBlocks()
         blocks.add("start rates", "start", np.zeros(2), np.zeros(2))
-        for k, (which, index, lo, hi) in enumerate(self._bounded):
-            blocks.add(f"limit {k}: {which}[{index}]", "limit", hi - margin, lo + margin)
-        for k, c in enumerate(self._general):
-            blocks.add(f"general {k}", "general", -np.repeat(margin, c.size))
+        limits, general, obstacles = self._names
+        for name, (_, _, lo, hi) in zip(limits, self._bounded):
+            blocks.add(name, "limit", hi - margin, lo + margin)
+        for name, c in zip(general, self._general):
+            blocks.add(name, "general", -np.repeat(margin, c.size))
         n_obstacle = len(self._obstacle_tau)
         # The start and the end are boundary conditions: a mission may start on the ground or
         # end on a shaft's floor, so they are held to g <= 0 without the safety margin.
         ends = (np.arange(n_obstacle) == 0) | (np.arange(n_obstacle) == n_obstacle - 1)
         obstacle_margin = np.where(ends, 0.0, self.options.obstacle_margin)
-        for k, c in enumerate(self._obstacles):
-            blocks.add(f"obstacle {k}", "obstacle", -np.repeat(obstacle_margin, c.size))
+        for name, c in zip(obstacles, self._obstacles):
+            blocks.add(name, "obstacle", -np.repeat(obstacle_margin, c.size))
         return blocks
 
     def _node_constraints(self, a):
@@ -364,17 +369,18 @@ class OutputSpacePlanner:
         x, u, J = cached
         xu = np.concatenate([x, u], axis=1)
         filled = {"start rates": (x[0, 9:11] - self.problem.start[9:11], J[0, 9:11])}  # eq. 3.29's nonlinear rows
-        for k, ((which, index, _, _), column) in enumerate(zip(self._bounded, self._bounded_index)):
-            filled[f"limit {k}: {which}[{index}]"] = xu[:, column], J[:, column]
-        for k, c in enumerate(self._general):
+        limits, general, obstacles = self._names
+        for name, column in zip(limits, self._bounded_index):
+            filled[name] = xu[:, column], J[:, column]
+        for name, c in zip(general, self._general):
             g, gx, gu = c.jacobian(x, u)
-            filled[f"general {k}"] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
+            filled[name] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
         if self._obstacles:
             positions = np.zeros((len(self._obstacle_B0), 12))
             positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
-            for k, c in enumerate(self._obstacles):
+            for name, c in zip(obstacles, self._obstacles):
                 g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                filled[f"obstacle {k}"] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
+                filled[name] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
         return self.blocks.assemble(filled)
 
     # -- solving ---------------------------------------------------------------------------------
