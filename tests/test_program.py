@@ -17,17 +17,17 @@ def towards(target):
     return evaluate
 
 
-@pytest.mark.parametrize("warm", [False, True])
-def test_a_rebound_program_solves_its_new_rows_and_bounds(warm):
+@pytest.mark.parametrize("kind", ["all", "warm"])
+def test_a_rebound_program_solves_its_new_rows_and_bounds(kind):
     cache = ProgramCache()
     settings = SolverSettings()
     free = np.full(2, -np.inf)
     first = cache.program(2, towards([3.0, 3.0]), free, [1.0, 1.0], settings)
     # from near its bounds the warm solve's working set is both rows: the rebound one reuses it
-    np.testing.assert_allclose(first.solve(np.array([0.9, 0.9]), warm=warm).solution, [1.0, 1.0], atol=1e-4)
+    np.testing.assert_allclose(first.solve(np.array([0.9, 0.9]), kind=kind).solution, [1.0, 1.0], atol=1e-4)
     again = cache.program(2, towards([3.0, -1.0]), free, [2.0, 0.5], settings)
     assert again is first
-    stats = again.solve(np.array([1.9, 0.45]), warm=warm)
+    stats = again.solve(np.array([1.9, 0.45]), kind=kind)
     assert stats.converged
     np.testing.assert_allclose(stats.solution, [2.0, -1.0], atol=1e-4)  # SNOPT optimality 1e-4
 

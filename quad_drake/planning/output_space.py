@@ -204,6 +204,10 @@ class OutputSpacePlanner:
         self.n_coef = self.basis.n_coefficients
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
         self._bounded_index = [xu_column(which, index) for which, index, _, _ in self._bounded]
+        self._names = ([f"limit {k}: {which}[{index}]" for k, (which, index, _, _) in enumerate(self._bounded)],
+                       [f"general {k}" for k in range(len(self._general))],
+                       [f"obstacle {k}" for k in range(len(self._obstacles))])
+        """The row blocks' names (:meth:`_node_blocks`): limits, general constraints, obstacles."""
         self._base_tau = np.linspace(0.0, 1.0, options.nodes)
         self._build(self._base_tau)
 
@@ -227,6 +231,8 @@ class OutputSpacePlanner:
         points, weights = _gauss_legendre(max(2 * len(tau), 32))
         self._quad_velocity = self.basis.matrices((points + 1) / 2, 1.0, 1)[1]
         self._quad_weights = weights / 2
+        # B1[q, k] B1[q, l] at unit duration (Q, (M+1)²): the Hessian's blocks in one matmul
+        self._quad_outer = (self._quad_velocity[:, :, None] * self._quad_velocity[:, None, :]).reshape(len(points), -1)
         self._end_basis = self.basis.matrices(np.ones(1), 1.0, 0)[0, 0, :]
         n = self.n_coef * 4
         # Obstacles need only positions, linear in the coefficients (no flat map): check them on
@@ -257,14 +263,16 @@ class OutputSpacePlanner:
         # One vectorised constraint for everything evaluated through the flat map at the nodes:
         # the initial roll and pitch rates (equalities), then the limits, then the obstacles.
         self._program = NonlinearProgram(n, self.evaluate, lower, upper, opts.settings, linear=linear,
-                                         sparsity=self._sparsity(n), name="a")
+                                         name="a", kept=self._kept_rows())
 
-    def _sparsity(self, n):
-        """Obstacle rows depend on the x, y, z coefficients only (every node row on all)."""
-        used = np.ones((self.blocks.rows, n), dtype=bool)
+    def _kept_rows(self) -> np.ndarray:
+        """The obstacle rows (distances, m): the zero guess's working set holds them all (its
+        distance to an obstacle says nothing about where the path will go), a refinement's those
+        near their bound (:data:`~quad_drake.planning.solve.COLD_GUESSES`)."""
+        kept = np.zeros(self.blocks.rows, dtype=bool)
         for block in self.blocks.of("obstacle"):
-            used[block.rows, 3::4] = False
-        return used
+            kept[block.rows] = True
+        return kept
 
     def program(self) -> NonlinearProgram:
         """The program of the current nodes (for :func:`~quad_drake.planning.solve.solve_loop`)."""
@@ -310,8 +318,9 @@ class OutputSpacePlanner:
         w = self._quad_weights / speed
         c = -(w / speed**2) * pv.T[:, None, :] * pv.T[None, :, :]  # (3, 3, Q)
         c += np.eye(3)[:, :, None] * (w * weights[:, None])[:, None, :]
+        blocks = (c.reshape(9, -1) @ self._quad_outer).reshape(3, 3, self.n_coef, self.n_coef)  # at T = 1
         hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
-        hessian[:, :3, :, :3] = ((B1.T * c[:, :, None, :]) @ B1).transpose(2, 0, 3, 1)  # the (3, 3) blocks
+        hessian[:, :3, :, :3] = blocks.transpose(2, 0, 3, 1) / self.evaluator.duration**2  # the (3, 3) blocks
         return hessian.reshape(self.n_coef * 4, self.n_coef * 4)
 
     def _initial_linear_rows(self):
@@ -339,17 +348,18 @@ class OutputSpacePlanner:
         margin = np.where(np.arange(n) == 0, 0.0, self.options.margin)
         blocks = RowBlocks()
         blocks.add("start rates", "start", np.zeros(2), np.zeros(2))
-        for k, (which, index, lo, hi) in enumerate(self._bounded):
-            blocks.add(f"limit {k}: {which}[{index}]", "limit", hi - margin, lo + margin)
-        for k, c in enumerate(self._general):
-            blocks.add(f"general {k}", "general", -np.repeat(margin, c.size))
+        limits, general, obstacles = self._names
+        for name, (_, _, lo, hi) in zip(limits, self._bounded):
+            blocks.add(name, "limit", hi - margin, lo + margin)
+        for name, c in zip(general, self._general):
+            blocks.add(name, "general", -np.repeat(margin, c.size))
         n_obstacle = len(self._obstacle_tau)
         # The start and the end are boundary conditions: a mission may start on the ground or
         # end on a shaft's floor, so they are held to g <= 0 without the safety margin.
         ends = (np.arange(n_obstacle) == 0) | (np.arange(n_obstacle) == n_obstacle - 1)
         obstacle_margin = np.where(ends, 0.0, self.options.obstacle_margin)
-        for k, c in enumerate(self._obstacles):
-            blocks.add(f"obstacle {k}", "obstacle", -np.repeat(obstacle_margin, c.size))
+        for name, c in zip(obstacles, self._obstacles):
+            blocks.add(name, "obstacle", -np.repeat(obstacle_margin, c.size))
         return blocks
 
     def _node_constraints(self, a):
@@ -359,17 +369,18 @@ class OutputSpacePlanner:
         x, u, J = cached
         xu = np.concatenate([x, u], axis=1)
         filled = {"start rates": (x[0, 9:11] - self.problem.start[9:11], J[0, 9:11])}  # eq. 3.29's nonlinear rows
-        for k, ((which, index, _, _), column) in enumerate(zip(self._bounded, self._bounded_index)):
-            filled[f"limit {k}: {which}[{index}]"] = xu[:, column], J[:, column]
-        for k, c in enumerate(self._general):
+        limits, general, obstacles = self._names
+        for name, column in zip(limits, self._bounded_index):
+            filled[name] = xu[:, column], J[:, column]
+        for name, c in zip(general, self._general):
             g, gx, gu = c.jacobian(x, u)
-            filled[f"general {k}"] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
+            filled[name] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
         if self._obstacles:
             positions = np.zeros((len(self._obstacle_B0), 12))
             positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
-            for k, c in enumerate(self._obstacles):
+            for name, c in zip(obstacles, self._obstacles):
                 g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                filled[f"obstacle {k}"] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
+                filled[name] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
         return self.blocks.assemble(filled)
 
     # -- solving ---------------------------------------------------------------------------------

@@ -3,10 +3,9 @@
 A planner hands over one function of its decision variables ``z`` that returns the cost, its
 gradient, the nonlinear constraint rows and their Jacobian together (one flat-map pass per
 point). The bridge makes that one vectorised cost and one vectorised constraint (values read
-with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call, the Jacobian's sparsity
-declared), puts rows that are linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in
-its constant matrix), caches the evaluation per point, and calls the solver's ``Solve``
-directly. The program is built once per node set; bounds and linear rows are updated in place.
+with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call), puts rows that are
+linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in its constant matrix), caches
+the evaluation per point, and calls the solver's ``Solve`` directly. The program is built once per node set; bounds and linear rows are updated in place.
 """
 
 from __future__ import annotations
@@ -43,8 +42,9 @@ class SolverSettings:
     count_iterations: bool = False
     """Read IPOPT's iteration count from its output file (~1 ms)."""
     working_set: bool = True
-    """SNOPT solves a warm guess with the nonlinear rows that can bind only
-    (:meth:`NonlinearProgram.solve`); False: with every row."""
+    """SNOPT solves a warm guess (and a planner's first or a refinement's, for a program with
+    ``kept`` rows) with the nonlinear rows that can bind only (:meth:`NonlinearProgram.solve`);
+    False: with every row."""
 
     def options(self, print_path: str | None = None) -> SolverOptions:
         options = SolverOptions()
@@ -87,14 +87,16 @@ class NonlinearProgram:
     """``min cost(z)`` s.t. ``lower <= g(z) <= upper``, linear rows and a box on ``z``.
 
     ``evaluate(z) -> (cost, gradient (n,), g (m,), jacobian (m, n))`` is called at most once per
-    distinct point. ``sparsity``: which entries of the Jacobian can be non-zero ((m, n) bool;
-    None: dense), declared to the solver before its first solve (a real-time iteration, which
-    reads the rows and never calls the solver, does not pay for it). ``linear``:
-    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``.
+    distinct point (its Jacobian goes to the solver dense: declaring a sparsity pattern cost more
+    than it saved, docs/decisions.md). ``linear``:
+    ``[(A, lower, upper)]``; ``box``: ``(lower (n,), upper (n,))``. ``kept``: rows ((m,) bool)
+    whose values are distances (m), which the working set of a planner's first guess always
+    holds and a refinement's when within :data:`KEPT_REACH` of a bound (None: both are solved
+    on every row).
     """
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
-                 sparsity=None, name="z"):
+                 name="z", kept=None):
         start = time.perf_counter()
         self.settings = settings
         self._evaluate = evaluate
@@ -109,10 +111,9 @@ class NonlinearProgram:
         prog.AddCost(self._cost, self.z)
         self.constraint = prog.AddConstraint(self._constraints, np.asarray(lower, float),
                                              np.asarray(upper, float), self.z)
-        self._sparsity_mask = sparsity
-        self._sparsity_declared = False
+        self._kept = None if kept is None else np.asarray(kept, dtype=bool)
         self._working = None
-        """``(rows key, program, variables, box, linear bindings)`` of the last working set."""
+        """``(rows key, program, variables, box, linear and nonlinear bindings)`` of the last working set."""
         self.prog = prog
         self.solver = SnoptSolver() if settings.solver == "snopt" else IpoptSolver()
         self._options = settings.options()
@@ -140,22 +141,18 @@ class NonlinearProgram:
         _, _, g, jac = self._cached(ExtractValue(z).ravel())
         return InitializeAutoDiff(g, jac @ ExtractGradient(z))[:, 0]
 
-    def _declare_sparsity(self) -> None:
-        if self._sparsity_mask is not None and not self._sparsity_declared:
-            self.constraint.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask))
-            self._sparsity_declared = True
-
     def _rows(self, z):
         """The nonlinear rows' values at ``z`` (the evaluation cache's)."""
         return self._cached(np.asarray(z, dtype=float))[2]
 
-    def _binding(self, g) -> np.ndarray:
-        """Which rows (bool, m) are within :data:`WORKING_MARGIN` of a bound at the values ``g``,
-        or outside one (rows with no finite bound never)."""
+    def _binding(self, g, margin: float | None = None) -> np.ndarray:
+        """Which rows (bool, m) are within ``margin`` (None: :data:`WORKING_MARGIN`) of a bound at
+        the values ``g``, or outside one (rows with no finite bound never)."""
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         scale = np.maximum.reduce([np.abs(g), _magnitude(lower), _magnitude(upper), np.full(g.shape, 1e-3)])
-        return (g > upper - WORKING_MARGIN * scale) | (g < lower + WORKING_MARGIN * scale)
+        margin = WORKING_MARGIN if margin is None else margin
+        return (g > upper - margin * scale) | (g < lower + margin * scale)
 
     def _working_program(self, rows: np.ndarray):
         """A program with the nonlinear rows ``rows`` only, the cost, and the box and linear rows
@@ -193,8 +190,6 @@ class NonlinearProgram:
             return InitializeAutoDiff(g[index], jac[index] @ ExtractGradient(x))[:, 0]
 
         binding = prog.AddConstraint(constraints, e.lower_bound()[index], e.upper_bound()[index], z)
-        if self._sparsity_mask is not None:
-            binding.evaluator().SetGradientSparsityPattern(_pairs(self._sparsity_mask[index]))
         return prog, z, box, linear, binding
 
     def rebind(self, evaluate, lower, upper, linear=(), box=None) -> None:
@@ -210,13 +205,16 @@ class NonlinearProgram:
         if box is not None:
             self.box.evaluator().set_bounds(box[0], box[1])
 
-    def solve(self, guess, warm: bool = False) -> SolveStats:
-        """Run the solver from ``guess``; the statistics cover this run only. A ``warm`` guess
-        (a re-plan's, near the last solution: :data:`~quad_drake.planning.solve.WARM_GUESSES`) is
-        solved on its working set (:meth:`_solve_working_set`, SNOPT and ``settings.working_set``);
-        any other on every row."""
+    def solve(self, guess, kind: str = "all") -> SolveStats:
+        """Run the solver from ``guess``; the statistics cover this run only. ``kind`` says what
+        the guess is (:mod:`~quad_drake.planning.solve`): ``"warm"`` (a re-plan's, near the last
+        solution) is solved on its working set, the rows near a bound at the guess
+        (:meth:`_solve_working_set`); ``"refined"`` (a refinement's, the last solution) on that
+        working set plus the program's ``kept`` rows within :data:`KEPT_REACH` of a bound, and
+        ``"cold"`` (a planner's own first guess) on the rows within :data:`COLD_MARGIN` of a bound
+        plus every ``kept`` row, both on every row for a program without ``kept`` rows; ``"all"`` on every row. A working set
+        needs SNOPT and ``settings.working_set``."""
         guess = np.asarray(guess, dtype=float)
-        self._declare_sparsity()
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
         print_path = None
         options = self._options
@@ -226,8 +224,9 @@ class NonlinearProgram:
             options = self.settings.options(print_path)
         try:
             start = time.perf_counter()
-            if warm and self.settings.working_set and self.settings.solver == "snopt":
-                result, solution = self._solve_working_set(guess, options)
+            rows = self._working_rows(guess, kind)
+            if rows is not None:
+                result, solution = self._solve_working_set(guess, rows, options, kind != "warm")
             else:
                 result = self.solver.Solve(self.prog, guess, options)
                 solution = result.GetSolution(self.z)
@@ -245,34 +244,57 @@ class NonlinearProgram:
             iterations=iterations,
         )  # fmt: skip
 
-    def _solve_working_set(self, guess, options):
-        """SNOPT on the rows that can bind: those within :data:`WORKING_MARGIN` of a bound at the
-        guess (the guess alone: a re-plan depends on its arguments, not on what the program solved
-        before, so one diagram flown twice flies one flight); then every row at the solution (to the
-        feasibility tolerance on the bound's scale; a NaN row is violated), and again from it with
-        the rows it violates or nears added, until none is violated (at most
-        :data:`WORKING_ROUNDS` runs, then one with every row from the last solution). A row left out
-        binds nowhere on the way, so the solution is one of the whole program's; a run that fails
-        is the re-plan's failure (each run has the settings' major iterations: a failing re-plan
-        stops within one run's). SNOPT's cost grows with the rows it factorises (a dense 24 × 112
-        problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its solution;
-        docs/decisions.md)."""
-        rows = self._binding(self._rows(guess))
+    def _working_rows(self, guess, kind: str):
+        """The first working set of a solve from a ``kind`` of ``guess`` (:meth:`solve`), or None
+        for every row."""
+        if kind == "all" or not (self.settings.working_set and self.settings.solver == "snopt"):
+            return None
+        if kind == "warm":
+            return self._binding(self._rows(guess))
+        if self._kept is None:
+            return None
+        g = self._rows(guess)
+        if kind == "cold":
+            return self._binding(g, COLD_MARGIN) | self._kept
+        e = self.constraint.evaluator()  # a refinement's: the kept rows within reach of a bound
+        near = (g > e.upper_bound() - KEPT_REACH) | (g < e.lower_bound() + KEPT_REACH)
+        return self._binding(g) | (self._kept & near)
+
+    def _solve_working_set(self, guess, rows, options, once: bool):
+        """SNOPT on the rows that can bind, ``rows`` (those within :data:`WORKING_MARGIN` of a
+        bound at the guess, a cold guess's within :data:`COLD_MARGIN`, a cold guess's ``kept``
+        rows and a refined guess's within :data:`KEPT_REACH`: the guess alone, so a re-plan depends on its arguments
+        and not on what the program solved before, and one diagram flown twice flies one
+        flight), then every row at the solution (to the feasibility
+        tolerance on the bound's scale; a NaN row is violated). A row left out binds nowhere on
+        the way, so the solution is one of the whole program's. A warm guess is solved again from
+        the solution with the rows it violates or nears added, until none is violated (at most
+        :data:`WORKING_ROUNDS` runs, then one with every row from the last solution), and a run
+        that fails is the re-plan's failure (each run has the settings' major iterations: a
+        failing re-plan stops within one run's). Any other guess whose run fails or violates a row
+        is solved on every row from the guess, as without a working set (from a far guess each
+        new round restarts SNOPT's Hessian). SNOPT's cost grows with the rows it factorises (a
+        dense 24 × 112 problem of this shape: 9.0 ms with every row, 2.2 ms with the 18 near its
+        solution; docs/decisions.md)."""
         e = self.constraint.evaluator()
         lower, upper = e.lower_bound(), e.upper_bound()
         tolerance = self.settings.feasibility_tolerance
         slack_low = tolerance * np.maximum(1.0, _magnitude(lower))
         slack_high = tolerance * np.maximum(1.0, _magnitude(upper))
-        for _ in range(WORKING_ROUNDS):
+        for _ in range(1 if once else WORKING_ROUNDS):
             prog, z = self._working_program(rows)
             result = self.solver.Solve(prog, guess, options)
             solution = result.GetSolution(z)
-            if not result.is_success():  # a failed re-plan fails within its run's iterations
-                return result, solution
+            if not result.is_success():
+                if once:
+                    break  # every row from the guess, as without a working set
+                return result, solution  # a failed re-plan fails within its run's iterations
             g = self._rows(solution)
             violated = ~rows & ~((g >= lower - slack_low) & (g <= upper + slack_high))  # NaN: violated
             if not violated.any():
                 return result, solution
+            if once:
+                break
             rows, guess = rows | violated | self._binding(g), solution
         result = self.solver.Solve(self.prog, guess, options)
         return result, result.GetSolution(self.z)
@@ -308,14 +330,20 @@ def _magnitude(bound) -> np.ndarray:
     return np.where(np.isfinite(bound), np.abs(bound), 0.0)
 
 
-def _pairs(mask) -> list:
-    """The (row, column) pairs where ``mask`` (2-D bool) is true, as Drake's sparsity pattern."""
-    return list(zip(*(index.tolist() for index in np.nonzero(mask))))
-
-
 WORKING_MARGIN = 0.25
 """A nonlinear row is in the working set when its value is within this fraction of its scale (the
 larger of the value's and the bound's magnitudes) of a bound."""
+COLD_MARGIN = 0.1
+"""The margin of a planner's own first guess's working set (besides its ``kept`` rows): the zero
+guess hovers at the start, where the thrust is 80 % of its limit (9.81 of 12.18 m/s²), within
+:data:`WORKING_MARGIN` of it although 2.4 m/s² away, and hover is no solution's thrust (a
+refinement's guess, the last solution, keeps the warm margin); a row the solution then violates
+sends the guess to every row."""
+KEPT_REACH = 0.5
+"""A refinement's working set holds the ``kept`` rows (distances, m) within this of a bound at its
+guess, the solution on the nodes before: the refinement moves the path by centimetres where it
+cut a corner, and a row left out that the solution violates sends the guess to every row
+(mission iii-b's refinements: 14 % faster, the same plan, against every shaft row)."""
 WORKING_ROUNDS = 3
 """Working-set runs before one with every row."""
 
