@@ -100,7 +100,7 @@ def test_the_swarm_is_one_diagram_of_full_vehicles():
     assert names.count("swarm_positions") == 1 and sum(n.startswith("vehicle_") for n in names) == 5
     inside = {s.get_name(): type(s).__name__ for s in swarm.vehicles[0].diagram.GetSystems()}
     assert inside["plant"] == "CompiledFullModel"
-    for part in ("range_sensor", "mission_planner", "update_switch", "trajectory_generator", "lqr", "wind"):
+    for part in ("mission_planner", "update_switch", "trajectory_generator", "lqr", "wind"):
         assert part in inside
     context = swarm.diagram.CreateDefaultContext()
     randomize(swarm.diagram, context, 0)

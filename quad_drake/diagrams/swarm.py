@@ -3,19 +3,22 @@ combined controller of Fig. 4.17 around its own plant, sensing the others within
 
 ::
 
-    ┌ vehicle_1 ────────────────────────────────────────────────────────────────────────────┐
-    │ range_sensor ──view──► MissionPlanner ─world─► RendezvousSwitch ─► RendezvousGenerator  │
-    │      ▲            └──────────────────────────────────────┘               │ x_ref, u_ref │
-    │      │                                   LQR loop of Fig. 1.5 (plant, wind, delay) ◄──┘ │
-    └──────┼─────────────────────────────────────────────── position ──┐─────────────────────┘
-           └──────────── swarm_positions ◄── Multiplexer ◄── every vehicle's position
+    ┌ vehicle_1 ─────────────────────────────────────────────────────────────────────┐
+    │ MissionPlanner ─world─► RendezvousSwitch ─decision─► RendezvousGenerator        │
+    │      ▲                        ▲        └───── active ◄──────┘ │ x_ref, u_ref     │
+    │      │                        │   LQR loop of Fig. 1.5 (plant, wind, delay) ◄───┘ │
+    └──────┼────────────────────────┼──────────────────────── position ──┐────────────┘
+           └──── swarm_positions ───┴──── Multiplexer ◄── every vehicle's position
+
+Each reader senses the others itself (:func:`~quad_drake.online.rendezvous.in_range`: their
+positions relative to its own, gated at the visibility radius).
 
 Every vehicle's loop is :func:`~quad_drake.diagrams.lqr_tracking.build_tracking_diagram`'s, with
 its own wind (each random source of the swarm draws its own stream from the one
 ``SetRandomContext`` generator); the only coupling is what each senses of the others' true
 positions. With ``feedback="sensors"`` each vehicle flies on its own EKF's estimate from its own
 sensors, motion capture and Bluetooth link (chapter 7): its switch, generator and mission planner
-judge its own state on the estimate, the others' positions on the range sensor as before.
+judge its own state on the estimate, the others' true positions as before.
 """
 
 from __future__ import annotations
@@ -40,7 +43,6 @@ from quad_drake.online.rendezvous import (
     RendezvousSwitch,
     StepPlanner,
     in_range,
-    range_sensor,
     step_world,
 )
 from quad_drake.online.switch import SwitchConfig
@@ -112,8 +114,6 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
         own = vehicle_config(config)
 
         def references(inner, plant, measured, i=i, world=world, planner=planner, first=first):
-            sensor = inner.AddNamedSystem("range_sensor", range_sensor(i, n))
-            inner.ExportInput(sensor.get_input_port(), "swarm_positions")
             inner.ExportOutput(plant.GetOutputPort("position"), "position")
             mission = inner.AddNamedSystem("mission_planner", MissionPlanner(law, world, steps, i, n))
             generator = inner.AddNamedSystem("trajectory_generator", RendezvousGenerator(
@@ -121,10 +121,10 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
                 sample_period_s=config.control_period_s))
             judge = inner.AddNamedSystem("update_switch",
                                          RendezvousSwitch(separation_m, i, n, law.visibility_m, switch))
-            inner.Connect(sensor.get_output_port(), mission.GetInputPort("view"))
-            inner.Connect(sensor.get_output_port(), judge.GetInputPort("view"))
+            inner.ExportInput(mission.GetInputPort("swarm_positions"), "swarm_positions")
+            inner.ConnectInput("swarm_positions", judge.GetInputPort("swarm_positions"))
             ports = connect_outer_loop(inner, measured, mission.GetOutputPort("world"), generator, judge)
-            return ports, {"generator": generator, "switch": judge, "mission_planner": mission, "sensor": sensor}
+            return ports, {"generator": generator, "switch": judge, "mission_planner": mission}
 
         vehicle = build_tracking_diagram(own, references, f"vehicle_{i + 1}", logs=vehicle_logs(own))
         builder.AddNamedSystem(f"vehicle_{i + 1}", vehicle.diagram)

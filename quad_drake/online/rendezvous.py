@@ -2,8 +2,8 @@
 others within its visibility range, takes the circumcentre law's next position at each step,
 plans there by Taranenko's direct method and gives way while another vehicle is on its path.
 
-* :func:`range_sensor`: the others' positions relative to the vehicle (a gain, in C++), gated
-  at the visibility radius (a closed ball) by :func:`neighbours_in_view`: no communication;
+* :func:`in_range`: the vehicle's range sensor, the others' true positions relative to it gated
+  at the visibility radius (a closed ball): no communication;
 * :class:`MissionPlanner`: every step time, the target of the next step
   (:meth:`~quad_drake.rendezvous.law.CircumcenterLaw.move`) as the goal of a :class:`World`
   whose version is the step number;
@@ -24,7 +24,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import MatrixGain
 
 from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.online.generator import (
@@ -75,41 +74,18 @@ class Neighbours:
         return self
 
 
-def view_matrix(index: int, vehicles: int) -> np.ndarray:
-    """(3 N, 3 N): what vehicle ``index`` senses of the stacked positions of ``vehicles`` vehicles
-    — its own position, then every other vehicle's position relative to it, in vehicle order."""
-    view = np.zeros((3 * vehicles, 3 * vehicles))
-    own = slice(3 * index, 3 * index + 3)
-    view[:3, own] = np.eye(3)
-    for row, j in enumerate(j for j in range(vehicles) if j != index):
-        view[3 + 3 * row:6 + 3 * row, 3 * j:3 * j + 3] = np.eye(3)
-        view[3 + 3 * row:6 + 3 * row, own] = -np.eye(3)
-    return view
-
-
-def range_sensor(index: int, vehicles: int) -> MatrixGain:
-    """Vehicle ``index``'s sensor: a gain from the swarm's stacked true positions (3 N) to its
-    view (:func:`view_matrix`); what lies beyond the visibility radius is discarded by
-    :func:`neighbours_in_view`, the vehicle's range gate."""
-    return MatrixGain(view_matrix(index, vehicles))
-
-
-def neighbours_in_view(view, index: int, visibility_m: float) -> Neighbours:
-    """The vehicles of ``view`` (:func:`view_matrix`) within ``visibility_m`` of vehicle
-    ``index``: a closed ball, as the law's."""
-    view = np.asarray(view, dtype=float)
-    own, relative = view[:3], view[3:].reshape(-1, 3)
+def in_range(positions, index: int, visibility_m: float) -> Neighbours:
+    """What vehicle ``index`` senses of the swarm's true ``positions`` (N, 3, or stacked 3 N): the
+    others relative to it, gated at ``visibility_m`` (a closed ball, as the law's). Each reader
+    gates the stacked positions itself, O(N) a look (a 3 N × 3 N gain per vehicle made the swarm's
+    sensing O(N²) a vehicle: docs/decisions.md, Rendezvous)."""
+    stacked = np.asarray(positions, dtype=float).reshape(-1, 3)
+    own = stacked[index].copy()
+    relative = np.delete(stacked, index, axis=0) - own
     distance = np.sqrt(np.einsum("ij,ij->i", relative, relative))
     seen = np.flatnonzero(in_sight(distance, visibility_m))
     numbers = seen + (seen >= index)
-    return Neighbours(own.copy(), tuple(numbers.tolist()), own + relative[seen], distance[seen])
-
-
-def in_range(positions: np.ndarray, index: int, visibility_m: float) -> Neighbours:
-    """The vehicles of ``positions`` (N, 3) within ``visibility_m`` of vehicle ``index``, as its
-    sensor and range gate see them."""
-    positions = np.asarray(positions, dtype=float)
-    return neighbours_in_view(view_matrix(index, len(positions)) @ positions.ravel(), index, visibility_m)
+    return Neighbours(own, tuple(numbers.tolist()), own + relative[seen], distance[seen])
 
 
 def step_world(goal, step: int, t_s: float) -> World:
@@ -120,15 +96,15 @@ def step_world(goal, step: int, t_s: float) -> World:
 
 
 class MissionPlanner(WithoutContinuousState, LeafSystem):
-    """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``view`` (3 N, its
-    :func:`range_sensor`'s); output ``world`` (a :class:`World`). Every ``law.step_s`` from the
+    """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``swarm_positions`` (3 N,
+    every vehicle's true position, sensed by :func:`in_range`); output ``world`` (a :class:`World`). Every ``law.step_s`` from the
     first step on it sets the goal to ``law.move`` of what is in range; ``first`` is the world of
     step 0 (made from the start positions). Its state holds every step's world (:meth:`worlds`)."""
 
     def __init__(self, law: CircumcenterLaw, first: World, steps: int, index: int, vehicles: int):
         super().__init__()
         self.law, self.steps, self.index, self.first = law, int(steps), int(index), first
-        self._view = self.DeclareVectorInputPort("view", 3 * vehicles)
+        self._positions = self.DeclareVectorInputPort("swarm_positions", 3 * vehicles)
         self._state = self.DeclareAbstractState(AbstractValue.Make((first,)))
         self.DeclareAbstractOutputPort(
             "world", lambda: AbstractValue.Make(first),
@@ -145,7 +121,7 @@ class MissionPlanner(WithoutContinuousState, LeafSystem):
         worlds = self.worlds(context)
         if step >= self.steps or step < len(worlds):
             return
-        seen = neighbours_in_view(self._view.Eval(context), self.index, self.law.visibility_m)
+        seen = in_range(self._positions.Eval(context), self.index, self.law.visibility_m)
         world = step_world(self.law.move(seen.own, seen.positions), step, context.get_time())
         state.get_mutable_abstract_state(self._state).set_value(worlds + (world,))
 
@@ -235,8 +211,8 @@ def direct_consequence(path: np.ndarray, neighbours: Neighbours, separation_m: f
 
 class RendezvousSwitch(UpdateSwitch):
     """The update switch of Fig. 6.7: section 4.3.1's checks plus the direct consequence
-    measurement against the vehicles in range of vehicle ``index`` (input ``view``, its
-    :func:`range_sensor`'s, gated at ``visibility_m``), at ``separation_m``
+    measurement against the vehicles in range of vehicle ``index`` (input ``swarm_positions``,
+    3 N, sensed by :func:`in_range` at ``visibility_m``), at ``separation_m``
     (None: no collision avoidance, Table 6.7 A). While hovering it plans again once the straight
     way to the goal is clear, and never while hovering at the goal itself."""
 
@@ -244,13 +220,12 @@ class RendezvousSwitch(UpdateSwitch):
                  config: SwitchConfig = SwitchConfig()):
         super().__init__(config)
         self.separation_m, self.index, self.visibility_m = separation_m, int(index), float(visibility_m)
-        self._view = self.DeclareVectorInputPort("view", 3 * vehicles)
+        self._positions = self.DeclareVectorInputPort("swarm_positions", 3 * vehicles)
 
     def _decide(self, context, output):
         output.set_value(self.decide_with(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
                                           eval_typed(self._world, context), eval_typed(self._active, context),
-                                          neighbours_in_view(self._view.Eval(context), self.index,
-                                                             self.visibility_m)))
+                                          in_range(self._positions.Eval(context), self.index, self.visibility_m)))
 
     def decide_with(self, t, x, x_ref, world, active, neighbours) -> Decision:
         """The decision at ``t`` (as :meth:`UpdateSwitch.decide`) with the vehicles in range."""
