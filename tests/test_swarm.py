@@ -10,8 +10,11 @@ from quad_drake.diagrams.lqr_tracking import LqrConfig
 from quad_drake.diagrams.swarm import build_swarm_diagram
 from quad_drake.missions import load
 from quad_drake.online.planners import FLIGHT_DIRECT_PLAN, UnsupportedMissionError
+from quad_drake.online.generator import hover_at
 from quad_drake.online.rendezvous import (
+    COASTING,
     Neighbours,
+    RendezvousSwitch,
     StepPlanner,
     direct_consequence,
     in_range,
@@ -72,6 +75,19 @@ def test_the_direct_consequence_measurement():
     # the closest blocking vehicle is named
     blocked = direct_consequence(path, neighbours([0, 0, 0], [[8.0, 1.8, 0], [4.0, 0.5, 0]]), 2.0)
     assert blocked == (2, pytest.approx(0.5))
+
+
+def test_a_hovering_vehicle_still_coasting_towards_another_hovers_again_instead_of_planning():
+    switch = RendezvousSwitch(2.0, 0, 2, 20.0)
+    world = step_world([10.0, 0.0, 0.0], 0, 0.0)
+    hovering = hover_at([0.0, 0.0, 0.0], 1.0, world)
+    beside = neighbours([0, 0, 0], [[2.5, 1.8, 0.0]])  # the first metre of the way passes it 2.3 m off
+    x = np.zeros(12)
+    x[3] = 2.0  # still flying at 2 m/s: over the threat horizon it would pass 1.9 m off
+    decision = switch.decide_with(1.5, x, x, world, hovering, beside)
+    assert decision.reason == COASTING and decision.threat and decision.other == 1
+    x[3] = 0.0  # at rest: the way is clear, plan again
+    assert switch.decide_with(1.5, x, x, world, hovering, beside).reason == "holding"
 
 
 def test_a_step_is_planned_rest_to_rest_within_the_step():

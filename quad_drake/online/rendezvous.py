@@ -53,6 +53,11 @@ BANG_BANG_SNAP = 384.0
 bounded by ``s``: the constant is that of a bang-bang snap profile. With ``s = √2 g α_max`` (both
 tilts at their acceleration limit, a diagonal move) the bound refuses only moves no plan could
 make in time."""
+COASTING = "coasting"
+"""The switch's reason when a hovering vehicle's way is clear but it still moves towards another
+(its measured velocity, held over the threat horizon, comes within the separation): hover again
+where it is now, without planning (a plan starts from that velocity, and the flying check would
+give way on it at the next decision)."""
 RESUME_M = 1.0
 """A vehicle hovering for another resumes once the first metre of the straight way to its goal
 is clear (the flying check then looks the threat horizon ahead along the new reference)."""
@@ -236,6 +241,12 @@ class RendezvousSwitch(UpdateSwitch):
             reach = min(RESUME_M / max(float(np.linalg.norm(way)), 1e-9), 1.0)
             if self._blocked(x[:3] + np.linspace(0.0, reach, 20)[:, None] * way, neighbours) is not None:
                 return KEEP
+            coasting = self._blocked(x[:3] + self.config.threat_horizon_s * np.linspace(0.0, 1.0, 20)[:, None] * x[3:6],
+                                     neighbours)
+            if coasting is not None:
+                other, distance = coasting
+                return GiveWay(COASTING, f"coasting {distance:.2f} m past vehicle {other + 1}", threat=True,
+                               other=other, distance_m=distance)
             return super().decide(t, x, x_ref, world, active)
         moving = t < active.ends_at
         if self.separation_m is not None and moving and tuple(world.goal) == tuple(active.world.goal):
@@ -267,8 +278,9 @@ class RendezvousGenerator(TrajectoryGenerator):
 
     def _replan(self, context, t, old: GeneratorState, decision: Decision) -> GeneratorState:
         world = eval_typed(self._world, context)
-        if decision.reason == GIVE_WAY:
-            active = self._hover(context, old.active)
+        if decision.reason in (GIVE_WAY, COASTING):  # where it is measured now (flying: as _hover)
+            x = np.array(self._x.Eval(context))
+            active = hover_at(x[:3], t, world, yaw=x[8])
             record = GiveWayRecord(t_s=t, reason=decision.reason, detail=decision.detail, outcome="hover",
                                    success=False, solve_time_s=0.0, evaluations=0, message="", ready_s=t,
                                    other=decision.other, distance_m=decision.distance_m)
