@@ -281,11 +281,15 @@ def build_lqr_diagram(config: LqrConfig = LqrConfig()) -> LqrDiagram:
     return build_tracking_diagram(config, references, f"lqr_{config.model}")
 
 
-def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, logs: tuple | None = None) -> LqrDiagram:
+def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, logs: tuple | None = None,
+                           wind_input: bool = False) -> LqrDiagram:
     """The loop of Fig. 1.5 around any reference side: plant, wind, delay, LQR, mixer, sensors
     and loggers. ``references(builder, plant, measured)`` adds the systems that make the
     references and returns ``({"x_ref": port, "u_ref": port}, parts)``; the LQR samples both
-    at the control period. ``logs`` names the signals to log (None: every one; ``"x"`` at least)."""
+    at the control period. ``logs`` names the signals to log (None: every one; ``"x"`` at least).
+    ``wind_input``: the plant's wind is the diagram's input ``wind`` (a swarm's one steady wind,
+    :mod:`~quad_drake.diagrams.swarm`) instead of its own :class:`WindSource` of ``config.wind``;
+    ``"wind"`` is then not logged."""
     vehicle = config.vehicle
     flown = config.plant_vehicle or vehicle
     builder = DiagramBuilder()
@@ -295,9 +299,12 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
             vehicle=flown, ground_effect=config.ground_effect))
     else:
         plant = builder.AddNamedSystem("plant", (CompiledControlModel if compiled else ControlModel)(vehicle=flown))
-    wind = builder.AddNamedSystem("wind", WindSource(config.wind))
-    builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
-    builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
+    if wind_input:
+        builder.ExportInput(plant.GetInputPort("wind"), "wind")
+    else:
+        wind = builder.AddNamedSystem("wind", WindSource(config.wind))
+        builder.Connect(plant.GetOutputPort("position"), wind.GetInputPort("position"))
+        builder.Connect(wind.GetOutputPort("wind"), plant.GetInputPort("wind"))
 
     on_sensors = config.feedback == "sensors"
     if on_sensors:  # the estimate, sampled by the digital controller (fed below)
@@ -328,7 +335,9 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
     x_ref, u_ref = (hold for hold, _ in holds)
 
     logged = {"x": plant.GetOutputPort("x"), "x_ref": x_ref.get_output_port(), "u_ref": u_ref.get_output_port(),
-              "u": tracker.GetOutputPort("u"), "wind": wind.GetOutputPort("wind")}
+              "u": tracker.GetOutputPort("u")}
+    if not wind_input:
+        logged["wind"] = wind.GetOutputPort("wind")
     if config.model == "full":
         mixer = builder.AddNamedSystem("mixer", (CompiledMixer if compiled else Mixer)(vehicle=vehicle))
         builder.Connect(tracker.GetOutputPort("u"), mixer.GetInputPort("u"))

@@ -14,11 +14,13 @@ Each reader senses the others itself (:func:`~quad_drake.online.rendezvous.in_ra
 positions relative to its own, gated at the visibility radius).
 
 Every vehicle's loop is :func:`~quad_drake.diagrams.lqr_tracking.build_tracking_diagram`'s, with
-its own wind (each random source of the swarm draws its own stream from the one
-``SetRandomContext`` generator); the only coupling is what each senses of the others' true
-positions. With ``feedback="sensors"`` each vehicle flies on its own EKF's estimate from its own
-sensors, motion capture and Bluetooth link (chapter 7): its switch, generator and mission planner
-judge its own state on the estimate, the others' true positions as before.
+its own wind when the wind is gusty (each random source of the swarm draws its own stream from the
+one ``SetRandomContext`` generator); a steady wind is one source feeding every plant (the same
+value, three systems fewer a vehicle: docs/decisions.md, Swarms that scale). The only coupling is
+what each senses of the others' true positions. With ``feedback="sensors"`` each vehicle flies on
+its own EKF's estimate from its own sensors, motion capture and Bluetooth link (chapter 7): its
+switch, generator and mission planner judge its own state on the estimate, the others' true
+positions as before.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Multiplexer
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from quad_drake.diagrams.combined import connect_outer_loop
 from quad_drake.diagrams.lqr_tracking import (
@@ -105,6 +107,9 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
     builder = DiagramBuilder()
     vehicles = []
     positions = builder.AddNamedSystem("swarm_positions", Multiplexer([3] * n))
+    steady = not config.wind.gusty and config.wind.calm is None
+    if steady:
+        wind = builder.AddNamedSystem("wind", ConstantVectorSource(np.asarray(config.wind.constant, dtype=float)))
     for i in range(n):
         seen = in_range(starts, i, law.visibility_m)
         target = law.move(seen.own, seen.positions)
@@ -126,8 +131,10 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
             ports = connect_outer_loop(inner, measured, mission.GetOutputPort("world"), generator, judge)
             return ports, {"generator": generator, "switch": judge, "mission_planner": mission}
 
-        vehicle = build_tracking_diagram(own, references, f"vehicle_{i + 1}", logs=vehicle_logs(own))
+        vehicle = build_tracking_diagram(own, references, f"vehicle_{i + 1}", logs=vehicle_logs(own), wind_input=steady)
         builder.AddNamedSystem(f"vehicle_{i + 1}", vehicle.diagram)
+        if steady:
+            builder.Connect(wind.get_output_port(), vehicle.diagram.GetInputPort("wind"))
         builder.Connect(vehicle.diagram.GetOutputPort("position"), positions.get_input_port(i))
         vehicles.append(vehicle)
     for vehicle in vehicles:

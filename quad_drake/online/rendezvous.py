@@ -101,10 +101,11 @@ def step_world(goal, step: int, t_s: float) -> World:
 
 
 class MissionPlanner(WithoutContinuousState, LeafSystem):
-    """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``swarm_positions`` (3 N,
-    every vehicle's true position, sensed by :func:`in_range`); output ``world`` (a :class:`World`). Every ``law.step_s`` from the
-    first step on it sets the goal to ``law.move`` of what is in range; ``first`` is the world of
-    step 0 (made from the start positions). Its state holds every step's world (:meth:`worlds`)."""
+    """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``swarm_positions``
+    (3 N, every vehicle's true position, sensed by :func:`in_range`); output ``world`` (a
+    :class:`World`). Every ``law.step_s`` from the first step on it sets the goal to ``law.move``
+    of what is in range; ``first`` is the world of step 0 (made from the start positions). Its
+    state holds every step's world (:meth:`worlds`)."""
 
     def __init__(self, law: CircumcenterLaw, first: World, steps: int, index: int, vehicles: int):
         super().__init__()
