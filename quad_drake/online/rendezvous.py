@@ -83,14 +83,15 @@ def in_range(positions, index: int, visibility_m: float) -> Neighbours:
     """What vehicle ``index`` senses of the swarm's true ``positions`` (N, 3, or stacked 3 N): the
     others relative to it, gated at ``visibility_m`` (a closed ball, as the law's). Each reader
     gates the stacked positions itself, O(N) a look (a 3 N × 3 N gain per vehicle made the swarm's
-    sensing O(N²) a vehicle: docs/decisions.md, Rendezvous)."""
+    sensing O(N²) a vehicle: docs/decisions.md, Swarms that scale)."""
     stacked = np.asarray(positions, dtype=float).reshape(-1, 3)
     own = stacked[index].copy()
-    relative = np.delete(stacked, index, axis=0) - own
+    relative = stacked - own
     distance = np.sqrt(np.einsum("ij,ij->i", relative, relative))
-    seen = np.flatnonzero(in_sight(distance, visibility_m))
-    numbers = seen + (seen >= index)
-    return Neighbours(own, tuple(numbers.tolist()), own + relative[seen], distance[seen])
+    seen = in_sight(distance, visibility_m)
+    seen[index] = False
+    numbers = np.flatnonzero(seen)
+    return Neighbours(own, tuple(numbers.tolist()), own + relative[numbers], distance[numbers])
 
 
 def step_world(goal, step: int, t_s: float) -> World:
