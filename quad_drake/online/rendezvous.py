@@ -2,8 +2,8 @@
 others within its visibility range, takes the circumcentre law's next position at each step,
 plans there by Taranenko's direct method and gives way while another vehicle is on its path.
 
-* :func:`range_sensor`: the others' positions relative to the vehicle (a gain, in C++), gated
-  at the visibility radius (a closed ball) by :func:`neighbours_in_view`: no communication;
+* :func:`in_range`: the vehicle's range sensor, the others' true positions relative to it gated
+  at the visibility radius (a closed ball): no communication;
 * :class:`MissionPlanner`: every step time, the target of the next step
   (:meth:`~quad_drake.rendezvous.law.CircumcenterLaw.move`) as the goal of a :class:`World`
   whose version is the step number;
@@ -24,7 +24,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import MatrixGain
 
 from quad_drake.leaf_systems import WithoutContinuousState
 from quad_drake.online.generator import (
@@ -54,6 +53,11 @@ BANG_BANG_SNAP = 384.0
 bounded by ``s``: the constant is that of a bang-bang snap profile. With ``s = √2 g α_max`` (both
 tilts at their acceleration limit, a diagonal move) the bound refuses only moves no plan could
 make in time."""
+COASTING = "coasting"
+"""The switch's reason when a hovering vehicle's way is clear but it still moves towards another
+(its measured velocity, held over the threat horizon, comes within the separation): hover again
+where it is now, without planning (a plan starts from that velocity, and the flying check would
+give way on it at the next decision)."""
 RESUME_M = 1.0
 """A vehicle hovering for another resumes once the first metre of the straight way to its goal
 is clear (the flying check then looks the threat horizon ahead along the new reference)."""
@@ -75,41 +79,19 @@ class Neighbours:
         return self
 
 
-def view_matrix(index: int, vehicles: int) -> np.ndarray:
-    """(3 N, 3 N): what vehicle ``index`` senses of the stacked positions of ``vehicles`` vehicles
-    — its own position, then every other vehicle's position relative to it, in vehicle order."""
-    view = np.zeros((3 * vehicles, 3 * vehicles))
-    own = slice(3 * index, 3 * index + 3)
-    view[:3, own] = np.eye(3)
-    for row, j in enumerate(j for j in range(vehicles) if j != index):
-        view[3 + 3 * row:6 + 3 * row, 3 * j:3 * j + 3] = np.eye(3)
-        view[3 + 3 * row:6 + 3 * row, own] = -np.eye(3)
-    return view
-
-
-def range_sensor(index: int, vehicles: int) -> MatrixGain:
-    """Vehicle ``index``'s sensor: a gain from the swarm's stacked true positions (3 N) to its
-    view (:func:`view_matrix`); what lies beyond the visibility radius is discarded by
-    :func:`neighbours_in_view`, the vehicle's range gate."""
-    return MatrixGain(view_matrix(index, vehicles))
-
-
-def neighbours_in_view(view, index: int, visibility_m: float) -> Neighbours:
-    """The vehicles of ``view`` (:func:`view_matrix`) within ``visibility_m`` of vehicle
-    ``index``: a closed ball, as the law's."""
-    view = np.asarray(view, dtype=float)
-    own, relative = view[:3], view[3:].reshape(-1, 3)
+def in_range(positions, index: int, visibility_m: float) -> Neighbours:
+    """What vehicle ``index`` senses of the swarm's true ``positions`` (N, 3, or stacked 3 N): the
+    others relative to it, gated at ``visibility_m`` (a closed ball, as the law's). Each reader
+    gates the stacked positions itself, O(N) a look (a 3 N × 3 N gain per vehicle made the swarm's
+    sensing O(N²) a vehicle: docs/decisions.md, Swarms that scale)."""
+    stacked = np.asarray(positions, dtype=float).reshape(-1, 3)
+    own = stacked[index].copy()
+    relative = stacked - own
     distance = np.sqrt(np.einsum("ij,ij->i", relative, relative))
-    seen = np.flatnonzero(in_sight(distance, visibility_m))
-    numbers = seen + (seen >= index)
-    return Neighbours(own.copy(), tuple(numbers.tolist()), own + relative[seen], distance[seen])
-
-
-def in_range(positions: np.ndarray, index: int, visibility_m: float) -> Neighbours:
-    """The vehicles of ``positions`` (N, 3) within ``visibility_m`` of vehicle ``index``, as its
-    sensor and range gate see them."""
-    positions = np.asarray(positions, dtype=float)
-    return neighbours_in_view(view_matrix(index, len(positions)) @ positions.ravel(), index, visibility_m)
+    seen = in_sight(distance, visibility_m)
+    seen[index] = False
+    numbers = np.flatnonzero(seen)
+    return Neighbours(own, tuple(numbers.tolist()), own + relative[numbers], distance[numbers])
 
 
 def step_world(goal, step: int, t_s: float) -> World:
@@ -120,15 +102,16 @@ def step_world(goal, step: int, t_s: float) -> World:
 
 
 class MissionPlanner(WithoutContinuousState, LeafSystem):
-    """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``view`` (3 N, its
-    :func:`range_sensor`'s); output ``world`` (a :class:`World`). Every ``law.step_s`` from the
-    first step on it sets the goal to ``law.move`` of what is in range; ``first`` is the world of
-    step 0 (made from the start positions). Its state holds every step's world (:meth:`worlds`)."""
+    """Fig. 6.7's mission planner of vehicle ``index`` of ``vehicles``. Input ``swarm_positions``
+    (3 N, every vehicle's true position, sensed by :func:`in_range`); output ``world`` (a
+    :class:`World`). Every ``law.step_s`` from the first step on it sets the goal to ``law.move``
+    of what is in range; ``first`` is the world of step 0 (made from the start positions). Its
+    state holds every step's world (:meth:`worlds`)."""
 
     def __init__(self, law: CircumcenterLaw, first: World, steps: int, index: int, vehicles: int):
         super().__init__()
         self.law, self.steps, self.index, self.first = law, int(steps), int(index), first
-        self._view = self.DeclareVectorInputPort("view", 3 * vehicles)
+        self._positions = self.DeclareVectorInputPort("swarm_positions", 3 * vehicles)
         self._state = self.DeclareAbstractState(AbstractValue.Make((first,)))
         self.DeclareAbstractOutputPort(
             "world", lambda: AbstractValue.Make(first),
@@ -145,7 +128,7 @@ class MissionPlanner(WithoutContinuousState, LeafSystem):
         worlds = self.worlds(context)
         if step >= self.steps or step < len(worlds):
             return
-        seen = neighbours_in_view(self._view.Eval(context), self.index, self.law.visibility_m)
+        seen = in_range(self._positions.Eval(context), self.index, self.law.visibility_m)
         world = step_world(self.law.move(seen.own, seen.positions), step, context.get_time())
         state.get_mutable_abstract_state(self._state).set_value(worlds + (world,))
 
@@ -235,8 +218,8 @@ def direct_consequence(path: np.ndarray, neighbours: Neighbours, separation_m: f
 
 class RendezvousSwitch(UpdateSwitch):
     """The update switch of Fig. 6.7: section 4.3.1's checks plus the direct consequence
-    measurement against the vehicles in range of vehicle ``index`` (input ``view``, its
-    :func:`range_sensor`'s, gated at ``visibility_m``), at ``separation_m``
+    measurement against the vehicles in range of vehicle ``index`` (input ``swarm_positions``,
+    3 N, sensed by :func:`in_range` at ``visibility_m``), at ``separation_m``
     (None: no collision avoidance, Table 6.7 A). While hovering it plans again once the straight
     way to the goal is clear, and never while hovering at the goal itself."""
 
@@ -244,13 +227,12 @@ class RendezvousSwitch(UpdateSwitch):
                  config: SwitchConfig = SwitchConfig()):
         super().__init__(config)
         self.separation_m, self.index, self.visibility_m = separation_m, int(index), float(visibility_m)
-        self._view = self.DeclareVectorInputPort("view", 3 * vehicles)
+        self._positions = self.DeclareVectorInputPort("swarm_positions", 3 * vehicles)
 
     def _decide(self, context, output):
         output.set_value(self.decide_with(context.get_time(), self._x.Eval(context), self._x_ref.Eval(context),
                                           eval_typed(self._world, context), eval_typed(self._active, context),
-                                          neighbours_in_view(self._view.Eval(context), self.index,
-                                                             self.visibility_m)))
+                                          in_range(self._positions.Eval(context), self.index, self.visibility_m)))
 
     def decide_with(self, t, x, x_ref, world, active, neighbours) -> Decision:
         """The decision at ``t`` (as :meth:`UpdateSwitch.decide`) with the vehicles in range."""
@@ -261,6 +243,12 @@ class RendezvousSwitch(UpdateSwitch):
             reach = min(RESUME_M / max(float(np.linalg.norm(way)), 1e-9), 1.0)
             if self._blocked(x[:3] + np.linspace(0.0, reach, 20)[:, None] * way, neighbours) is not None:
                 return KEEP
+            coasting = self._blocked(x[:3] + self.config.threat_horizon_s * np.linspace(0.0, 1.0, 20)[:, None] * x[3:6],
+                                     neighbours)
+            if coasting is not None:
+                other, distance = coasting
+                return GiveWay(COASTING, f"coasting {distance:.2f} m past vehicle {other + 1}", threat=True,
+                               other=other, distance_m=distance)
             return super().decide(t, x, x_ref, world, active)
         moving = t < active.ends_at
         if self.separation_m is not None and moving and tuple(world.goal) == tuple(active.world.goal):
@@ -292,8 +280,9 @@ class RendezvousGenerator(TrajectoryGenerator):
 
     def _replan(self, context, t, old: GeneratorState, decision: Decision) -> GeneratorState:
         world = eval_typed(self._world, context)
-        if decision.reason == GIVE_WAY:
-            active = self._hover(context, old.active)
+        if decision.reason in (GIVE_WAY, COASTING):  # where it is measured now (flying: as _hover)
+            x = np.array(self._x.Eval(context))
+            active = hover_at(x[:3], t, world, yaw=x[8])
             record = GiveWayRecord(t_s=t, reason=decision.reason, detail=decision.detail, outcome="hover",
                                    success=False, solve_time_s=0.0, evaluations=0, message="", ready_s=t,
                                    other=decision.other, distance_m=decision.distance_m)
