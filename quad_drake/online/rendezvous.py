@@ -39,6 +39,7 @@ from quad_drake.planning.constraints import flight_constraints
 from quad_drake.planning.direct.planner import Boundary, DirectMethodPlanner
 from quad_drake.planning.feasibility import dense_samples
 from quad_drake.planning.problem import PlanFailedError, PlanningProblem
+from quad_drake.planning.program import ProgramCache
 from quad_drake.rendezvous.law import CircumcenterLaw, in_sight
 from quad_drake.systems.abstract_ports import eval_typed
 from quad_drake.vehicle import G
@@ -142,6 +143,7 @@ class StepPlanner:
         self.vehicle, self.options = vehicle, options
         self.step_s, self.arrival_s, self.w = float(step_s), float(arrival_s), float(w)
         self._constraints = tuple(flight_constraints((), vehicle.limits))
+        self._programs = ProgramCache()  # every step's plans share their programs (planning/program.py)
 
     def plan(self, world: World, position):
         """The first step's plan from rest at ``position``."""
@@ -168,7 +170,8 @@ class StepPlanner:
         problem = PlanningProblem(start=state, goal=np.array(world.goal), duration=left, constraints=self._constraints,
                                   tolerance=0.0, vehicle=self.vehicle, name=f"step {world.version}", w=self.w,
                                   arrival=left)
-        result = DirectMethodPlanner(problem, self.options, start=start, end=Boundary.rest(world.goal)).solve()
+        result = DirectMethodPlanner(problem, self.options, start=start, end=Boundary.rest(world.goal),
+                                     programs=self._programs).solve()
         result.start_time = float(t_now)
         return result
 
