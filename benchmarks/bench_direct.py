@@ -165,7 +165,7 @@ def replan_setup():
     return s["planner"], s["start"]
 
 
-@benchmark("replan_direct_moving", setup=replan_setup, repeats=9,
+@benchmark("replan_direct_moving", setup=replan_setup, repeats=21,
            target=f"≤ {REPLAN_FLOOR_FACTOR}× snopt_floor, C³ junction",
            check=relative_to(SNOPT_FLOOR, "replan_direct_moving", lambda results: replan_check(results)))
 def _replan(state):

@@ -136,7 +136,7 @@ def warm_check(results):
     return extra, bool(result.success) and ratio <= REPLAN_FLOOR_FACTOR
 
 
-@benchmark("replan_warm_ii", setup=warm_setup, repeats=9, target=f"≤ {REPLAN_FLOOR_FACTOR}× snopt_floor",
+@benchmark("replan_warm_ii", setup=warm_setup, repeats=21, target=f"≤ {REPLAN_FLOOR_FACTOR}× snopt_floor",
            check=relative_to(SNOPT_FLOOR, "replan_warm_ii", warm_check))
 def _warm(state):
     planner, first, start = state

@@ -79,6 +79,6 @@ def scaling_check(n: int):
 
 
 for _n in SCALING:
-    benchmark(f"swarm_scaling_{_n}", setup=swarm_setup(_n), repeats=3,
+    benchmark(f"swarm_scaling_{_n}", setup=swarm_setup(_n), repeats=5,
               target="reference" if _n == SCALING[0] else f"per vehicle ≤ {PER_VEHICLE_GROWTH}× the 5-vehicle swarm's",
               check=scaling_check(_n))(_fly_one_step)
