@@ -120,6 +120,7 @@ class RtiPlanner:
         self._metric = np.kron(_trajectory_metric(planner.basis), np.eye(4))
         self._gram = np.kron(_trajectory_metric(planner.basis, derivatives=0), np.eye(4))
         self._qp = None
+        self._rows = None
 
     # -- the Planner protocol --------------------------------------------------------------------
     @property
@@ -154,7 +155,7 @@ class RtiPlanner:
         timing = {"setup_s": 0.0, "solver_s": 0.0, "evaluations_s": 0.0, "dense_check_s": 0.0}
         attempts, reason, refinements = [], "", 0
         self._evaluations = 0
-        self._rows = _Rows(self.planner.program())
+        self._rows_of(self.planner.program())
         value = self._evaluate(z, timing)
         while True:
             z, value, reason = self._steps(z, value, attempts, timing)
@@ -176,7 +177,7 @@ class RtiPlanner:
                 break
             self.planner.refine(reference, worst)  # corner cut between nodes: more nodes, as SNOPT's loop
             refinements += 1
-            self._rows = _Rows(self.planner.program())
+            self._rows_of(self.planner.program())
             value = self._evaluate(z, timing)
         steps, evaluations = len(attempts), self._evaluations
         if reason:
@@ -232,14 +233,22 @@ class RtiPlanner:
             timing["evaluations_s"] += time.perf_counter() - started
         return value
 
+    def _rows_of(self, program):
+        """The rows of ``program`` (read again when the planner's program changed, a node
+        refinement; else only the start rows, which each re-plan updates in place)."""
+        if self._rows is None or self._rows.program is not program:
+            self._rows = _Rows(program)
+        else:
+            self._rows.refresh()
+
     def _update_qp(self, z, value, project: bool = False):
-        """The QP at ``z`` (built when the planner's program changed, else updated in place);
+        """The QP at ``z`` (built once, updated in place: its rows may change in number);
         ``project``: the feasibility projection (no cost, the trajectory metric alone)."""
         rows = self._rows
         _, grad, g, jac = value
-        A = np.vstack([jac, rows.A])
-        if self._qp is None or self._qp.program is not rows.program:
-            self._qp = _Qp(rows.program, z.size, A.shape[0])
+        A = rows.stacked(jac)
+        if self._qp is None:
+            self._qp = _Qp(z.size, rows.box is not None)
         az = np.concatenate([g, rows.A @ z])
         if project:
             hessian, grad = self._metric, np.zeros_like(grad)
@@ -306,9 +315,9 @@ class RtiPlanner:
 
 class _Rows:
     """A program's rows as a tick's steps read them (fixed until a refinement rebuilds the
-    program): the linear rows' dense ``A``, the bounds of the nonlinear then the linear rows,
-    which of them are start rows (the first :data:`START_ROWS` nonlinear rows and the first
-    linear binding), and the box."""
+    program, but for the start rows, :meth:`refresh`): the linear rows' dense ``A``, the bounds
+    of the nonlinear then the linear rows, which of them are start rows (the first
+    :data:`START_ROWS` nonlinear rows and the first linear binding), and the box."""
 
     def __init__(self, program):
         self.program = program
@@ -317,24 +326,34 @@ class _Rows:
         self.A = np.vstack([e.GetDenseA() for e in linear])
         self.lower = np.concatenate([nonlinear.lower_bound()] + [e.lower_bound() for e in linear])
         self.upper = np.concatenate([nonlinear.upper_bound()] + [e.upper_bound() for e in linear])
-        m = nonlinear.num_constraints()
+        self._m, self._k = m, k = nonlinear.num_constraints(), linear[0].num_constraints()
         self.start = np.zeros(len(self.lower), dtype=bool)
         self.start[:START_ROWS] = True
-        self.start[m:m + linear[0].num_constraints()] = True
+        self.start[m:m + k] = True
         self.box = getattr(program, "box", None)
+        self._stacked = np.vstack([np.zeros((m, self.A.shape[1])), self.A])
+
+    def refresh(self) -> None:
+        """Read the start rows (the first linear binding) again: each re-plan poses them."""
+        e, m, k = self.program.linear[0].evaluator(), self._m, self._k
+        self.A[:k] = self._stacked[m:m + k] = e.GetDenseA()
+        self.lower[m:m + k], self.upper[m:m + k] = e.lower_bound(), e.upper_bound()
+
+    def stacked(self, jacobian) -> np.ndarray:
+        """The QP's rows ``[jacobian; A]`` (a buffer of the rows, overwritten each step)."""
+        self._stacked[:self._m] = jacobian
+        return self._stacked
 
 
 class _Qp:
-    """``min ½ dᵀHd + gᵀd`` s.t. ``lower ≤ A d ≤ upper`` (and a box), built once per program."""
+    """``min ½ dᵀHd + gᵀd`` s.t. ``lower ≤ A d ≤ upper`` (and a box), built once per planner
+    (Drake's ``UpdateCoefficients`` takes any number of rows: a refinement's program has more)."""
 
-    def __init__(self, program, n, rows):
-        self.program = program
+    def __init__(self, n, box: bool):
         prog = MathematicalProgram()
         self.d = prog.NewContinuousVariables(n, "d")
         self.cost = prog.AddQuadraticCost(np.eye(n), np.zeros(n), self.d, is_convex=True)
-        self.rows = prog.AddLinearConstraint(np.zeros((rows, n)), np.full(rows, -np.inf), np.full(rows, np.inf),
-                                             self.d)
-        box = getattr(program, "box", None)
+        self.rows = prog.AddLinearConstraint(np.zeros((1, n)), np.full(1, -np.inf), np.full(1, np.inf), self.d)
         self.box = prog.AddBoundingBoxConstraint(np.full(n, -np.inf), np.full(n, np.inf), self.d) if box else None
         self.prog = prog
 

@@ -102,7 +102,7 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
     k = int(np.argmax(worst))
     best = (float(worst[k]), t[k:k + 1], x[k:k + 1], u[k:k + 1], k == len(grid) - 1)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
-    peaks = np.r_[0, np.flatnonzero(interior) + 1, len(grid) - 1]
+    peaks = np.concatenate(([0], np.flatnonzero(interior) + 1, [len(grid) - 1]))  # np.r_ is 10x dearer
     peaks = peaks[worst[peaks] > TOLERANCE - ZOOM_BAND]
     centres = grid[peaks[np.argsort(worst[peaks])[::-1][:5]]]
     half = float(grid[1] - grid[0]) if len(grid) > 1 else 0.0

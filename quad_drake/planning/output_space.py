@@ -317,7 +317,7 @@ class OutputSpacePlanner:
         # d²/dv² sqrt(vᵀPv + ε²) = P/s - (Pv)(Pv)ᵀ/s³ at each point, weighted by the quadrature
         w = self._quad_weights / speed
         c = -(w / speed**2) * pv.T[:, None, :] * pv.T[None, :, :]  # (3, 3, Q)
-        c += np.eye(3)[:, :, None] * (w * weights[:, None])[:, None, :]
+        c[[0, 1, 2], [0, 1, 2]] += w * weights[:, None]
         blocks = (c.reshape(9, -1) @ self._quad_outer).reshape(3, 3, self.n_coef, self.n_coef)  # at T = 1
         hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
         hessian[:, :3, :, :3] = blocks.transpose(2, 0, 3, 1) / self.evaluator.duration**2  # the (3, 3) blocks
