@@ -215,7 +215,7 @@ def _flat_map_nodes(s, g, tol, pitch_beyond_90, finite_check, x, u, dx, du, stat
             du[n, 0, 2, j] = sign * q / u1
 
 
-_compiled_nodes = compiled(_flat_map_nodes)
+flat_map_kernel = compiled(_flat_map_nodes)
 
 
 def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
@@ -231,7 +231,7 @@ def _flat_map(sigma, g, tol, pitch_beyond_90, jacobian):
         _check_finite([s], "flat map input")
         _flat_map_nodes(s, float(g), float(tol), bool(pitch_beyond_90), False, x, u, dx, du, status)
     else:
-        _compiled_nodes(s, float(g), float(tol), bool(pitch_beyond_90), True, x, u, dx, du, status)
+        flat_map_kernel(s, float(g), float(tol), bool(pitch_beyond_90), True, x, u, dx, du, status)
     if status.any():
         _raise_singular(s, g, tol, status)
     if single:

@@ -6,17 +6,20 @@ with numpy's error model (a division by zero gives inf, as in numpy, instead of 
 machine code is cached in the user's cache folder (``$XDG_CACHE_HOME`` or ``~/.cache``, then
 ``quad_drake/numba``; ``NUMBA_CACHE_DIR`` when set), never beside the installed package, so a
 process after the first loads it instead of compiling. The plain function stays callable as it
-is, e.g. on arrays of Drake AutoDiffXd scalars.
+is, e.g. on arrays of Drake AutoDiffXd scalars. A kernel may call other compiled kernels by the
+names it sees them under: they are compiled into it (one call from Python for a whole chain).
 """
 
 from __future__ import annotations
 
 import hashlib
 import importlib.util
+import marshal
 import math
 import os
 import sys
 import tempfile
+import types
 from functools import cache
 
 
@@ -27,17 +30,30 @@ def _cache_dir() -> str:
 
 
 def compiled(kernel):
-    """``kernel`` compiled on its first call (the compiled function is kept per process)."""
+    """``kernel`` compiled on its first call (the compiled function is kept per process). The
+    compiled kernels it calls (globals it names that this function returned) are compiled into
+    it; its cache then lives in a folder named by their code, since numba's cache is keyed on the
+    caller's file alone and would keep a caller of a changed kernel."""
 
     @cache
     def build():
         import numba
         from numba.core import config
 
+        callees = _callees(kernel)
+        target = kernel
+        if callees:
+            namespace = dict(kernel.__globals__)
+            namespace.update({name: callee.dispatcher() for name, callee in callees.items()})
+            target = types.FunctionType(kernel.__code__, namespace, kernel.__name__, kernel.__defaults__,
+                                        kernel.__closure__)
+            target.__qualname__, target.__module__ = kernel.__qualname__, kernel.__module__
         own = config.CACHE_DIR  # the cache folder is chosen when the dispatcher is made
         config.CACHE_DIR = own or _cache_dir()
+        if callees:
+            config.CACHE_DIR = os.path.join(config.CACHE_DIR, "calls", _digest(callees))
         try:
-            return numba.njit(cache=True, error_model="numpy")(kernel)
+            return numba.njit(cache=True, error_model="numpy")(target)
         finally:
             config.CACHE_DIR = own
 
@@ -50,7 +66,24 @@ def compiled(kernel):
         return target(*args)
 
     call.__doc__, call.__name__ = kernel.__doc__, kernel.__name__
+    call.kernel, call.dispatcher = kernel, build
     return call
+
+
+def _callees(kernel) -> dict:
+    """The compiled kernels (:func:`compiled`'s) that ``kernel`` names, by the names it uses."""
+    found = {name: kernel.__globals__.get(name) for name in kernel.__code__.co_names}
+    return {name: f for name, f in found.items() if callable(getattr(f, "dispatcher", None))}
+
+
+def _digest(callees: dict) -> str:
+    """A digest of the code of ``callees`` and of the kernels they call, recursively."""
+    h = hashlib.sha256()
+    for name in sorted(callees):
+        kernel = callees[name].kernel
+        h.update(name.encode() + marshal.dumps(kernel.__code__))
+        h.update(_digest(_callees(kernel)).encode())
+    return h.hexdigest()[:16]
 
 
 _COMPARISONS = {"gt": ">", "lt": "<", "ge": ">=", "le": "<=", "eq": "==", "ne": "!="}

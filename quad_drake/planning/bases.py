@@ -107,6 +107,13 @@ class Basis:
         ``[d, n, k] = d^d Γ_k(τ(t_n)) / dt^d`` with ``τ = t / duration`` (scaled) or ``τ = t`` (raw;
         ``duration`` is then only validated). ``t`` is a scalar or a 1-D array (s).
         """
+        arguments = self.kernel_arguments(t, duration, max_derivative)
+        out = np.zeros((len(arguments[3]), arguments[2].size, self.order + 1))
+        basis_columns(*arguments, out)
+        return out
+
+    def kernel_arguments(self, t, duration, max_derivative: int = 4) -> tuple:
+        """``(kind, scaled, argument, factors)`` of :func:`basis_columns` for :meth:`matrices`."""
         max_derivative = int(max_derivative)
         if max_derivative < 0:
             raise ValueError(f"max_derivative must be >= 0, got {max_derivative}")
@@ -116,9 +123,7 @@ class Basis:
             scale = (2.0 / unit) if self.scaled else 1.0
         else:
             scale = 1.0 / unit
-        out = np.zeros((max_derivative + 1, t.size, self.order + 1))
-        _columns(_KINDS.index(self.name), self.scaled, t / unit, scale ** np.arange(max_derivative + 1.0), out)
-        return out
+        return _KINDS.index(self.name), self.scaled, t / unit, scale ** np.arange(max_derivative + 1.0)
 
     def evaluate(self, t, duration, coefficients, max_derivative: int = 4) -> np.ndarray:
         """``f^{(d)}(t_n)`` for coefficients ``(M+1,)`` → ``(D+1, N)`` or ``(M+1, J)`` → ``(D+1, J, N)``.
@@ -211,7 +216,7 @@ def _basis_columns(kind, scaled, tau, factors, out):
     return out
 
 
-_columns = compiled(_basis_columns)
+basis_columns = compiled(_basis_columns)
 _KINDS = ("monomial", "taylor", "laguerre", "chebyshev")
 
 

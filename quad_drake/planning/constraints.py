@@ -77,6 +77,7 @@ from typing import Iterable, NamedTuple, Sequence
 
 import numpy as np
 
+from quad_drake.jit import compiled
 from quad_drake.vehicle import ControlLimits
 
 __all__ = [
@@ -156,6 +157,8 @@ class Constraint:
     """Applies to the final state only."""
     uses_input: bool = False
     """Whether ``g`` depends on ``u`` (otherwise ``u`` may be None)."""
+    linear_form: tuple | None = None
+    """``(A (size, 16), b (size,))`` when ``g = A [x, u] + b`` (the compiled dense check reads it)."""
 
     def _prepare(self, x, u):
         x = _as_points(x, NX, "x")
@@ -218,6 +221,7 @@ class InputLimits(Constraint):
             A[2 * k + 1, k], b[2 * k + 1] = -1.0, -a
             rows += [f"{uname} <= angular_accel_max", f"{uname} >= -angular_accel_max"]
         self._A, self._b = A, b
+        self.linear_form = (np.hstack([np.zeros((8, NX)), A]), b)
         self.size = 8
         self.row_names = tuple(rows)
 
@@ -247,6 +251,7 @@ class TiltLimits(Constraint):
         A = np.zeros((4, NX))
         A[0, _PHI], A[1, _PHI], A[2, _THETA], A[3, _THETA] = 1.0, -1.0, 1.0, -1.0
         self._A = A
+        self.linear_form = (np.hstack([A, np.zeros((4, NU))]), np.full(4, -self.tilt_max))
 
     def _evaluate(self, x, u):
         return x @ self._A.T - self.tilt_max
@@ -355,11 +360,12 @@ class TerminalBox(Constraint):
 class ObstacleConstraint(Constraint):
     """A constraint on the position only, with an exact signed distance ``clearance``.
 
-    Subclasses implement ``_g(p) -> (N,)``, ``_g_grad(p) -> (g (N,), dg_dp (N, 3))`` and
-    ``clearance(p)``.
+    Subclasses implement ``_g(p) -> (N,)``, ``_g_grad(p) -> (g (N,), dg_dp (N, 3))`` and set
+    ``shape = (kind, parameters)`` of :func:`_clearance_at`, the exact signed distance.
     """
 
     size = 1
+    shape: tuple = (-1, ())
 
     def _evaluate(self, x, u):
         return self._g(x[:, _P])[:, None]
@@ -370,9 +376,15 @@ class ObstacleConstraint(Constraint):
         d[:, 0, _P] = dp
         return g[:, None], d, None
 
-    def clearance(self, p) -> np.ndarray:  # pragma: no cover - abstract
-        """Exact signed distance (m) from points ``p`` (..., 3) to the obstacle: > 0 outside."""
-        raise NotImplementedError
+    def clearance(self, p) -> np.ndarray:
+        """Exact signed distance (m) from points ``p`` (..., 3) to the obstacle: > 0 outside
+        (:func:`_clearance_at`, compiled)."""
+        p = _as_positions(p)
+        points = np.ascontiguousarray(p.reshape(-1, 3))
+        out = np.empty(len(points))
+        kind, parameters = self.shape
+        clearances(kind, np.asarray(parameters, dtype=float), points, out)
+        return out.reshape(p.shape[:-1])
 
 
 class SphereObstacle(ObstacleConstraint):
@@ -390,6 +402,7 @@ class SphereObstacle(ObstacleConstraint):
         self.name = name
         self.active_from_s = float(active_from_s)
         self.row_names = ("R - |p - c| <= 0",)
+        self.shape = (0, (*self.centre, self.radius))
 
     def _g(self, p):
         return self.radius - _norm3(p - self.centre)
@@ -400,11 +413,6 @@ class SphereObstacle(ObstacleConstraint):
         safe = np.where(dist > 0, dist, 1.0)
         grad = np.where((dist > 0)[:, None], -d / safe[:, None], 0.0)
         return self.radius - dist, grad
-
-    def clearance(self, p) -> np.ndarray:
-        """``|p - c| - R`` (m) at points ``p`` (..., 3)."""
-        p = _as_positions(p)
-        return _norm3(p - self.centre) - self.radius
 
 
 class BuildingObstacle(ObstacleConstraint):
@@ -436,6 +444,7 @@ class BuildingObstacle(ObstacleConstraint):
         self.name = name
         self.active_from_s = float(active_from_s)
         self.row_names = ("R - ((x-X)^N/w_x + (y-Y)^N/w_y)^(1/N) <= 0",)
+        self.shape = (1, (*self.centre, *self.half_width))
 
     def _norm(self, p):
         """``(h, e, sign)``: h = ||e||_N with e = |p_xy - c| R / a (computed without overflow)."""
@@ -458,18 +467,6 @@ class BuildingObstacle(ObstacleConstraint):
         grad = np.zeros((p.shape[0], 3))
         grad[:, :2] = -dh * sign * self._scale
         return self.radius - h, grad
-
-    def clearance(self, p) -> np.ndarray:
-        """Exact signed distance (m) to the infinitely tall box of half-widths ``(a_x, a_y)``.
-
-        Outside: Euclidean distance to the footprint rectangle; inside: minus the distance to
-        the nearest face.
-        """
-        p = _as_positions(p)
-        q = np.abs(p[..., :2] - self.centre) - self.half_width
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
-        inside = np.minimum(np.max(q, axis=-1), 0.0)
-        return outside + inside
 
 
 class MineshaftObstacle(ObstacleConstraint):
@@ -512,6 +509,7 @@ class MineshaftObstacle(ObstacleConstraint):
         self.active_from_s = float(active_from_s)
         self.row_names = ("rock penetration (smooth): "
                           "smin(z - z_top, smax(r - R, z - z_bottom)) <= 0",)
+        self.shape = (2, (*self.top, self.radius, self.bottom_z))
 
     @property
     def bottom_z(self) -> float:
@@ -545,25 +543,41 @@ class MineshaftObstacle(ObstacleConstraint):
     def _g(self, p):
         return self._g_grad(p)[0]  # works on AutoDiffXd arrays too (the gradient study)
 
-    def clearance(self, p) -> np.ndarray:
-        """Exact signed distance (m) from ``p`` (..., 3) to the ground-with-hole solid.
 
-        Positive above ground or inside the shaft (distance to the nearest rock: ground, rim,
-        wall or floor); negative inside the rock (below ground outside the cylinder, or below
-        the bottom: minus the distance to the nearest free point).
-        """
-        p = _as_positions(p)
-        r = np.hypot(p[..., 0] - self.top[0], p[..., 1] - self.top[1])
-        z, z_top, z_bot, R = p[..., 2], self.top[2], self.bottom_z, self.radius
-        # rock = A ∪ B: A = {z >= z_top, r >= R} (ground around the hole), B = {z >= z_bot}
-        d_a = np.hypot(np.maximum(R - r, 0.0), np.maximum(z_top - z, 0.0))
-        d_b = np.maximum(z_bot - z, 0.0)
-        d_rock = np.minimum(d_a, d_b)
-        # free = F1 ∪ F2: F1 = {z <= z_top} (air), F2 = {r <= R, z <= z_bot} (the shaft)
-        d_f1 = np.maximum(z - z_top, 0.0)
-        d_f2 = np.hypot(np.maximum(r - R, 0.0), np.maximum(z - z_bot, 0.0))
-        d_free = np.minimum(d_f1, d_f2)
-        return d_rock - d_free
+def _clearance_at(kind, q, x, y, z):
+    """The exact signed distance (m) from ``(x, y, z)`` to an obstacle (> 0 outside), by ``kind``
+    with parameters ``q``: 0 a sphere ``(centre, R)``: ``|p - c| - R``; 1 an infinitely tall box
+    ``(centre_xy, half-widths)``: outside the Euclidean distance to the footprint rectangle,
+    inside minus the distance to the nearest face; 2 the ground with a shaft ``(top, R, z_bottom)``
+    (z down): positive above ground or inside the shaft (the distance to the nearest rock: ground,
+    rim, wall or floor), negative in the rock (minus the distance to the nearest free point)."""
+    if kind == 0:
+        dx, dy, dz = x - q[0], y - q[1], z - q[2]
+        return math.sqrt(dx * dx + dy * dy + dz * dz) - q[3]
+    if kind == 1:
+        qx, qy = abs(x - q[0]) - q[2], abs(y - q[1]) - q[3]
+        ox, oy = max(qx, 0.0), max(qy, 0.0)
+        return math.sqrt(ox * ox + oy * oy) + min(max(qx, qy), 0.0)
+    r = math.hypot(x - q[0], y - q[1])
+    z_top, radius, z_bottom = q[2], q[3], q[4]
+    # rock = A ∪ B: A = {z >= z_top, r >= R} (ground around the hole), B = {z >= z_bottom}
+    rock = min(math.hypot(max(radius - r, 0.0), max(z_top - z, 0.0)), max(z_bottom - z, 0.0))
+    # free = F1 ∪ F2: F1 = {z <= z_top} (air), F2 = {r <= R, z <= z_bottom} (the shaft)
+    free = min(max(z - z_top, 0.0), math.hypot(max(r - radius, 0.0), max(z - z_bottom, 0.0)))
+    return rock - free
+
+
+clearance_at = compiled(_clearance_at)
+
+
+def _clearances(kind, q, points, out):
+    """``out[n]`` = :func:`_clearance_at` of ``points[n]`` (N, 3)."""
+    for n in range(points.shape[0]):
+        out[n] = clearance_at(kind, q, points[n, 0], points[n, 1], points[n, 2])
+    return out
+
+
+clearances = compiled(_clearances)
 
 
 # --------------------------------------------------------------------------------------------

@@ -18,11 +18,13 @@ and the constraints only, so the same reference gets the same verdict whichever 
 from __future__ import annotations
 
 from functools import reduce
+from typing import NamedTuple
 
 import numpy as np
 
 from quad_drake.flatness import FlatnessSingularityError
-from quad_drake.planning.constraints import ObstacleConstraint, Violation
+from quad_drake.jit import compiled
+from quad_drake.planning.constraints import ObstacleConstraint, Violation, clearance_at
 
 MIN_POINTS = 400
 """Fewest samples of a plan."""
@@ -50,15 +52,91 @@ def violations(constraint, x, u, margin: float = 0.0) -> np.ndarray:
 def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.0) -> np.ndarray:
     """Worst value over ``constraints`` at each point (N,); terminal constraints count at the
     last point only, and not at all with ``terminal=False`` (a sub-grid inside the flight);
-    obstacles must be cleared by ``margin`` (m)."""
+    obstacles must be cleared by ``margin`` (m). Linear rows and obstacles are judged in one
+    compiled pass (:func:`_worst_rows`), the other constraints by their ``evaluate``."""
+    form = _kernel_form(tuple(constraints))
     worst = np.full(x.shape[0], -np.inf)
-    for c in constraints:
+    if form.judged:
+        worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), form.A, form.b,
+                   form.kinds, form.shapes, float(margin), worst)
+    for c in form.others:
         if not c.terminal:
             worst = reduce(np.maximum, violations(c, x, u, margin).T, worst)  # column by column: numpy's
             # max over a short last axis is 5x slower
         elif terminal:
             worst[-1] = max(worst[-1], violations(c, x[-1:], u[-1:]).max())
     return worst
+
+
+class _KernelForm(NamedTuple):
+    """Constraints as :func:`_worst_rows` reads them: the stacked linear rows ``A [x, u] + b``,
+    the obstacles' shapes (:func:`~quad_drake.planning.constraints._clearance_at`), how many
+    constraints that judges, and the others (judged by their ``evaluate``)."""
+
+    A: np.ndarray
+    b: np.ndarray
+    kinds: np.ndarray
+    shapes: np.ndarray
+    judged: int
+    others: tuple
+
+
+def _kernel_form(constraints: tuple) -> _KernelForm:
+    """The :class:`_KernelForm` of ``constraints`` (kept for the last tuple seen: a plan's
+    constraints are one tuple, judged many times)."""
+    global _last_form
+    if _last_form is not None and _last_form[0] is constraints:
+        return _last_form[1]
+    linear, obstacles, others = [], [], []
+    for c in constraints:
+        if c.terminal:
+            others.append(c)
+        elif isinstance(c, ObstacleConstraint) and c.shape[0] >= 0 \
+                and type(c).clearance is ObstacleConstraint.clearance:
+            obstacles.append(c.shape)
+        elif not isinstance(c, ObstacleConstraint) and c.linear_form is not None:
+            linear.append(c.linear_form)
+        else:
+            others.append(c)
+    shapes = np.zeros((len(obstacles), max([len(q) for _, q in obstacles], default=0)))
+    for row, (_, q) in zip(shapes, obstacles):
+        row[:len(q)] = q
+    form = _KernelForm(np.vstack([A for A, _ in linear]) if linear else np.zeros((0, 16)),
+                       np.concatenate([b for _, b in linear]) if linear else np.zeros(0),
+                       np.array([kind for kind, _ in obstacles], dtype=np.int64), shapes,
+                       len(linear) + len(obstacles), tuple(others))
+    _last_form = (constraints, form)
+    return form
+
+
+_last_form = None
+"""``(constraints, form)`` of the last :func:`_kernel_form` call (a memo of a pure function of
+an immutable tuple, held so its identity cannot be reused)."""
+
+
+def _worst_rows(x, u, A, b, kinds, shapes, margin, worst):
+    """``worst[n]`` raised to the linear rows ``A [x_n, u_n] + b`` and the obstacles' exact
+    penetrations ``margin - clearance`` at each point, as ``np.maximum`` would (a NaN stays)."""
+    for n in range(x.shape[0]):
+        w = worst[n]
+        for r in range(A.shape[0]):
+            v = 0.0
+            for i in range(12):
+                if A[r, i] != 0.0:
+                    v += A[r, i] * x[n, i]
+            for i in range(4):
+                if A[r, 12 + i] != 0.0:
+                    v += A[r, 12 + i] * u[n, i]
+            v += b[r]
+            w = w if (w != w or w >= v) else v
+        for o in range(kinds.size):
+            v = margin - clearance_at(kinds[o], shapes[o], x[n, 0], x[n, 1], x[n, 2])
+            w = w if (w != w or w >= v) else v
+        worst[n] = w
+    return worst
+
+
+worst_rows = compiled(_worst_rows)
 
 
 def dense_samples(reference, from_time: float = 0.0):
