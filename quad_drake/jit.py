@@ -29,11 +29,13 @@ def _cache_dir() -> str:
     return os.path.join(base, "quad_drake", "numba")
 
 
-def compiled(kernel):
+def compiled(kernel, fused_multiply_add: bool = False):
     """``kernel`` compiled on its first call (the compiled function is kept per process). The
     compiled kernels it calls (globals it names that this function returned) are compiled into
     it; its cache then lives in a folder named by their code, since numba's cache is keyed on the
-    caller's file alone and would keep a caller of a changed kernel."""
+    caller's file alone and would keep a caller of a changed kernel. ``fused_multiply_add``: its
+    ``a * b + c`` may be one rounding (LLVM's contraction), as the BLAS computes a matrix product
+    (so a product summed in the BLAS's order gives numpy's ``@`` bit for bit on this machine)."""
 
     @cache
     def build():
@@ -53,7 +55,8 @@ def compiled(kernel):
         if callees:
             config.CACHE_DIR = os.path.join(config.CACHE_DIR, "calls", _digest(callees))
         try:
-            return numba.njit(cache=True, error_model="numpy")(target)
+            fastmath = {"contract"} if fused_multiply_add else False
+            return numba.njit(cache=True, error_model="numpy", fastmath=fastmath)(target)
         finally:
             config.CACHE_DIR = own
 

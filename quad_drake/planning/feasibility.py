@@ -22,9 +22,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quad_drake.flatness import FlatnessSingularityError
+from quad_drake.flatness import SINGULARITY_TOL, FlatnessSingularityError, flat_map_kernel
 from quad_drake.jit import compiled
 from quad_drake.planning.constraints import ObstacleConstraint, Violation, clearance_at
+from quad_drake.planning.reference import flat_outputs
+from quad_drake.vehicle import G
 
 MIN_POINTS = 400
 """Fewest samples of a plan."""
@@ -59,6 +61,11 @@ def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.
     if form.judged:
         worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), form.A, form.b,
                    form.kinds, form.shapes, float(margin), worst)
+    return _judge_others(form, x, u, worst, terminal, margin)
+
+
+def _judge_others(form, x, u, worst, terminal, margin) -> np.ndarray:
+    """``worst`` raised to the constraints :func:`_worst_rows` does not judge (``form.others``)."""
     for c in form.others:
         if not c.terminal:
             worst = reduce(np.maximum, violations(c, x, u, margin).T, worst)  # column by column: numpy's
@@ -139,6 +146,39 @@ def _worst_rows(x, u, A, b, kinds, shapes, margin, worst):
 worst_rows = compiled(_worst_rows)
 
 
+def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, A, b, kinds, shapes, margin,
+                   x, u, worst, status):
+    """A basis reference's flat outputs (:func:`~quad_drake.planning.reference.flat_outputs`),
+    states and inputs (:func:`~quad_drake.flatness.flat_map_kernel`, ``status`` its singular
+    points) and :func:`_worst_rows` at its points, in one call."""
+    sigma = np.empty((factors.size, 4, argument.size))
+    flat_outputs(kind, scaled, argument, factors, coefficients, sigma)
+    flat_map_kernel(sigma, g, tol, False, True, x, u, np.zeros((0, 12, 5, 4)), np.zeros((0, 4, 5, 4)), status)
+    if not status.any():
+        worst_rows(x, u, A, b, kinds, shapes, margin, worst)
+    return worst
+
+
+judge_samples = compiled(_judge_samples)
+
+
+def _judged(reference, parameters, constraints: tuple, terminal: bool = True, margin: float = 0.0):
+    """``(t, x, u, worst_per_point)`` of ``reference`` at ``parameters``: in one compiled call
+    (:func:`_judge_samples`) for a basis reference (``kernel_arguments``) under the constraints the
+    kernel judges (the others then by their ``evaluate``), else by ``samples_at`` and
+    :func:`worst_per_point`."""
+    form = _kernel_form(constraints)
+    if hasattr(reference, "kernel_arguments"):
+        n = len(parameters)
+        x, u, worst, status = np.empty((n, 12)), np.empty((n, 4)), np.full(n, -np.inf), np.zeros(n, dtype=np.int8)
+        judge_samples(*reference.kernel_arguments(parameters), float(G), float(SINGULARITY_TOL), form.A, form.b,
+                      form.kinds, form.shapes, float(margin), x, u, worst, status)
+        if not status.any():  # else samples_at raises for the first singular point
+            return parameters, x, u, _judge_others(form, x, u, worst, terminal, margin)
+    t, x, u = reference.samples_at(parameters)
+    return t, x, u, worst_per_point(constraints, x, u, terminal, margin)
+
+
 def dense_samples(reference, from_time: float = 0.0):
     """The dense check's grid of ``reference``'s parameter (after ``from_time`` s of it) and
     ``(t, x, u)`` on it (read-only arrays). The last reference's are kept (:data:`_last_samples`):
@@ -172,11 +212,19 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
     constraints = tuple(constraints)
     if not constraints:
         return Violation(-np.inf, None, None, None)
+    global _last_samples
     try:
-        grid, t, x, u = dense_samples(reference, from_time)
+        if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
+            grid, t, x, u = _last_samples[2]
+            worst = worst_per_point(constraints, x, u, margin=margin)
+        else:
+            grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
+            t, x, u, worst = _judged(reference, grid, constraints, margin=margin)
+            for array in (grid, t, x, u):
+                array.setflags(write=False)
+            _last_samples = (reference, from_time, (grid, t, x, u))  # as dense_samples would give them
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
-    worst = worst_per_point(constraints, x, u, margin=margin)
     k = int(np.argmax(worst))
     best = (float(worst[k]), t[k:k + 1], x[k:k + 1], u[k:k + 1], k == len(grid) - 1)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
@@ -189,10 +237,9 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
         offsets = np.linspace(-half, half, 33)
         sub = np.clip(centres[:, None] + offsets[None, :], grid[0], grid[-1]).ravel()
         try:
-            ts, xs, us = reference.samples_at(sub)
+            ts, xs, us, values = _judged(reference, sub, constraints, terminal=False, margin=margin)
         except FlatnessSingularityError as err:
             return Violation(np.inf, "flat map", err.condition, None)
-        values = worst_per_point(constraints, xs, us, terminal=False, margin=margin)
         k = int(np.argmax(values))
         if values[k] > best[0]:
             best = (float(values[k]), ts[k:k + 1], xs[k:k + 1], us[k:k + 1], False)

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_drake.flatness import flat_to_state_input
+from quad_drake.jit import compiled
+from quad_drake.planning.bases import basis_columns
 
 
 @dataclass(frozen=True)
@@ -26,13 +28,18 @@ class Reference:
     def flat(self, t) -> np.ndarray:
         """Flat derivatives (5, 4, N) at times ``t`` (s, within or outside ``[0, duration]``)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        inside = np.clip(t, 0.0, self.duration)
-        matrices = self.basis.matrices(inside, self.duration, 4)  # (5, N, M+1)
-        sigma = (matrices @ self.coefficients).transpose(0, 2, 1)  # a matmul: einsum is 10x slower here
+        sigma = flat_outputs(*self.kernel_arguments(t), np.empty((5, 4, t.size)))
         after = t > self.duration
         if after.any():
             sigma[1:, :, after] = 0.0
         return sigma
+
+    def kernel_arguments(self, t) -> tuple:
+        """The arguments of :func:`flat_outputs` but the output, at times ``t`` (N,) (outside
+        ``[0, duration]``: at the nearer end)."""
+        inside = np.clip(t, 0.0, self.duration)
+        return (*self.basis.kernel_arguments(inside, self.duration, 4),
+                np.ascontiguousarray(self.coefficients, dtype=float))
 
     def states_inputs(self, t) -> tuple[np.ndarray, np.ndarray]:
         """States (N, 12) and inputs (N, 4) at times ``t`` (orders of docs/conventions.md)."""
@@ -56,3 +63,32 @@ class Reference:
         t = np.linspace(0.0, self.duration, n)
         x, u = self.states_inputs(t)
         return t, x, u
+
+
+def _flat_outputs(kind, scaled, argument, factors, coefficients, sigma):
+    """``sigma[d, j, n]`` (5, 4, N) = the d-th time derivative of flat output ``j`` at point
+    ``n``: ``Σ_k Γ_k^(d) a[k, j]``, the basis columns (:func:`~quad_drake.planning.bases.basis_columns`
+    of ``(kind, scaled, argument, factors)``) times the coefficients ``a`` (M+1, 4) (one per flat
+    output), summed in
+    ``k`` order by fused multiply-adds, as OpenBLAS's matrix product does (numpy's ``@`` gave the
+    same numbers here, but in its odd last rows), without the basis matrices, the product and its
+    transposed copy: :meth:`Reference.flat` and the compiled dense check
+    (:mod:`~quad_drake.planning.feasibility`) share it, so both give one reference's samples
+    alike."""
+    n_d, n_p, n_k = factors.size, argument.size, coefficients.shape[0]
+    columns = np.zeros((n_d, n_p, n_k))
+    basis_columns(kind, scaled, argument, factors, columns)
+    for d in range(n_d):
+        for n in range(n_p):
+            x = y = z = psi = 0.0  # the four flat outputs' sums side by side (1.5x faster than one by one)
+            for k in range(n_k):
+                c = columns[d, n, k]
+                x += c * coefficients[k, 0]
+                y += c * coefficients[k, 1]
+                z += c * coefficients[k, 2]
+                psi += c * coefficients[k, 3]
+            sigma[d, 0, n], sigma[d, 1, n], sigma[d, 2, n], sigma[d, 3, n] = x, y, z, psi
+    return sigma
+
+
+flat_outputs = compiled(_flat_outputs, fused_multiply_add=True)
