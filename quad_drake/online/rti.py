@@ -262,8 +262,7 @@ class RtiPlanner:
         rows = self._rows
         values = np.concatenate([value[2], rows.A @ z])
         outside = np.maximum(rows.lower - values, values - rows.upper)
-        start = np.abs(outside[rows.start])
-        return float(start.max()), float(np.max(outside[~rows.start], initial=-np.inf))
+        return float(np.abs(outside[rows.start]).max()), float(outside[rows.others].max(initial=-np.inf))
 
     def _unmet(self, z, value) -> str:
         """Why the last step's point is not a plan of the program (the start rows, or the node rows
@@ -330,6 +329,7 @@ class _Rows:
         self.start = np.zeros(len(self.lower), dtype=bool)
         self.start[:START_ROWS] = True
         self.start[m:m + k] = True
+        self.others = ~self.start
         self.box = getattr(program, "box", None)
         self._stacked = np.vstack([np.zeros((m, self.A.shape[1])), self.A])
 

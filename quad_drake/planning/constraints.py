@@ -119,6 +119,8 @@ _PHI, _THETA = 6, 7
 def _as_points(a, width: int, what: str) -> np.ndarray:
     """``a`` as a float array (N, width) — or an object array of Drake AutoDiffXd scalars, which
     ``evaluate`` propagates (the gradient study) —; a single point (width,) becomes N = 1."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == width:
+        return a  # already points (the planners' node arrays): no conversions
     a = np.asarray(a)
     a = a if a.dtype == object else np.asarray(a, dtype=float)
     if a.ndim == 1:

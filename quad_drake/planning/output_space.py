@@ -202,6 +202,8 @@ class OutputSpacePlanner:
         self.options = options
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
+        self._weights = np.asarray(options.weights, dtype=float)
+        self._weights.setflags(write=False)
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
         self._bounded_index = [xu_column(which, index) for which, index, _, _ in self._bounded]
         self._names = ([f"limit {k}: {which}[{index}]" for k, (which, index, _, _) in enumerate(self._bounded)],
@@ -297,7 +299,7 @@ class OutputSpacePlanner:
         opts = self.options
         B1 = self._quad_velocity / self.evaluator.duration  # (Q, M+1) d/dt at the points
         v = (B1 @ a.reshape(self.n_coef, 4)[:, :3]).T  # (3, Q)
-        weights = np.asarray(opts.weights)[:, None]
+        weights = self._weights[:, None]
         speed = np.sqrt((weights * v * v).sum(axis=0) + opts.speed_smoothing**2)
         value = float(self._quad_weights @ speed)  # weights sum to 1: the mean over [0, T]
         dv = self._quad_weights * weights * v / speed  # (3, Q)
@@ -311,7 +313,7 @@ class OutputSpacePlanner:
         opts = self.options
         B1 = self._quad_velocity / self.evaluator.duration  # (Q, M+1)
         v = B1 @ a.reshape(self.n_coef, 4)[:, :3]  # (Q, 3)
-        weights = np.asarray(opts.weights)
+        weights = self._weights
         pv = weights * v
         speed = np.sqrt((pv * v).sum(axis=1) + opts.speed_smoothing**2)
         # d²/dv² sqrt(vᵀPv + ε²) = P/s - (Pv)(Pv)ᵀ/s³ at each point, weighted by the quadrature
@@ -336,7 +338,7 @@ class OutputSpacePlanner:
             rows[2 * j, :, j], rows[2 * j + 1, :, j] = B[0], B[1]
         rows[8, :, 0], rows[8, :, 2] = -ct * B[2], st * B[2]  # -xdd cos θ0 - (g - zdd) sin θ0 = 0
         rows[9, :, 1], rows[9, :, 2] = ct * cf * B[2], sf * B[2]  # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
-        rhs = np.r_[x0[[0, 3, 1, 4, 2, 5, 8, 11]], G * st, G * sf]
+        rhs = np.concatenate((x0[[0, 3, 1, 4, 2, 5, 8, 11]], (G * st, G * sf)))  # np.r_ is 10x dearer
         return rows.reshape(10, -1), rhs
 
     def _node_blocks(self, n) -> RowBlocks:

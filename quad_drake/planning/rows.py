@@ -37,6 +37,7 @@ class RowBlocks:
 
     def __init__(self):
         self.blocks: tuple[RowBlock, ...] = ()
+        self._kept_sizes = None
 
     def add(self, name: str, kind: str, upper, lower=None) -> None:
         """Append a block with bounds ``upper`` and ``lower`` (None: unbounded below); its name
@@ -49,6 +50,7 @@ class RowBlocks:
         if lower.shape != upper.shape:
             raise ValueError(f"row block {name!r}: {len(lower)} lower and {len(upper)} upper bounds")
         self.blocks += (RowBlock(name, kind, slice(start, start + len(upper)), lower, upper),)
+        self._kept_sizes = None
 
     def __iter__(self):
         return iter(self.blocks)
@@ -72,14 +74,18 @@ class RowBlocks:
         """``(values (m,), Jacobian (m, n))`` from ``filled`` (block name: ``(values, Jacobian
         rows)``), in block order; an AssertionError naming a block whose rows and bounds differ
         in size, or rows without bounds."""
-        filled = dict(filled)
-        values, jacobians = [], []
-        for block in self.blocks:
-            value, jacobian = filled.pop(block.name)
-            if len(value) != block.size:
-                raise AssertionError(f"row block {block.name!r}: {len(value)} rows, its bounds have {block.size}")
-            values.append(value)
-            jacobians.append(jacobian)
-        if filled:
-            raise AssertionError(f"rows without bounds: {', '.join(filled)}")
-        return np.concatenate(values), np.concatenate(jacobians)
+        parts = [filled[name] for name, _ in self._sizes]  # a KeyError names a block not filled
+        if len(filled) != len(parts):
+            names = {name for name, _ in self._sizes}
+            raise AssertionError(f"rows without bounds: {', '.join(n for n in filled if n not in names)}")
+        for (name, size), (value, _) in zip(self._sizes, parts):
+            if len(value) != size:
+                raise AssertionError(f"row block {name!r}: {len(value)} rows, its bounds have {size}")
+        return np.concatenate([value for value, _ in parts]), np.concatenate([jacobian for _, jacobian in parts])
+
+    @property
+    def _sizes(self) -> tuple:
+        """``(name, size)`` of every block, in row order (kept until a block is added)."""
+        if self._kept_sizes is None:
+            self._kept_sizes = tuple((b.name, b.size) for b in self.blocks)
+        return self._kept_sizes
