@@ -268,7 +268,8 @@ class _NormBound(Constraint):
     the squared form is smooth everywhere (also at zero) and ``g`` equals ``|x[indices]| - bound``
     to first order at the limit."""
 
-    indices: list[int] = []
+    indices: slice = slice(0, 0)
+    """The state's entries bounded (a slice: a view, not numpy's copy by a list of indices)."""
 
     def __init__(self, bound: float, name: str, row: str):
         if not bound > 0:
@@ -291,7 +292,7 @@ class _NormBound(Constraint):
 class StabilityDisk(_NormBound):
     """Stability envelope ``phi^2 + theta^2 <= r_s^2`` (eq. 4.13), one row in rad."""
 
-    indices = [_PHI, _THETA]
+    indices = slice(_PHI, _THETA + 1)
 
     def __init__(self, radius: float | ControlLimits | None = None, name: str = "stability disk"):
         radius = ControlLimits() if radius is None else radius
@@ -306,7 +307,7 @@ class StabilityDisk(_NormBound):
 class SpeedLimit(_NormBound):
     """Speed ``sqrt(xd^2 + yd^2 + zd^2) <= v_max`` (eq. 3.38), one row in m/s."""
 
-    indices = [3, 4, 5]
+    indices = _V
 
     def __init__(self, v_max: float | ControlLimits | None = None, name: str = "speed limit"):
         v_max = ControlLimits() if v_max is None else v_max
@@ -367,7 +368,7 @@ class ObstacleConstraint(Constraint):
     """
 
     size = 1
-    shape: tuple = (-1, ())
+    shape: tuple = (-1, np.zeros(0))
 
     def _evaluate(self, x, u):
         return self._g(x[:, _P])[:, None]
@@ -378,6 +379,11 @@ class ObstacleConstraint(Constraint):
         d[:, 0, _P] = dp
         return g[:, None], d, None
 
+    def position_jacobian(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """``(g (N,), dg_dp (N, 3))`` at positions ``p`` (N, 3): the row and its gradient, as
+        :meth:`jacobian` gives them without the state's other nine entries and the inputs."""
+        return self._g_grad(_as_positions(p))
+
     def clearance(self, p) -> np.ndarray:
         """Exact signed distance (m) from points ``p`` (..., 3) to the obstacle: > 0 outside
         (:func:`_clearance_at`, compiled)."""
@@ -385,7 +391,7 @@ class ObstacleConstraint(Constraint):
         points = np.ascontiguousarray(p.reshape(-1, 3))
         out = np.empty(len(points))
         kind, parameters = self.shape
-        clearances(kind, np.asarray(parameters, dtype=float), points, out)
+        clearances(kind, parameters, points, out)
         return out.reshape(p.shape[:-1])
 
 
@@ -404,7 +410,7 @@ class SphereObstacle(ObstacleConstraint):
         self.name = name
         self.active_from_s = float(active_from_s)
         self.row_names = ("R - |p - c| <= 0",)
-        self.shape = (0, (*self.centre, self.radius))
+        self.shape = (0, np.array([*self.centre, self.radius]))
 
     def _g(self, p):
         return self.radius - _norm3(p - self.centre)
@@ -446,7 +452,7 @@ class BuildingObstacle(ObstacleConstraint):
         self.name = name
         self.active_from_s = float(active_from_s)
         self.row_names = ("R - ((x-X)^N/w_x + (y-Y)^N/w_y)^(1/N) <= 0",)
-        self.shape = (1, (*self.centre, *self.half_width))
+        self.shape = (1, np.array([*self.centre, *self.half_width]))
 
     def _norm(self, p):
         """``(h, e, sign)``: h = ||e||_N with e = |p_xy - c| R / a (computed without overflow)."""
@@ -511,7 +517,7 @@ class MineshaftObstacle(ObstacleConstraint):
         self.active_from_s = float(active_from_s)
         self.row_names = ("rock penetration (smooth): "
                           "smin(z - z_top, smax(r - R, z - z_bottom)) <= 0",)
-        self.shape = (2, (*self.top, self.radius, self.bottom_z))
+        self.shape = (2, np.array([*self.top, self.radius, self.bottom_z]))
 
     @property
     def bottom_z(self) -> float:

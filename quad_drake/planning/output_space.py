@@ -23,7 +23,7 @@ transcription (coefficients → flat outputs → states, inputs and rows) and th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
@@ -175,6 +175,14 @@ class _Evaluator:
                 J = np.concatenate([dx.reshape(n, 12, 20), du.reshape(n, 4, 20)], axis=1) @ self._dsigma
                 self._cache = (x, u, J)
         return self._cache
+
+
+@cache
+def _unit_grid(points: int) -> np.ndarray:
+    """``linspace(0, 1, points)``, read-only (a re-plan's :meth:`OutputSpacePlanner.pushed_clear`)."""
+    grid = np.linspace(0.0, 1.0, points)
+    grid.setflags(write=False)
+    return grid
 
 
 @cache
@@ -334,8 +342,8 @@ class OutputSpacePlanner:
         B = self._start_basis[:3] * scale[:, None]  # (3, M+1): value, d/dt, d²/dt² at t = 0
         sf, cf, st, ct = np.sin(x0[6]), np.cos(x0[6]), np.sin(x0[7]), np.cos(x0[7])
         rows = np.zeros((10, self.n_coef, 4))
-        for j in range(4):  # position, velocity (x, y, z), then yaw and yaw rate
-            rows[2 * j, :, j], rows[2 * j + 1, :, j] = B[0], B[1]
+        outputs = np.arange(4)  # position, velocity (x, y, z), then yaw and yaw rate
+        rows[2 * outputs, :, outputs], rows[2 * outputs + 1, :, outputs] = B[0], B[1]
         rows[8, :, 0], rows[8, :, 2] = -ct * B[2], st * B[2]  # -xdd cos θ0 - (g - zdd) sin θ0 = 0
         rows[9, :, 1], rows[9, :, 2] = ct * cf * B[2], sf * B[2]  # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
         rhs = np.concatenate((x0[[0, 3, 1, 4, 2, 5, 8, 11]], (G * st, G * sf)))  # np.r_ is 10x dearer
@@ -378,11 +386,10 @@ class OutputSpacePlanner:
             g, gx, gu = c.jacobian(x, u)
             filled[name] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
         if self._obstacles:
-            positions = np.zeros((len(self._obstacle_B0), 12))
-            positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
+            positions = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
             for name, c in zip(obstacles, self._obstacles):
-                g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                filled[name] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
+                g, dp = c.position_jacobian(positions)  # (No,), (No, 3)
+                filled[name] = g, (dp[:, None, :] @ self._obstacle_dp).reshape(-1, a.size)
         return self.blocks.assemble(filled)
 
     # -- solving ---------------------------------------------------------------------------------
@@ -419,7 +426,7 @@ class OutputSpacePlanner:
         moves a goal) and fitted again: the warm start of a re-plan whose old path runs through a
         newly known obstacle."""
         a = np.asarray(coefficients, dtype=float).reshape(self.n_coef, 4)
-        tau = np.linspace(0.0, 1.0, samples)
+        tau = _unit_grid(samples)
         B = self.basis.matrices(tau * self.problem.duration, self.problem.duration, 0)[0]
         path = B @ a
         if not any(np.any(o.clearance(path[1:, :3]) < 0.0) for o in self.problem.obstacles):
@@ -492,7 +499,7 @@ class OutputSpacePlanner:
         if state.shape != (12,) or not np.all(np.isfinite(state)):
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
         duration = time_left(t_now, self.original.duration if arrival is None else float(arrival))
-        self.problem = replace(self.problem, start=state, duration=duration)
+        self.problem = self.problem.restarted(state, duration)
         nodes = np.asarray(getattr(previous, "tau", ()) or self._base_tau, dtype=float)
         if not np.array_equal(self._tau, nodes):  # the warm start's nodes, whatever was solved before
             self._build(nodes)

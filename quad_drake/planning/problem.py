@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -76,6 +77,21 @@ class PlanningProblem:
         object.__setattr__(self, "constraints", tuple(self.constraints))
         object.__setattr__(self, "obstacles",
                            tuple(c for c in self.constraints if isinstance(c, ObstacleConstraint)))
+
+    def restarted(self, start, duration: float) -> PlanningProblem:
+        """This problem from ``start`` with ``duration`` s, as ``replace(self, start=start,
+        duration=duration)`` gives it, checking only those two (a re-plan's: ``replace`` checks
+        every field again, 0.1 ms of an MBPC tick)."""
+        start = np.asarray(start, dtype=float)
+        if start.shape != (12,) or not np.all(np.isfinite(start)):
+            raise PlanningError(f"start must be 12 finite numbers, got {start!r}")
+        duration = float(duration)
+        if not (np.isfinite(duration) and duration > 0):
+            raise PlanningError(f"duration must be > 0 s, got {duration!r}")
+        problem = copy.copy(self)
+        object.__setattr__(problem, "start", start)
+        object.__setattr__(problem, "duration", duration)
+        return problem
 
     def blocked(self) -> str | None:
         """Why no plan can exist whatever the solver does, else None: the start inside an
