@@ -162,13 +162,25 @@ class Basis:
 
 def _basis_columns(kind, scaled, tau, factors, out):
     """``out[d, n, k]`` = the d-th derivative of ``Γ_k`` at ``tau[n]`` times ``factors[d]`` (the
-    chain rule's ``(1/T)^d``), for the basis ``_KINDS[kind]``; ``out`` zeroed by the caller.
+    chain rule's ``(1/T)^d``), for the basis ``_KINDS[kind]``; ``out`` zeroed by the caller:
+    :func:`_basis_by_column` laid out by derivative and point."""
+    n_d, n_p, n_k = out.shape
+    g = basis_by_column(kind, scaled, tau, factors, np.zeros((n_k, n_d, n_p)))
+    for d in range(n_d):
+        for n in range(n_p):
+            for k in range(n_k):
+                out[d, n, k] = g[k, d, n]
+    return out
+
+
+def _basis_by_column(kind, scaled, tau, factors, g):
+    """``g[k, d, n]`` = the d-th derivative of ``Γ_k`` at ``tau[n]`` times ``factors[d]`` (the
+    chain rule's ``(1/T)^d``), for the basis ``_KINDS[kind]``; ``g`` zeroed by the caller.
     Compiled (:func:`quad_drake.jit.compiled`): the closed forms of the monomial and Taylor
     bases, the recurrences of the module docstring for Laguerre and Chebyshev, each step over
     all the points at once (``g[k, d]`` contiguous in the points, so the loops vectorise: 2.6x
     faster than point by point on 1 441 points, the same numbers)."""
-    n_d, n_p, n_k = out.shape
-    g = np.zeros((n_k, n_d, n_p))  # derivatives w.r.t. the basis argument (τ or s), scaled at the end
+    n_k, n_d, n_p = g.shape  # derivatives w.r.t. the basis argument (τ or s), scaled at the end
     if kind <= 1:  # monomial, taylor: k!/(k-d)! τ^(k-d), τ^(k-d)/(k-d)!
         power = np.empty(n_p)
         for d in range(n_d):
@@ -206,16 +218,15 @@ def _basis_columns(kind, scaled, tau, factors, out):
                         if d > 0:
                             v += 2.0 * d * lower[n]
                         after[n] = v
-    for n in range(n_p):
-        for k in range(n_k):
-            out[0, n, k] = g[k, 0, n]
-    for d in range(1, n_d):
-        for n in range(n_p):
-            for k in range(n_k):
-                out[d, n, k] = g[k, d, n] * factors[d]
-    return out
+    for k in range(n_k):
+        for d in range(1, n_d):
+            column = g[k, d]
+            for n in range(n_p):
+                column[n] = column[n] * factors[d]
+    return g
 
 
+basis_by_column = compiled(_basis_by_column)
 basis_columns = compiled(_basis_columns)
 _KINDS = ("monomial", "taylor", "laguerre", "chebyshev")
 

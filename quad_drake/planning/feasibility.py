@@ -41,6 +41,8 @@ ZOOM_BAND = 0.05
 ``MAX_SPACING_S`` apart a smooth row rises above its sampled maximum by about h²|g''|/8, so a
 violation could hide there only where |g''| exceeds 8 · 0.05 / 0.01² = 4000 units/s²."""
 EXACT_ROW = "clearance >= 0 (exact signed distance)"
+CHUNK = 64
+"""Points a compiled dense check samples at a time (:func:`_judge_samples`)."""
 
 
 def violations(constraint, x, u, margin: float = 0.0) -> np.ndarray:
@@ -59,7 +61,7 @@ def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.
     form = _kernel_form(tuple(constraints))
     worst = np.full(x.shape[0], -np.inf)
     if form.judged:
-        worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), form.A, form.b,
+        worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), *form[:4],
                    form.kinds, form.shapes, float(margin), worst)
     return _judge_others(form, x, u, worst, terminal, margin)
 
@@ -76,11 +78,15 @@ def _judge_others(form, x, u, worst, terminal, margin) -> np.ndarray:
 
 
 class _KernelForm(NamedTuple):
-    """Constraints as :func:`_worst_rows` reads them: the stacked linear rows ``A [x, u] + b``,
-    the obstacles' shapes (:func:`~quad_drake.planning.constraints._clearance_at`), how many
-    constraints that judges, and the others (judged by their ``evaluate``)."""
+    """Constraints as :func:`_worst_rows` reads them: the stacked linear rows ``A [x, u] + b``
+    by their nonzero entries (row ``r``'s columns ``columns[starts[r]:starts[r + 1]]``, ascending,
+    and their ``coefficients``), the obstacles' shapes
+    (:func:`~quad_drake.planning.constraints._clearance_at`), how many constraints that judges,
+    and the others (judged by their ``evaluate``)."""
 
-    A: np.ndarray
+    starts: np.ndarray
+    columns: np.ndarray
+    coefficients: np.ndarray
     b: np.ndarray
     kinds: np.ndarray
     shapes: np.ndarray
@@ -108,7 +114,9 @@ def _kernel_form(constraints: tuple) -> _KernelForm:
     shapes = np.zeros((len(obstacles), max([len(q) for _, q in obstacles], default=0)))
     for row, (_, q) in zip(shapes, obstacles):
         row[:len(q)] = q
-    form = _KernelForm(np.vstack([A for A, _ in linear]) if linear else np.zeros((0, 16)),
+    A = np.vstack([A for A, _ in linear]) if linear else np.zeros((0, 16))
+    rows, columns = np.nonzero(A)  # row by row, columns ascending
+    form = _KernelForm(np.searchsorted(rows, np.arange(len(A) + 1)), columns, A[rows, columns],
                        np.concatenate([b for _, b in linear]) if linear else np.zeros(0),
                        np.array([kind for kind, _ in obstacles], dtype=np.int64), shapes,
                        len(linear) + len(obstacles), tuple(others))
@@ -121,19 +129,17 @@ _last_form = None
 an immutable tuple, held so its identity cannot be reused)."""
 
 
-def _worst_rows(x, u, A, b, kinds, shapes, margin, worst):
-    """``worst[n]`` raised to the linear rows ``A [x_n, u_n] + b`` and the obstacles' exact
-    penetrations ``margin - clearance`` at each point, as ``np.maximum`` would (a NaN stays)."""
+def _worst_rows(x, u, starts, columns, coefficients, b, kinds, shapes, margin, worst):
+    """``worst[n]`` raised to the linear rows ``A [x_n, u_n] + b`` (by their nonzero entries,
+    :class:`_KernelForm`) and the obstacles' exact penetrations ``margin - clearance`` at each
+    point, as ``np.maximum`` would (a NaN stays)."""
     for n in range(x.shape[0]):
         w = worst[n]
-        for r in range(A.shape[0]):
+        for r in range(b.size):
             v = 0.0
-            for i in range(12):
-                if A[r, i] != 0.0:
-                    v += A[r, i] * x[n, i]
-            for i in range(4):
-                if A[r, 12 + i] != 0.0:
-                    v += A[r, 12 + i] * u[n, i]
+            for e in range(starts[r], starts[r + 1]):
+                i = columns[e]
+                v += coefficients[e] * (x[n, i] if i < 12 else u[n, i - 12])
             v += b[r]
             w = w if (w != w or w >= v) else v
         for o in range(kinds.size):
@@ -146,16 +152,21 @@ def _worst_rows(x, u, A, b, kinds, shapes, margin, worst):
 worst_rows = compiled(_worst_rows)
 
 
-def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, A, b, kinds, shapes, margin,
-                   x, u, worst, status):
+def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, starts, columns, entries, b, kinds,
+                   shapes, margin, x, u, worst, status, chunk):
     """A basis reference's flat outputs (:func:`~quad_drake.planning.reference.flat_outputs`),
     states and inputs (:func:`~quad_drake.flatness.flat_map_kernel`, ``status`` its singular
-    points) and :func:`_worst_rows` at its points, in one call."""
-    sigma = np.empty((factors.size, 4, argument.size))
-    flat_outputs(kind, scaled, argument, factors, coefficients, sigma)
-    flat_map_kernel(sigma, g, tol, False, True, x, u, np.zeros((0, 12, 5, 4)), np.zeros((0, 4, 5, 4)), status)
+    points) and :func:`_worst_rows` at its points, in one call, ``chunk`` points at a time (the
+    basis columns and flat outputs of a few points stay in the cache; of 1 441 points they were
+    0.6 MB)."""
+    no_x, no_u = np.zeros((0, 12, 5, 4)), np.zeros((0, 4, 5, 4))
+    for start in range(0, argument.size, chunk):
+        stop = min(start + chunk, argument.size)
+        sigma = np.empty((factors.size, 4, stop - start))
+        flat_outputs(kind, scaled, argument[start:stop], factors, coefficients, sigma)
+        flat_map_kernel(sigma, g, tol, False, True, x[start:stop], u[start:stop], no_x, no_u, status[start:stop])
     if not status.any():
-        worst_rows(x, u, A, b, kinds, shapes, margin, worst)
+        worst_rows(x, u, starts, columns, entries, b, kinds, shapes, margin, worst)
     return worst
 
 
@@ -171,8 +182,8 @@ def _judged(reference, parameters, constraints: tuple, terminal: bool = True, ma
     if hasattr(reference, "kernel_arguments"):
         n = len(parameters)
         x, u, worst, status = np.empty((n, 12)), np.empty((n, 4)), np.full(n, -np.inf), np.zeros(n, dtype=np.int8)
-        judge_samples(*reference.kernel_arguments(parameters), float(G), float(SINGULARITY_TOL), form.A, form.b,
-                      form.kinds, form.shapes, float(margin), x, u, worst, status)
+        judge_samples(*reference.kernel_arguments(parameters), float(G), float(SINGULARITY_TOL), *form[:4],
+                      form.kinds, form.shapes, float(margin), x, u, worst, status, CHUNK)
         if not status.any():  # else samples_at raises for the first singular point
             return parameters, x, u, _judge_others(form, x, u, worst, terminal, margin)
     t, x, u = reference.samples_at(parameters)

@@ -8,7 +8,7 @@ import numpy as np
 
 from quad_drake.flatness import flat_to_state_input
 from quad_drake.jit import compiled
-from quad_drake.planning.bases import basis_columns
+from quad_drake.planning.bases import basis_by_column
 
 
 @dataclass(frozen=True)
@@ -67,27 +67,23 @@ class Reference:
 
 def _flat_outputs(kind, scaled, argument, factors, coefficients, sigma):
     """``sigma[d, j, n]`` (5, 4, N) = the d-th time derivative of flat output ``j`` at point
-    ``n``: ``Σ_k Γ_k^(d) a[k, j]``, the basis columns (:func:`~quad_drake.planning.bases.basis_columns`
+    ``n``: ``Σ_k Γ_k^(d) a[k, j]``, the basis columns (:func:`~quad_drake.planning.bases.basis_by_column`
     of ``(kind, scaled, argument, factors)``) times the coefficients ``a`` (M+1, 4) (one per flat
-    output), summed in
-    ``k`` order by fused multiply-adds, as OpenBLAS's matrix product does (numpy's ``@`` gave the
-    same numbers here, but in its odd last rows), without the basis matrices, the product and its
-    transposed copy: :meth:`Reference.flat` and the compiled dense check
-    (:mod:`~quad_drake.planning.feasibility`) share it, so both give one reference's samples
+    output), summed in ``k`` order by fused multiply-adds, as OpenBLAS's matrix product does
+    (numpy's ``@`` gave the same numbers here, but in its odd last rows), without the basis
+    matrices, the product and its transposed copy: :meth:`Reference.flat` and the compiled dense
+    check (:mod:`~quad_drake.planning.feasibility`) share it, so both give one reference's samples
     alike."""
-    n_d, n_p, n_k = factors.size, argument.size, coefficients.shape[0]
-    columns = np.zeros((n_d, n_p, n_k))
-    basis_columns(kind, scaled, argument, factors, columns)
+    n_k, n_d, n_p = coefficients.shape[0], factors.size, argument.size
+    columns = basis_by_column(kind, scaled, argument, factors, np.zeros((n_k, n_d, n_p)))
     for d in range(n_d):
-        for n in range(n_p):
-            x = y = z = psi = 0.0  # the four flat outputs' sums side by side (1.5x faster than one by one)
+        for j in range(coefficients.shape[1]):
+            out = sigma[d, j]
+            out[:] = 0.0
             for k in range(n_k):
-                c = columns[d, n, k]
-                x += c * coefficients[k, 0]
-                y += c * coefficients[k, 1]
-                z += c * coefficients[k, 2]
-                psi += c * coefficients[k, 3]
-            sigma[d, 0, n], sigma[d, 1, n], sigma[d, 2, n], sigma[d, 3, n] = x, y, z, psi
+                a, column = coefficients[k, j], columns[k, d]
+                for n in range(n_p):  # over the points: contiguous, vectorised
+                    out[n] += column[n] * a
     return sigma
 
 
