@@ -161,6 +161,9 @@ class Constraint:
     """Whether ``g`` depends on ``u`` (otherwise ``u`` may be None)."""
     linear_form: tuple | None = None
     """``(A (size, 16), b (size,))`` when ``g = A [x, u] + b`` (the compiled dense check reads it)."""
+    norm_form: tuple | None = None
+    """``(start, stop, bound)`` when ``g`` is :func:`_norm_bound_row` of ``x[start:stop]`` (the
+    compiled dense check reads it)."""
 
     def _prepare(self, x, u):
         x = _as_points(x, NX, "x")
@@ -278,10 +281,11 @@ class _NormBound(Constraint):
         self.name = name
         self.size = 1
         self.row_names = (row,)
+        self.norm_form = (self.indices.start, self.indices.stop, self.bound)
 
     def _evaluate(self, x, u):
         part = x[:, self.indices]
-        return (((part * part).sum(axis=1) - self.bound**2) / (2.0 * self.bound))[:, None]
+        return _norm_bound_row((part * part).sum(axis=1), self.bound)[:, None]
 
     def _jacobian(self, x, u):
         d = np.zeros((x.shape[0], 1, NX))
@@ -550,6 +554,15 @@ class MineshaftObstacle(ObstacleConstraint):
 
     def _g(self, p):
         return self._g_grad(p)[0]  # works on AutoDiffXd arrays too (the gradient study)
+
+
+def _norm_bound_row(square_sum, bound):
+    """A norm bound's row ``(|x|^2 - bound^2) / (2 bound)`` from ``|x|^2`` (:class:`_NormBound`;
+    numbers, arrays, or compiled in a kernel: :data:`norm_bound_row`)."""
+    return (square_sum - bound**2) / (2.0 * bound)
+
+
+norm_bound_row = compiled(_norm_bound_row)
 
 
 def _clearance_at(kind, q, x, y, z):

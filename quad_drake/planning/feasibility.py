@@ -24,7 +24,7 @@ import numpy as np
 
 from quad_drake.flatness import SINGULARITY_TOL, FlatnessSingularityError, flat_map_kernel
 from quad_drake.jit import compiled
-from quad_drake.planning.constraints import ObstacleConstraint, Violation, clearance_at
+from quad_drake.planning.constraints import ObstacleConstraint, Violation, clearance_at, norm_bound_row
 from quad_drake.planning.reference import flat_outputs
 from quad_drake.vehicle import G
 
@@ -61,7 +61,7 @@ def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.
     form = _kernel_form(tuple(constraints))
     worst = np.full(x.shape[0], -np.inf)
     if form.judged:
-        worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), *form[:4],
+        worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), *form[:5],
                    form.kinds, form.shapes, float(margin), worst)
     return _judge_others(form, x, u, worst, terminal, margin)
 
@@ -82,12 +82,14 @@ class _KernelForm(NamedTuple):
     by their nonzero entries (row ``r``'s columns ``columns[starts[r]:starts[r + 1]]``, ascending,
     and their ``coefficients``), the obstacles' shapes
     (:func:`~quad_drake.planning.constraints._clearance_at`), how many constraints that judges,
-    and the others (judged by their ``evaluate``)."""
+    the norm bounds and the others (judged by their ``evaluate``)."""
 
     starts: np.ndarray
     columns: np.ndarray
     coefficients: np.ndarray
     b: np.ndarray
+    norms: np.ndarray
+    """``(start, stop, bound)`` of each norm bound (:func:`~quad_drake.planning.constraints._norm_bound_row`)."""
     kinds: np.ndarray
     shapes: np.ndarray
     judged: int
@@ -100,7 +102,7 @@ def _kernel_form(constraints: tuple) -> _KernelForm:
     global _last_form
     if _last_form is not None and _last_form[0] is constraints:
         return _last_form[1]
-    linear, obstacles, others = [], [], []
+    linear, norms, obstacles, others = [], [], [], []
     for c in constraints:
         if c.terminal:
             others.append(c)
@@ -109,6 +111,8 @@ def _kernel_form(constraints: tuple) -> _KernelForm:
             obstacles.append(c.shape)
         elif not isinstance(c, ObstacleConstraint) and c.linear_form is not None:
             linear.append(c.linear_form)
+        elif not isinstance(c, ObstacleConstraint) and c.norm_form is not None:
+            norms.append(c.norm_form)
         else:
             others.append(c)
     shapes = np.zeros((len(obstacles), max([len(q) for _, q in obstacles], default=0)))
@@ -118,8 +122,9 @@ def _kernel_form(constraints: tuple) -> _KernelForm:
     rows, columns = np.nonzero(A)  # row by row, columns ascending
     form = _KernelForm(np.searchsorted(rows, np.arange(len(A) + 1)), columns, A[rows, columns],
                        np.concatenate([b for _, b in linear]) if linear else np.zeros(0),
+                       np.array(norms, dtype=float).reshape(-1, 3),
                        np.array([kind for kind, _ in obstacles], dtype=np.int64), shapes,
-                       len(linear) + len(obstacles), tuple(others))
+                       len(linear) + len(norms) + len(obstacles), tuple(others))
     _last_form = (constraints, form)
     return form
 
@@ -129,31 +134,47 @@ _last_form = None
 an immutable tuple, held so its identity cannot be reused)."""
 
 
-def _worst_rows(x, u, starts, columns, coefficients, b, kinds, shapes, margin, worst):
+def _worst_rows(x, u, starts, columns, coefficients, b, norms, kinds, shapes, margin, worst):
     """``worst[n]`` raised to the linear rows ``A [x_n, u_n] + b`` (by their nonzero entries,
-    :class:`_KernelForm`) and the obstacles' exact penetrations ``margin - clearance`` at each
-    point, as ``np.maximum`` would (a NaN stays)."""
-    for n in range(x.shape[0]):
-        w = worst[n]
-        for r in range(b.size):
-            v = 0.0
-            for e in range(starts[r], starts[r + 1]):
-                i = columns[e]
-                v += coefficients[e] * (x[n, i] if i < 12 else u[n, i - 12])
-            v += b[r]
-            w = w if (w != w or w >= v) else v
-        for o in range(kinds.size):
-            v = margin - clearance_at(kinds[o], shapes[o], x[n, 0], x[n, 1], x[n, 2])
-            w = w if (w != w or w >= v) else v
-        worst[n] = w
+    :class:`_KernelForm`), the norm bounds and the obstacles' exact penetrations
+    ``margin - clearance`` at each point, as ``np.maximum`` would (a NaN stays); row by row over
+    all the points."""
+    row = np.empty(x.shape[0])
+    for r in range(b.size):
+        row[:] = 0.0
+        for e in range(starts[r], starts[r + 1]):
+            i, c = columns[e], coefficients[e]
+            if i < 12:
+                for n in range(x.shape[0]):
+                    row[n] += c * x[n, i]
+            else:
+                for n in range(x.shape[0]):
+                    row[n] += c * u[n, i - 12]
+        for n in range(x.shape[0]):
+            v, w = row[n] + b[r], worst[n]
+            worst[n] = w if (w != w or w >= v) else v
+    for k in range(norms.shape[0]):
+        start, stop, bound = int(norms[k, 0]), int(norms[k, 1]), norms[k, 2]
+        for n in range(x.shape[0]):
+            square_sum = x[n, start] * x[n, start]  # summed in numpy's order
+            for i in range(start + 1, stop):
+                square_sum += x[n, i] * x[n, i]
+            v, w = norm_bound_row(square_sum, bound), worst[n]
+            worst[n] = w if (w != w or w >= v) else v
+    for o in range(kinds.size):
+        kind, q = kinds[o], shapes[o]
+        for n in range(x.shape[0]):
+            v = margin - clearance_at(kind, q, x[n, 0], x[n, 1], x[n, 2])
+            w = worst[n]
+            worst[n] = w if (w != w or w >= v) else v
     return worst
 
 
 worst_rows = compiled(_worst_rows)
 
 
-def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, starts, columns, entries, b, kinds,
-                   shapes, margin, x, u, worst, status, chunk):
+def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, starts, columns, entries, b, norms,
+                   kinds, shapes, margin, x, u, worst, status, chunk):
     """A basis reference's flat outputs (:func:`~quad_drake.planning.reference.flat_outputs`),
     states and inputs (:func:`~quad_drake.flatness.flat_map_kernel`, ``status`` its singular
     points) and :func:`_worst_rows` at its points, in one call, ``chunk`` points at a time (the
@@ -166,7 +187,7 @@ def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, starts
         flat_outputs(kind, scaled, argument[start:stop], factors, coefficients, sigma)
         flat_map_kernel(sigma, g, tol, False, True, x[start:stop], u[start:stop], no_x, no_u, status[start:stop])
     if not status.any():
-        worst_rows(x, u, starts, columns, entries, b, kinds, shapes, margin, worst)
+        worst_rows(x, u, starts, columns, entries, b, norms, kinds, shapes, margin, worst)
     return worst
 
 
@@ -182,7 +203,7 @@ def _judged(reference, parameters, constraints: tuple, terminal: bool = True, ma
     if hasattr(reference, "kernel_arguments"):
         n = len(parameters)
         x, u, worst, status = np.empty((n, 12)), np.empty((n, 4)), np.full(n, -np.inf), np.zeros(n, dtype=np.int8)
-        judge_samples(*reference.kernel_arguments(parameters), float(G), float(SINGULARITY_TOL), *form[:4],
+        judge_samples(*reference.kernel_arguments(parameters), float(G), float(SINGULARITY_TOL), *form[:5],
                       form.kinds, form.shapes, float(margin), x, u, worst, status, CHUNK)
         if not status.any():  # else samples_at raises for the first singular point
             return parameters, x, u, _judge_others(form, x, u, worst, terminal, margin)
