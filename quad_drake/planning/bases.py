@@ -254,11 +254,8 @@ def _compose(c, beta: float, alpha: float) -> np.ndarray:
 
 def _substitution_matrix(n: int, beta: float, alpha: float) -> np.ndarray:
     """``S[i, j]`` = coefficient of ``x^i`` in ``(beta + alpha x)^j`` = ``C(j, i) alpha^i beta^(j-i)``."""
-    s = np.zeros((n, n))
-    for j in range(n):
-        for i in range(j + 1):
-            s[i, j] = math.comb(j, i) * alpha**i * beta ** (j - i)
-    return s
+    return np.array([[math.comb(j, i) * alpha**i * beta ** (j - i) if i <= j else 0.0 for j in range(n)]
+                     for i in range(n)])
 
 
 def to_monomial(basis: Basis, duration) -> np.ndarray:
@@ -281,7 +278,7 @@ def refit(basis: Basis, coefficients, old_duration, shift, new_duration) -> np.n
         raise ValueError(f"coefficients must have shape ({basis.n_coefficients},) or "
                          f"({basis.n_coefficients}, n_outputs), got {a.shape}")
     shift = float(shift)
-    if not np.isfinite(shift):
+    if not math.isfinite(shift):
         raise ValueError(f"shift must be finite, got {shift!r}")
     l_old, l_new = basis.time_unit(old_duration), basis.time_unit(new_duration)
     c = basis.argument_monomial()
