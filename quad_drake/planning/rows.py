@@ -50,7 +50,6 @@ class RowBlocks:
         if lower.shape != upper.shape:
             raise ValueError(f"row block {name!r}: {len(lower)} lower and {len(upper)} upper bounds")
         self.blocks += (RowBlock(name, kind, slice(start, start + len(upper)), lower, upper),)
-        self._kept_sizes = None
 
     def __iter__(self):
         return iter(self.blocks)
@@ -85,7 +84,7 @@ class RowBlocks:
 
     @property
     def _sizes(self) -> tuple:
-        """``(name, size)`` of every block, in row order (kept until a block is added)."""
-        if self._kept_sizes is None:
-            self._kept_sizes = tuple((b.name, b.size) for b in self.blocks)
-        return self._kept_sizes
+        """``(name, size)`` of every block, in row order (kept for the blocks as they are)."""
+        if self._kept_sizes is None or self._kept_sizes[0] is not self.blocks:
+            self._kept_sizes = (self.blocks, tuple((b.name, b.size) for b in self.blocks))
+        return self._kept_sizes[1]
