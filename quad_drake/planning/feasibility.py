@@ -213,13 +213,14 @@ def _judged(reference, parameters, constraints: tuple, terminal: bool = True, ma
 
 def dense_samples(reference, from_time: float = 0.0):
     """The dense check's grid of ``reference``'s parameter (after ``from_time`` s of it) and
-    ``(t, x, u)`` on it (read-only arrays). The last reference's are kept (:data:`_last_samples`):
-    a node refinement samples again the plan the dense check has just judged."""
+    ``(t, x, u)`` on it (read-only arrays; a basis reference's sampled as the compiled check
+    samples it, :func:`_judged`). The last reference's are kept (:data:`_last_samples`): a node
+    refinement samples again the plan the dense check has just judged."""
     global _last_samples
     if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
         return _last_samples[2]
     grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
-    samples = (grid, *reference.samples_at(grid))
+    samples = (grid, *_judged(reference, grid, ())[:3])
     for array in samples:
         array.setflags(write=False)
     _last_samples = (reference, from_time, samples)

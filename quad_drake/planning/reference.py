@@ -28,7 +28,9 @@ class Reference:
     def flat(self, t) -> np.ndarray:
         """Flat derivatives (5, 4, N) at times ``t`` (s, within or outside ``[0, duration]``)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        sigma = flat_outputs(*self.kernel_arguments(t), np.empty((5, 4, t.size)))
+        inside = np.clip(t, 0.0, self.duration)
+        matrices = self.basis.matrices(inside, self.duration, 4)  # (5, N, M+1)
+        sigma = (matrices @ self.coefficients).transpose(0, 2, 1)  # a matmul: einsum is 10x slower here
         after = t > self.duration
         if after.any():
             sigma[1:, :, after] = 0.0
@@ -69,11 +71,11 @@ def _flat_outputs(kind, scaled, argument, factors, coefficients, sigma):
     """``sigma[d, j, n]`` (5, 4, N) = the d-th time derivative of flat output ``j`` at point
     ``n``: ``Σ_k Γ_k^(d) a[k, j]``, the basis columns (:func:`~quad_drake.planning.bases.basis_by_column`
     of ``(kind, scaled, argument, factors)``) times the coefficients ``a`` (M+1, 4) (one per flat
-    output), summed in ``k`` order by fused multiply-adds, as OpenBLAS's matrix product does
-    (numpy's ``@`` gave the same numbers here, but in its odd last rows), without the basis
-    matrices, the product and its transposed copy: :meth:`Reference.flat` and the compiled dense
-    check (:mod:`~quad_drake.planning.feasibility`) share it, so both give one reference's samples
-    alike."""
+    output): :meth:`Reference.flat`'s product for the compiled dense check
+    (:mod:`~quad_drake.planning.feasibility`), without the basis matrices, the product and its
+    transposed copy; summed in ``k`` order by fused multiply-adds, as OpenBLAS does (the same
+    numbers as numpy's ``@`` here but in its odd last rows, which differ by rounding: the dense
+    check's samples are always these, whatever was sampled before)."""
     n_k, n_d, n_p = coefficients.shape[0], factors.size, argument.size
     columns = basis_by_column(kind, scaled, argument, factors, np.zeros((n_k, n_d, n_p)))
     for d in range(n_d):
