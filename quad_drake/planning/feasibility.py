@@ -13,6 +13,10 @@ and the constraints only, so the same reference gets the same verdict whichever 
 * the five highest local maxima within :data:`ZOOM_BAND` of the tolerance are then zoomed into
   twice (33-point sub-grids of the parameter), so a narrow violation between samples cannot
   hide.
+
+A basis reference is sampled and judged in one compiled call (:func:`_judged`; linear rows, norm
+bounds and obstacles in the kernel, other constraints by their ``evaluate``): the same verdicts,
+at compiled speed (docs/decisions.md, "An MBPC tick's dense check in one compiled call").
 """
 
 from __future__ import annotations
