@@ -77,6 +77,7 @@ from typing import Iterable, NamedTuple, Sequence
 
 import numpy as np
 
+from quad_drake.jit import compiled
 from quad_drake.vehicle import ControlLimits
 
 __all__ = [
@@ -118,6 +119,8 @@ _PHI, _THETA = 6, 7
 def _as_points(a, width: int, what: str) -> np.ndarray:
     """``a`` as a float array (N, width) — or an object array of Drake AutoDiffXd scalars, which
     ``evaluate`` propagates (the gradient study) —; a single point (width,) becomes N = 1."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == width:
+        return a  # already points (the planners' node arrays): no conversions
     a = np.asarray(a)
     a = a if a.dtype == object else np.asarray(a, dtype=float)
     if a.ndim == 1:
@@ -156,6 +159,11 @@ class Constraint:
     """Applies to the final state only."""
     uses_input: bool = False
     """Whether ``g`` depends on ``u`` (otherwise ``u`` may be None)."""
+    linear_form: tuple | None = None
+    """``(A (size, 16), b (size,))`` when ``g = A [x, u] + b`` (the compiled dense check reads it)."""
+    norm_form: tuple | None = None
+    """``(start, stop, bound)`` when ``g`` is :func:`_norm_bound_row` of ``x[start:stop]`` (the
+    compiled dense check reads it)."""
 
     def _prepare(self, x, u):
         x = _as_points(x, NX, "x")
@@ -218,6 +226,7 @@ class InputLimits(Constraint):
             A[2 * k + 1, k], b[2 * k + 1] = -1.0, -a
             rows += [f"{uname} <= angular_accel_max", f"{uname} >= -angular_accel_max"]
         self._A, self._b = A, b
+        self.linear_form = (np.hstack([np.zeros((8, NX)), A]), b)
         self.size = 8
         self.row_names = tuple(rows)
 
@@ -247,6 +256,7 @@ class TiltLimits(Constraint):
         A = np.zeros((4, NX))
         A[0, _PHI], A[1, _PHI], A[2, _THETA], A[3, _THETA] = 1.0, -1.0, 1.0, -1.0
         self._A = A
+        self.linear_form = (np.hstack([A, np.zeros((4, NU))]), np.full(4, -self.tilt_max))
 
     def _evaluate(self, x, u):
         return x @ self._A.T - self.tilt_max
@@ -261,7 +271,8 @@ class _NormBound(Constraint):
     the squared form is smooth everywhere (also at zero) and ``g`` equals ``|x[indices]| - bound``
     to first order at the limit."""
 
-    indices: list[int] = []
+    indices: slice = slice(0, 0)
+    """The state's entries bounded (a slice: a view, not numpy's copy by a list of indices)."""
 
     def __init__(self, bound: float, name: str, row: str):
         if not bound > 0:
@@ -270,10 +281,11 @@ class _NormBound(Constraint):
         self.name = name
         self.size = 1
         self.row_names = (row,)
+        self.norm_form = (self.indices.start, self.indices.stop, self.bound)
 
     def _evaluate(self, x, u):
         part = x[:, self.indices]
-        return (((part * part).sum(axis=1) - self.bound**2) / (2.0 * self.bound))[:, None]
+        return _norm_bound_row((part * part).sum(axis=1), self.bound)[:, None]
 
     def _jacobian(self, x, u):
         d = np.zeros((x.shape[0], 1, NX))
@@ -284,7 +296,7 @@ class _NormBound(Constraint):
 class StabilityDisk(_NormBound):
     """Stability envelope ``phi^2 + theta^2 <= r_s^2`` (eq. 4.13), one row in rad."""
 
-    indices = [_PHI, _THETA]
+    indices = slice(_PHI, _THETA + 1)
 
     def __init__(self, radius: float | ControlLimits | None = None, name: str = "stability disk"):
         radius = ControlLimits() if radius is None else radius
@@ -299,7 +311,7 @@ class StabilityDisk(_NormBound):
 class SpeedLimit(_NormBound):
     """Speed ``sqrt(xd^2 + yd^2 + zd^2) <= v_max`` (eq. 3.38), one row in m/s."""
 
-    indices = [3, 4, 5]
+    indices = _V
 
     def __init__(self, v_max: float | ControlLimits | None = None, name: str = "speed limit"):
         v_max = ControlLimits() if v_max is None else v_max
@@ -355,11 +367,12 @@ class TerminalBox(Constraint):
 class ObstacleConstraint(Constraint):
     """A constraint on the position only, with an exact signed distance ``clearance``.
 
-    Subclasses implement ``_g(p) -> (N,)``, ``_g_grad(p) -> (g (N,), dg_dp (N, 3))`` and
-    ``clearance(p)``.
+    Subclasses implement ``_g(p) -> (N,)``, ``_g_grad(p) -> (g (N,), dg_dp (N, 3))`` and set
+    ``shape = (kind, parameters)`` of :func:`_clearance_at`, the exact signed distance.
     """
 
     size = 1
+    shape: tuple = (-1, np.zeros(0))
 
     def _evaluate(self, x, u):
         return self._g(x[:, _P])[:, None]
@@ -370,9 +383,20 @@ class ObstacleConstraint(Constraint):
         d[:, 0, _P] = dp
         return g[:, None], d, None
 
-    def clearance(self, p) -> np.ndarray:  # pragma: no cover - abstract
-        """Exact signed distance (m) from points ``p`` (..., 3) to the obstacle: > 0 outside."""
-        raise NotImplementedError
+    def position_jacobian(self, p) -> tuple[np.ndarray, np.ndarray]:
+        """``(g (N,), dg_dp (N, 3))`` at positions ``p`` (N, 3): the row and its gradient, as
+        :meth:`jacobian` gives them without the state's other nine entries and the inputs."""
+        return self._g_grad(_as_positions(p))
+
+    def clearance(self, p) -> np.ndarray:
+        """Exact signed distance (m) from points ``p`` (..., 3) to the obstacle: > 0 outside
+        (:func:`_clearance_at`, compiled)."""
+        p = _as_positions(p)
+        points = np.ascontiguousarray(p.reshape(-1, 3))
+        out = np.empty(len(points))
+        kind, parameters = self.shape
+        clearances(kind, parameters, points, out)
+        return out.reshape(p.shape[:-1])
 
 
 class SphereObstacle(ObstacleConstraint):
@@ -390,6 +414,7 @@ class SphereObstacle(ObstacleConstraint):
         self.name = name
         self.active_from_s = float(active_from_s)
         self.row_names = ("R - |p - c| <= 0",)
+        self.shape = (0, np.array([*self.centre, self.radius]))
 
     def _g(self, p):
         return self.radius - _norm3(p - self.centre)
@@ -400,11 +425,6 @@ class SphereObstacle(ObstacleConstraint):
         safe = np.where(dist > 0, dist, 1.0)
         grad = np.where((dist > 0)[:, None], -d / safe[:, None], 0.0)
         return self.radius - dist, grad
-
-    def clearance(self, p) -> np.ndarray:
-        """``|p - c| - R`` (m) at points ``p`` (..., 3)."""
-        p = _as_positions(p)
-        return _norm3(p - self.centre) - self.radius
 
 
 class BuildingObstacle(ObstacleConstraint):
@@ -436,6 +456,7 @@ class BuildingObstacle(ObstacleConstraint):
         self.name = name
         self.active_from_s = float(active_from_s)
         self.row_names = ("R - ((x-X)^N/w_x + (y-Y)^N/w_y)^(1/N) <= 0",)
+        self.shape = (1, np.array([*self.centre, *self.half_width]))
 
     def _norm(self, p):
         """``(h, e, sign)``: h = ||e||_N with e = |p_xy - c| R / a (computed without overflow)."""
@@ -458,18 +479,6 @@ class BuildingObstacle(ObstacleConstraint):
         grad = np.zeros((p.shape[0], 3))
         grad[:, :2] = -dh * sign * self._scale
         return self.radius - h, grad
-
-    def clearance(self, p) -> np.ndarray:
-        """Exact signed distance (m) to the infinitely tall box of half-widths ``(a_x, a_y)``.
-
-        Outside: Euclidean distance to the footprint rectangle; inside: minus the distance to
-        the nearest face.
-        """
-        p = _as_positions(p)
-        q = np.abs(p[..., :2] - self.centre) - self.half_width
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
-        inside = np.minimum(np.max(q, axis=-1), 0.0)
-        return outside + inside
 
 
 class MineshaftObstacle(ObstacleConstraint):
@@ -512,6 +521,7 @@ class MineshaftObstacle(ObstacleConstraint):
         self.active_from_s = float(active_from_s)
         self.row_names = ("rock penetration (smooth): "
                           "smin(z - z_top, smax(r - R, z - z_bottom)) <= 0",)
+        self.shape = (2, np.array([*self.top, self.radius, self.bottom_z]))
 
     @property
     def bottom_z(self) -> float:
@@ -545,25 +555,50 @@ class MineshaftObstacle(ObstacleConstraint):
     def _g(self, p):
         return self._g_grad(p)[0]  # works on AutoDiffXd arrays too (the gradient study)
 
-    def clearance(self, p) -> np.ndarray:
-        """Exact signed distance (m) from ``p`` (..., 3) to the ground-with-hole solid.
 
-        Positive above ground or inside the shaft (distance to the nearest rock: ground, rim,
-        wall or floor); negative inside the rock (below ground outside the cylinder, or below
-        the bottom: minus the distance to the nearest free point).
-        """
-        p = _as_positions(p)
-        r = np.hypot(p[..., 0] - self.top[0], p[..., 1] - self.top[1])
-        z, z_top, z_bot, R = p[..., 2], self.top[2], self.bottom_z, self.radius
-        # rock = A ∪ B: A = {z >= z_top, r >= R} (ground around the hole), B = {z >= z_bot}
-        d_a = np.hypot(np.maximum(R - r, 0.0), np.maximum(z_top - z, 0.0))
-        d_b = np.maximum(z_bot - z, 0.0)
-        d_rock = np.minimum(d_a, d_b)
-        # free = F1 ∪ F2: F1 = {z <= z_top} (air), F2 = {r <= R, z <= z_bot} (the shaft)
-        d_f1 = np.maximum(z - z_top, 0.0)
-        d_f2 = np.hypot(np.maximum(r - R, 0.0), np.maximum(z - z_bot, 0.0))
-        d_free = np.minimum(d_f1, d_f2)
-        return d_rock - d_free
+def _norm_bound_row(square_sum, bound):
+    """A norm bound's row ``(|x|^2 - bound^2) / (2 bound)`` from ``|x|^2`` (:class:`_NormBound`;
+    numbers, arrays, or compiled in a kernel: :data:`norm_bound_row`)."""
+    return (square_sum - bound**2) / (2.0 * bound)
+
+
+norm_bound_row = compiled(_norm_bound_row)
+
+
+def _clearance_at(kind, q, x, y, z):
+    """The exact signed distance (m) from ``(x, y, z)`` to an obstacle (> 0 outside), by ``kind``
+    with parameters ``q``: 0 a sphere ``(centre, R)``: ``|p - c| - R``; 1 an infinitely tall box
+    ``(centre_xy, half-widths)``: outside the Euclidean distance to the footprint rectangle,
+    inside minus the distance to the nearest face; 2 the ground with a shaft ``(top, R, z_bottom)``
+    (z down): positive above ground or inside the shaft (the distance to the nearest rock: ground,
+    rim, wall or floor), negative in the rock (minus the distance to the nearest free point)."""
+    if kind == 0:
+        dx, dy, dz = x - q[0], y - q[1], z - q[2]
+        return math.sqrt(dx * dx + dy * dy + dz * dz) - q[3]
+    if kind == 1:
+        qx, qy = abs(x - q[0]) - q[2], abs(y - q[1]) - q[3]
+        ox, oy = max(qx, 0.0), max(qy, 0.0)
+        return math.sqrt(ox * ox + oy * oy) + min(max(qx, qy), 0.0)
+    r = math.hypot(x - q[0], y - q[1])
+    z_top, radius, z_bottom = q[2], q[3], q[4]
+    # rock = A ∪ B: A = {z >= z_top, r >= R} (ground around the hole), B = {z >= z_bottom}
+    rock = min(math.hypot(max(radius - r, 0.0), max(z_top - z, 0.0)), max(z_bottom - z, 0.0))
+    # free = F1 ∪ F2: F1 = {z <= z_top} (air), F2 = {r <= R, z <= z_bottom} (the shaft)
+    free = min(max(z - z_top, 0.0), math.hypot(max(r - radius, 0.0), max(z - z_bottom, 0.0)))
+    return rock - free
+
+
+clearance_at = compiled(_clearance_at)
+
+
+def _clearances(kind, q, points, out):
+    """``out[n]`` = :func:`_clearance_at` of ``points[n]`` (N, 3)."""
+    for n in range(points.shape[0]):
+        out[n] = clearance_at(kind, q, points[n, 0], points[n, 1], points[n, 2])
+    return out
+
+
+clearances = compiled(_clearances)
 
 
 # --------------------------------------------------------------------------------------------

@@ -13,16 +13,24 @@ and the constraints only, so the same reference gets the same verdict whichever 
 * the five highest local maxima within :data:`ZOOM_BAND` of the tolerance are then zoomed into
   twice (33-point sub-grids of the parameter), so a narrow violation between samples cannot
   hide.
+
+A basis reference is sampled and judged in one compiled call (:func:`_judged`; linear rows, norm
+bounds and obstacles in the kernel, other constraints by their ``evaluate``): the same verdicts,
+at compiled speed (docs/decisions.md, "An MBPC tick's dense check in one compiled call").
 """
 
 from __future__ import annotations
 
 from functools import reduce
+from typing import NamedTuple
 
 import numpy as np
 
-from quad_drake.flatness import FlatnessSingularityError
-from quad_drake.planning.constraints import ObstacleConstraint, Violation
+from quad_drake.flatness import SINGULARITY_TOL, FlatnessSingularityError, flat_map_kernel
+from quad_drake.jit import compiled
+from quad_drake.planning.constraints import ObstacleConstraint, Violation, clearance_at, norm_bound_row
+from quad_drake.planning.reference import flat_outputs
+from quad_drake.vehicle import G
 
 MIN_POINTS = 400
 """Fewest samples of a plan."""
@@ -37,6 +45,8 @@ ZOOM_BAND = 0.05
 ``MAX_SPACING_S`` apart a smooth row rises above its sampled maximum by about h²|g''|/8, so a
 violation could hide there only where |g''| exceeds 8 · 0.05 / 0.01² = 4000 units/s²."""
 EXACT_ROW = "clearance >= 0 (exact signed distance)"
+CHUNK = 64
+"""Points a compiled dense check samples at a time (:func:`_judge_samples`)."""
 
 
 def violations(constraint, x, u, margin: float = 0.0) -> np.ndarray:
@@ -50,9 +60,19 @@ def violations(constraint, x, u, margin: float = 0.0) -> np.ndarray:
 def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.0) -> np.ndarray:
     """Worst value over ``constraints`` at each point (N,); terminal constraints count at the
     last point only, and not at all with ``terminal=False`` (a sub-grid inside the flight);
-    obstacles must be cleared by ``margin`` (m)."""
+    obstacles must be cleared by ``margin`` (m). Linear rows and obstacles are judged in one
+    compiled pass (:func:`_worst_rows`), the other constraints by their ``evaluate``."""
+    form = _kernel_form(tuple(constraints))
     worst = np.full(x.shape[0], -np.inf)
-    for c in constraints:
+    if form.judged:
+        worst_rows(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float), *form[:5],
+                   form.kinds, form.shapes, float(margin), worst)
+    return _judge_others(form, x, u, worst, terminal, margin)
+
+
+def _judge_others(form, x, u, worst, terminal, margin) -> np.ndarray:
+    """``worst`` raised to the constraints :func:`_worst_rows` does not judge (``form.others``)."""
+    for c in form.others:
         if not c.terminal:
             worst = reduce(np.maximum, violations(c, x, u, margin).T, worst)  # column by column: numpy's
             # max over a short last axis is 5x slower
@@ -61,15 +81,150 @@ def worst_per_point(constraints, x, u, terminal: bool = True, margin: float = 0.
     return worst
 
 
+class _KernelForm(NamedTuple):
+    """Constraints as :func:`_worst_rows` reads them: the stacked linear rows ``A [x, u] + b``
+    by their nonzero entries (row ``r``'s columns ``columns[starts[r]:starts[r + 1]]``, ascending,
+    and their ``coefficients``), the obstacles' shapes
+    (:func:`~quad_drake.planning.constraints._clearance_at`), how many constraints that judges,
+    the norm bounds and the others (judged by their ``evaluate``)."""
+
+    starts: np.ndarray
+    columns: np.ndarray
+    coefficients: np.ndarray
+    b: np.ndarray
+    norms: np.ndarray
+    """``(start, stop, bound)`` of each norm bound (:func:`~quad_drake.planning.constraints._norm_bound_row`)."""
+    kinds: np.ndarray
+    shapes: np.ndarray
+    judged: int
+    others: tuple
+
+
+def _kernel_form(constraints: tuple) -> _KernelForm:
+    """The :class:`_KernelForm` of ``constraints`` (kept for the last tuple seen: a plan's
+    constraints are one tuple, judged many times)."""
+    global _last_form
+    if _last_form is not None and _last_form[0] is constraints:
+        return _last_form[1]
+    linear, norms, obstacles, others = [], [], [], []
+    for c in constraints:
+        if c.terminal:
+            others.append(c)
+        elif isinstance(c, ObstacleConstraint) and c.shape[0] >= 0 \
+                and type(c).clearance is ObstacleConstraint.clearance:
+            obstacles.append(c.shape)
+        elif not isinstance(c, ObstacleConstraint) and c.linear_form is not None:
+            linear.append(c.linear_form)
+        elif not isinstance(c, ObstacleConstraint) and c.norm_form is not None:
+            norms.append(c.norm_form)
+        else:
+            others.append(c)
+    shapes = np.zeros((len(obstacles), max([len(q) for _, q in obstacles], default=0)))
+    for row, (_, q) in zip(shapes, obstacles):
+        row[:len(q)] = q
+    A = np.vstack([A for A, _ in linear]) if linear else np.zeros((0, 16))
+    rows, columns = np.nonzero(A)  # row by row, columns ascending
+    form = _KernelForm(np.searchsorted(rows, np.arange(len(A) + 1)), columns, A[rows, columns],
+                       np.concatenate([b for _, b in linear]) if linear else np.zeros(0),
+                       np.array(norms, dtype=float).reshape(-1, 3),
+                       np.array([kind for kind, _ in obstacles], dtype=np.int64), shapes,
+                       len(linear) + len(norms) + len(obstacles), tuple(others))
+    _last_form = (constraints, form)
+    return form
+
+
+_last_form = None
+"""``(constraints, form)`` of the last :func:`_kernel_form` call (a memo of a pure function of
+an immutable tuple, held so its identity cannot be reused)."""
+
+
+def _worst_rows(x, u, starts, columns, coefficients, b, norms, kinds, shapes, margin, worst):
+    """``worst[n]`` raised to the linear rows ``A [x_n, u_n] + b`` (by their nonzero entries,
+    :class:`_KernelForm`), the norm bounds and the obstacles' exact penetrations
+    ``margin - clearance`` at each point, as ``np.maximum`` would (a NaN stays); row by row over
+    all the points."""
+    row = np.empty(x.shape[0])
+    for r in range(b.size):
+        row[:] = 0.0
+        for e in range(starts[r], starts[r + 1]):
+            i, c = columns[e], coefficients[e]
+            if i < 12:
+                for n in range(x.shape[0]):
+                    row[n] += c * x[n, i]
+            else:
+                for n in range(x.shape[0]):
+                    row[n] += c * u[n, i - 12]
+        for n in range(x.shape[0]):
+            v, w = row[n] + b[r], worst[n]
+            worst[n] = w if (w != w or w >= v) else v
+    for k in range(norms.shape[0]):
+        start, stop, bound = int(norms[k, 0]), int(norms[k, 1]), norms[k, 2]
+        for n in range(x.shape[0]):
+            square_sum = x[n, start] * x[n, start]  # summed in numpy's order
+            for i in range(start + 1, stop):
+                square_sum += x[n, i] * x[n, i]
+            v, w = norm_bound_row(square_sum, bound), worst[n]
+            worst[n] = w if (w != w or w >= v) else v
+    for o in range(kinds.size):
+        kind, q = kinds[o], shapes[o]
+        for n in range(x.shape[0]):
+            v = margin - clearance_at(kind, q, x[n, 0], x[n, 1], x[n, 2])
+            w = worst[n]
+            worst[n] = w if (w != w or w >= v) else v
+    return worst
+
+
+worst_rows = compiled(_worst_rows)
+
+
+def _judge_samples(kind, scaled, argument, factors, coefficients, g, tol, starts, columns, entries, b, norms,
+                   kinds, shapes, margin, x, u, worst, status, chunk):
+    """A basis reference's flat outputs (:func:`~quad_drake.planning.reference.flat_outputs`),
+    states and inputs (:func:`~quad_drake.flatness.flat_map_kernel`, ``status`` its singular
+    points) and :func:`_worst_rows` at its points, in one call, ``chunk`` points at a time (the
+    basis columns and flat outputs of a few points stay in the cache; of 1 441 points they were
+    0.6 MB)."""
+    no_x, no_u = np.zeros((0, 12, 5, 4)), np.zeros((0, 4, 5, 4))
+    for start in range(0, argument.size, chunk):
+        stop = min(start + chunk, argument.size)
+        sigma = np.empty((factors.size, 4, stop - start))
+        flat_outputs(kind, scaled, argument[start:stop], factors, coefficients, sigma)
+        flat_map_kernel(sigma, g, tol, False, True, x[start:stop], u[start:stop], no_x, no_u, status[start:stop])
+    if not status.any():
+        worst_rows(x, u, starts, columns, entries, b, norms, kinds, shapes, margin, worst)
+    return worst
+
+
+judge_samples = compiled(_judge_samples)
+
+
+def _judged(reference, parameters, constraints: tuple, terminal: bool = True, margin: float = 0.0):
+    """``(t, x, u, worst_per_point)`` of ``reference`` at ``parameters``: in one compiled call
+    (:func:`_judge_samples`) for a basis reference (``kernel_arguments``) under the constraints the
+    kernel judges (the others then by their ``evaluate``), else by ``samples_at`` and
+    :func:`worst_per_point`."""
+    form = _kernel_form(constraints)
+    if hasattr(reference, "kernel_arguments"):
+        n = len(parameters)
+        x, u, worst, status = np.empty((n, 12)), np.empty((n, 4)), np.full(n, -np.inf), np.zeros(n, dtype=np.int8)
+        judge_samples(*reference.kernel_arguments(parameters), float(G), float(SINGULARITY_TOL), *form[:5],
+                      form.kinds, form.shapes, float(margin), x, u, worst, status, CHUNK)
+        if not status.any():  # else samples_at raises for the first singular point
+            return parameters, x, u, _judge_others(form, x, u, worst, terminal, margin)
+    t, x, u = reference.samples_at(parameters)
+    return t, x, u, worst_per_point(constraints, x, u, terminal, margin)
+
+
 def dense_samples(reference, from_time: float = 0.0):
     """The dense check's grid of ``reference``'s parameter (after ``from_time`` s of it) and
-    ``(t, x, u)`` on it (read-only arrays). The last reference's are kept (:data:`_last_samples`):
-    a node refinement samples again the plan the dense check has just judged."""
+    ``(t, x, u)`` on it (read-only arrays; a basis reference's sampled as the compiled check
+    samples it, :func:`_judged`). The last reference's are kept (:data:`_last_samples`): a node
+    refinement samples again the plan the dense check has just judged."""
     global _last_samples
     if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
         return _last_samples[2]
     grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
-    samples = (grid, *reference.samples_at(grid))
+    samples = (grid, *_judged(reference, grid, ())[:3])
     for array in samples:
         array.setflags(write=False)
     _last_samples = (reference, from_time, samples)
@@ -94,15 +249,23 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
     constraints = tuple(constraints)
     if not constraints:
         return Violation(-np.inf, None, None, None)
+    global _last_samples
     try:
-        grid, t, x, u = dense_samples(reference, from_time)
+        if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
+            grid, t, x, u = _last_samples[2]
+            worst = worst_per_point(constraints, x, u, margin=margin)
+        else:
+            grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
+            t, x, u, worst = _judged(reference, grid, constraints, margin=margin)
+            for array in (grid, t, x, u):
+                array.setflags(write=False)
+            _last_samples = (reference, from_time, (grid, t, x, u))  # as dense_samples would give them
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
-    worst = worst_per_point(constraints, x, u, margin=margin)
     k = int(np.argmax(worst))
     best = (float(worst[k]), t[k:k + 1], x[k:k + 1], u[k:k + 1], k == len(grid) - 1)
     interior = (worst[1:-1] >= worst[:-2]) & (worst[1:-1] >= worst[2:])
-    peaks = np.r_[0, np.flatnonzero(interior) + 1, len(grid) - 1]
+    peaks = np.concatenate(([0], np.flatnonzero(interior) + 1, [len(grid) - 1]))  # np.r_ is 10x dearer
     peaks = peaks[worst[peaks] > TOLERANCE - ZOOM_BAND]
     centres = grid[peaks[np.argsort(worst[peaks])[::-1][:5]]]
     half = float(grid[1] - grid[0]) if len(grid) > 1 else 0.0
@@ -111,10 +274,9 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
         offsets = np.linspace(-half, half, 33)
         sub = np.clip(centres[:, None] + offsets[None, :], grid[0], grid[-1]).ravel()
         try:
-            ts, xs, us = reference.samples_at(sub)
+            ts, xs, us, values = _judged(reference, sub, constraints, terminal=False, margin=margin)
         except FlatnessSingularityError as err:
             return Violation(np.inf, "flat map", err.condition, None)
-        values = worst_per_point(constraints, xs, us, terminal=False, margin=margin)
         k = int(np.argmax(values))
         if values[k] > best[0]:
             best = (float(values[k]), ts[k:k + 1], xs[k:k + 1], us[k:k + 1], False)

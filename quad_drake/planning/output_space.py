@@ -23,7 +23,7 @@ transcription (coefficients → flat outputs → states, inputs and rows) and th
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
@@ -178,6 +178,14 @@ class _Evaluator:
 
 
 @cache
+def _unit_grid(points: int) -> np.ndarray:
+    """``linspace(0, 1, points)``, read-only (a re-plan's :meth:`OutputSpacePlanner.pushed_clear`)."""
+    grid = np.linspace(0.0, 1.0, points)
+    grid.setflags(write=False)
+    return grid
+
+
+@cache
 def _gauss_legendre(points: int) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Legendre points and weights on [-1, 1] (read-only; numpy's ``leggauss`` takes
     0.3 ms, a node refinement builds the program again)."""
@@ -202,6 +210,8 @@ class OutputSpacePlanner:
         self.options = options
         self.basis = make_basis(options.basis, options.order)
         self.n_coef = self.basis.n_coefficients
+        self._weights = np.asarray(options.weights, dtype=float)
+        self._weights.setflags(write=False)
         self._bounded, self._general, self._obstacles = split_constraints(self.problem.constraints)
         self._bounded_index = [xu_column(which, index) for which, index, _, _ in self._bounded]
         self._names = ([f"limit {k}: {which}[{index}]" for k, (which, index, _, _) in enumerate(self._bounded)],
@@ -297,7 +307,7 @@ class OutputSpacePlanner:
         opts = self.options
         B1 = self._quad_velocity / self.evaluator.duration  # (Q, M+1) d/dt at the points
         v = (B1 @ a.reshape(self.n_coef, 4)[:, :3]).T  # (3, Q)
-        weights = np.asarray(opts.weights)[:, None]
+        weights = self._weights[:, None]
         speed = np.sqrt((weights * v * v).sum(axis=0) + opts.speed_smoothing**2)
         value = float(self._quad_weights @ speed)  # weights sum to 1: the mean over [0, T]
         dv = self._quad_weights * weights * v / speed  # (3, Q)
@@ -311,13 +321,13 @@ class OutputSpacePlanner:
         opts = self.options
         B1 = self._quad_velocity / self.evaluator.duration  # (Q, M+1)
         v = B1 @ a.reshape(self.n_coef, 4)[:, :3]  # (Q, 3)
-        weights = np.asarray(opts.weights)
+        weights = self._weights
         pv = weights * v
         speed = np.sqrt((pv * v).sum(axis=1) + opts.speed_smoothing**2)
         # d²/dv² sqrt(vᵀPv + ε²) = P/s - (Pv)(Pv)ᵀ/s³ at each point, weighted by the quadrature
         w = self._quad_weights / speed
         c = -(w / speed**2) * pv.T[:, None, :] * pv.T[None, :, :]  # (3, 3, Q)
-        c += np.eye(3)[:, :, None] * (w * weights[:, None])[:, None, :]
+        c[[0, 1, 2], [0, 1, 2]] += w * weights[:, None]
         blocks = (c.reshape(9, -1) @ self._quad_outer).reshape(3, 3, self.n_coef, self.n_coef)  # at T = 1
         hessian = np.zeros((self.n_coef, 4, self.n_coef, 4))
         hessian[:, :3, :, :3] = blocks.transpose(2, 0, 3, 1) / self.evaluator.duration**2  # the (3, 3) blocks
@@ -332,11 +342,11 @@ class OutputSpacePlanner:
         B = self._start_basis[:3] * scale[:, None]  # (3, M+1): value, d/dt, d²/dt² at t = 0
         sf, cf, st, ct = np.sin(x0[6]), np.cos(x0[6]), np.sin(x0[7]), np.cos(x0[7])
         rows = np.zeros((10, self.n_coef, 4))
-        for j in range(4):  # position, velocity (x, y, z), then yaw and yaw rate
-            rows[2 * j, :, j], rows[2 * j + 1, :, j] = B[0], B[1]
+        outputs = np.arange(4)  # position, velocity (x, y, z), then yaw and yaw rate
+        rows[2 * outputs, :, outputs], rows[2 * outputs + 1, :, outputs] = B[0], B[1]
         rows[8, :, 0], rows[8, :, 2] = -ct * B[2], st * B[2]  # -xdd cos θ0 - (g - zdd) sin θ0 = 0
         rows[9, :, 1], rows[9, :, 2] = ct * cf * B[2], sf * B[2]  # ydd cos θ0 cos φ0 - (g - zdd) sin φ0 = 0
-        rhs = np.r_[x0[[0, 3, 1, 4, 2, 5, 8, 11]], G * st, G * sf]
+        rhs = np.concatenate((x0[[0, 3, 1, 4, 2, 5, 8, 11]], (G * st, G * sf)))  # np.r_ is 10x dearer
         return rows.reshape(10, -1), rhs
 
     def _node_blocks(self, n) -> RowBlocks:
@@ -376,11 +386,10 @@ class OutputSpacePlanner:
             g, gx, gu = c.jacobian(x, u)
             filled[name] = g.ravel(), (np.concatenate([gx, gu], axis=2) @ J).reshape(-1, a.size)
         if self._obstacles:
-            positions = np.zeros((len(self._obstacle_B0), 12))
-            positions[:, :3] = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
+            positions = self._obstacle_B0 @ a.reshape(self.n_coef, 4)[:, :3]
             for name, c in zip(obstacles, self._obstacles):
-                g, gx, _ = c.jacobian(positions, None)  # (No, m), (No, m, 12)
-                filled[name] = g.ravel(), (gx[:, :, :3] @ self._obstacle_dp).reshape(-1, a.size)
+                g, dp = c.position_jacobian(positions)  # (No,), (No, 3)
+                filled[name] = g, (dp[:, None, :] @ self._obstacle_dp).reshape(-1, a.size)
         return self.blocks.assemble(filled)
 
     # -- solving ---------------------------------------------------------------------------------
@@ -417,7 +426,7 @@ class OutputSpacePlanner:
         moves a goal) and fitted again: the warm start of a re-plan whose old path runs through a
         newly known obstacle."""
         a = np.asarray(coefficients, dtype=float).reshape(self.n_coef, 4)
-        tau = np.linspace(0.0, 1.0, samples)
+        tau = _unit_grid(samples)
         B = self.basis.matrices(tau * self.problem.duration, self.problem.duration, 0)[0]
         path = B @ a
         if not any(np.any(o.clearance(path[1:, :3]) < 0.0) for o in self.problem.obstacles):
@@ -490,7 +499,7 @@ class OutputSpacePlanner:
         if state.shape != (12,) or not np.all(np.isfinite(state)):
             raise PlanningError(f"start must be 12 finite numbers, got {state!r}")
         duration = time_left(t_now, self.original.duration if arrival is None else float(arrival))
-        self.problem = replace(self.problem, start=state, duration=duration)
+        self.problem = self.problem.restarted(state, duration)
         nodes = np.asarray(getattr(previous, "tau", ()) or self._base_tau, dtype=float)
         if not np.array_equal(self._tau, nodes):  # the warm start's nodes, whatever was solved before
             self._build(nodes)

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from quad_drake.flatness import flat_to_state_input
+from quad_drake.jit import compiled
+from quad_drake.planning.bases import basis_by_column
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,13 @@ class Reference:
             sigma[1:, :, after] = 0.0
         return sigma
 
+    def kernel_arguments(self, t) -> tuple:
+        """The arguments of :func:`flat_outputs` but the output, at times ``t`` (N,) (outside
+        ``[0, duration]``: at the nearer end)."""
+        inside = np.clip(t, 0.0, self.duration)
+        return (*self.basis.kernel_arguments(inside, self.duration, 4),
+                np.ascontiguousarray(self.coefficients, dtype=float))
+
     def states_inputs(self, t) -> tuple[np.ndarray, np.ndarray]:
         """States (N, 12) and inputs (N, 4) at times ``t`` (orders of docs/conventions.md)."""
         return flat_to_state_input(self.flat(t))
@@ -56,3 +65,28 @@ class Reference:
         t = np.linspace(0.0, self.duration, n)
         x, u = self.states_inputs(t)
         return t, x, u
+
+
+def _flat_outputs(kind, scaled, argument, factors, coefficients, sigma):
+    """``sigma[d, j, n]`` (5, 4, N) = the d-th time derivative of flat output ``j`` at point
+    ``n``: ``Σ_k Γ_k^(d) a[k, j]``, the basis columns (:func:`~quad_drake.planning.bases.basis_by_column`
+    of ``(kind, scaled, argument, factors)``) times the coefficients ``a`` (M+1, 4) (one per flat
+    output): :meth:`Reference.flat`'s product for the compiled dense check
+    (:mod:`~quad_drake.planning.feasibility`), without the basis matrices, the product and its
+    transposed copy; summed in ``k`` order by fused multiply-adds, as OpenBLAS does (the same
+    numbers as numpy's ``@`` here but in its odd last rows, which differ by rounding: the dense
+    check's samples are always these, whatever was sampled before)."""
+    n_k, n_d, n_p = coefficients.shape[0], factors.size, argument.size
+    columns = basis_by_column(kind, scaled, argument, factors, np.zeros((n_k, n_d, n_p)))
+    for d in range(n_d):
+        for j in range(coefficients.shape[1]):
+            out = sigma[d, j]
+            out[:] = 0.0
+            for k in range(n_k):
+                a, column = coefficients[k, j], columns[k, d]
+                for n in range(n_p):  # over the points: contiguous, vectorised
+                    out[n] += column[n] * a
+    return sigma
+
+
+flat_outputs = compiled(_flat_outputs, fused_multiply_add=True)
