@@ -90,6 +90,36 @@ def test_a_hovering_vehicle_still_coasting_towards_another_hovers_again_instead_
     assert switch.decide_with(1.5, x, x, world, hovering, beside).reason == "holding"
 
 
+def test_a_coasting_vehicle_hovers_where_it_is_measured_without_planning():
+    """The generator's side of the coasting rule, flown: the 10-vehicle lattice's first step (the
+    `swarm_scaling_10` benchmark's) coasts; each coasting hover holds where the vehicle was
+    measured at that decision, and no plan is made for it."""
+    lattice = 8.0 * np.array([(0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1),
+                              (1, 1, 1), (2, 0, 0), (2, 1, 0)], dtype=float)
+    case = load("rendezvous-1")
+    swarm = build_swarm_diagram(LqrConfig(), CircumcenterLaw(), lattice, 1, FLIGHT_DIRECT_PLAN,
+                                case.planner.arrival_s, case.planner.w)
+    simulator = flight_simulator(swarm, None)
+    simulator.Initialize()
+    simulator.AdvanceTo(swarm.law.step_s)
+    context = simulator.get_context()
+    coasted = 0
+    for vehicle in swarm.vehicles:
+        history, log = vehicle.history(context), vehicle.loggers["x"].FindLog(context)
+        for record in history.records:
+            if record.reason != COASTING:
+                continue
+            coasted += 1
+            assert record.outcome == "hover" and record.evaluations == 0
+            hover = next(active for active in history.flown if active.hover is not None and active.start_time == record.t_s)
+            # the state the switch judged: the true one a measurement delay and a sample before
+            measured = record.t_s - swarm.config.delay_s - swarm.config.control_period_s
+            at = int(np.argmin(np.abs(log.sample_times() - measured)))
+            np.testing.assert_allclose(hover.hover[:3], log.data()[:3, at], atol=1e-9)
+            assert np.linalg.norm(log.data()[3:6, at]) > 0.5  # still flying: coasting
+    assert coasted > 0
+
+
 def test_a_step_is_planned_rest_to_rest_within_the_step():
     planner = StepPlanner(DRAGANFLYER_V, FLIGHT_DIRECT_PLAN, step_s=10.0, arrival_s=10.0, w=1.0)
     world = step_world([16.8, 10.0, 10.0], 0, 0.0)

@@ -290,6 +290,8 @@ def build_tracking_diagram(config: LqrConfig, references, diagram_name: str, log
     ``wind_input``: the plant's wind is the diagram's input ``wind`` (a swarm's one steady wind,
     :mod:`~quad_drake.diagrams.swarm`) instead of its own :class:`WindSource` of ``config.wind``;
     ``"wind"`` is then not logged."""
+    if wind_input and logs is not None and "wind" in logs:
+        raise ValueError("logs: a diagram whose wind is its input (wind_input=True) has no wind to log")
     vehicle = config.vehicle
     flown = config.plant_vehicle or vehicle
     builder = DiagramBuilder()

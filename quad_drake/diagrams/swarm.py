@@ -60,7 +60,7 @@ rate, section 4.1.5); its LQR loop samples at the control period."""
 @dataclass
 class SwarmDiagram:
     """A built swarm: the root ``diagram`` and each vehicle's :class:`LqrDiagram` (its generator,
-    switch, planner and sensor in ``parts``)."""
+    switch and mission planner in ``parts``)."""
 
     diagram: object
     vehicles: list[LqrDiagram]
@@ -107,9 +107,9 @@ def build_swarm_diagram(config: LqrConfig, law: CircumcenterLaw, starts, steps: 
     builder = DiagramBuilder()
     vehicles = []
     positions = builder.AddNamedSystem("swarm_positions", Multiplexer([3] * n))
-    steady = not config.wind.gusty and config.wind.calm is None
+    steady = config.wind.steady_value is not None
     if steady:
-        wind = builder.AddNamedSystem("wind", ConstantVectorSource(np.asarray(config.wind.constant, dtype=float)))
+        wind = builder.AddNamedSystem("wind", ConstantVectorSource(config.wind.steady_value))
     for i in range(n):
         seen = in_range(starts, i, law.visibility_m)
         target = law.move(seen.own, seen.positions)

@@ -224,7 +224,9 @@ class RendezvousSwitch(UpdateSwitch):
     measurement against the vehicles in range of vehicle ``index`` (input ``swarm_positions``,
     3 N, sensed by :func:`in_range` at ``visibility_m``), at ``separation_m``
     (None: no collision avoidance, Table 6.7 A). While hovering it plans again once the straight
-    way to the goal is clear, and never while hovering at the goal itself."""
+    way to the goal is clear and the vehicle no longer coasts towards another (its measured
+    velocity held over the threat horizon: else ``"coasting"``, a hover again where it is), and
+    never while hovering at the goal itself."""
 
     def __init__(self, separation_m: float | None, index: int, vehicles: int, visibility_m: float,
                  config: SwitchConfig = SwitchConfig()):

@@ -60,7 +60,8 @@ class Decision:
     """What the switch asks of the trajectory generator: ``reason`` None means keep flying."""
 
     reason: str | None = None
-    """``"goal moved"``, ``"infeasible"``, ``"drift"``, ``"holding"`` or ``"periodic"`` (MBPC)."""
+    """``"goal moved"``, ``"infeasible"``, ``"drift"``, ``"holding"`` or ``"periodic"`` (MBPC);
+    in a swarm also ``"give way"`` and ``"coasting"`` (:mod:`~quad_drake.online.rendezvous`)."""
     detail: str = ""
     threat: bool = False
     """The reference runs into an obstacle within the threat horizon."""

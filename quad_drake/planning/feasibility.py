@@ -220,20 +220,32 @@ def dense_samples(reference, from_time: float = 0.0):
     ``(t, x, u)`` on it (read-only arrays; a basis reference's sampled as the compiled check
     samples it, :func:`_judged`). The last reference's are kept (:data:`_last_samples`): a node
     refinement samples again the plan the dense check has just judged."""
-    global _last_samples
-    if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
-        return _last_samples[2]
-    grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
-    samples = (grid, *_judged(reference, grid, ())[:3])
-    for array in samples:
-        array.setflags(write=False)
-    _last_samples = (reference, from_time, samples)
+    samples = _kept_samples(reference, from_time)
+    if samples is None:
+        grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
+        samples = _keep_samples(reference, from_time, (grid, *_judged(reference, grid, ())[:3]))
     return samples
 
 
 _last_samples = None
 """``(reference, from_time, samples)`` of the last :func:`dense_samples` call: a memo of a pure
-function of an immutable reference (held, so its identity cannot be reused), not state."""
+function of an immutable reference (held, so its identity cannot be reused), not state; read
+once per call (:func:`_kept_samples`), so a thread sees one whole entry or another."""
+
+
+def _kept_samples(reference, from_time: float):
+    """The kept samples of ``reference`` after ``from_time``, or None."""
+    last = _last_samples
+    return last[2] if last is not None and last[0] is reference and last[1] == from_time else None
+
+
+def _keep_samples(reference, from_time: float, samples: tuple) -> tuple:
+    """``samples`` made read-only and kept as :data:`_last_samples`."""
+    global _last_samples
+    for array in samples:
+        array.setflags(write=False)
+    _last_samples = (reference, from_time, samples)
+    return samples
 
 
 def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 0.0) -> Violation:
@@ -249,17 +261,15 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
     constraints = tuple(constraints)
     if not constraints:
         return Violation(-np.inf, None, None, None)
-    global _last_samples
     try:
-        if _last_samples is not None and _last_samples[0] is reference and _last_samples[1] == from_time:
-            grid, t, x, u = _last_samples[2]
+        kept = _kept_samples(reference, from_time)
+        if kept is not None:
+            grid, t, x, u = kept
             worst = worst_per_point(constraints, x, u, margin=margin)
         else:
             grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
             t, x, u, worst = _judged(reference, grid, constraints, margin=margin)
-            for array in (grid, t, x, u):
-                array.setflags(write=False)
-            _last_samples = (reference, from_time, (grid, t, x, u))  # as dense_samples would give them
+            _keep_samples(reference, from_time, (grid, t, x, u))  # as dense_samples would give them
     except FlatnessSingularityError as err:
         return Violation(np.inf, "flat map", err.condition, None)
     k = int(np.argmax(worst))

@@ -278,7 +278,7 @@ class OutputSpacePlanner:
     def _kept_rows(self) -> np.ndarray:
         """The obstacle rows (distances, m): the zero guess's working set holds them all (its
         distance to an obstacle says nothing about where the path will go), a refinement's those
-        near their bound (:data:`~quad_drake.planning.solve.COLD_GUESSES`)."""
+        near their bound (:data:`~quad_drake.planning.solve.GUESS_KINDS`)."""
         kept = np.zeros(self.blocks.rows, dtype=bool)
         for block in self.blocks.of("obstacle"):
             kept[block.rows] = True
@@ -289,7 +289,9 @@ class OutputSpacePlanner:
         return self._program
 
     def reference_of(self, a) -> Reference:
-        return Reference(self.basis, np.asarray(a, dtype=float).reshape(self.n_coef, 4), self.problem.duration)
+        """The reference of coefficients ``a``, copied: a reference does not change (the dense
+        check keeps its samples)."""
+        return Reference(self.basis, np.array(a, dtype=float).reshape(self.n_coef, 4), self.problem.duration)
 
     def refine(self, reference, violation: Violation) -> None:
         """Corner cut between nodes: add the violating instants as nodes (the planner keeps them)."""

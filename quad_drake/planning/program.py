@@ -5,7 +5,9 @@ gradient, the nonlinear constraint rows and their Jacobian together (one flat-ma
 point). The bridge makes that one vectorised cost and one vectorised constraint (values read
 with ``ExtractValue``, returned with ``InitializeAutoDiff`` in one call), puts rows that are
 linear in ``z`` into ``AddLinearConstraint`` (SNOPT keeps them in its constant matrix), caches
-the evaluation per point, and calls the solver's ``Solve`` directly. The program is built once per node set; bounds and linear rows are updated in place.
+the evaluation per point, and calls the solver's ``Solve`` directly. A planner builds its
+program once per node set, bounds and linear rows updated in place; planners built again and
+again with one shape (re-plans) share theirs through a :class:`ProgramCache`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from pydrake.solvers import (
 )
 
 SOLVERS = ("snopt", "ipopt")
+SOLVE_KINDS = ("all", "warm", "cold", "refined")
+"""The kinds of guess :meth:`NonlinearProgram.solve` knows."""
 
 
 @dataclass(frozen=True)
@@ -97,7 +101,6 @@ class NonlinearProgram:
 
     def __init__(self, n, evaluate, lower, upper, settings: SolverSettings, linear=(), box=None,
                  name="z", kept=None):
-        start = time.perf_counter()
         self.settings = settings
         self._evaluate = evaluate
         self._key = None
@@ -117,7 +120,6 @@ class NonlinearProgram:
         self.prog = prog
         self.solver = SnoptSolver() if settings.solver == "snopt" else IpoptSolver()
         self._options = settings.options()
-        self.setup_s = time.perf_counter() - start
 
     def _cached(self, z):
         key = z.tobytes()
@@ -214,6 +216,8 @@ class NonlinearProgram:
         ``"cold"`` (a planner's own first guess) on the rows within :data:`COLD_MARGIN` of a bound
         plus every ``kept`` row, both on every row for a program without ``kept`` rows; ``"all"`` on every row. A working set
         needs SNOPT and ``settings.working_set``."""
+        if kind not in SOLVE_KINDS:
+            raise ValueError(f"unknown kind of guess {kind!r}; known: {', '.join(SOLVE_KINDS)}")
         guess = np.asarray(guess, dtype=float)
         self.evaluations, self.evaluations_s, self._key = 0, 0.0, None
         print_path = None
@@ -301,9 +305,10 @@ class NonlinearProgram:
 
 
 class ProgramCache:
-    """Programs by shape (variables, rows, linear rows, box, settings) for planners built again and again (a
-    planner's re-plans, each a new planner of the same shape): building a program and its
-    working set costs more than rebinding one (~0.2 ms of a 3 ms re-plan; docs/decisions.md)."""
+    """Programs by shape (variables, rows, linear rows, box, settings) for planners built again
+    and again (a planner's re-plans, each a new planner of the same shape): building a program
+    and its working set costs more than rebinding one (~0.2 ms of a 3 ms re-plan;
+    docs/decisions.md). Its programs have no ``kept`` rows (the direct method's)."""
 
     SHAPES = 8
     """Shapes kept, the most recently used (refinements add nodes: a long flight meets many)."""

@@ -65,24 +65,18 @@ class Transcription(Protocol):
     def refine(self, reference, violation: Violation) -> None: ...
 
 
-WARM_GUESSES = ("warm",)
-"""Guesses the program solves on their working set: a re-plan's warm start (the plan being flown,
-restarted: near a solution of the program it was made by)."""
-COLD_GUESSES = {"default": "cold", "refined": "refined"}
-"""Guesses solved on their working set plus the program's ``kept`` rows, by the kind of guess they
-are (:meth:`~quad_drake.planning.program.NonlinearProgram.solve`; every row for a program without
-them): a planner's own first guess and a refinement's (the last solution). The output-space
-planner keeps its obstacle rows: the zero guess's distance to an obstacle says nothing about
-where the path will go (from it, mission ii's sphere rows are far from their bound; without them
-the working set grew three times, 80 evaluations against 16); a refinement's guess holds those
-within half a metre of their bound. Every other guess (a caller's,
-the fallbacks) is solved on every row: a constructed guess through mission iii-a's shaft once led
-its MBPC plan to a node set SNOPT could not solve."""
-
-
-def _kind(guess_name: str) -> str:
-    """How the program solves a guess of this name (:meth:`NonlinearProgram.solve`'s ``kind``)."""
-    return "warm" if guess_name in WARM_GUESSES else COLD_GUESSES.get(guess_name, "all")
+GUESS_KINDS = {"warm": "warm", "default": "cold", "refined": "refined"}
+"""How the program solves a guess, by the guess's name
+(:meth:`~quad_drake.planning.program.NonlinearProgram.solve`'s ``kind``; any other name: every
+row). ``"warm"``, a re-plan's warm start (the plan being flown, restarted: near a solution of the
+program it was made by), on its working set. ``"default"``, a planner's own first guess, and
+``"refined"``, a refinement's (the last solution), on their working set plus the program's
+``kept`` rows (every row for a program without them). The output-space planner keeps its obstacle
+rows: the zero guess's distance to an obstacle says nothing about where the path will go (from
+it, mission ii's sphere rows are far from their bound; without them the working set grew three
+times, 80 evaluations against 16); a refinement's guess holds those within half a metre of their
+bound. Every other guess (a caller's, the fallbacks) is solved on every row: a constructed guess
+through mission iii-a's shaft once led its MBPC plan to a node set SNOPT could not solve."""
 
 
 def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list], max_refinements: int,
@@ -104,7 +98,7 @@ def solve_loop(transcription, constraints, guess, fallbacks: Callable[[], list],
         built = time.perf_counter()
         program = transcription.program()
         timing["setup_s"] += time.perf_counter() - built
-        stats = program.solve(guess, kind=_kind(guess_name))
+        stats = program.solve(guess, kind=GUESS_KINDS.get(guess_name, "all"))
         timing["solver_s"] += stats.solver_s
         timing["evaluations_s"] += stats.evaluations_s
         if stats.iterations is not None:

@@ -56,6 +56,12 @@ class WindConfig(WindSpec):
     calm: CalmShaft | None = None
     """Optional region without wind."""
 
+    @property
+    def steady_value(self) -> np.ndarray | None:
+        """The wind (3, m/s) when it is one constant, the same in time and place (no gusts, no
+        calm region; a swarm's vehicles then share one source), else None."""
+        return None if self.gusty or self.calm is not None else np.asarray(self.constant, dtype=float)
+
 
 class WindSource(Diagram):
     """Wind velocity at the vehicle (docs/conventions.md, Wind), built from Drake primitives.

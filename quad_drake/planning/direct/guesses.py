@@ -221,7 +221,7 @@ class Guesses:
 
     def named_default_guess(self) -> tuple[str, np.ndarray]:
         """:meth:`default_guess` and its name: ``"warm"`` when it is the plan being flown's
-        remainder (:data:`~quad_drake.planning.solve.WARM_GUESSES`), else ``"default"``. A warm
+        remainder (:data:`~quad_drake.planning.solve.GUESS_KINDS`), else ``"default"``. A warm
         guess that violates no row wins without the cold one being made (it would lose the tie)."""
         waypoints = self.detour_waypoints()
 

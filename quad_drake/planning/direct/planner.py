@@ -315,9 +315,9 @@ class DirectMethodPlanner(Guesses):
                                 problem.goal_yaw)
         self.end = end
         self.previous = previous
-        self._programs = programs if programs is not None else ProgramCache()
         """``(reference, t)``: the plan being flown and the time on it at this plan's start (a
         re-plan): :meth:`default_guess` also fits its remainder (:meth:`guess_from`)."""
+        self._programs = programs if programs is not None else ProgramCache()
         self.distance = float(np.linalg.norm(self.end.flat[0, :3] - self.start.flat[0, :3]))
         if not (self.start.moving or self.end.moving) and self.distance < 1e-6:
             raise ZeroSpeedError("start and goal coincide: a rest-to-rest flight of zero length has no "
@@ -473,7 +473,7 @@ class DirectMethodPlanner(Guesses):
         (the last point's kept: a re-plan's warm guess is judged (:meth:`guess_violation`), then
         solved from)."""
         z = np.asarray(z, dtype=float)
-        key = (z.tobytes(), self.nodes)
+        key = z.tobytes()  # a new node set starts a new memo (_layout)
         if self._last_evaluation[0] != key:
             self._last_evaluation = (key, self._evaluate_at(z))
         return self._last_evaluation[1]
