@@ -9,7 +9,8 @@
 * ``plan_direct_iii``: mission iii-b (into the mine shaft, T = 25 s): ≤ 25 ms.
 * ``replan_direct_moving``: a warm re-plan (:meth:`DirectMethodPlanner.replan`) from the moving
   state at t = 3 s of the **i-w075** plan (5 m climb, w = 0.75, T = 5 s; new T = 5 − 3 s), with
-  position, velocity, acceleration and jerk continuous at the junction: ≤ 5 ms. i-w075 was
+  position, velocity, acceleration and jerk continuous at the junction: ≤ 0.5× ``snopt_floor``
+  (issue 21; :data:`~quad_drake.benchmarks.REPLAN_FLOOR_FACTOR`). i-w075 was
   picked because its cost is a genuine trade-off (fuel against arrival): on the fixed-arrival
   missions (i-t5, i-b, ii-b, iii-b at t = 3 s, w = 1, T > 0) the warm guess already arrives at
   T − t, the cost ``(t_f − T)²`` is zero at the first evaluation and the re-plan measures only

@@ -30,10 +30,9 @@ PERIOD_S = 0.1
 SEED = 0
 NOISE_POSITION_M = 0.02
 NOISE_VELOCITY_M_S = 0.02
-TARGET_MEDIAN = 3.0
-"""Target: a tick's median at most this many ``snopt_floor`` medians..."""
-TARGET_P99 = 10.0
-"""...and its 99th percentile at most this many."""
+TARGETS = {"mbpc_step_ii_a": (0.25, 0.6), "mbpc_step_ii_a_snopt": (3.0, 10.0)}
+"""Targets: a tick's median at most the first many ``snopt_floor`` medians and its 99th
+percentile at most the second many (real-time iteration: issue 21's; SNOPT ticks: issue 10's)."""
 
 _chains: dict = {}
 
@@ -111,9 +110,9 @@ def _figures(c: TickChain) -> dict:
 
 
 def _met(results, name):
-    timed = results[name]
+    timed, (median, p99) = results[name], TARGETS[name]
     floor = timed.get(f"{SNOPT_FLOOR}_alongside_s", results[SNOPT_FLOOR]["median_s"])
-    return timed["median_s"] <= TARGET_MEDIAN * floor and timed["p99_s"] <= TARGET_P99 * floor
+    return timed["median_s"] <= median * floor and timed["p99_s"] <= p99 * floor
 
 
 def snopt_check(results):
@@ -141,8 +140,12 @@ def rti_check(results):
     return extra, _met(results, "mbpc_step_ii_a") and extra["feasible_only_by_snopt"] == 0
 
 
-_TARGET = f"median ≤ {TARGET_MEDIAN:g}×, p99 ≤ {TARGET_P99:g}× snopt_floor"
-benchmark("mbpc_step_ii_a", setup=_setup(True), repeats=TICKS, target=_TARGET + ", same verdicts as SNOPT",
+def _target(name):
+    median, p99 = TARGETS[name]
+    return f"median ≤ {median:g}×, p99 ≤ {p99:g}× snopt_floor"
+
+
+benchmark("mbpc_step_ii_a", setup=_setup(True), repeats=TICKS, target=_target("mbpc_step_ii_a") + ", same verdicts",
           check=relative_to(SNOPT_FLOOR, "mbpc_step_ii_a", rti_check))(_run)
-benchmark("mbpc_step_ii_a_snopt", setup=_setup(False), repeats=TICKS, target=_TARGET,
+benchmark("mbpc_step_ii_a_snopt", setup=_setup(False), repeats=TICKS, target=_target("mbpc_step_ii_a_snopt"),
           check=relative_to(SNOPT_FLOOR, "mbpc_step_ii_a_snopt", snopt_check))(_run)

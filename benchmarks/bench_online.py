@@ -4,12 +4,13 @@
   and diagram built in setup, not timed; the in-flight re-plan after the second sphere's
   detection is timed): ≥ 10× real time. Also its ratio to ``sim_drake_cpp_15s``.
 * ``fly_mbpc_ii_a`` / ``fly_mbpc_ii_a_snopt``: a closed-loop MBPC flight of mission ii-a (10 Hz
-  re-solves, full model; real-time iteration ticks, the default / SNOPT ticks): less wall time
-  than the flight lasts. One run each (the SNOPT flight is long).
+  re-solves, full model; real-time iteration ticks, the default / SNOPT ticks): ≥ 20× real time
+  (issue 21) / less wall time than the flight lasts. One run each (the SNOPT flight is long).
 * ``replan_latency_iv``: the detection of iv's second sphere to the new reference — building the
   planner of the new world and re-planning from the reference's state one control period after
   the event, as the trajectory generator does (real-time iteration, SNOPT as its fallback):
-  median ≤ 5× ``snopt_floor``. ``replan_latency_iv_snopt``: the same by SNOPT, beside it.
+  median ≤ 1.5× ``snopt_floor`` (issue 21). ``replan_latency_iv_snopt``: the same by SNOPT,
+  beside it (≤ 5×).
 """
 
 from quad_drake import missions
@@ -74,9 +75,9 @@ def _fly_mbpc(built):
     simulate(built, II_A.start.state(), II_A.duration_s)
 
 
-for _name, _rti in (("fly_mbpc_ii_a", True), ("fly_mbpc_ii_a_snopt", False)):
-    benchmark(_name, setup=mbpc_setup(_rti), repeats=1, warmup=False, target="≥ 1× real time",
-              check=realtime(_name, II_A, 1.0))(_fly_mbpc)
+for _name, _rti, _factor in (("fly_mbpc_ii_a", True, 20.0), ("fly_mbpc_ii_a_snopt", False, 1.0)):
+    benchmark(_name, setup=mbpc_setup(_rti), repeats=1, warmup=False, target=f"≥ {_factor:g}× real time",
+              check=realtime(_name, II_A, _factor))(_fly_mbpc)
 
 
 def latency_setup(rti: bool):
@@ -87,10 +88,14 @@ def latency_setup(rti: bool):
     return setup
 
 
+LATENCY_FACTOR = {"replan_latency_iv": 1.5, "replan_latency_iv_snopt": 5.0}
+"""The detection-to-reference targets, in ``snopt_floor`` solves (issue 21's; SNOPT's issue 10's)."""
+
+
 def latency_check(name):
     def check(results):
         ratio = results[name]["median_s"] / results[name][f"{SNOPT_FLOOR}_alongside_s"]
-        return {}, ratio <= 5.0
+        return {}, ratio <= LATENCY_FACTOR[name]
 
     return check
 
@@ -102,5 +107,5 @@ def _latency(state):
 
 
 for _name, _rti in (("replan_latency_iv", True), ("replan_latency_iv_snopt", False)):
-    benchmark(_name, setup=latency_setup(_rti), repeats=9, target="≤ 5× snopt_floor",
+    benchmark(_name, setup=latency_setup(_rti), repeats=9, target=f"≤ {LATENCY_FACTOR[_name]:g}× snopt_floor",
               check=relative_to(SNOPT_FLOOR, _name, latency_check(_name)))(_latency)

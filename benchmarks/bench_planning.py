@@ -1,6 +1,8 @@
 """Issue 3's speed targets: output-space planning of missions i–iii, Drake's DirectCollocation on
 mission ii (31 and 61 knots) in the same run, and the warm-started re-plan; each also reports
 ``over_snopt_floor``, its median over the ``snopt_floor`` benchmark's, timed in the same run.
+Issue 21's: plans ii and iii at most 1× and 3× ``snopt_floor`` (:data:`FLOOR_FACTOR`), the warm
+re-plan at most 0.5× (:data:`~quad_drake.benchmarks.REPLAN_FLOOR_FACTOR`).
 Issue 20's ``fly_first_plan_ii_b``: the first plan of ``fly ii-b`` (and of ``plan ii-b``, the same
 :func:`~quad_drake.online.planners.first_plan`), from the mission to the plan, at most
 1.5 × ``plan_output_space_ii`` timed alongside it.
@@ -20,6 +22,8 @@ from quad_drake.planning.output_space import OutputSpacePlanner, PlannerOptions
 from quad_drake.planning.problem import PlanningProblem
 
 THESIS_S = {"i": 1.8, "ii": 2.0, "iii": 7.2}
+FLOOR_FACTOR = {"ii": 1.0, "iii": 3.0}
+"""Issue 21's targets for plans ii and iii: at most this many ``snopt_floor`` solves."""
 TARGET_S = {"i": 0.020, "ii": 0.020, "iii": 0.050}
 MISSION = {"i": "i-b", "ii": "ii-b", "iii": "iii-b"}
 _last = {}
@@ -51,15 +55,21 @@ def output_space_check(key):
             "thesis_s": THESIS_S[key],
             "speedup_vs_thesis": THESIS_S[key] / median,
         }
-        return extra, bool(result.success) and median <= TARGET_S[key]
+        ratio = ratio_to(results, name, SNOPT_FLOOR)
+        return extra, bool(result.success) and median <= TARGET_S[key] and ratio <= FLOOR_FACTOR.get(key, float("inf"))
 
     return check
+
+
+def _output_space_target(key):
+    ratio = f", ≤ {FLOOR_FACTOR[key]:g}× snopt_floor" if key in FLOOR_FACTOR else ""
+    return f"≤ {1e3 * TARGET_S[key]:.0f} ms{ratio}, dense check passes"
 
 
 for _key in ("i", "ii", "iii"):
     _name = f"plan_output_space_{_key}"
     benchmark(_name, setup=planner_for(_key), repeats=7,
-              target=f"≤ {1e3 * TARGET_S[_key]:.0f} ms, dense check passes",
+              target=_output_space_target(_key),
               check=relative_to(SNOPT_FLOOR, _name, output_space_check(_key)))(solve_and_keep(_key))
 
 

@@ -63,8 +63,9 @@ def time_split(result) -> dict:
     return {f"{key[:-2]}_ms": 1e3 * value for key, value in result.timing.items()}
 
 
-REPLAN_FLOOR_FACTOR = 2.5
-"""A warm re-plan's target: at most this many ``snopt_floor`` solves (10 Hz with headroom)."""
+REPLAN_FLOOR_FACTOR = 0.5
+"""A warm re-plan's target: at most this many ``snopt_floor`` solves (issue 21; was 2.5, 10 Hz
+with headroom)."""
 
 
 def relative_to(baseline: str, name: str, check: Callable | None = None) -> Callable:
