@@ -100,12 +100,31 @@ class _KernelForm(NamedTuple):
     others: tuple
 
 
+class _LastCall:
+    """The result of the last call of a pure function of an immutable object, by the object's
+    identity (and a few plain values): the object is held, so its identity cannot be reused, and
+    the entry is read once per call, so a thread sees one whole entry or another."""
+
+    def __init__(self):
+        self._entry = None
+
+    def get(self, owner, *values):
+        """The kept result for ``owner`` and ``values``, or None."""
+        entry = self._entry
+        return entry[2] if entry is not None and entry[0] is owner and entry[1] == values else None
+
+    def keep(self, result, owner, *values):
+        """Keep ``result`` for ``owner`` and ``values``; returns it."""
+        self._entry = (owner, values, result)
+        return result
+
+
 def _kernel_form(constraints: tuple) -> _KernelForm:
     """The :class:`_KernelForm` of ``constraints`` (kept for the last tuple seen: a plan's
     constraints are one tuple, judged many times)."""
-    global _last_form
-    if _last_form is not None and _last_form[0] is constraints:
-        return _last_form[1]
+    form = _LAST_FORM.get(constraints)
+    if form is not None:
+        return form
     linear, norms, obstacles, others = [], [], [], []
     for c in constraints:
         if c.terminal:
@@ -129,13 +148,11 @@ def _kernel_form(constraints: tuple) -> _KernelForm:
                        np.array(norms, dtype=float).reshape(-1, 3),
                        np.array([kind for kind, _ in obstacles], dtype=np.int64), shapes,
                        len(linear) + len(norms) + len(obstacles), tuple(others))
-    _last_form = (constraints, form)
-    return form
+    return _LAST_FORM.keep(form, constraints)
 
 
-_last_form = None
-"""``(constraints, form)`` of the last :func:`_kernel_form` call (a memo of a pure function of
-an immutable tuple, held so its identity cannot be reused)."""
+_LAST_FORM = _LastCall()
+"""The last :func:`_kernel_form`."""
 
 
 def _worst_rows(x, u, starts, columns, coefficients, b, norms, kinds, shapes, margin, worst):
@@ -218,34 +235,24 @@ def _judged(reference, parameters, constraints: tuple, terminal: bool = True, ma
 def dense_samples(reference, from_time: float = 0.0):
     """The dense check's grid of ``reference``'s parameter (after ``from_time`` s of it) and
     ``(t, x, u)`` on it (read-only arrays; a basis reference's sampled as the compiled check
-    samples it, :func:`_judged`). The last reference's are kept (:data:`_last_samples`): a node
-    refinement samples again the plan the dense check has just judged."""
-    samples = _kept_samples(reference, from_time)
+    samples it, :func:`_judged`). The last reference's are kept (:data:`_LAST_SAMPLES`)."""
+    samples = _LAST_SAMPLES.get(reference, from_time)
     if samples is None:
         grid = reference.dense_parameters(MIN_POINTS, MAX_SPACING_S, MAX_POINTS, from_time=from_time)
         samples = _keep_samples(reference, from_time, (grid, *_judged(reference, grid, ())[:3]))
     return samples
 
 
-_last_samples = None
-"""``(reference, from_time, samples)`` of the last :func:`dense_samples` call: a memo of a pure
-function of an immutable reference (held, so its identity cannot be reused), not state; read
-once per call (:func:`_kept_samples`), so a thread sees one whole entry or another."""
-
-
-def _kept_samples(reference, from_time: float):
-    """The kept samples of ``reference`` after ``from_time``, or None."""
-    last = _last_samples
-    return last[2] if last is not None and last[0] is reference and last[1] == from_time else None
+_LAST_SAMPLES = _LastCall()
+"""The last dense samples, of a reference after a time: a refinement samples again the plan the
+dense check has just judged."""
 
 
 def _keep_samples(reference, from_time: float, samples: tuple) -> tuple:
-    """``samples`` made read-only and kept as :data:`_last_samples`."""
-    global _last_samples
+    """``samples`` made read-only and kept in :data:`_LAST_SAMPLES`."""
     for array in samples:
         array.setflags(write=False)
-    _last_samples = (reference, from_time, samples)
-    return samples
+    return _LAST_SAMPLES.keep(samples, reference, from_time)
 
 
 def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 0.0) -> Violation:
@@ -262,7 +269,7 @@ def dense_check(reference, constraints, from_time: float = 0.0, margin: float = 
     if not constraints:
         return Violation(-np.inf, None, None, None)
     try:
-        kept = _kept_samples(reference, from_time)
+        kept = _LAST_SAMPLES.get(reference, from_time)
         if kept is not None:
             grid, t, x, u = kept
             worst = worst_per_point(constraints, x, u, margin=margin)

@@ -28,6 +28,21 @@ class PlanFailedError(RuntimeError):
     """No feasible reference could be planned, so there is nothing to fly."""
 
 
+def _checked_start(start) -> np.ndarray:
+    """``start`` as 12 floats, or a :class:`PlanningError` unless it is 12 finite numbers."""
+    checked = np.asarray(start, dtype=float)
+    if checked.shape != (12,) or not np.all(np.isfinite(checked)):
+        raise PlanningError(f"start must be 12 finite numbers, got {start!r}")
+    return checked
+
+
+def _checked_duration(duration) -> float:
+    """``duration`` (s) as a float, or a :class:`PlanningError` unless it is finite and > 0."""
+    if not (np.isfinite(duration) and duration > 0):
+        raise PlanningError(f"duration must be > 0 s, got {duration!r}")
+    return float(duration)
+
+
 @dataclass(frozen=True)
 class PlanningProblem:
     """From ``start`` (any 12-element state, docs/conventions.md) into the goal box in at most
@@ -54,14 +69,11 @@ class PlanningProblem:
     """The constraints that are obstacles (exact ``clearance``), derived from ``constraints``."""
 
     def __post_init__(self):
-        start = np.asarray(self.start, dtype=float)
+        start = _checked_start(self.start)
         goal = np.asarray(self.goal, dtype=float)
-        if start.shape != (12,) or not np.all(np.isfinite(start)):
-            raise PlanningError(f"start must be 12 finite numbers, got {self.start!r}")
         if goal.shape != (3,) or not np.all(np.isfinite(goal)):
             raise PlanningError(f"goal must be 3 finite numbers, got {self.goal!r}")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise PlanningError(f"duration must be > 0 s, got {self.duration!r}")
+        duration = _checked_duration(self.duration)
         if not self.tolerance >= 0:
             raise PlanningError(f"goal tolerance must be >= 0, got {self.tolerance!r}")
         if not 0.0 <= self.w <= 1.0:
@@ -71,7 +83,7 @@ class PlanningProblem:
             raise PlanningError(f"arrival T must be >= 0 s, got {self.arrival!r}")
         object.__setattr__(self, "start", start)
         object.__setattr__(self, "goal", goal)
-        object.__setattr__(self, "duration", float(self.duration))
+        object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "w", float(self.w))
         object.__setattr__(self, "arrival", arrival)
         object.__setattr__(self, "constraints", tuple(self.constraints))
@@ -82,15 +94,9 @@ class PlanningProblem:
         """This problem from ``start`` with ``duration`` s, as ``replace(self, start=start,
         duration=duration)`` gives it, checking only those two (a re-plan's: ``replace`` checks
         every field again, 0.1 ms of an MBPC tick)."""
-        start = np.asarray(start, dtype=float)
-        if start.shape != (12,) or not np.all(np.isfinite(start)):
-            raise PlanningError(f"start must be 12 finite numbers, got {start!r}")
-        duration = float(duration)
-        if not (np.isfinite(duration) and duration > 0):
-            raise PlanningError(f"duration must be > 0 s, got {duration!r}")
         problem = copy.copy(self)
-        object.__setattr__(problem, "start", start)
-        object.__setattr__(problem, "duration", duration)
+        object.__setattr__(problem, "start", _checked_start(start))
+        object.__setattr__(problem, "duration", _checked_duration(duration))
         return problem
 
     def blocked(self) -> str | None:
